@@ -1,0 +1,81 @@
+"""The ``mocapwhip`` command line: a thin layer over the library.
+
+Each subcommand lives in its own module ``mocapwhip.cli.<name>`` exposing
+
+``register(subparsers) -> argparse.ArgumentParser``
+    adds the subcommand's parser and sets ``func`` (``args -> int`` exit status) as a default.
+
+Errors become one line on stderr: ``error: <file>: <problem>`` with exit status 2 for bad
+input (:class:`~mocapwhip.errors.InputError`) and 3 for robot limit violations
+(:class:`~mocapwhip.errors.RobotLimitError`). ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+from collections.abc import Sequence
+
+from .. import __version__
+from ..errors import InputError, RobotLimitError
+
+__all__ = ["main", "build_parser", "SUBCOMMANDS"]
+
+#: Subcommands in the order ``--help`` lists them.
+SUBCOMMANDS = (
+    "analyze", "ingest", "inspect", "fit", "simulate", "identify", "optimize", "hitmap",
+    "retarget", "report", "view",
+)
+
+EXIT_OK = 0
+EXIT_INPUT = 2
+EXIT_ROBOT_LIMIT = 3
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="mocapwhip",
+        description="Motion capture of whip cracking -> smoothed trials, minimum-jerk fits, "
+                    "whip models, hit maps, FR3 trajectories and reports.",
+    )
+    parser.add_argument("--version", action="version", version=f"mocapwhip {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show full tracebacks instead of one-line errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in SUBCOMMANDS:
+        modname = f"{__name__}.{name}"
+        if importlib.util.find_spec(modname) is None:
+            continue
+        module = importlib.import_module(modname)
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``mocapwhip`` console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return EXIT_INPUT
+    try:
+        return int(args.func(args) or 0)
+    except InputError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except RobotLimitError as exc:
+        if args.debug:
+            raise
+        print(f"error: robot limit: {exc}", file=sys.stderr)
+        return EXIT_ROBOT_LIMIT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
