@@ -1,0 +1,1 @@
+"""The bundled synthetic sample session (data files only; see README.md here)."""
