@@ -1,0 +1,1 @@
+"""Synthetic whip-cracking sessions: QTM-format exports generated from the whip model."""
