@@ -1,0 +1,300 @@
+"""The seed's strike cost (seed paper, equations 3-5).
+
+For a simulated strike sampled at times ``t_i``::
+
+    e(t)     = ||p_tip(t) - p_target||                     (distance, m)
+    J_error  = min_t e(t)^2,  set to 0 when below r_hit^2    (m^2; r_hit = 1 cm: a hit)
+    J_effort = sum_i ||lambda_i||^2                         (N^2, summed at 1 kHz)
+    J        = alpha * J_error + J_effort
+
+Conventions (they fix the numbers, so they are stated here and in ``docs/planning.md``):
+
+* **Minimum over the continuous tip path.** The minimum of ``e`` is taken over the piecewise-cubic
+  Hermite interpolant of the tip through its samples and velocities (exact tip velocities when the
+  simulation supplies them, otherwise the derivative of a C2 cubic spline through the samples,
+  which makes the interpolant that spline). A branch-and-bound over the output intervals uses a
+  rigorous lower bound of the distance on each interval, so only one or two intervals are solved
+  exactly (roots of the degree-5 derivative of the squared distance). A hit is therefore never an
+  artefact of the output rate: at the crack the tip moves several millimetres per millisecond.
+* **Sample rate of the sum.** ``J_effort`` sums ``||lambda||^2`` over the output samples at
+  ``sample_rate_hz`` (default 1 kHz, t = 0 to the horizon inclusive); it is a sum, not an integral,
+  as in the seed, so its value scales with the rate (divide by the rate for N^2 s).
+* **Horizon.** The simulation starts at t = 0 with the whip hanging at rest from the handle's start
+  point and runs ``t_after_s`` (default 0.5 s) past the end of the handle movement: the tip keeps
+  travelling after the handle stops and the crack often comes at or after the end of the strike.
+* **alpha.** ``alpha`` (N^2/m^2) converts squared metres into effort units. Its default,
+  ``DEFAULT_ALPHA = 1e9``, makes a near miss at the hit radius (1 cm, ``J_error = 1e-4 m^2``)
+  cost ``1e5``, about 25 s worth of holding the 20-link whip still against gravity
+  (``(M g)^2`` = 3.85 N^2 per sample at 1 kHz), which is larger than the effort differences
+  between the strikes that reach this region; so the optimizer always prefers a hit to a miss,
+  and among hits minimises the effort, the seed's intent. The seed does not publish its alpha.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+
+__all__ = [
+    "DEFAULT_ALPHA",
+    "CostSettings",
+    "ClosestApproach",
+    "StrikeCost",
+    "closest_approach",
+    "effort_sum",
+    "error_term",
+    "strike_cost",
+    "output_times",
+]
+
+#: Default weight of the error term (N^2 / m^2); see the module docstring for why.
+DEFAULT_ALPHA = 1e9
+
+
+@dataclass(frozen=True)
+class CostSettings:
+    """How a strike is simulated and scored.
+
+    Attributes
+    ----------
+    alpha
+        Weight of ``J_error`` (N^2/m^2).
+    hit_radius_m
+        Dead zone of equation 4: a minimum distance below this is a hit and ``J_error = 0`` (m).
+    sample_rate_hz
+        Output rate of the simulation and rate of the effort sum (Hz).
+    t_after_s
+        How long the simulation runs past the end of the handle movement (s).
+    """
+
+    alpha: float = DEFAULT_ALPHA
+    hit_radius_m: float = 0.01
+    sample_rate_hz: float = 1000.0
+    t_after_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("alpha", "hit_radius_m", "sample_rate_hz"):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0):
+                raise InputError(f"cost setting {name} must be a positive number, got {value}")
+            object.__setattr__(self, name, value)
+        t_after = float(self.t_after_s)
+        if not (math.isfinite(t_after) and t_after >= 0):
+            raise InputError(f"cost setting t_after_s must be >= 0 s, got {t_after}")
+        object.__setattr__(self, "t_after_s", t_after)
+
+    def to_dict(self) -> dict[str, float]:
+        return {"alpha": self.alpha, "hit_radius_m": self.hit_radius_m,
+                "sample_rate_hz": self.sample_rate_hz, "t_after_s": self.t_after_s}
+
+
+def output_times(movement_end_s: float, settings: CostSettings = CostSettings()
+                 ) -> NDArray[np.float64]:
+    """Output times (s) of a strike simulation: 0 to ``movement_end_s + t_after_s`` inclusive.
+
+    Returns shape (n,) at ``settings.sample_rate_hz``; the last sample is the horizon (the grid is
+    rounded up to a whole number of samples).
+    """
+    horizon = float(movement_end_s) + settings.t_after_s
+    n = int(math.ceil(horizon * settings.sample_rate_hz - 1e-9)) + 1
+    return np.arange(n) / settings.sample_rate_hz
+
+
+@dataclass(frozen=True)
+class ClosestApproach:
+    """Closest approach of the tip path to a target.
+
+    Attributes
+    ----------
+    distance_m
+        Minimum distance over the continuous (interpolated) tip path (m).
+    t_s
+        Time of the minimum (s).
+    point
+        Tip position at the minimum (m), shape (2,).
+    """
+
+    distance_m: float
+    t_s: float
+    point: tuple[float, float]
+
+
+def _spline_velocity(t: NDArray[np.float64], tip: NDArray[np.float64]) -> NDArray[np.float64]:
+    from scipy.interpolate import CubicSpline
+
+    if t.size < 4:
+        return np.gradient(tip, t, axis=0)
+    return CubicSpline(t, tip, axis=0)(t, 1)
+
+
+def closest_approach(t: ArrayLike, tip: ArrayLike, target: ArrayLike, *,
+                     tip_velocity: ArrayLike | None = None) -> ClosestApproach:
+    """Minimum distance from a target to the continuous tip path.
+
+    Parameters
+    ----------
+    t
+        Sample times (s), shape (n,), strictly increasing.
+    tip
+        Tip positions (m), shape (n, 2) as (x, z).
+    target
+        Target position (m), shape (2,).
+    tip_velocity
+        Tip velocities (m/s), shape (n, 2). When omitted they are the derivative of a cubic
+        spline through ``tip``.
+
+    Returns
+    -------
+    ClosestApproach
+        Over the piecewise cubic Hermite interpolant of ``(tip, tip_velocity)``.
+    """
+    t = np.asarray(t, dtype=float)
+    p = np.asarray(tip, dtype=float)
+    c = np.asarray(target, dtype=float).reshape(-1)
+    if t.ndim != 1 or t.size < 1:
+        raise InputError(f"t must have shape (n,) with n >= 1, got {t.shape}")
+    if p.shape != (t.size, 2):
+        raise InputError(f"tip must have shape ({t.size}, 2), got {p.shape}")
+    if c.shape != (2,):
+        raise InputError(f"target must have shape (2,), got {c.shape}")
+    if t.size > 1 and np.any(np.diff(t) <= 0):
+        raise InputError("t must be strictly increasing")
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(t))):
+        raise InputError("tip path contains NaN or infinite values")
+    r = p - c
+    d = np.hypot(r[:, 0], r[:, 1])
+    k = int(np.argmin(d))
+    best = (float(d[k]), float(t[k]), (float(p[k, 0]), float(p[k, 1])))
+    if t.size == 1:
+        return ClosestApproach(*best)
+    v = _spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
+    if v.shape != p.shape:
+        raise InputError(f"tip_velocity must have shape {p.shape}, got {v.shape}")
+    h = np.diff(t)
+    secant = np.diff(p, axis=0) / h[:, None]
+    speed_bound = (1.5 * np.hypot(secant[:, 0], secant[:, 1]) + np.hypot(v[:-1, 0], v[:-1, 1])
+                   + np.hypot(v[1:, 0], v[1:, 1]))
+    # Any point of the Hermite cubic on interval j lies within h/2 * max|p'| of an end point,
+    # and max|p'| <= 1.5 |secant| + |v0| + |v1| (bounds of the basis derivatives on [0, 1]).
+    lower = np.minimum(d[:-1], d[1:]) - 0.5 * h * speed_bound
+    order = np.argsort(lower)
+    for j in order:
+        if lower[j] >= best[0]:
+            break
+        s_min, d_min, point = _hermite_min(r[j], r[j + 1], v[j], v[j + 1], h[j])
+        if d_min < best[0]:
+            best = (d_min, float(t[j] + s_min * h[j]), (point[0] + c[0], point[1] + c[1]))
+    return ClosestApproach(*best)
+
+
+def _hermite_min(r0: NDArray[np.float64], r1: NDArray[np.float64], v0: NDArray[np.float64],
+                 v1: NDArray[np.float64], h: float) -> tuple[float, float, tuple[float, float]]:
+    """Minimum of |r(s)| over s in [0, 1] for the cubic Hermite r(s) (relative to the target)."""
+    a0 = r0
+    a1 = h * v0
+    a2 = 3.0 * (r1 - r0) - h * (2.0 * v0 + v1)
+    a3 = 2.0 * (r0 - r1) + h * (v0 + v1)
+    coeffs = np.stack([a0, a1, a2, a3])            # (4, 2), ascending powers
+    # |r|^2 = sum over axes of the square of each axis' polynomial: degree 6.
+    sq = np.zeros(7)
+    for axis in range(2):
+        sq += np.convolve(coeffs[:, axis], coeffs[:, axis])
+    deriv = np.polynomial.polynomial.polyder(sq)
+    candidates = [0.0, 1.0]
+    if np.any(deriv != 0):
+        roots = np.polynomial.polynomial.polyroots(np.trim_zeros(deriv, "b"))
+        for root in roots:
+            if abs(root.imag) < 1e-9 and 0.0 < root.real < 1.0:
+                candidates.append(float(root.real))
+    s = np.asarray(candidates)
+    vals = np.polynomial.polynomial.polyval(s, sq)
+    i = int(np.argmin(vals))
+    point = np.polynomial.polynomial.polyval(s[i], coeffs)  # (2,)
+    return float(s[i]), float(math.sqrt(max(vals[i], 0.0))), (float(point[0]), float(point[1]))
+
+
+def effort_sum(lam: ArrayLike) -> float:
+    """``J_effort = sum_i ||lambda_i||^2`` (N^2) over the samples of ``lam``, shape (n, 2)."""
+    lam = np.asarray(lam, dtype=float)
+    if lam.ndim != 2 or lam.shape[1] != 2:
+        raise InputError(f"lam must have shape (n, 2), got {lam.shape}")
+    return float(np.sum(lam * lam))
+
+
+def error_term(min_distance_m: ArrayLike, settings: CostSettings = CostSettings()
+               ) -> NDArray[np.float64]:
+    """``J_error`` (m^2) from minimum distances (m): ``d^2``, or 0 inside the hit radius.
+
+    Works element-wise on arrays (used to score many simulations against many targets).
+    """
+    d = np.asarray(min_distance_m, dtype=float)
+    sq = d * d
+    return np.where(sq < settings.hit_radius_m**2, 0.0, sq)
+
+
+@dataclass(frozen=True)
+class StrikeCost:
+    """The cost of one simulated strike against one target (equations 3-5).
+
+    Attributes
+    ----------
+    J, J_error, J_effort
+        Total cost, error term (m^2) and effort term (N^2).
+    min_distance_m
+        Closest approach of the tip (m).
+    t_hit_s
+        Time of the closest approach (s).
+    hit
+        ``min_distance_m < hit_radius_m``.
+    lambda_rms_N
+        Root mean square of ``||lambda||`` over the samples (N).
+    """
+
+    J: float
+    J_error: float
+    J_effort: float
+    min_distance_m: float
+    t_hit_s: float
+    hit: bool
+    lambda_rms_N: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"J": self.J, "J_error": self.J_error, "J_effort": self.J_effort,
+                "min_distance_m": self.min_distance_m, "t_hit_s": self.t_hit_s,
+                "hit": self.hit, "lambda_rms_N": self.lambda_rms_N}
+
+
+def strike_cost(sim: Any, target: ArrayLike, settings: CostSettings = CostSettings()
+                ) -> StrikeCost:
+    """Score a simulation (anything with ``t``, ``tip``, ``lam``; optional ``tip_velocity``).
+
+    Parameters
+    ----------
+    sim
+        A :class:`mocapwhip.whip.WhipSimulation` (``t`` (n,) s, ``tip`` (n, 2) m, ``lam`` (n, 2) N)
+        sampled at ``settings.sample_rate_hz``.
+    target
+        Target position (m), shape (2,).
+    settings
+        Cost settings.
+    """
+    approach = closest_approach(sim.t, sim.tip, target,
+                                tip_velocity=getattr(sim, "tip_velocity", None))
+    effort = effort_sum(sim.lam)
+    j_err = float(error_term(approach.distance_m, settings))
+    n = max(len(sim.lam), 1)
+    return StrikeCost(
+        J=settings.alpha * j_err + effort,
+        J_error=j_err,
+        J_effort=effort,
+        min_distance_m=approach.distance_m,
+        t_hit_s=approach.t_s,
+        hit=bool(approach.distance_m < settings.hit_radius_m),
+        lambda_rms_N=math.sqrt(effort / n),
+    )
