@@ -1,0 +1,496 @@
+"""Synthetic whip-cracking sessions with known ground truth.
+
+A session is a few trials of one person hitting targets with the 20-link whip, recorded at
+100 Hz. Each trial:
+
+1. holds still (the whip hangs at rest), then moves the handle along a minimum-jerk path of one
+   of the two strategies (:mod:`mocapwhip.minjerk`), then holds still again;
+2. drives the whip with that path through :func:`mocapwhip.whip.simulate` (output at 1 kHz, so
+   the minimum tip-to-target distance of the truth is taken on a dense path);
+3. places the arm (shoulder, elbow, wrist from a two-link arm, :mod:`mocapwhip.synth.arm`), the
+   handle, the whip link markers (link ``j``'s marker at its far end; the last one is the tip)
+   and a static ``target`` marker in a lab frame that is *not* the whip's plane frame (the plane
+   is turned about the vertical by ``yaw_deg`` and shifted by ``origin_m``);
+4. adds isotropic Gaussian marker noise (``noise_mm``, 1.5 mm by default) and occlusions: fast
+   links near the tip drop out in short runs (more often the faster they move), the other
+   markers rarely.
+
+Targets: trials are grouped by target. The group's first striking-only trial (its *anchor*;
+the first trial when the group has none) defines the
+target as the point of its simulated tip path that is farthest ahead (largest x), nudged by a few
+millimetres; every other trial of the group has its strike end point tuned by a small
+Nelder-Mead search so that its tip comes close to that target. The truth file records, per trial,
+the true minimum distance and when it occurs.
+
+Plane coordinates: x horizontal towards the targets, z up, origin at the nominal handle rest
+position (``LabFrame.origin_m`` in the lab). All lengths are m, times s, overlap %.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._io import write_json
+from ..minjerk import PARAM_NAMES, MinJerkPath, path_from_params
+from .arm import ArmGeometry, arm_points
+from .writers import write_c3d, write_qtm_tsv
+
+__all__ = [
+    "LabFrame", "TrialSpec", "SessionSpec", "SyntheticTrial", "default_session_spec",
+    "make_trial", "make_session", "write_session", "generate_sample_session",
+    "link_marker_names", "min_distance",
+]
+
+#: Whip parameters of the sample session (20-link defaults for lengths and masses).
+DEFAULT_STIFFNESS = 0.05   # N m / rad
+DEFAULT_DAMPING = 0.005    # N m s / rad
+
+
+@dataclass(frozen=True)
+class LabFrame:
+    """Where the whip's plane sits in the lab (z up, m).
+
+    ``x_axis = (cos yaw, sin yaw, 0)``, ``z_axis = (0, 0, 1)``; a plane point ``(x, z)`` with a
+    sideways offset ``s`` along the plane normal ``x_axis x z_axis`` is at
+    ``origin + x x_axis + z z_axis + s normal``.
+    """
+
+    origin_m: tuple[float, float, float] = (1.12, 0.64, 1.34)
+    yaw_deg: float = 27.0
+
+    @property
+    def x_axis(self) -> NDArray[np.float64]:
+        a = np.deg2rad(self.yaw_deg)
+        return np.array([np.cos(a), np.sin(a), 0.0])
+
+    @property
+    def z_axis(self) -> NDArray[np.float64]:
+        return np.array([0.0, 0.0, 1.0])
+
+    @property
+    def normal(self) -> NDArray[np.float64]:
+        return np.cross(self.x_axis, self.z_axis)
+
+    def to_lab(self, xz: ArrayLike, lateral_m: ArrayLike = 0.0) -> NDArray[np.float64]:
+        """Plane points ``(..., 2)`` (m) with sideways offsets (m) -> lab points ``(..., 3)``."""
+        xz = np.asarray(xz, dtype=float)
+        s = np.asarray(lateral_m, dtype=float)
+        return (np.asarray(self.origin_m) + xz[..., :1] * self.x_axis
+                + xz[..., 1:2] * self.z_axis + s[..., None] * self.normal)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"origin_m": list(self.origin_m), "yaw_deg": self.yaw_deg,
+                "x_axis": self.x_axis.tolist(), "z_axis": self.z_axis.tolist(),
+                "normal": self.normal.tolist()}
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    """One trial to generate.
+
+    Attributes
+    ----------
+    name
+        File stem of the export.
+    strategy
+        ``"strike"`` or ``"prepare_strike"``.
+    params
+        The strategy's minimum-jerk parameters (plane frame: m, s, overlap %).
+    target_group
+        Trials with the same group aim at the same target; the group's first trial defines it.
+    hold_before_s, hold_after_s
+        Still time before the movement and after it ends (s).
+    missing
+        How missing samples are written in the TSV (``"zero"`` or ``"nan"``).
+    c3d
+        Also write the trial as ``<name>.c3d``.
+    """
+
+    name: str
+    strategy: Literal["strike", "prepare_strike"]
+    params: Mapping[str, float]
+    target_group: str
+    hold_before_s: float = 0.6
+    hold_after_s: float = 0.8
+    missing: Literal["zero", "nan"] = "zero"
+    c3d: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", MappingProxyType({k: float(v) for k, v in
+                                                              self.params.items()}))
+        self.path()  # validates the parameters
+
+    def path(self) -> MinJerkPath:
+        """The handle's minimum-jerk path, onset at ``hold_before_s``."""
+        return path_from_params(self.strategy, dict(self.params), t0=self.hold_before_s)
+
+    @property
+    def duration_s(self) -> float:
+        return self.hold_before_s + self.path().duration_s + self.hold_after_s
+
+
+@dataclass(frozen=True)
+class SessionSpec:
+    """Everything that determines a synthetic session (it is deterministic given this)."""
+
+    trials: tuple[TrialSpec, ...]
+    stiffness: float = DEFAULT_STIFFNESS
+    damping: float = DEFAULT_DAMPING
+    frame: LabFrame = field(default_factory=LabFrame)
+    arm: ArmGeometry = field(default_factory=ArmGeometry)
+    frequency_hz: float = 100.0
+    noise_mm: float = 1.5
+    seed: int = 20260312
+    link_prefix: str = "W"
+    tune_targets: bool = True
+    tune_evaluations: int = 40
+
+    def whip_params(self) -> Any:
+        """The session's :class:`~mocapwhip.whip.WhipParams` (20-link defaults, k and b)."""
+        try:
+            from ..whip import WhipParams
+        except ImportError:  # the subpackage's public names are not curated yet
+            from ..whip.params import WhipParams
+        return WhipParams(stiffness=self.stiffness, damping=self.damping)
+
+
+@dataclass(frozen=True)
+class SyntheticTrial:
+    """A generated trial: marker data as it would be recorded, and its ground truth.
+
+    Attributes
+    ----------
+    spec
+        The trial's specification, with the parameters actually used (after target tuning).
+    time
+        (n,) s, from 0 at ``frequency_hz``.
+    markers
+        Marker names in column order.
+    positions_m
+        (n, m, 3) recorded lab positions (noise added, NaN where occluded), m.
+    true_positions_m
+        (n, m, 3) noise-free lab positions, m.
+    target_xz
+        (2,) target in plane coordinates, m.
+    min_distance_m, t_min_s
+        Closest approach of the simulated tip to the target (on the 1 kHz path) and when (s).
+    tip_speed_max_m_s
+        Peak tip speed (m/s).
+    """
+
+    spec: TrialSpec
+    time: NDArray[np.float64]
+    markers: tuple[str, ...]
+    positions_m: NDArray[np.float64]
+    true_positions_m: NDArray[np.float64]
+    target_xz: NDArray[np.float64]
+    min_distance_m: float
+    t_min_s: float
+    tip_speed_max_m_s: float
+
+    @property
+    def missing_fraction(self) -> dict[str, float]:
+        bad = ~np.all(np.isfinite(self.positions_m), axis=2)
+        return {mk: float(bad[:, j].mean()) for j, mk in enumerate(self.markers)}
+
+    def truth_dict(self) -> dict[str, Any]:
+        path = self.spec.path()
+        return {
+            "name": self.spec.name, "strategy": self.spec.strategy,
+            "params": dict(self.spec.params), "t0_s": path.t0, "t_end_s": path.t_end,
+            "target_group": self.spec.target_group,
+            "target_xz_m": self.target_xz.tolist(),
+            "min_distance_m": self.min_distance_m, "t_min_s": self.t_min_s,
+            "hit_1cm": bool(self.min_distance_m < 0.01),
+            "tip_speed_max_m_s": self.tip_speed_max_m_s,
+            "n_frames": int(self.time.size), "missing_style": self.spec.missing,
+            "missing_fraction": self.missing_fraction,
+            "files": [f"{self.spec.name}.tsv"] + ([f"{self.spec.name}.c3d"] if self.spec.c3d else []),
+        }
+
+
+def link_marker_names(n_links: int, prefix: str = "W") -> list[str]:
+    """Whip link marker names ``W01..W20`` (handle to tip)."""
+    return [f"{prefix}{j:02d}" for j in range(1, n_links + 1)]
+
+
+def min_distance(t: ArrayLike, tip_xz: ArrayLike, target_xz: ArrayLike) -> tuple[float, float]:
+    """Minimum distance (m) of a sampled tip path ``(n, 2)`` to a target ``(2,)``, and its time.
+
+    The path is taken as straight between samples, so the minimum is exact for a piecewise
+    linear path and accurate to ``O(v dt^2 a)`` for a dense (1 kHz) simulated one.
+    """
+    t = np.asarray(t, dtype=float)
+    p = np.asarray(tip_xz, dtype=float)
+    c = np.asarray(target_xz, dtype=float)
+    a, b = p[:-1], p[1:]
+    ab = b - a
+    denom = np.einsum("ij,ij->i", ab, ab)
+    s = np.clip(np.einsum("ij,ij->i", c - a, ab) / np.where(denom > 0, denom, 1.0), 0.0, 1.0)
+    closest = a + s[:, None] * ab
+    d = np.linalg.norm(closest - c, axis=1)
+    i = int(np.argmin(d))
+    return float(d[i]), float(t[i] + s[i] * (t[i + 1] - t[i]))
+
+
+SimulateFn = Callable[..., Any]
+
+
+def _default_simulate() -> SimulateFn:
+    try:
+        from ..whip import simulate
+    except ImportError:  # the subpackage's public names are not curated yet
+        from ..whip.simulate import simulate
+    return simulate
+
+
+def _simulate(spec: TrialSpec, whip: Any, simulate: SimulateFn, dense_hz: float = 1000.0
+              ) -> Any:
+    n = int(round(spec.duration_s * dense_hz)) + 1
+    t = np.arange(n) / dense_hz
+    return simulate(whip, spec.path(), t)
+
+
+def _target_of_anchor(sim: Any, spec: TrialSpec, rng: np.random.Generator
+                      ) -> NDArray[np.float64]:
+    """The anchor trial's target: the tip's farthest-ahead point after onset, nudged 3-8 mm."""
+    after = sim.t >= spec.hold_before_s
+    tip = np.asarray(sim.tip)[after]
+    i = int(np.argmax(tip[:, 0]))
+    ang = rng.uniform(0, 2 * np.pi)
+    return tip[i] + rng.uniform(0.003, 0.008) * np.array([np.cos(ang), np.sin(ang)])
+
+
+def _end_names(strategy: str) -> tuple[str, str]:
+    return ("x_f", "z_f") if strategy == "strike" else ("x2_f", "z2_f")
+
+
+def _tune(spec: TrialSpec, whip: Any, target: NDArray[np.float64], simulate: SimulateFn,
+          max_evaluations: int) -> TrialSpec:
+    """Move the strike's end point (within +-0.2 m of the origin) so the tip nears ``target``."""
+    from scipy.optimize import minimize
+
+    nx, nz = _end_names(spec.strategy)
+    x0 = np.array([spec.params[nx], spec.params[nz]])
+
+    def with_end(v: NDArray[np.float64]) -> TrialSpec:
+        v = np.clip(v, -0.2, 0.2)
+        return replace(spec, params={**spec.params, nx: float(v[0]), nz: float(v[1])})
+
+    def cost(v: NDArray[np.float64]) -> float:
+        s = with_end(v)
+        sim = _simulate(s, whip, simulate, dense_hz=500.0)
+        return min_distance(sim.t, sim.tip, target)[0]
+
+    res = minimize(cost, x0, method="Nelder-Mead",
+                   options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-4,
+                            "initial_simplex": x0 + np.array([[0, 0], [0.04, 0], [0, 0.04]])})
+    best = res.x if res.fun < cost(x0) else x0
+    return with_end(best)
+
+
+def _occlusions(speed: NDArray[np.float64], rng: np.random.Generator, *, fast_from: int,
+                frequency_hz: float) -> NDArray[np.bool_]:
+    """(n, m) True where a marker is occluded.
+
+    Markers ``j >= fast_from`` (the outer whip links) start a dropout in a frame with probability
+    ``0.002 + 0.05 (v / v_max)^2`` (``v`` the marker's speed, ``v_max`` the tip's peak); the run
+    lasts 2-12 frames. Every other marker starts one with probability 0.0015 per frame (2-6
+    frames). Runs are cut at the trial's ends.
+    """
+    n, m = speed.shape
+    vmax = max(float(np.nanmax(speed)), 1e-9)
+    out = np.zeros((n, m), dtype=bool)
+    for j in range(m):
+        fast = j >= fast_from
+        p = (0.002 + 0.05 * (speed[:, j] / vmax) ** 2) if fast else np.full(n, 0.0015)
+        starts = np.flatnonzero(rng.random(n) < p)
+        for s in starts:
+            length = int(rng.integers(2, 13) if fast else rng.integers(2, 7))
+            out[s:s + length, j] = True
+    return out
+
+
+def make_trial(spec: TrialSpec, session: SessionSpec, *, target_xz: ArrayLike | None,
+               rng: np.random.Generator, simulate: SimulateFn | None = None,
+               whip: Any | None = None) -> SyntheticTrial:
+    """Generate one trial (simulate, place markers, add noise and occlusions).
+
+    Parameters
+    ----------
+    spec
+        The trial.
+    session
+        Session-wide settings (whip, lab frame, arm, rate, noise).
+    target_xz
+        (2,) target in plane coordinates (m); ``None`` makes this trial a group anchor.
+    rng
+        Random generator for the target nudge, noise and occlusions.
+    simulate
+        The whip engine (``mocapwhip.whip.simulate`` by default).
+    whip
+        The whip given to ``simulate`` (``session.whip_params()`` by default).
+    """
+    if simulate is None:
+        simulate = _default_simulate()
+    if whip is None:
+        whip = session.whip_params()
+    if target_xz is not None and session.tune_targets:
+        spec = _tune(spec, whip, np.asarray(target_xz, float), simulate,
+                     session.tune_evaluations)
+    sim = _simulate(spec, whip, simulate)
+    target = (_target_of_anchor(sim, spec, rng) if target_xz is None
+              else np.asarray(target_xz, dtype=float))
+    d_min, t_min = min_distance(sim.t, sim.tip, target)
+    tip_speed = np.linalg.norm(np.gradient(np.asarray(sim.tip), sim.t, axis=0), axis=1)
+
+    step = int(round(1000.0 / session.frequency_hz))
+    t = np.asarray(sim.t)[::step]
+    points = np.asarray(sim.points)[::step]             # (n, N+1, 2): handle, link ends
+    n_links = points.shape[1] - 1
+    arm = arm_points(points[:, 0], geometry=session.arm)
+    names = ["shoulder", "elbow", "wrist", "handle", "target",
+             *link_marker_names(n_links, session.link_prefix)]
+    fr = session.frame
+    lab = np.empty((t.size, len(names), 3))
+    lab[:, 0] = fr.to_lab(arm["shoulder"], np.full(t.size, 0.20))
+    lab[:, 1] = fr.to_lab(arm["elbow"], np.full(t.size, 0.12))
+    lab[:, 2] = fr.to_lab(arm["wrist"], np.full(t.size, 0.04))
+    lab[:, 3] = fr.to_lab(points[:, 0])
+    lab[:, 4] = fr.to_lab(np.broadcast_to(target, (t.size, 2)))
+    lab[:, 5:] = fr.to_lab(points[:, 1:])
+
+    noisy = lab + rng.normal(scale=session.noise_mm / 1000.0, size=lab.shape)
+    speed = np.linalg.norm(np.gradient(lab, t, axis=0), axis=2)
+    fast_from = 5 + int(round(0.65 * n_links))          # the outer third of the whip
+    occluded = _occlusions(speed, rng, fast_from=fast_from, frequency_hz=session.frequency_hz)
+    occluded[:, 4] = False                              # the static target is always seen
+    noisy[occluded] = np.nan
+    return SyntheticTrial(spec=spec, time=t, markers=tuple(names), positions_m=noisy,
+                          true_positions_m=lab, target_xz=target, min_distance_m=d_min,
+                          t_min_s=t_min, tip_speed_max_m_s=float(np.max(tip_speed)))
+
+
+def make_session(session: SessionSpec, *, simulate: SimulateFn | None = None,
+                 progress: Callable[[str], None] | None = None) -> tuple[SyntheticTrial, ...]:
+    """Generate every trial of ``session`` (deterministic given ``session.seed``)."""
+    rng = np.random.default_rng(session.seed)
+    # anchors first: the group's first striking-only trial (else its first trial)
+    anchors: dict[str, int] = {}
+    for i, spec in enumerate(session.trials):
+        cur = anchors.get(spec.target_group)
+        if cur is None or (spec.strategy == "strike"
+                           and session.trials[cur].strategy != "strike"):
+            anchors[spec.target_group] = i
+    order = sorted(range(len(session.trials)),
+                   key=lambda i: (i not in anchors.values(), i))
+    targets: dict[str, NDArray[np.float64]] = {}
+    made: dict[int, SyntheticTrial] = {}
+    for i in order:
+        spec = session.trials[i]
+        if progress is not None:
+            progress(spec.name)
+        trial = make_trial(spec, session, target_xz=targets.get(spec.target_group),
+                           rng=rng, simulate=simulate)
+        targets.setdefault(spec.target_group, trial.target_xz)
+        made[i] = trial
+    return tuple(made[i] for i in range(len(session.trials)))
+
+
+def default_session_spec(**overrides: Any) -> SessionSpec:
+    """The bundled sample session: 6 trials, 3 targets, both strategies at every target."""
+    def strike(name: str, group: str, x_i: float, z_i: float, x_f: float, z_f: float,
+               t_f: float, **kw: Any) -> TrialSpec:
+        return TrialSpec(name, "strike", dict(x_i=x_i, z_i=z_i, x_f=x_f, z_f=z_f, t_f=t_f),
+                         group, **kw)
+
+    def prepare(name: str, group: str, x1_i: float, z1_i: float, x1_f: float, z1_f: float,
+                t1_f: float, x2_f: float, z2_f: float, t2_f: float, overlap: float,
+                **kw: Any) -> TrialSpec:
+        return TrialSpec(name, "prepare_strike",
+                         dict(x1_i=x1_i, z1_i=z1_i, x1_f=x1_f, z1_f=z1_f, t1_f=t1_f,
+                              x2_f=x2_f, z2_f=z2_f, t2_f=t2_f, overlap=overlap), group, **kw)
+
+    trials = (
+        strike("trial01", "A", -0.010, 0.005, 0.180, 0.040, 1.10, c3d=True),
+        prepare("trial02", "A", 0.005, -0.005, -0.140, 0.110, 0.90, 0.150, 0.020, 1.05, 30.0,
+                missing="nan"),
+        strike("trial03", "B", 0.015, -0.010, 0.200, 0.150, 1.30, hold_before_s=0.7),
+        prepare("trial04", "B", -0.005, 0.010, -0.110, -0.080, 0.85, 0.170, 0.130, 1.20, 25.0),
+        prepare("trial05", "C", 0.000, 0.000, -0.150, 0.150, 1.00, 0.190, -0.060, 1.00, 40.0,
+                hold_after_s=1.0),
+        strike("trial06", "C", 0.010, 0.015, 0.200, -0.080, 1.00, missing="nan"),
+    )
+    return replace(SessionSpec(trials=trials), **overrides)
+
+
+def write_session(out_dir: str | Path, trials: Sequence[SyntheticTrial], session: SessionSpec
+                  ) -> list[Path]:
+    """Write every trial as QTM TSV (and C3D where asked) plus ``truth.json``; return the paths."""
+    out_dir = Path(out_dir)
+    written: list[Path] = []
+    for k, tr in enumerate(trials):
+        stamp = f"2026-03-12, 14:{5 + 2 * k:02d}:{(17 * k + 11) % 60:02d}.{(137 * k) % 1000:03d}"
+        written.append(write_qtm_tsv(out_dir / f"{tr.spec.name}.tsv", tr.markers, tr.positions_m,
+                                     frequency_hz=session.frequency_hz, missing=tr.spec.missing,
+                                     time_stamp=stamp, time_stamp_s=812.5 + 131.25 * k))
+        if tr.spec.c3d:
+            written.append(write_c3d(out_dir / f"{tr.spec.name}.c3d", tr.markers,
+                                     tr.positions_m, frequency_hz=session.frequency_hz))
+    whip = session.whip_params()
+    truth = {
+        "synthetic": True,
+        "generator": "mocapwhip.synth (scripts/make_sample_data.py)",
+        "seed": session.seed,
+        "frequency_hz": session.frequency_hz,
+        "noise_mm": session.noise_mm,
+        "units": {"length": "m", "time": "s", "overlap": "%"},
+        "plane": {**session.frame.to_dict(),
+                  "note": "plane coordinates: x towards the targets, z up, origin at the "
+                          "nominal handle rest position (origin_m in the lab, m)"},
+        "markers": {"arm": ["shoulder", "elbow", "wrist"], "handle": "handle",
+                    "target": "target",
+                    "links": link_marker_names(whip.n_links, session.link_prefix),
+                    "link_marker_position": "far end of each link; the last is the tip"},
+        "whip": _whip_dict(whip),
+        "trials": [tr.truth_dict() for tr in trials],
+    }
+    written.append(write_json(out_dir / "truth.json", truth))
+    for p in written:  # readable by everyone, like any shipped data file
+        p.chmod(0o644)
+    return written
+
+
+def _whip_dict(whip: Any) -> dict[str, Any]:
+    """The WHIP.json keys of ``whip``; uniform per-link values are written as scalars."""
+    if hasattr(whip, "to_dict"):
+        return dict(whip.to_dict())
+    out: dict[str, Any] = {"n_links": int(whip.n_links)}
+    for k in ("link_length", "link_mass", "stiffness", "damping", "gravity"):
+        v = getattr(whip, k, None)
+        if v is None:
+            continue
+        arr = np.asarray(v, dtype=float).ravel()
+        out[k] = float(arr[0]) if arr.size and np.allclose(arr, arr[0]) else arr.tolist()
+    return out
+
+
+def generate_sample_session(out_dir: str | Path, *, session: SessionSpec | None = None,
+                            simulate: SimulateFn | None = None,
+                            progress: Callable[[str], None] | None = None) -> list[Path]:
+    """Generate the bundled sample session into ``out_dir`` (see :func:`default_session_spec`)."""
+    session = default_session_spec() if session is None else session
+    trials = make_session(session, simulate=simulate, progress=progress)
+    return write_session(out_dir, trials, session)
+
+
+def trial_param_names(strategy: str) -> tuple[str, ...]:
+    """The parameter names of a strategy (re-exported for the truth file's readers)."""
+    return PARAM_NAMES[strategy]
