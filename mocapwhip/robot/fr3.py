@@ -1,0 +1,235 @@
+"""Franka Research 3 (FR3): kinematics and limits, each constant with its source.
+
+Kinematics
+----------
+Modified Denavit-Hartenberg parameters in Craig's convention: row ``i`` gives ``a_{i-1}``,
+``d_i``, ``alpha_{i-1}`` and the link transform is
+
+    ^{i-1}T_i = RotX(alpha_{i-1}) . TransX(a_{i-1}) . RotZ(theta_i) . TransZ(d_i)
+
+with ``theta_i = q_i`` for the seven joints and a fixed eighth row for the flange (0.107 m along
+joint 7's axis). The FR3 and the Panda share these kinematics; their limits differ.
+
+Sources
+-------
+``[docs]``
+    Franka documentation source, repository ``frankaemika/docs``: ``source/control_parameters.rst``
+    (DH table, Cartesian limits, control conditions), ``source/control-parameters-joint-fr3.csv``
+    (joint limits) and ``source/control-parameters-joint-fr3-rectangular.csv`` (the suggested
+    tighter "rectangular" set).
+``[description]``
+    ``franka_description``: ``robots/fr3/kinematics.yaml`` and ``robots/fr3/joint_limits.yaml``.
+``[libfranka]``
+    libfranka 0.15, ``include/franka/rate_limiting.h``: ``computeUpperLimitsJointVelocity`` and
+    ``computeLowerLimitsJointVelocity`` (position-dependent joint velocity limits) and the 1 kHz
+    backward differences of its rate limiter.
+
+All values are SI: m, rad, s, N·m. Arrays are read-only, shape ``(7,)`` unless stated.
+
+Examples
+--------
+>>> import numpy as np
+>>> T = flange_pose(HOME_Q)
+>>> np.round(T[:3, 3], 4).tolist()
+[0.3069, 0.0, 0.5903]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "N_JOINTS", "SAMPLE_RATE_HZ", "DT_S",
+    "DH_A", "DH_D", "DH_ALPHA", "FLANGE_D",
+    "Q_MIN", "Q_MAX", "DQ_MAX", "DDQ_MAX", "DDDQ_MAX", "TAU_MAX", "DTAU_MAX",
+    "Q_MIN_RECT", "Q_MAX_RECT", "DQ_MAX_RECT",
+    "VEL_LIMIT_A", "VEL_LIMIT_K", "VEL_LIMIT_QU", "VEL_LIMIT_QL", "VEL_LIMIT_EPS",
+    "CART_TRANS_VEL_MAX", "CART_TRANS_ACC_MAX", "CART_TRANS_JERK_MAX",
+    "CART_ROT_VEL_MAX", "CART_ROT_ACC_MAX", "CART_ROT_JERK_MAX",
+    "ELBOW_VEL_MAX", "ELBOW_ACC_MAX", "ELBOW_JERK_MAX",
+    "HOME_Q",
+    "link_transforms", "joint_frames", "flange_pose", "tool_pose", "jacobian",
+    "velocity_limits",
+]
+
+
+def _ro(values: ArrayLike) -> NDArray[np.float64]:
+    arr = np.array(values, dtype=float)
+    arr.setflags(write=False)
+    return arr
+
+
+N_JOINTS = 7
+
+#: Control rate of libfranka's real-time loop (Hz) and its period (s). [docs], [libfranka]
+SAMPLE_RATE_HZ = 1000
+DT_S = 1.0 / SAMPLE_RATE_HZ
+
+# -- kinematics: [docs] control_parameters.rst (DH table), [description] kinematics.yaml --------
+#: ``a_{i-1}`` (m) for joints 1-7 and the flange (shape (8,)).
+DH_A = _ro([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088, 0.0])
+#: ``d_i`` (m) for joints 1-7 and the flange (shape (8,)).
+DH_D = _ro([0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0, 0.107])
+#: ``alpha_{i-1}`` (rad) for joints 1-7 and the flange (shape (8,)).
+DH_ALPHA = _ro([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2, 0.0])
+#: Flange distance beyond joint 7's frame along its axis (m). [docs]
+FLANGE_D = 0.107
+
+# -- joint limits: [docs] control-parameters-joint-fr3.csv, [description] joint_limits.yaml ------
+Q_MAX = _ro([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])       # rad
+Q_MIN = _ro([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])  # rad
+DQ_MAX = _ro([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])                      # rad/s
+DDQ_MAX = _ro([10.0] * 7)                                                     # rad/s^2
+DDDQ_MAX = _ro([5000.0] * 7)                                                  # rad/s^3
+#: Torque and torque-rate limits (N·m, N·m/s): recommended, not necessary conditions; not
+#: checked here (that needs the arm's inertial model). [docs]
+TAU_MAX = _ro([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+DTAU_MAX = _ro([1000.0] * 7)
+
+# -- the suggested tighter "rectangular" set: [docs] control-parameters-joint-fr3-rectangular.csv
+Q_MAX_RECT = _ro([2.3093, 1.5133, 2.4937, -0.4461, 2.4800, 4.2094, 2.6895])
+Q_MIN_RECT = _ro([-2.3093, -1.5133, -2.4937, -2.7478, -2.4800, 0.8521, -2.6895])
+DQ_MAX_RECT = _ro([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0])
+
+# -- position-dependent velocity limits: [libfranka] rate_limiting.h ----------------------------
+#: Offset ``a_i`` (rad/s) of libfranka's velocity limit formula.
+VEL_LIMIT_A = _ro([-0.30, -0.20, -0.20, -0.30, -0.35, -0.35, -0.35])
+#: Gain ``k_i`` (rad/s^2) of the square-root term.
+VEL_LIMIT_K = _ro([12.0, 5.17, 7.00, 8.00, 34.0, 11.0, 34.0])
+#: Upper position ``qu_i`` (rad) the formula counts from.
+VEL_LIMIT_QU = _ro([2.7501, 1.7918, 2.9065, -0.1458, 2.8101, 4.5205, 3.0196])
+#: Lower position ``ql_i`` (rad) the formula counts from.
+VEL_LIMIT_QL = _ro([-2.7501, -1.7918, -2.9065, -3.0481, -2.8101, 0.54092, -3.0196])
+#: Safety epsilon (rad/s) libfranka subtracts from the upper and adds to the lower bound.
+VEL_LIMIT_EPS = 0.001
+
+# -- Cartesian limits of the flange: [docs] control_parameters.rst -----------------------------
+CART_TRANS_VEL_MAX = 3.0      # m/s
+CART_TRANS_ACC_MAX = 9.0      # m/s^2
+CART_TRANS_JERK_MAX = 4500.0  # m/s^3
+CART_ROT_VEL_MAX = 2.5        # rad/s
+CART_ROT_ACC_MAX = 17.0       # rad/s^2
+CART_ROT_JERK_MAX = 8500.0    # rad/s^3
+#: Elbow limits (rad/s, rad/s^2, rad/s^3); [libfranka] uses 1.5 rad/s for the velocity. Listed for
+#: completeness: in joint-space control the elbow is joint 3, covered by the joint limits.
+ELBOW_VEL_MAX = 2.62
+ELBOW_ACC_MAX = 10.0
+ELBOW_JERK_MAX = 5000.0
+
+#: Home ("ready") configuration (rad): the documentation's check pose, flange at
+#: (0.3069, 0, 0.5903) m pointing straight down.
+HOME_Q = _ro([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+
+
+def _as_q(q: ArrayLike) -> tuple[NDArray[np.float64], bool]:
+    arr = np.asarray(q, dtype=float)
+    single = arr.ndim == 1
+    arr = np.atleast_2d(arr)
+    if arr.ndim != 2 or arr.shape[1] != N_JOINTS:
+        raise ValueError(f"q: expected shape (7,) or (n, 7), got {np.shape(q)}")
+    return arr, single
+
+
+def link_transforms(q: ArrayLike) -> NDArray[np.float64]:
+    """The eight link transforms ``^{i-1}T_i`` (joints 1-7, then the flange).
+
+    Parameters
+    ----------
+    q
+        Joint angles (rad), shape (7,) or (n, 7).
+
+    Returns
+    -------
+    ndarray
+        Shape (n, 8, 4, 4) (or (8, 4, 4) for a single configuration).
+    """
+    qa, single = _as_q(q)
+    n = qa.shape[0]
+    theta = np.concatenate([qa, np.zeros((n, 1))], axis=1)            # (n, 8)
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(DH_ALPHA), np.sin(DH_ALPHA)                       # (8,)
+    T = np.zeros((n, 8, 4, 4))
+    T[..., 0, 0] = ct
+    T[..., 0, 1] = -st
+    T[..., 0, 3] = DH_A
+    T[..., 1, 0] = st * ca
+    T[..., 1, 1] = ct * ca
+    T[..., 1, 2] = -sa
+    T[..., 1, 3] = -sa * DH_D
+    T[..., 2, 0] = st * sa
+    T[..., 2, 1] = ct * sa
+    T[..., 2, 2] = ca
+    T[..., 2, 3] = ca * DH_D
+    T[..., 3, 3] = 1.0
+    return T[0] if single else T
+
+
+def joint_frames(q: ArrayLike) -> NDArray[np.float64]:
+    """Base-frame poses of frames 1-7 and the flange, shape (n, 8, 4, 4) (or (8, 4, 4))."""
+    qa, single = _as_q(q)
+    L = link_transforms(qa)
+    out = np.empty_like(L)
+    acc = L[:, 0]
+    out[:, 0] = acc
+    for i in range(1, 8):
+        acc = acc @ L[:, i]
+        out[:, i] = acc
+    return out[0] if single else out
+
+
+def flange_pose(q: ArrayLike) -> NDArray[np.float64]:
+    """Flange pose ``^0T_F`` in the base frame, shape (n, 4, 4) (or (4, 4)); positions in m."""
+    qa, single = _as_q(q)
+    L = link_transforms(qa)
+    acc = L[:, 0]
+    for i in range(1, 8):
+        acc = acc @ L[:, i]
+    return acc[0] if single else acc
+
+
+def tool_pose(q: ArrayLike, *, tool_offset: float = 0.0) -> NDArray[np.float64]:
+    """Pose of the point ``tool_offset`` (m) beyond the flange along the flange z axis.
+
+    Same orientation as the flange; shape (n, 4, 4) (or (4, 4)).
+    """
+    T = flange_pose(q).copy()
+    T[..., :3, 3] += tool_offset * T[..., :3, 2]
+    return T
+
+
+def jacobian(q: ArrayLike, *, tool_offset: float = 0.0) -> NDArray[np.float64]:
+    """Geometric Jacobian of the tool point in the base frame.
+
+    Rows 0-2 map joint rates (rad/s) to the tool point's linear velocity (m/s), rows 3-5 to the
+    angular velocity (rad/s). Shape (n, 6, 7) (or (6, 7)).
+    """
+    qa, single = _as_q(q)
+    F = joint_frames(qa)
+    p = F[:, 7, :3, 3] + tool_offset * F[:, 7, :3, 2]                  # (n, 3)
+    z = F[:, :7, :3, 2]                                                # (n, 7, 3) joint axes
+    o = F[:, :7, :3, 3]                                                # (n, 7, 3)
+    J = np.empty((qa.shape[0], 6, 7))
+    J[:, :3, :] = np.cross(z, p[:, None, :] - o).transpose(0, 2, 1)
+    J[:, 3:, :] = z.transpose(0, 2, 1)
+    return J[0] if single else J
+
+
+def velocity_limits(q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """libfranka's position-dependent joint velocity bounds (rad/s) at ``q`` (rad).
+
+    ``upper_i(q) = min(dq_max_i, max(0, a_i + sqrt(max(0, k_i (qu_i - q_i))))) - eps`` and
+    ``lower_i(q) = max(-dq_max_i, min(0, -a_i - sqrt(max(0, k_i (q_i - ql_i))))) + eps``
+    ([libfranka] ``computeUpperLimitsJointVelocity`` / ``computeLowerLimitsJointVelocity``).
+
+    Returns
+    -------
+    lower, upper
+        Each of the shape of ``q``: (7,) or (n, 7).
+    """
+    q = np.asarray(q, dtype=float)
+    up = np.minimum(DQ_MAX, np.maximum(0.0, VEL_LIMIT_A + np.sqrt(
+        np.maximum(0.0, VEL_LIMIT_K * (VEL_LIMIT_QU - q))))) - VEL_LIMIT_EPS
+    lo = np.maximum(-DQ_MAX, np.minimum(0.0, -VEL_LIMIT_A - np.sqrt(
+        np.maximum(0.0, VEL_LIMIT_K * (q - VEL_LIMIT_QL))))) + VEL_LIMIT_EPS
+    return lo, up
