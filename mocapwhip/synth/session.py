@@ -281,7 +281,7 @@ def _tune(spec: TrialSpec, whip: Any, target: NDArray[np.float64], simulate: Sim
     x0 = np.array([spec.params[nx], spec.params[nz]])
 
     def with_end(v: NDArray[np.float64]) -> TrialSpec:
-        v = np.clip(v, -0.2, 0.2)
+        v = np.round(np.clip(v, -0.2, 0.2), 4)     # 0.1 mm: readable truth values
         return replace(spec, params={**spec.params, nx: float(v[0]), nz: float(v[1])})
 
     def cost(v: NDArray[np.float64]) -> float:
@@ -422,11 +422,11 @@ def default_session_spec(**overrides: Any) -> SessionSpec:
         strike("trial01", "A", -0.010, 0.005, 0.180, 0.040, 1.10, c3d=True),
         prepare("trial02", "A", 0.005, -0.005, -0.140, 0.110, 0.90, 0.150, 0.020, 1.05, 30.0,
                 missing="nan"),
-        strike("trial03", "B", 0.015, -0.010, 0.200, 0.150, 1.30, hold_before_s=0.7),
-        prepare("trial04", "B", -0.005, 0.010, -0.110, -0.080, 0.85, 0.170, 0.130, 1.20, 25.0),
-        prepare("trial05", "C", 0.000, 0.000, -0.150, 0.150, 1.00, 0.190, -0.060, 1.00, 40.0,
+        strike("trial03", "B", 0.015, -0.010, 0.120, 0.190, 1.30, hold_before_s=0.7),
+        prepare("trial04", "B", -0.005, 0.010, -0.110, -0.080, 0.85, 0.100, 0.150, 1.20, 25.0),
+        prepare("trial05", "C", 0.000, 0.000, -0.150, 0.150, 1.00, 0.190, 0.100, 1.00, 40.0,
                 hold_after_s=1.0),
-        strike("trial06", "C", 0.010, 0.015, 0.200, -0.080, 1.00, missing="nan"),
+        strike("trial06", "C", 0.010, 0.015, 0.200, 0.190, 1.00, missing="nan"),
     )
     return replace(SessionSpec(trials=trials), **overrides)
 
