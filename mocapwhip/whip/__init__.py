@@ -1,1 +1,34 @@
-"""mocapwhip.whip"""
+"""The whip dynamics engine: an N-link planar whip driven by a prescribed handle path.
+
+Public names
+------------
+:class:`WhipParams`, :func:`load_whip`, :func:`save_whip`, :func:`read_whip_file`,
+:class:`WhipFile`
+    The model description and the WHIP.json format (:mod:`mocapwhip.whip.params`).
+:func:`simulate` -> :class:`WhipSimulation`
+    Simulation on output times, with the handle force ``lam`` (:mod:`mocapwhip.whip.simulate`).
+:func:`rollout_function`, :func:`stage_times`, :func:`rollout_outputs`
+    A differentiable CasADi roll-out for identification and planning
+    (:mod:`mocapwhip.whip.model`; see ``docs/whip.md``).
+
+Nothing is compiled at import; the compiled integrator is built on the first simulation of a
+whip structure and cached on disk (:mod:`mocapwhip.whip.cache`).
+"""
+
+from .model import RolloutOutputs, rollout_function, rollout_outputs, stage_times
+from .params import WhipFile, WhipParams, load_whip, read_whip_file, save_whip
+from .simulate import WhipSimulation, simulate
+
+__all__ = [
+    "WhipParams",
+    "WhipFile",
+    "WhipSimulation",
+    "simulate",
+    "load_whip",
+    "save_whip",
+    "read_whip_file",
+    "rollout_function",
+    "rollout_outputs",
+    "stage_times",
+    "RolloutOutputs",
+]

@@ -1,0 +1,130 @@
+"""HANDLE.csv and SIM.csv, and the file-to-file simulation behind ``mocapwhip simulate``.
+
+HANDLE.csv
+    Columns ``t, x, z`` (s, m, m); one row per sample, time strictly increasing.
+SIM.csv
+    Columns ``t, handle_x, handle_z, tip_x, tip_z, lambda_x, lambda_z, q1..qN`` (s, m, N, rad),
+    world x-z coordinates (z up); ``lambda`` is the force the handle exerts on the whip.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from .._io import atomic_path
+from ..errors import InputError
+from .params import load_whip
+from .simulate import WhipSimulation, simulate
+
+__all__ = ["HandleSamples", "read_handle_csv", "write_sim_csv", "sim_columns", "simulate_files"]
+
+
+@dataclass(frozen=True)
+class HandleSamples:
+    """Handle samples read from HANDLE.csv: ``t`` (n,) s, ``x``, ``z`` (n,) m."""
+
+    t: NDArray[np.float64]
+    x: NDArray[np.float64]
+    z: NDArray[np.float64]
+
+    def as_tuple(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        return (self.t, self.x, self.z)
+
+
+def read_handle_csv(path: str | os.PathLike[str]) -> HandleSamples:
+    """Read HANDLE.csv (columns ``t, x, z``).
+
+    Raises
+    ------
+    InputError
+        Missing file or columns, non-numeric or non-finite values, or time not strictly
+        increasing (with the file and line).
+    """
+    try:
+        df = pd.read_csv(path, skipinitialspace=True)
+    except FileNotFoundError:
+        raise InputError("file not found", path=path) from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise InputError(f"not a readable CSV file ({str(exc).strip().splitlines()[0]})",
+                         path=path) from None
+    df.columns = [str(c).strip() for c in df.columns]
+    missing = [c for c in ("t", "x", "z") if c not in df.columns]
+    if missing:
+        raise InputError(f"missing column(s) {', '.join(missing)}; expected columns t,x,z, "
+                         f"found {','.join(df.columns)}", path=path)
+    cols = {}
+    for name in ("t", "x", "z"):
+        values = pd.to_numeric(df[name], errors="coerce").to_numpy(dtype=float)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise InputError(f"column {name}: {df[name].iloc[bad[0]]!r} is not a finite number",
+                             path=path, line=int(bad[0]) + 2)
+        cols[name] = values
+    t = cols["t"]
+    if t.size < 4:
+        raise InputError(f"need at least 4 samples, found {t.size}", path=path)
+    d = np.diff(t)
+    if np.any(d <= 0):
+        i = int(np.flatnonzero(d <= 0)[0]) + 1
+        raise InputError(f"time must be strictly increasing: t = {t[i]!r} follows {t[i - 1]!r}",
+                         path=path, line=i + 2)
+    return HandleSamples(t=t, x=cols["x"], z=cols["z"])
+
+
+def sim_columns(n_links: int) -> list[str]:
+    """SIM.csv column names for an ``n_links`` whip."""
+    return (["t", "handle_x", "handle_z", "tip_x", "tip_z", "lambda_x", "lambda_z"]
+            + [f"q{j}" for j in range(1, n_links + 1)])
+
+
+def write_sim_csv(path: str | os.PathLike[str], sim: WhipSimulation) -> Path:
+    """Write SIM.csv atomically and return its path."""
+    data = np.column_stack([sim.t, sim.handle, sim.tip, sim.lam, sim.q])
+    df = pd.DataFrame(data, columns=sim_columns(sim.q.shape[1]))
+    with atomic_path(path) as tmp:
+        df.to_csv(tmp, index=False, float_format="%.9g")
+    return Path(path)
+
+
+def simulate_files(handle_csv: str | os.PathLike[str], whip_json: str | os.PathLike[str],
+                   out_csv: str | os.PathLike[str], *, dt: float = 1e-3,
+                   t_end: float | None = None) -> WhipSimulation:
+    """Simulate the whip of WHIP.json along HANDLE.csv and write SIM.csv.
+
+    Parameters
+    ----------
+    dt
+        Output spacing (s); outputs run from the first handle sample to ``t_end``.
+    t_end
+        Last output time (s); default the last handle sample. It must not exceed it.
+    """
+    if not (math.isfinite(dt) and dt > 0):
+        raise InputError(f"--dt must be a positive number of seconds, got {dt!r}")
+    params = load_whip(whip_json)
+    samples = read_handle_csv(handle_csv)
+    t0, t_last = float(samples.t[0]), float(samples.t[-1])
+    end = t_last if t_end is None else float(t_end)
+    if not math.isfinite(end) or end <= t0:
+        raise InputError(f"--t-end must be after the first handle sample ({t0:g} s), got {end!r}")
+    if end > t_last + 1e-9 * max(1.0, abs(t_last)):
+        raise InputError(f"--t-end {end:g} s is after the last handle sample ({t_last:g} s)",
+                         path=handle_csv)
+    n_out = int(math.floor((end - t0) / dt + 1e-9)) + 1
+    if n_out < 2:
+        raise InputError(f"--dt {dt:g} s leaves fewer than 2 output samples before {end:g} s")
+    t_out = t0 + dt * np.arange(n_out)
+    try:
+        sim = simulate(params, samples.as_tuple(), t_out)
+    except InputError as exc:
+        if exc.path is None:
+            raise InputError(exc.problem, path=handle_csv) from None
+        raise
+    write_sim_csv(out_csv, sim)
+    return sim

@@ -1,0 +1,224 @@
+"""Physics checks of the whip engine against closed forms and an independent formulation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import eigh
+
+from mocapwhip.errors import InputError, SimulationError
+from mocapwhip.minjerk import prepare_strike_path, strike_path
+from mocapwhip.whip import WhipParams, simulate
+from mocapwhip.whip.reference import reference_simulate
+
+FIXED = strike_path(x_i=0.0, z_i=0.0, x_f=0.0, z_f=0.0, t_f=1.0)  # a handle that never moves
+MOTION = dict(x1_i=0.0, z1_i=0.0, x1_f=-0.15, z1_f=0.12, t1_f=0.9, x2_f=0.2, z2_f=0.05,
+              t2_f=0.8, overlap=30.0)
+
+
+@pytest.fixture(scope="session")
+def whip20() -> WhipParams:
+    return WhipParams(n_links=20, stiffness=0.02, damping=0.005)
+
+
+def test_static_handle_force_is_the_weight(whip20: WhipParams) -> None:
+    t = np.linspace(0.0, 1.0, 101)
+    sim = simulate(whip20, FIXED, t)
+    mg = whip20.total_mass * whip20.gravity
+    assert np.all(np.abs(sim.lam[:, 0]) <= 1e-9 * mg)
+    assert np.allclose(sim.lam[:, 1], mg, rtol=1e-9, atol=0.0)
+    assert np.all(sim.q == 0.0)
+    # hanging straight down
+    assert np.allclose(sim.tip, [[0.0, -whip20.total_length]], atol=1e-12)
+    assert sim.points.shape == (101, 21, 2)
+    assert sim.compiled
+
+
+def test_energy_is_conserved_without_springs_and_dampers() -> None:
+    p = WhipParams(n_links=3)
+    t = np.linspace(0.0, 5.0, 5001)
+    sim = simulate(p, FIXED, t, q0=[0.8, -0.5, 0.4], dq0=[1.0, 0.0, -2.0], max_step=2.5e-4)
+    drift = np.max(np.abs(sim.energy - sim.energy[0])) / abs(sim.energy[0])
+    assert drift < 1e-6
+    # the motion is large: the whip really swings
+    assert np.ptp(sim.tip[:, 0]) > 0.1
+
+
+def test_energy_decreases_with_damping() -> None:
+    p = WhipParams(n_links=3, stiffness=0.05, damping=0.01)
+    sim = simulate(p, FIXED, np.linspace(0.0, 2.0, 2001), q0=[0.5, -0.5, 0.5])
+    assert np.all(np.diff(sim.energy) <= 1e-12)
+    assert sim.energy[-1] < sim.energy[0] - 1e-3
+
+
+def _frequency(t: np.ndarray, y: np.ndarray) -> float:
+    """Angular frequency (rad/s) from the upward zero crossings of ``y`` (linear interpolation)."""
+    i = np.flatnonzero((y[:-1] < 0) & (y[1:] >= 0))
+    tc = t[i] - y[i] * (t[i + 1] - t[i]) / (y[i + 1] - y[i])
+    return 2.0 * np.pi * (tc.size - 1) / (tc[-1] - tc[0])
+
+
+@pytest.mark.parametrize("k", [0.0, 0.3])
+def test_single_link_is_a_compound_pendulum(k: float) -> None:
+    p = WhipParams(n_links=1, link_length=0.05, link_mass=0.01, stiffness=k)
+    m, l_, i_c = 0.01, 0.05, 0.4 * 0.01 * 0.025**2
+    omega = np.sqrt((m * p.gravity * l_ / 2 + k) / (i_c + m * l_**2 / 4))
+    t = np.linspace(0.0, 3.0, 3001)
+    sim = simulate(p, FIXED, t, q0=[1e-3])
+    assert _frequency(t, sim.q[:, 0]) == pytest.approx(omega, rel=1e-4)
+
+
+def _two_link_modes(p: WhipParams) -> tuple[np.ndarray, np.ndarray]:
+    """Linearized modes from absolute-angle kinetic/potential energy (independent of the engine)."""
+    (l1, l2), (m1, m2), (i1, i2), g = p.lengths, p.masses, p.inertias, p.gravity
+    k1, k2 = p.k
+    # T = 1/2 [m1 (l1/2 w1)^2 + m2 (l1 w1 + l2/2 w2)^2 + i1 w1^2 + i2 w2^2] at theta = 0
+    mass = np.array([[m1 * l1**2 / 4 + m2 * l1**2 + i1, m2 * l1 * l2 / 2],
+                     [m2 * l1 * l2 / 2, m2 * l2**2 / 4 + i2]])
+    # V = -g [m1 l1/2 cos th1 + m2 (l1 cos th1 + l2/2 cos th2)] + k1 th1^2/2 + k2 (th2-th1)^2/2
+    stiff = np.array([[g * (m1 * l1 / 2 + m2 * l1) + k1 + k2, -k2],
+                      [-k2, g * m2 * l2 / 2 + k2]])
+    w2, vec = eigh(stiff, mass)
+    return np.sqrt(w2), vec
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_two_link_small_oscillation_frequencies(mode: int) -> None:
+    p = WhipParams(n_links=2, link_length=[0.06, 0.04], link_mass=[0.012, 0.008],
+                   stiffness=[0.0, 0.02])
+    omegas, vecs = _two_link_modes(p)
+    theta0 = 1e-3 * vecs[:, mode] / np.max(np.abs(vecs[:, mode]))
+    q0 = np.array([theta0[0], theta0[1] - theta0[0]])
+    t = np.linspace(0.0, 3.0, 6001)
+    sim = simulate(p, FIXED, t, q0=q0, max_step=2.5e-4)
+    th1 = sim.q[:, 0]
+    assert _frequency(t, th1) == pytest.approx(omegas[mode], rel=2e-4)
+    # a pure mode stays pure: the angle ratio keeps the eigenvector's ratio
+    th2 = sim.q[:, 0] + sim.q[:, 1]
+    big = np.abs(th1) > 0.5 * np.max(np.abs(th1))
+    assert np.allclose(th2[big] / th1[big], theta0[1] / theta0[0], rtol=2e-3)
+
+
+def test_agrees_with_independent_absolute_angle_formulation() -> None:
+    p = WhipParams(n_links=8, link_length=0.125, link_mass=0.025,
+                   stiffness=np.linspace(0.05, 0.01, 8), damping=0.01)
+    path = prepare_strike_path(**MOTION)
+    t = np.linspace(0.0, 2.0, 2001)
+    sim = simulate(p, path, t)
+    ref = reference_simulate(p, path.position, lambda s: path.acceleration([s])[0], t,
+                             rtol=1e-9, atol=1e-11)
+    assert np.max(np.linalg.norm(sim.tip - ref.tip, axis=1)) < 0.5e-3
+    lam_rms = np.sqrt(np.mean(np.sum(ref.lam**2, axis=1)))
+    err_rms = np.sqrt(np.mean(np.sum((sim.lam - ref.lam) ** 2, axis=1)))
+    assert err_rms < 0.01 * lam_rms
+    # the check is not trivial: the tip really moves and lambda departs from the weight
+    assert np.ptp(sim.tip[:, 0]) > 0.5
+    assert np.ptp(sim.lam[:, 1]) > 0.2 * p.total_mass * p.gravity
+
+
+def test_translation_invariance(whip20: WhipParams) -> None:
+    path = prepare_strike_path(**MOTION)
+    shift = np.array([0.37, -0.21])
+    moved = dict(MOTION, x1_i=MOTION["x1_i"] + shift[0], z1_i=MOTION["z1_i"] + shift[1],
+                 x1_f=MOTION["x1_f"] + shift[0], z1_f=MOTION["z1_f"] + shift[1],
+                 x2_f=MOTION["x2_f"] + shift[0], z2_f=MOTION["z2_f"] + shift[1])
+    t = np.linspace(0.0, 2.0, 2001)
+    a = simulate(whip20, path, t)
+    b = simulate(whip20, prepare_strike_path(**moved), t)
+    assert np.allclose(b.tip - a.tip, shift, atol=1e-9, rtol=0)
+    assert np.allclose(b.lam, a.lam, atol=1e-9, rtol=0)
+    assert np.allclose(b.q, a.q, atol=1e-9, rtol=0)
+
+
+def test_sampled_handle_matches_analytic_path(whip20: WhipParams) -> None:
+    path = prepare_strike_path(**MOTION)
+    ts = np.linspace(0.0, 2.0, 401)  # 200 Hz samples, like motion capture
+    xz = path.position(ts)
+    t = np.linspace(0.0, 2.0, 2001)
+    a = simulate(whip20, path, t)
+    b = simulate(whip20, (ts, xz[:, 0], xz[:, 1]), t)
+    assert np.max(np.linalg.norm(a.tip - b.tip, axis=1)) < 1e-3
+    assert np.allclose(b.handle, a.handle, atol=1e-6)
+
+
+def test_non_uniform_output_times_are_interpolated_consistently(whip20, rng) -> None:
+    path = prepare_strike_path(**MOTION)
+    t = np.linspace(0.0, 2.0, 2001)
+    a = simulate(whip20, path, t)
+    t_irr = np.sort(np.concatenate([[0.0, 2.0], rng.uniform(0.0, 2.0, 300)]))
+    b = simulate(whip20, path, t_irr)
+    # compare with the uniform run at its own grid points, via a run on a grid through them
+    assert b.n_steps == 2000
+    for field in ("tip", "lam"):
+        ua = getattr(a, field)
+        ub = getattr(b, field)
+        interp = np.stack([np.interp(t_irr, t, ua[:, j]) for j in range(2)], axis=1)
+        scale = np.max(np.abs(np.diff(ua, axis=0)))  # largest change per 1 ms
+        assert np.max(np.abs(ub - interp)) < scale
+    assert np.allclose(b.lam[0], a.lam[0], rtol=1e-12)
+
+
+def test_virtual_machine_fallback_gives_the_same_result() -> None:
+    p = WhipParams(n_links=4, stiffness=0.1, damping=0.02)
+    path = prepare_strike_path(**MOTION)
+    t = np.linspace(0.0, 2.0, 1001)
+    a = simulate(p, path, t)
+    b = simulate(p, path, t, compile=False)
+    assert a.compiled and not b.compiled
+    assert np.allclose(a.q, b.q, rtol=0, atol=1e-10)
+
+
+def test_stiff_damping_is_stable_at_one_millisecond() -> None:
+    # explicit RK4 would need steps below ~1e-5 s here
+    p = WhipParams(n_links=20, stiffness=0.5, damping=0.05)
+    path = prepare_strike_path(**MOTION)
+    sim = simulate(p, path, np.linspace(0.0, 2.0, 2001))
+    assert np.all(np.isfinite(sim.q))
+    assert np.max(np.abs(sim.q)) < 0.5
+    assert np.all(np.abs(sim.lam) < 10.0)
+
+
+@pytest.mark.parametrize(("t_out", "match"), [
+    ([0.0, 0.2, 0.1], "strictly increasing"),
+    ([0.0, np.nan, 1.0], "non-finite"),
+    ([0.0], "at least 2"),
+])
+def test_bad_output_times(t_out, match: str) -> None:
+    with pytest.raises(InputError, match=match):
+        simulate(WhipParams(n_links=2), FIXED, t_out)
+
+
+def test_bad_handle_samples() -> None:
+    p = WhipParams(n_links=2)
+    t = np.linspace(0.0, 1.0, 11)
+    x = np.zeros(11)
+    with pytest.raises(InputError, match="strictly increasing"):
+        simulate(p, (t[::-1], x, x), t)
+    with pytest.raises(InputError, match="non-finite"):
+        simulate(p, (t, np.where(t > 0.5, np.nan, 0.0), x), t)
+    with pytest.raises(InputError, match="outside the handle samples"):
+        simulate(p, (t, x, x), np.linspace(0.0, 1.5, 5))
+    with pytest.raises(InputError, match="equal lengths"):
+        simulate(p, (t, x[:-1], x), t)
+    with pytest.raises(InputError, match="handle must be"):
+        simulate(p, "handle.csv", t)
+    with pytest.raises(InputError, match="q0 must have n_links = 2"):
+        simulate(p, FIXED, t, q0=[0.1])
+
+
+def test_divergence_is_reported() -> None:
+    # a 50 ms violent jerk of the handle integrated with 0.1 s steps cannot converge
+    p = WhipParams(n_links=10)
+    jerk = strike_path(x_i=0.0, z_i=0.0, x_f=2.0, z_f=0.0, t_f=0.05)
+    with pytest.raises(SimulationError, match="diverged"):
+        simulate(p, jerk, np.linspace(0.0, 1.0, 11), max_step=0.1)
+
+
+def test_failed_compilation_falls_back_to_the_virtual_machine(monkeypatch, tmp_path) -> None:
+    monkeypatch.setenv("CC", "false")  # a "compiler" that always fails
+    monkeypatch.setenv("MOCAPWHIP_CACHE_DIR", str(tmp_path))
+    p = WhipParams(n_links=2, link_mass=0.0123)
+    with pytest.warns(RuntimeWarning, match="compilation failed"):
+        sim = simulate(p, FIXED, np.linspace(0.0, 0.1, 11))
+    assert not sim.compiled
+    assert np.allclose(sim.lam[:, 1], p.total_mass * p.gravity, rtol=1e-9)
