@@ -233,3 +233,76 @@ def test_default_session_covers_both_strategies_and_three_targets() -> None:
         assert 0.8 <= p.duration_s <= 2.5
         xs = p.position(np.linspace(p.t0, p.t_end, 200))
         assert np.all(np.abs(xs) <= 0.2 + 1e-9)
+
+
+# -- the bundled sample session ----------------------------------------------------------------
+def _truth() -> dict:
+    import json
+
+    return json.loads((SAMPLE / "truth.json").read_text())
+
+
+def _plane_xz(truth: dict, lab_mm: np.ndarray) -> np.ndarray:
+    pl = truth["plane"]
+    d = lab_mm / 1000.0 - np.array(pl["origin_m"])
+    return np.stack([d @ np.array(pl["x_axis"]), d @ np.array(pl["z_axis"])], axis=-1)
+
+
+def test_sample_session_matches_its_truth() -> None:
+    """Every bundled trial: the recorded handle follows the true minimum-jerk path within the
+    noise, the target marker sits on the true target, and the whip is 1 m long at rest."""
+    from mocapwhip.minjerk import path_from_params
+
+    truth = _truth()
+    assert truth["synthetic"] is True
+    assert truth["whip"]["stiffness"] == 0.05 and truth["whip"]["damping"] == 0.005
+    assert {t["strategy"] for t in truth["trials"]} == {"strike", "prepare_strike"}
+    assert len({tuple(t["target_xz_m"]) for t in truth["trials"]}) >= 3
+    for tt in truth["trials"]:
+        header, names, frames, mm, _ = read_tsv(SAMPLE / f"{tt['name']}.tsv")
+        assert header["FREQUENCY"] == ["100"] and len(frames) == tt["n_frames"]
+        t = (frames - 1) / 100.0
+        path = path_from_params(tt["strategy"], tt["params"], t0=tt["t0_s"])
+        h = _plane_xz(truth, mm[:, names.index("handle")])
+        ok = np.all(np.isfinite(h), axis=1)
+        resid = h[ok] - path.position(t[ok])
+        assert np.sqrt(np.mean(resid**2)) == pytest.approx(truth["noise_mm"] / 1000, rel=0.15)
+        tg = _plane_xz(truth, mm[:, names.index("target")])
+        np.testing.assert_allclose(tg.mean(axis=0), tt["target_xz_m"], atol=3e-4)
+        # at rest (first frame) the tip hangs 1 m below the handle, in the plane
+        tip0 = _plane_xz(truth, np.nanmean(mm[:5, names.index("W20")], axis=0))
+        np.testing.assert_allclose(tip0 - h[0], [0.0, -1.0], atol=4e-3)
+        # the tip markers really drop out, the handle is mostly seen
+        assert np.isnan(mm[:, names.index("W20"), 0]).mean() > 0.005
+        assert np.isnan(mm[:, names.index("handle"), 0]).mean() < 0.05
+        # the true tip came near the target (a few mm: anchors are nudged, others tuned)
+        assert tt["min_distance_m"] < 0.01
+
+
+def test_sample_c3d_equals_its_tsv() -> None:
+    ezc3d = pytest.importorskip("ezc3d")
+    _, names, _, mm, _ = read_tsv(SAMPLE / "trial01.tsv")
+    c3d = ezc3d.c3d(str(SAMPLE / "trial01.c3d"))
+    assert list(c3d["parameters"]["POINT"]["LABELS"]["value"]) == names
+    pts = c3d["data"]["points"][:3].transpose(2, 1, 0)
+    np.testing.assert_array_equal(np.isnan(pts[..., 0]), np.isnan(mm[..., 0]))
+    ok = np.isfinite(mm)
+    np.testing.assert_allclose(pts[ok], mm[ok], atol=5e-4 + 1e-6 * np.abs(mm[ok]).max())
+
+
+def test_sample_session_is_reproducible(tmp_path: Path) -> None:
+    """Regenerating the first trial (a group anchor: no tuning) gives the bundled file back
+    (to 0.01 mm, allowing for last-digit changes of the engine's numerics)."""
+    from dataclasses import replace
+
+    from mocapwhip.synth import make_session, write_session
+
+    session = default_session_spec()
+    session = replace(session, trials=session.trials[:1])
+    trials = make_session(session)
+    write_session(tmp_path, trials, session)
+    _, names_a, _, a, _ = read_tsv(SAMPLE / "trial01.tsv")
+    _, names_b, _, b, _ = read_tsv(tmp_path / "trial01.tsv")
+    assert names_a == names_b
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_allclose(a[np.isfinite(a)], b[np.isfinite(b)], atol=0.01)
