@@ -51,6 +51,7 @@ __all__ = [
     "error_term",
     "strike_cost",
     "output_times",
+    "spline_velocity",
 ]
 
 #: Default weight of the error term (N^2 / m^2); see the module docstring for why.
@@ -125,9 +126,12 @@ class ClosestApproach:
     point: tuple[float, float]
 
 
-def _spline_velocity(t: NDArray[np.float64], tip: NDArray[np.float64]) -> NDArray[np.float64]:
+def spline_velocity(t: ArrayLike, tip: ArrayLike) -> NDArray[np.float64]:
+    """Tip velocity (m/s), shape (n, 2), as the derivative of a C2 cubic spline through ``tip``."""
     from scipy.interpolate import CubicSpline
 
+    t = np.asarray(t, dtype=float)
+    tip = np.asarray(tip, dtype=float)
     if t.size < 4:
         return np.gradient(tip, t, axis=0)
     return CubicSpline(t, tip, axis=0)(t, 1)
@@ -173,7 +177,7 @@ def closest_approach(t: ArrayLike, tip: ArrayLike, target: ArrayLike, *,
     best = (float(d[k]), float(t[k]), (float(p[k, 0]), float(p[k, 1])))
     if t.size == 1:
         return ClosestApproach(*best)
-    v = _spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
+    v = spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
     if v.shape != p.shape:
         raise InputError(f"tip_velocity must have shape {p.shape}, got {v.shape}")
     h = np.diff(t)

@@ -1,0 +1,436 @@
+"""Hit maps and effort maps (the seed's Fig. 2): both strategies over a grid of targets.
+
+:func:`run_hitmap` writes into ``DIR``:
+
+``hitmap.parquet``
+    One row per target and strategy: ``target_x``, ``target_z``, ``strategy``, the other fields
+    of RESULT.json (``t_end_s``, ``hit``, ``min_distance_m``, ``t_hit_s``, ``J``, ``J_error``,
+    ``J_effort``, ``lambda_rms_N``, ``evaluations``, ``wall_s``, ``method``, ``converged``) and
+    the parameters as ``p_<name>`` columns (NaN for the other strategy's names). Checkpointed
+    after every finished target (atomically), so it is always readable.
+``hitmap.json``
+    The sweep's configuration (whip, grid, bounds, cost settings, method); ``resume`` refuses a
+    different configuration.
+``library_strike.npz``, ``library_prepare_strike.npz``
+    The default method's simulation libraries (kept for resuming).
+``hitmap.png`` (+ ``.svg``/``.pdf`` on request), ``summary.json``
+    The figure (binary hit map, two effort maps masked to targets both strategies hit) and the
+    seed's claims in numbers (:func:`summarize`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from .._io import atomic_path, read_json, write_json
+from ..errors import InputError
+from ..minjerk import PARAM_NAMES, STRATEGIES
+from .cost import CostSettings
+from .library import Library, load_library, sample_box, save_library, score_samples
+from .optimize import DefaultMethodSettings, METHODS, RESULT_FIELDS, StrikeResult, optimize_both
+from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem
+from .sweep import parallel_map, read_table, run_sweep
+
+__all__ = [
+    "DEFAULT_X_RANGE",
+    "DEFAULT_Z_RANGE",
+    "DEFAULT_STEP",
+    "PRESETS",
+    "HitmapOutcome",
+    "grid_targets",
+    "run_hitmap",
+    "summarize",
+    "plot_hitmap",
+    "result_row",
+    "default_whip",
+]
+
+#: Default grid (m): see docs/planning.md for how it was chosen.
+DEFAULT_X_RANGE = (0.3, 0.7)
+DEFAULT_Z_RANGE = (-0.9, -0.6)
+DEFAULT_STEP = 0.05
+
+#: Named grids: ``run_hitmap(out, **PRESETS["coarse"])``.
+PRESETS: Mapping[str, Mapping[str, Any]] = {
+    "default": {"x_range": DEFAULT_X_RANGE, "z_range": DEFAULT_Z_RANGE, "step": DEFAULT_STEP},
+    "coarse": {"x_range": DEFAULT_X_RANGE, "z_range": DEFAULT_Z_RANGE, "step": 0.1},
+}
+
+KEY_COLUMNS = ("target_x", "target_z")
+CATEGORIES = ("both", "only prepare_strike", "only strike", "neither")
+
+
+def default_whip() -> Any:
+    """The whip of the seed's hit map: 20 links of 5 cm and 10 g, k = 0.05, b = 0.005."""
+    from ..whip import WhipParams
+
+    return WhipParams(stiffness=0.05, damping=0.005)
+
+
+def grid_targets(x_range: Sequence[float], z_range: Sequence[float], step: float
+                 ) -> NDArray[np.float64]:
+    """Targets on a grid, both ends of each range included, shape (m, 2), x-major.
+
+    Raises :class:`InputError` when a range is not a whole number of steps (within 1e-6 of one).
+    """
+    if not (math.isfinite(step) and step > 0):
+        raise InputError(f"step must be a positive number of metres, got {step}")
+    axes = []
+    for label, (a, b) in (("x", tuple(x_range)), ("z", tuple(z_range))):
+        if not (math.isfinite(a) and math.isfinite(b) and a <= b):
+            raise InputError(f"{label} range must be two numbers A <= B, got ({a}, {b})")
+        n_steps = (b - a) / step
+        if abs(n_steps - round(n_steps)) > 1e-6:
+            raise InputError(f"{label} range {a}..{b} is not a whole number of {step} m steps; "
+                             f"adjust the range or the step")
+        axes.append(np.round(np.linspace(a, b, int(round(n_steps)) + 1), 9))
+    xx, zz = np.meshgrid(axes[0], axes[1], indexing="ij")
+    return np.column_stack([xx.ravel(), zz.ravel()])
+
+
+def result_row(result: StrikeResult) -> dict[str, Any]:
+    """One hit-map row for a result: targets, RESULT.json fields, ``p_<name>`` parameters."""
+    row: dict[str, Any] = {"target_x": result.target[0], "target_z": result.target[1]}
+    for f in RESULT_FIELDS:
+        if f not in ("target", "params"):
+            row[f] = getattr(result, f)
+    for strategy in STRATEGIES:
+        for name in PARAM_NAMES[strategy]:
+            row.setdefault(f"p_{name}", math.nan)
+    for name, value in result.params.items():
+        row[f"p_{name}"] = float(value)
+    return row
+
+
+def _solve_target(target: tuple[float, float], simulator: Simulator, method: str,
+                  bounds: Bounds, settings: CostSettings, default: DefaultMethodSettings,
+                  starts: Mapping[str, NDArray[np.float64]] | None) -> list[dict[str, Any]]:
+    results = optimize_both(target, simulator=simulator, method=method, bounds=bounds,
+                            settings=settings, starts=starts, default=default)
+    return [result_row(r) for r in results]
+
+
+def _score_chunk(problem: StrikeProblem, x: NDArray[np.float64], targets: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    return score_samples(problem, x, targets)
+
+
+def _library(out_dir: Path, problem: StrikeProblem, targets: NDArray[np.float64], *,
+             n_samples: int, seed: int, resume: bool, workers: int | None, scheduler: Any,
+             chunk: int = 16) -> Library:
+    path = out_dir / f"library_{problem.strategy}.npz"
+    if resume and path.exists():
+        lib = load_library(path)
+        if lib.x.shape[0] == n_samples and np.allclose(lib.targets, targets):
+            return lib
+    lo, hi = problem.lower, problem.upper
+    xs = sample_box(lo, hi, n_samples, seed=seed)
+    chunks = [xs[i:i + chunk] for i in range(0, xs.shape[0], chunk)]
+    effort = np.empty(xs.shape[0])
+    distance = np.empty((xs.shape[0], targets.shape[0]))
+    from ..progress import progress_bar
+
+    bar = progress_bar(total=len(chunks), desc=f"library {problem.strategy}", unit="chunk")
+    try:
+        for i, (e, d) in parallel_map(_score_chunk, [(problem, c, targets) for c in chunks],
+                                      workers=workers, scheduler=scheduler):
+            effort[i * chunk:i * chunk + len(e)] = e
+            distance[i * chunk:i * chunk + len(e)] = d
+            bar.update(1)
+    finally:
+        bar.close()
+    lib = Library(problem.strategy, xs, effort, distance, targets)
+    save_library(path, lib)
+    return lib
+
+
+def _starts(libraries: Mapping[str, Library], j: int, n_starts: int,
+            settings: CostSettings) -> dict[str, NDArray[np.float64]]:
+    kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m}
+    strike = libraries["strike"].best_starts(j, n_starts, **kw)
+    combined = libraries["prepare_strike"].concat(libraries["strike"].as_prepare_strike())
+    prep = combined.best_starts(j, max(n_starts - 1, 1), **kw)
+    return {"strike": strike, "prepare_strike": prep}
+
+
+@dataclass(frozen=True)
+class HitmapOutcome:
+    """What :func:`run_hitmap` produced.
+
+    Attributes
+    ----------
+    table
+        The hit-map table (see the module docstring).
+    summary
+        :func:`summarize` of the table (empty when the sweep is incomplete).
+    complete
+        Whether every target is in the table.
+    computed, skipped
+        Targets computed in this call and targets found already done.
+    wall_s
+        Wall-clock time of the call (s).
+    files
+        Files written, by role.
+    """
+
+    table: pd.DataFrame
+    summary: Mapping[str, Any]
+    complete: bool
+    computed: int
+    skipped: int
+    wall_s: float
+    files: Mapping[str, Path] = field(default_factory=dict)
+
+
+def run_hitmap(out_dir: str | Path, *, whip: Any = None,
+               x_range: Sequence[float] = DEFAULT_X_RANGE,
+               z_range: Sequence[float] = DEFAULT_Z_RANGE, step: float = DEFAULT_STEP,
+               workers: int | None = None, scheduler: Any = None, resume: bool = False,
+               method: str = "default", bounds: Bounds = Bounds(),
+               settings: CostSettings = CostSettings(),
+               default: DefaultMethodSettings = DefaultMethodSettings(),
+               n_library: int = 1024, simulator: Simulator | None = None,
+               stop_after: int | None = None, figure_formats: Sequence[str] = ("png",),
+               ) -> HitmapOutcome:
+    """Hit map and effort maps of both strategies over a grid of targets.
+
+    Parameters
+    ----------
+    out_dir
+        Output folder (created).
+    whip
+        :class:`mocapwhip.whip.WhipParams` (default :func:`default_whip`).
+    x_range, z_range, step
+        The grid (m), both ends included.
+    workers, scheduler
+        Local processes (default all cores) or a dask.distributed scheduler address / Client.
+    resume
+        Continue the sweep in ``out_dir``: finished targets are not recomputed.
+    method
+        ``"default"`` (library + local search) or ``"patternsearch"`` (the seed's).
+    bounds, settings, default
+        Parameter box, cost settings and default-method settings.
+    n_library
+        Library samples per strategy (default method).
+    simulator
+        Replaces the whip engine (e.g. a cheap stand-in in tests); must be picklable to run in
+        other processes.
+    stop_after
+        Stop after this many targets (as if interrupted; resume later).
+    figure_formats
+        Figure formats among ``png``, ``svg``, ``pdf``.
+    """
+    t_start = time.perf_counter()
+    out = Path(out_dir)
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    bad = [f for f in figure_formats if f not in ("png", "svg", "pdf")]
+    if bad:
+        raise InputError(f"unknown figure formats {bad}; use png, svg or pdf")
+    targets = grid_targets(x_range, z_range, step)
+    if simulator is None:
+        whip = default_whip() if whip is None else whip
+        simulator = EngineSimulator(whip)
+    whip_desc = whip.to_dict() if hasattr(whip, "to_dict") else repr(simulator)
+    config = {
+        "x_range": [float(v) for v in x_range], "z_range": [float(v) for v in z_range],
+        "step": float(step), "method": method, "whip": whip_desc, "bounds": bounds.to_dict(),
+        "settings": settings.to_dict(), "default_method": vars(default).copy(),
+        "n_library": int(n_library),
+    }
+    config_path = out / "hitmap.json"
+    table_path = out / "hitmap.parquet"
+    if resume and config_path.exists():
+        old = read_json(config_path)
+        if old != _jsonish(config):
+            diff = sorted(k for k in set(old) | set(config) if old.get(k) != _jsonish(config).get(k))
+            raise InputError(f"cannot resume: the sweep was started with other settings "
+                             f"({', '.join(diff)})", path=config_path)
+    elif table_path.exists() and not resume:
+        raise InputError("already exists; pass --resume to continue it, or choose another "
+                         "output folder", path=table_path)
+    write_json(config_path, config)
+
+    starts_per_target: list[Mapping[str, NDArray[np.float64]] | None] = [None] * len(targets)
+    done_keys: set[tuple[float, float]] = set()
+    if resume and table_path.exists():
+        old_table = read_table(table_path)
+        if len(old_table):
+            done_keys = {(round(float(a), 9), round(float(b), 9))
+                         for a, b in zip(old_table["target_x"], old_table["target_z"])}
+    remaining = [tuple(t) not in done_keys for t in np.round(targets, 9)]
+    if method == "default" and any(remaining):
+        libraries = {
+            s: _library(out, StrikeProblem(s, simulator, bounds, settings), targets,
+                        n_samples=n_library, seed=default.seed, resume=resume,
+                        workers=workers, scheduler=scheduler)
+            for s in STRATEGIES
+        }
+        starts_per_target = [_starts(libraries, j, default.n_starts, settings) if remaining[j]
+                             else None for j in range(len(targets))]
+    items = [((float(t[0]), float(t[1])), simulator, method, bounds, settings, default,
+              starts_per_target[j]) for j, t in enumerate(targets)]
+    keys = [(float(t[0]), float(t[1])) for t in targets]
+    outcome = run_sweep(_solve_target, items, keys=keys, key_columns=KEY_COLUMNS,
+                        out_path=table_path, workers=workers, scheduler=scheduler,
+                        resume=resume, stop_after=stop_after, desc="hit map")
+    files: dict[str, Path] = {"table": table_path, "config": config_path}
+    summary: dict[str, Any] = {}
+    if outcome.complete:
+        summary = summarize(outcome.table, hit_radius_m=settings.hit_radius_m)
+        summary["wall_s_total_targets"] = float(outcome.table["wall_s"].sum())
+        files["summary"] = write_json(out / "summary.json", summary)
+        for fmt in figure_formats:
+            files[f"figure_{fmt}"] = plot_hitmap(outcome.table, out / f"hitmap.{fmt}")
+    return HitmapOutcome(table=outcome.table, summary=summary, complete=outcome.complete,
+                         computed=outcome.computed, skipped=outcome.skipped,
+                         wall_s=time.perf_counter() - t_start, files=files)
+
+
+def _jsonish(obj: Any) -> Any:
+    import json
+
+    from .._io import to_jsonable
+
+    return json.loads(json.dumps(to_jsonable(obj)))
+
+
+def _pivot(table: pd.DataFrame, strategy: str, column: str) -> pd.Series:
+    sub = table[table["strategy"] == strategy].set_index(list(KEY_COLUMNS))
+    return sub[column]
+
+
+def categories(table: pd.DataFrame) -> pd.Series:
+    """Category of every target: ``both``, ``only prepare_strike``, ``only strike``, ``neither``."""
+    hs = _pivot(table, "strike", "hit").astype(bool)
+    hp = _pivot(table, "prepare_strike", "hit").astype(bool).reindex(hs.index, fill_value=False)
+    cat = np.where(hs & hp, CATEGORIES[0], np.where(hp, CATEGORIES[1],
+                                                    np.where(hs, CATEGORIES[2], CATEGORIES[3])))
+    return pd.Series(cat, index=hs.index, name="category")
+
+
+def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, Any]:
+    """The seed's claims in numbers for a finished hit-map table.
+
+    Returns a JSON-ready dict: targets; per strategy the number of hits, the farthest hit (largest
+    ``target_x``, and largest distance from the handle's rest position) and the highest hit
+    (largest ``target_z``); the four categories' counts; on the common hits, on how many
+    preparing and striking needs less effort (``J_effort``) and the median effort ratio.
+    """
+    cats = categories(table)
+    out: dict[str, Any] = {"targets": int(len(cats)), "hit_radius_m": hit_radius_m,
+                           "strategies": {}}
+    for s in STRATEGIES:
+        sub = table[table["strategy"] == s]
+        hits = sub[sub["hit"].astype(bool)]
+        entry: dict[str, Any] = {"hits": int(len(hits))}
+        if len(hits):
+            far = hits.loc[hits["target_x"].idxmax()]
+            dist = np.hypot(hits["target_x"], hits["target_z"])
+            farthest = hits.loc[dist.idxmax()]
+            high = hits.loc[hits["target_z"].idxmax()]
+            entry.update({
+                "farthest_x_hit": [float(far["target_x"]), float(far["target_z"])],
+                "farthest_from_handle_hit": [float(farthest["target_x"]),
+                                             float(farthest["target_z"])],
+                "farthest_from_handle_m": float(dist.max()),
+                "highest_hit": [float(high["target_x"]), float(high["target_z"])],
+            })
+        entry["median_wall_s"] = float(sub["wall_s"].median()) if len(sub) else math.nan
+        entry["median_evaluations"] = float(sub["evaluations"].median()) if len(sub) else math.nan
+        out["strategies"][s] = entry
+    out["categories"] = {c: int((cats == c).sum()) for c in CATEGORIES}
+    es = _pivot(table, "strike", "J_effort")
+    ep = _pivot(table, "prepare_strike", "J_effort").reindex(es.index)
+    common = cats == CATEGORIES[0]
+    out["common_hits"] = int(common.sum())
+    if common.any():
+        ratio = (ep[common] / es[common]).to_numpy(dtype=float)
+        out["common_prepare_less_effort"] = int(np.sum(ratio < 1.0))
+        out["common_effort_ratio_median"] = float(np.median(ratio))
+    else:
+        out["common_prepare_less_effort"] = 0
+        out["common_effort_ratio_median"] = None
+    return out
+
+
+def format_summary(summary: Mapping[str, Any]) -> str:
+    """A few lines of text for a :func:`summarize` dict."""
+    if not summary:
+        return "hit map incomplete: resume it to finish"
+    lines = [f"targets: {summary['targets']}"]
+    for s, e in summary["strategies"].items():
+        line = f"{s}: {e['hits']} hits"
+        if e["hits"]:
+            line += (f"; farthest (x) {e['farthest_x_hit']}, highest {e['highest_hit']}, "
+                     f"farthest from the handle {e['farthest_from_handle_m']:.3f} m")
+        lines.append(line)
+    lines.append("categories: " + ", ".join(f"{k} {v}" for k, v in summary["categories"].items()))
+    if summary["common_hits"]:
+        lines.append(f"common hits: {summary['common_hits']}; prepare_strike needs less effort "
+                     f"on {summary['common_prepare_less_effort']} (median effort ratio "
+                     f"{summary['common_effort_ratio_median']:.3f})")
+    else:
+        lines.append("common hits: 0")
+    return "\n".join(lines)
+
+
+def plot_hitmap(table: pd.DataFrame, path: str | Path) -> Path:
+    """Draw the seed's Fig. 2 from a hit-map table and save it atomically (format by suffix).
+
+    Panel A: the four categories per target; B and C: ``lambda_rms_N`` (N) of striking only and
+    of preparing and striking, masked to the targets both strategies hit, on one colour scale.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.figure import Figure
+
+    path = Path(path)
+    cats = categories(table)
+    xs = np.unique(cats.index.get_level_values(0))
+    zs = np.unique(cats.index.get_level_values(1))
+
+    def grid(series: pd.Series) -> NDArray[np.float64]:
+        g = np.full((zs.size, xs.size), np.nan)
+        for (x, z), v in series.items():
+            g[np.searchsorted(zs, z), np.searchsorted(xs, x)] = v
+        return g
+
+    code = cats.map({c: i for i, c in enumerate(CATEGORIES)}).astype(float)
+    common = cats == CATEGORIES[0]
+    eff = {s: _pivot(table, s, "lambda_rms_N").reindex(cats.index).where(common)
+           for s in STRATEGIES}
+    dx = xs[1] - xs[0] if xs.size > 1 else 0.05
+    dz = zs[1] - zs[0] if zs.size > 1 else 0.05
+    extent = (xs[0] - dx / 2, xs[-1] + dx / 2, zs[0] - dz / 2, zs[-1] + dz / 2)
+    fig = Figure(figsize=(13, 4.2), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3, sharey=True)
+    cmap = ListedColormap(["#1f4e9c", "#5ab4f0", "#f0a35a", "#e6e6e6"])
+    im = axes[0].imshow(grid(code), origin="lower", extent=extent, cmap=cmap,
+                        norm=BoundaryNorm(np.arange(-0.5, 4.5), 4), aspect="equal")
+    cbar = fig.colorbar(im, ax=axes[0], ticks=range(4), shrink=0.8)
+    cbar.ax.set_yticklabels([f"{c} ({int((cats == c).sum())})" for c in CATEGORIES])
+    axes[0].set_title("A: hits (min distance < 1 cm)")
+    values = np.concatenate([e.dropna().to_numpy() for e in eff.values()])
+    vmin, vmax = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
+    for ax, s, letter in ((axes[1], "strike", "B"), (axes[2], "prepare_strike", "C")):
+        im2 = ax.imshow(grid(eff[s]), origin="lower", extent=extent, cmap="viridis",
+                        vmin=vmin, vmax=vmax, aspect="equal")
+        ax.set_title(f"{letter}: effort, {s} (common hits)")
+    fig.colorbar(im2, ax=list(axes[1:]), label="handle force RMS (N)", shrink=0.8)
+    for ax in axes:
+        ax.set_xlabel("target x (m)")
+    axes[0].set_ylabel("target z (m)")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=120)
+    return path

@@ -1,0 +1,356 @@
+"""Optimal handle paths for hitting a target: the seed's pattern search and the faster default.
+
+Methods
+-------
+``patternsearch``
+    The seed's optimizer (:func:`mocapwhip.planning.patternsearch.pattern_search` with 200
+    iterations, initial mesh 1e-4 and mesh tolerance 1e-4 in the parameters' own units) from one
+    start point, by default the centre of the parameter box.
+``default``
+    Start points ranked from a simulation library (:mod:`mocapwhip.planning.library`: one Sobol
+    sample of the box, each simulation scored against every target at once), then a local pattern
+    search in the box normalised to [0, 1]^N from the best few distinct start points: a coarse
+    initial mesh (1/8 of each range) that contracts to a fine tolerance (1/1024 of each range)
+    under a small evaluation budget per start. The seed's pattern search crawls out of its start
+    point with a 1e-4 mesh; the library puts the search next to a good basin from the start.
+
+Preparing and striking contains striking only (a motionless first segment fully overlapped: see
+:func:`mocapwhip.planning.problem.embed_strike`), so :func:`optimize_both` first solves striking
+only and then adds its optimum to the preparing-and-striking start points: the latter is then
+never worse, and in particular never misses a target that striking only hits.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._io import read_json, write_json
+from ..errors import InputError
+from ..minjerk import PARAM_NAMES
+from .cost import CostSettings, StrikeCost
+from .library import sample_box, score_samples, Library
+from .patternsearch import pattern_search
+from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem, canonical_strategy, \
+    embed_strike
+
+__all__ = [
+    "METHODS",
+    "DefaultMethodSettings",
+    "StrikeResult",
+    "optimize_target",
+    "optimize_both",
+    "write_result",
+    "read_result",
+    "RESULT_FIELDS",
+]
+
+METHODS = ("default", "patternsearch")
+
+#: Fields of RESULT.json in order (issue 6).
+RESULT_FIELDS = ("strategy", "target", "params", "t_end_s", "hit", "min_distance_m", "t_hit_s",
+                 "J", "J_error", "J_effort", "lambda_rms_N", "evaluations", "wall_s", "method",
+                 "converged")
+
+
+@dataclass(frozen=True)
+class DefaultMethodSettings:
+    """Knobs of the default method.
+
+    Attributes
+    ----------
+    n_library
+        Library samples per strategy when no start points are given (one target).
+    n_starts
+        Distinct start points refined per target.
+    initial_mesh, mesh_tolerance
+        Mesh of the local pattern search, as fractions of each parameter's range.
+    evaluations_per_start
+        Evaluation budget of each local search.
+    seed
+        Seed of the Sobol sample.
+    """
+
+    n_library: int = 256
+    n_starts: int = 3
+    initial_mesh: float = 1.0 / 8.0
+    mesh_tolerance: float = 1.0 / 1024.0
+    evaluations_per_start: int = 60
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class StrikeResult:
+    """Optimized strike against one target (the content of RESULT.json).
+
+    Attributes
+    ----------
+    strategy
+        ``"strike"`` or ``"prepare_strike"``.
+    target
+        Target (x, z) (m).
+    params
+        Handle-path parameters by :data:`mocapwhip.minjerk.PARAM_NAMES` name (m, s, overlap %).
+    t_end_s
+        Simulated horizon (s): movement end plus the cost's tail.
+    hit, min_distance_m, t_hit_s, J, J_error, J_effort, lambda_rms_N
+        The cost of the optimum (see :class:`mocapwhip.planning.cost.StrikeCost`).
+    evaluations
+        Simulations run for this result (library samples shared with other targets not counted).
+    wall_s
+        Wall-clock time of the optimization (s).
+    method
+        ``"default"`` or ``"patternsearch"``.
+    converged
+        Whether the (last) local search stopped on its mesh tolerance.
+    """
+
+    strategy: str
+    target: tuple[float, float]
+    params: Mapping[str, float]
+    t_end_s: float
+    hit: bool
+    min_distance_m: float
+    t_hit_s: float
+    J: float
+    J_error: float
+    J_effort: float
+    lambda_rms_N: float
+    evaluations: int
+    wall_s: float
+    method: str
+    converged: bool
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "params", {k: float(v) for k, v in self.params.items()})
+        object.__setattr__(self, "target", (float(self.target[0]), float(self.target[1])))
+
+    @property
+    def x(self) -> NDArray[np.float64]:
+        """Parameters as a vector in ``PARAM_NAMES`` order, shape (N,)."""
+        return np.array([self.params[n] for n in PARAM_NAMES[self.strategy]])
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {name: getattr(self, name) for name in RESULT_FIELDS}
+        d["target"] = list(self.target)
+        d["params"] = dict(self.params)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "StrikeResult":
+        missing = [f for f in RESULT_FIELDS if f not in d]
+        if missing:
+            raise InputError(f"result is missing fields {missing}")
+        values = {f: d[f] for f in RESULT_FIELDS}
+        for f in ("min_distance_m", "t_hit_s", "J", "J_error", "J_effort", "lambda_rms_N"):
+            values[f] = math.nan if values[f] is None else float(values[f])
+        values["hit"] = bool(values["hit"])
+        values["converged"] = bool(values["converged"])
+        values["evaluations"] = int(values["evaluations"])
+        return cls(**values)
+
+
+def write_result(path: str | Path, result: StrikeResult) -> Path:
+    """Write RESULT.json (atomically)."""
+    return write_json(path, result.to_dict())
+
+
+def read_result(path: str | Path) -> StrikeResult:
+    """Read RESULT.json."""
+    try:
+        return StrikeResult.from_dict(read_json(path))
+    except InputError as exc:
+        if exc.path is None:
+            raise InputError(exc.problem, path=path) from None
+        raise
+
+
+class _Counted:
+    """Objective wrapper: counts simulations, remembers the best point and its cost."""
+
+    def __init__(self, problem: StrikeProblem, target: NDArray[np.float64],
+                 lower: NDArray[np.float64], span: NDArray[np.float64], normalised: bool):
+        self.problem = problem
+        self.target = target
+        self.lower = lower
+        self.span = span
+        self.normalised = normalised
+        self.evaluations = 0
+        self.best_x: NDArray[np.float64] | None = None
+        self.best: StrikeCost | None = None
+
+    def to_params(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
+        return self.lower + u * self.span if self.normalised else u
+
+    def cost(self, x: NDArray[np.float64]) -> StrikeCost:
+        self.evaluations += 1
+        c = self.problem.cost(x, self.target)
+        if self.best is None or c.J < self.best.J:
+            self.best, self.best_x = c, np.array(x, dtype=float)
+        return c
+
+    def __call__(self, u: NDArray[np.float64]) -> float:
+        return self.cost(self.to_params(u)).J
+
+
+def _result(problem: StrikeProblem, target: NDArray[np.float64], x: NDArray[np.float64],
+            cost: StrikeCost, *, evaluations: int, wall_s: float, method: str,
+            converged: bool) -> StrikeResult:
+    path = problem.path(x)
+    return StrikeResult(
+        strategy=problem.strategy, target=(float(target[0]), float(target[1])),
+        params=problem.params(x), t_end_s=path.t_end + problem.settings.t_after_s,
+        hit=cost.hit, min_distance_m=cost.min_distance_m, t_hit_s=cost.t_hit_s, J=cost.J,
+        J_error=cost.J_error, J_effort=cost.J_effort, lambda_rms_N=cost.lambda_rms_N,
+        evaluations=evaluations, wall_s=wall_s, method=method, converged=converged)
+
+
+def _check_target(target: ArrayLike) -> NDArray[np.float64]:
+    tg = np.asarray(target, dtype=float).reshape(-1)
+    if tg.shape != (2,) or not np.all(np.isfinite(tg)):
+        raise InputError(f"target must be two finite numbers (x, z) in m, got {target!r}")
+    return tg
+
+
+def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator | None = None,
+                    whip: Any = None, method: str = "default", bounds: Bounds = Bounds(),
+                    settings: CostSettings = CostSettings(),
+                    starts: ArrayLike | None = None, x0: ArrayLike | None = None,
+                    default: DefaultMethodSettings = DefaultMethodSettings(),
+                    max_iterations: int = 200, initial_mesh: float = 1e-4,
+                    mesh_tolerance: float = 1e-4) -> StrikeResult:
+    """Find the handle path of one strategy that minimises ``J`` for one target.
+
+    Parameters
+    ----------
+    target
+        Target (x, z) (m), relative to the handle's rest position.
+    strategy
+        ``"strike"`` or ``"prepare_strike"`` (``"prepare-strike"`` accepted).
+    simulator
+        Runs a handle path; default the whip engine for ``whip``.
+    whip
+        :class:`mocapwhip.whip.WhipParams` used when ``simulator`` is not given.
+    method
+        ``"default"`` or ``"patternsearch"``.
+    bounds, settings
+        Parameter box and cost settings.
+    starts
+        Default method: start points, shape (k, N) (e.g. from a shared library); when omitted a
+        library of ``default.n_library`` samples is simulated for this target alone.
+    x0
+        Pattern search: the start point, shape (N,) (default the centre of the box).
+    default
+        Settings of the default method.
+    max_iterations, initial_mesh, mesh_tolerance
+        Pattern search settings (the seed's values).
+    """
+    tg = _check_target(target)
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    sim = simulator if simulator is not None else EngineSimulator(whip)
+    problem = StrikeProblem(canonical_strategy(strategy), sim, bounds, settings)
+    lo, hi = problem.lower, problem.upper
+    span = np.where(hi > lo, hi - lo, 1.0)
+    t_start = time.perf_counter()
+    if method == "patternsearch":
+        start = (lo + hi) / 2 if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
+        if start.shape != lo.shape:
+            raise InputError(f"x0 must have {lo.size} values for {problem.strategy}, "
+                             f"got {start.size}")
+        obj = _Counted(problem, tg, lo, span, normalised=False)
+        res = pattern_search(obj, start, lower=lo, upper=hi, max_iterations=max_iterations,
+                             initial_mesh=initial_mesh, mesh_tolerance=mesh_tolerance)
+        assert obj.best is not None and obj.best_x is not None
+        return _result(problem, tg, obj.best_x, obj.best, evaluations=obj.evaluations,
+                       wall_s=time.perf_counter() - t_start, method=method,
+                       converged=res.converged)
+
+    obj = _Counted(problem, tg, lo, span, normalised=True)
+    if starts is None:
+        xs = sample_box(lo, hi, default.n_library, seed=default.seed)
+        effort, distance = score_samples(problem, xs, tg[None, :])
+        obj.evaluations += xs.shape[0]
+        lib = Library(problem.strategy, xs, effort, distance, tg[None, :])
+        candidates = lib.best_starts(0, default.n_starts, alpha=settings.alpha,
+                                     hit_radius_m=settings.hit_radius_m)
+    else:
+        candidates = np.atleast_2d(np.asarray(starts, dtype=float))
+        if candidates.shape[1] != lo.size:
+            raise InputError(f"starts must have shape (k, {lo.size}) for {problem.strategy}, "
+                             f"got {candidates.shape}")
+    converged = False
+    for cand in candidates:
+        u0 = np.clip((np.clip(cand, lo, hi) - lo) / span, 0.0, 1.0)
+        res = pattern_search(obj, u0, lower=np.zeros(lo.size), upper=np.ones(lo.size),
+                             initial_mesh=default.initial_mesh,
+                             mesh_tolerance=default.mesh_tolerance,
+                             max_evaluations=default.evaluations_per_start,
+                             max_iterations=10**6)
+        converged = converged or res.converged
+    if obj.best is None or obj.best_x is None:
+        raise InputError("no start point to optimize from")
+    return _result(problem, tg, obj.best_x, obj.best, evaluations=obj.evaluations,
+                   wall_s=time.perf_counter() - t_start, method=method, converged=converged)
+
+
+def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, whip: Any = None,
+                  method: str = "default", bounds: Bounds = Bounds(),
+                  settings: CostSettings = CostSettings(),
+                  starts: Mapping[str, ArrayLike] | None = None,
+                  default: DefaultMethodSettings = DefaultMethodSettings(),
+                  max_iterations: int = 200) -> tuple[StrikeResult, StrikeResult]:
+    """Both strategies for one target; striking only's optimum seeds preparing and striking.
+
+    Parameters
+    ----------
+    starts
+        Default method: start points per strategy name (shape (k, N) each).
+    max_iterations
+        Pattern search: iteration limit (the seed's 200).
+
+    Returns
+    -------
+    strike, prepare_strike
+        With the default method ``prepare_strike.J <= strike.J`` always holds (the embedded
+        strike optimum is re-evaluated as one of its start points); with pattern search its
+        start point is the embedded strike optimum.
+    """
+    sim = simulator if simulator is not None else EngineSimulator(whip)
+    starts = {} if starts is None else {canonical_strategy(k): v for k, v in starts.items()}
+    strike = optimize_target(target, strategy="strike", simulator=sim, method=method,
+                             bounds=bounds, settings=settings, starts=starts.get("strike"),
+                             default=default, max_iterations=max_iterations)
+    embedded = embed_strike(strike.x, bounds)
+    if method == "patternsearch":
+        prep = optimize_target(target, strategy="prepare_strike", simulator=sim, method=method,
+                               bounds=bounds, settings=settings, x0=embedded,
+                               max_iterations=max_iterations)
+    else:
+        own = starts.get("prepare_strike")
+        if own is None:
+            lo, hi = bounds.arrays("prepare_strike")
+            own = sample_box(lo, hi, default.n_library, seed=default.seed)
+            problem = StrikeProblem("prepare_strike", sim, bounds, settings)
+            tg = _check_target(target)
+            effort, distance = score_samples(problem, own, tg[None, :])
+            lib = Library("prepare_strike", own, effort, distance, tg[None, :])
+            own = lib.best_starts(0, max(default.n_starts - 1, 1), alpha=settings.alpha,
+                                  hit_radius_m=settings.hit_radius_m)
+            extra = default.n_library
+        else:
+            extra = 0
+        cands = np.vstack([embedded[None, :], np.atleast_2d(np.asarray(own, dtype=float))])
+        prep = optimize_target(target, strategy="prepare_strike", simulator=sim,
+                               method=method, bounds=bounds, settings=settings, starts=cands,
+                               default=default)
+        if extra:
+            prep = replace(prep, evaluations=prep.evaluations + int(extra))
+    return strike, prep

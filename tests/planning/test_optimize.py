@@ -1,0 +1,73 @@
+import json
+
+import numpy as np
+import pytest
+
+from mocapwhip.errors import InputError
+from mocapwhip.minjerk import PARAM_NAMES
+from mocapwhip.planning.cost import CostSettings
+from mocapwhip.planning.optimize import (
+    RESULT_FIELDS, DefaultMethodSettings, optimize_both, optimize_target, read_result,
+    write_result,
+)
+from mocapwhip.planning.problem import Bounds, StrikeProblem, embed_strike
+
+from .toy import ToySimulator
+
+FAST = CostSettings(sample_rate_hz=200.0, t_after_s=0.2)
+SMALL = DefaultMethodSettings(n_library=32, n_starts=2, evaluations_per_start=150)
+
+
+def test_embedded_strike_is_the_same_handle_path(rng):
+    bounds = Bounds()
+    lo, hi = bounds.arrays("strike")
+    sim = ToySimulator()
+    for _ in range(3):
+        x = rng.uniform(lo, hi)
+        s = StrikeProblem("strike", sim, bounds, FAST)
+        p = StrikeProblem("prepare_strike", sim, bounds, FAST)
+        xp = embed_strike(x, bounds)
+        assert np.all(xp >= p.lower) and np.all(xp <= p.upper)
+        t = np.linspace(-0.5, 3.0, 400)
+        np.testing.assert_allclose(p.path(xp).position(t), s.path(x).position(t), atol=1e-12)
+        assert p.path(xp).t_end == pytest.approx(s.path(x).t_end)
+        target = [0.5, -0.7]
+        assert p.cost(xp, target).J == pytest.approx(s.cost(x, target).J, rel=1e-12)
+
+
+@pytest.mark.parametrize("method", ["default", "patternsearch"])
+def test_prepare_strike_never_worse_than_strike(method):
+    sim = ToySimulator()
+    for target in ([0.45, -0.85], [0.75, -0.6], [1.05, -0.5]):
+        strike, prep = optimize_both(target, simulator=sim, settings=FAST, default=SMALL,
+                                     method=method, max_iterations=40)
+        assert prep.J <= strike.J * (1 + 1e-12)
+        assert prep.hit or not strike.hit
+        assert strike.method == prep.method == method
+
+
+def test_result_json_round_trip(tmp_path):
+    res = optimize_target([0.5, -0.8], strategy="prepare-strike", simulator=ToySimulator(),
+                          settings=FAST, default=SMALL)
+    assert res.strategy == "prepare_strike" and res.method == "default"
+    assert set(res.params) == set(PARAM_NAMES["prepare_strike"])
+    path = write_result(tmp_path / "r.json", res)
+    data = json.loads(path.read_text())
+    assert list(data) == list(RESULT_FIELDS)
+    assert read_result(path) == res
+    # horizon = movement end + tail; J parts add up
+    assert res.t_end_s == pytest.approx(
+        StrikeProblem("prepare_strike", ToySimulator()).path(res.x).t_end + FAST.t_after_s)
+    assert res.J == pytest.approx(FAST.alpha * res.J_error + res.J_effort)
+    assert res.hit == (res.min_distance_m < 0.01) == (res.J_error == 0.0)
+
+
+def test_bad_inputs():
+    with pytest.raises(InputError, match="unknown strategy"):
+        optimize_target([0.5, -0.8], strategy="whirl", simulator=ToySimulator())
+    with pytest.raises(InputError, match="unknown method"):
+        optimize_target([0.5, -0.8], strategy="strike", simulator=ToySimulator(), method="x")
+    with pytest.raises(InputError, match="target must be two finite"):
+        optimize_target([0.5], strategy="strike", simulator=ToySimulator())
+    with pytest.raises(InputError, match="unknown parameters"):
+        Bounds(overrides={"x9": (0, 1)})
