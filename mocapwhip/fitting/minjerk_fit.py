@@ -35,8 +35,12 @@ Procedure (:func:`fit_path`; :func:`fit_handle` applies it to a :class:`~mocapwh
        BIC = N ln(2 pi sigma^2) + RSS / sigma^2 + k ln N
 
    ``delta_bic = BIC(strike) - BIC(prepare_strike)``; ``prepare_strike`` is chosen when
-   ``delta_bic > bic_threshold`` (default 10, "very strong" evidence on the usual scale) and its
-   preparatory segment moves the handle by at least ``min_prep_m``; otherwise ``strike``.
+   ``delta_bic > bic_threshold`` (default 10, "very strong" evidence on the usual scale) and the
+   fitted two-segment path really moves the handle back first: by at least ``min_prep_m``
+   (default 1 cm) against the strike's direction (:func:`backward_excursion`); otherwise
+   ``strike``. The second rule matters when the movement is not exactly minimum-jerk: then the
+   nine-parameter model also wins on BIC for a striking-only movement (it reshapes the velocity
+   profile with a small, fully overlapped first segment), but the handle never goes back.
    Selection uses the raw samples because smoothed samples are correlated and would inflate the
    evidence. When the chosen model's ``chi2_per_dof = RSS / (sigma^2 (N - k))`` is far above 1
    the movement is not minimum-jerk within the noise and the BIC difference should be read with
@@ -72,6 +76,7 @@ __all__ = [
     "fit_handle",
     "fit_path",
     "fit_model",
+    "backward_excursion",
     "estimate_noise",
     "detect_movement",
     "model_jacobian",
@@ -186,7 +191,10 @@ class HandleFit:
     delta_bic
         ``strike.bic - prepare_strike.bic``: positive values favour ``prepare_strike``.
     bic_threshold
-        ``prepare_strike`` is chosen only when ``delta_bic`` exceeds this.
+        ``prepare_strike`` is chosen only when ``delta_bic`` exceeds this ...
+    prep_backward_m, min_prep_m
+        ... and the fitted two-segment path moves the handle back (against the strike's
+        direction) by ``prep_backward_m`` >= ``min_prep_m`` (m); see :func:`backward_excursion`.
     noise_m
         Noise level (m, per coordinate) used for the BIC; ``noise_estimated`` tells whether it was
         estimated from the raw samples or given.
@@ -204,6 +212,8 @@ class HandleFit:
     t0: float
     delta_bic: float
     bic_threshold: float
+    prep_backward_m: float
+    min_prep_m: float
     noise_m: float
     noise_estimated: bool
     movement: Movement
@@ -706,7 +716,7 @@ def _window_data(t: NDArray[np.float64], xz_raw: NDArray[np.float64], xz_smooth:
 
 def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = None,
              noise_m: float | None = None, bic_threshold: float = 10.0,
-             min_prep_m: float = 0.005, onset_fraction: float = 0.02, pad_s: float = 0.25,
+             min_prep_m: float = 0.01, onset_fraction: float = 0.02, pad_s: float = 0.25,
              merge_gap_s: float = 0.5, min_duration_s: float = 0.05, max_nfev: int = 200,
              trial: str | None = None, marker: str | None = None,
              plane: Mapping[str, Any] | None = None) -> HandleFit:
@@ -728,7 +738,8 @@ def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = N
     bic_threshold
         ``prepare_strike`` is chosen only when ``BIC(strike) - BIC(prepare_strike)`` exceeds this.
     min_prep_m
-        ... and its preparatory segment moves the handle by at least this much (m).
+        ... and the fitted two-segment path moves the handle back, against the strike's
+        direction, by at least this much (m): a real preparation, not a reshaped strike.
     onset_fraction, pad_s, merge_gap_s
         Movement detection settings (:func:`detect_movement`).
     min_duration_s
@@ -780,15 +791,34 @@ def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = N
     res_p, n_p = _solve("prepare_strike", d, _prepare_guesses(d, res_s.x), min_duration_s, max_nfev)
     prep = _model_fit("prepare_strike", d, res_p, n_p, noise_m)
     delta = strike.bic - prep.bic
-    p = prep.params
-    prep_size = math.hypot(p["x1_f"] - p["x1_i"], p["z1_f"] - p["z1_i"])
-    model: Strategy = "prepare_strike" if (delta > bic_threshold and prep_size >= min_prep_m) \
+    backward = backward_excursion(prep.path)
+    model: Strategy = "prepare_strike" if (delta > bic_threshold and backward >= min_prep_m) \
         else "strike"
     chosen = prep if model == "prepare_strike" else strike
     return HandleFit(strike=strike, prepare_strike=prep, model=model, t0=chosen.t0,
-                     delta_bic=delta, bic_threshold=bic_threshold, noise_m=noise_m,
+                     delta_bic=delta, bic_threshold=bic_threshold, prep_backward_m=backward,
+                     min_prep_m=min_prep_m, noise_m=noise_m,
                      noise_estimated=estimated, movement=movement, trial=trial, marker=marker,
                      plane=None if plane is None else dict(plane))
+
+
+def backward_excursion(path: MinJerkPath, *, n: int = 2001) -> float:
+    """How far (m) a two-segment path moves the handle back before striking.
+
+    The largest displacement from the start point against the strike's direction (the second
+    segment's displacement ``(x2_f - x1_f, z2_f - z1_f)``), over the whole movement; 0 when the
+    handle never moves back. One-segment paths give 0.
+    """
+    if path.strategy != "prepare_strike":
+        return 0.0
+    p = path.params
+    d2 = np.array([p["x2_f"] - p["x1_f"], p["z2_f"] - p["z1_f"]])
+    norm = float(np.hypot(*d2))
+    if norm == 0.0:
+        return 0.0
+    tt = np.linspace(path.t0, path.t_end, n)
+    back = (path.start_point[None, :] - path.position(tt)) @ (d2 / norm)
+    return max(0.0, float(back.max()))
 
 
 def fit_handle(trial: Any, /, *, marker: str = "handle", **options: Any) -> HandleFit:
@@ -842,6 +872,8 @@ def fit_to_dict(fit: HandleFit) -> dict[str, Any]:
         "prepare_strike": fit.prepare_strike.to_dict(),
         "delta_bic": fit.delta_bic,
         "bic_threshold": fit.bic_threshold,
+        "prep_backward_m": fit.prep_backward_m,
+        "min_prep_m": fit.min_prep_m,
         "noise_m": fit.noise_m,
         "noise_estimated": fit.noise_estimated,
         "onset_s": m.onset_s,
@@ -891,6 +923,8 @@ def fit_from_dict(d: Mapping[str, Any], *, path: str | Path | None = None) -> Ha
                          model=model, t0=t0,  # type: ignore[arg-type]
                          delta_bic=_num(d.get("delta_bic")),
                          bic_threshold=_num(d.get("bic_threshold", 10.0)),
+                         prep_backward_m=_num(d.get("prep_backward_m")),
+                         min_prep_m=_num(d.get("min_prep_m")),
                          noise_m=_num(d.get("noise_m")),
                          noise_estimated=bool(d.get("noise_estimated", True)), movement=movement,
                          trial=d.get("trial"), marker=d.get("marker"), plane=d.get("plane"))

@@ -16,6 +16,7 @@ import pytest
 from mocapwhip.cli import main
 from mocapwhip.errors import InputError
 from mocapwhip.fitting.minjerk_fit import (
+    backward_excursion,
     detect_movement,
     estimate_noise,
     fit_handle,
@@ -41,16 +42,18 @@ def draw_path(rng: np.random.Generator, strategy: str) -> MinJerkPath:
         d *= min(1.0, 0.4 / np.hypot(*d))
         return strike_path(x_i=xi, z_i=zi, x_f=xi + d[0], z_f=zi + d[1],
                            t_f=rng.uniform(0.3, 2.0), t0=t0)
-    while True:   # the strike must outlast the overlapped part of the preparation
+    while True:
         t1, t2, ov = rng.uniform(0.3, 2.0), rng.uniform(0.3, 2.0), rng.uniform(0.0, 75.0)
-        if ov / 100.0 * t1 <= t2:
-            break
-    d1 = np.array([-rng.uniform(0.05, 0.25), rng.uniform(-0.1, 0.1)])
-    d2 = np.array([rng.uniform(0.1, 0.4), rng.uniform(-0.15, 0.15)])
-    d2 *= min(1.0, 0.4 / np.hypot(*d2))
-    return prepare_strike_path(x1_i=xi, z1_i=zi, x1_f=xi + d1[0], z1_f=zi + d1[1], t1_f=t1,
-                               x2_f=xi + d1[0] + d2[0], z2_f=zi + d1[1] + d2[1], t2_f=t2,
-                               overlap=ov, t0=t0)
+        d1 = np.array([-rng.uniform(0.05, 0.25), rng.uniform(-0.1, 0.1)])
+        d2 = np.array([rng.uniform(0.1, 0.4), rng.uniform(-0.15, 0.15)])
+        d2 *= min(1.0, 0.4 / np.hypot(*d2))
+        path = prepare_strike_path(x1_i=xi, z1_i=zi, x1_f=xi + d1[0], z1_f=zi + d1[1], t1_f=t1,
+                                   x2_f=xi + d1[0] + d2[0], z2_f=zi + d1[1] + d2[1], t2_f=t2,
+                                   overlap=ov, t0=t0)
+        # the strike outlasts the overlapped part of the preparation, and the hand really goes
+        # back first (>= 2 cm; about 1 % of the draws go back less and are redrawn)
+        if ov / 100.0 * t1 <= t2 and backward_excursion(path) >= 0.02:
+            return path
 
 
 def sample(path: MinJerkPath, rng: np.random.Generator, *, noise_m: float = NOISE_M,
@@ -211,6 +214,36 @@ def test_striking_only_is_not_taken_for_a_preparation(rng):
         # the penalty of 4 extra parameters (~4 ln N) is barely dented by fitting noise
         assert fit.delta_bic < -(k_extra * math.log(n_res) - 30.0)
         assert fit.delta_bic < fit.bic_threshold
+
+
+@pytest.mark.parametrize("warp", [0.8, 0.7])
+def test_a_strike_that_is_not_minimum_jerk_stays_a_strike(rng, warp):
+    """A forward movement with a skewed speed profile (time warped, tau**warp): the two-segment
+    model wins on BIC by reshaping it with a small, fully overlapped first segment, but the
+    handle never goes back 1 cm, so the choice is striking only."""
+    from mocapwhip.minjerk import shape
+
+    t = np.arange(0.0, 2.5, 0.01)
+    tau = np.clip((t - 0.6) / 0.8, 0.0, 1.0) ** warp
+    clean = np.column_stack([0.3 * shape(tau), 0.1 * shape(tau)])
+    y = clean + rng.normal(0.0, NOISE_M, clean.shape)
+    assert np.all(np.diff(clean[:, 0]) >= 0)          # the data never move back
+    fit = fit_path(t, y)
+    assert fit.delta_bic > fit.bic_threshold           # BIC alone would say "preparation"
+    assert fit.prep_backward_m < fit.min_prep_m
+    assert fit.model == "strike"
+
+
+def test_backward_excursion_closed_form():
+    # back-to-back: the handle goes back the full preparation along the strike's direction
+    p = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.1, z1_f=0.0, t1_f=0.5,
+                            x2_f=0.3, z2_f=0.0, t2_f=0.5, overlap=0.0)
+    assert backward_excursion(p) == pytest.approx(0.1, abs=1e-9)
+    # a preparation at right angles to the strike does not go back
+    p = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=0.0, z1_f=0.1, t1_f=0.5,
+                            x2_f=0.3, z2_f=0.1, t2_f=0.5, overlap=0.0)
+    assert backward_excursion(p) == pytest.approx(0.0, abs=1e-12)
+    assert backward_excursion(strike_path(x_i=0, z_i=0, x_f=0.3, z_f=0, t_f=1)) == 0.0
 
 
 def test_small_slow_preparation_before_a_fast_strike_is_found(rng):
