@@ -66,3 +66,58 @@ def test_from_vector_and_bad_values():
         path_from_params("prepare_strike", [0, 0, -0.1, 0, 1, 0.2, 0, 1, 150])
     with pytest.raises(ValueError, match="t_f"):
         strike_path(x_i=0, z_i=0, x_f=1, z_f=0, t_f=0)
+
+
+def test_path_derivatives_match_finite_differences_of_the_path():
+    """velocity, acceleration and jerk of an overlapped path are the time derivatives of the
+    position, including across the instants where a segment starts or ends."""
+    p = prepare_strike_path(x1_i=0.02, z1_i=-0.01, x1_f=-0.18, z1_f=0.09, t1_f=0.9,
+                            x2_f=0.25, z2_f=0.04, t2_f=0.7, overlap=35.0, t0=0.3)
+    t = np.linspace(0.0, 2.2, 441)
+    h = 1e-5
+    for order, name in ((1, "velocity"), (2, "acceleration"), (3, "jerk")):
+        lower = p.derivative(t + h, order - 1), p.derivative(t - h, order - 1)
+        fd = (lower[0] - lower[1]) / (2 * h)
+        scale = np.abs(fd).max()
+        # the jerk jumps where a segment starts or ends: skip the samples next to those instants
+        edges = np.array([0.3, 1.2, 0.3 + 0.65 * 0.9, 0.3 + 0.65 * 0.9 + 0.7])
+        far = np.min(np.abs(t[:, None] - edges[None, :]), axis=1) > 2 * h
+        np.testing.assert_allclose(getattr(p, name)(t)[far], fd[far], atol=1e-5 * scale,
+                                   err_msg=name)
+
+
+def test_jerk_at_the_ends_and_rest_outside():
+    """s'''(0) = s'''(1) = 60: the jerk is 60 D / t_f^3 at both ends of a segment and zero
+    outside it; position, velocity and acceleration are continuous there."""
+    p = strike_path(x_i=0.0, z_i=0.1, x_f=0.3, z_f=-0.1, t_f=0.5, t0=1.0)
+    d = np.array([0.3, -0.2])
+    np.testing.assert_allclose(p.jerk([1.0, 1.5]), [60 * d / 0.5**3] * 2, rtol=1e-12)
+    np.testing.assert_allclose(p.jerk([0.99, 1.51]), 0.0, atol=1e-12)
+    for order in (0, 1, 2):
+        before = p.derivative([1.0 - 1e-9, 1.5 - 1e-9], order)
+        after = p.derivative([1.0 + 1e-9, 1.5 + 1e-9], order)
+        np.testing.assert_allclose(before, after, atol=1e-6)
+
+
+def test_time_shift_and_translation_invariance():
+    base = dict(x1_i=0.0, z1_i=0.0, x1_f=-0.1, z1_f=0.05, t1_f=0.8, x2_f=0.3, z2_f=0.1,
+                t2_f=0.6, overlap=50.0)
+    p = prepare_strike_path(**base)
+    q = prepare_strike_path(**{k: v + (0.2 if k[0] == "x" else -0.3 if k[0] == "z" else 0.0)
+                               for k, v in base.items() if k != "overlap"},
+                            overlap=50.0, t0=7.5)
+    t = np.linspace(-0.5, 2.0, 251)
+    np.testing.assert_allclose(q.position(t + 7.5), p.position(t) + [0.2, -0.3], atol=1e-12)
+    np.testing.assert_allclose(q.velocity(t + 7.5), p.velocity(t), atol=1e-12)
+    assert q.t_end == pytest.approx(p.t_end + 7.5)
+
+
+def test_full_overlap_runs_both_segments_together():
+    """With overlap 100 both segments start at t0: the path is the sum of two simultaneous
+    segments, and with equal durations a single segment to the final point."""
+    p = prepare_strike_path(x1_i=0, z1_i=0, x1_f=-0.1, z1_f=0.1, t1_f=0.7,
+                            x2_f=0.3, z2_f=0.0, t2_f=0.7, overlap=100.0)
+    s = strike_path(x_i=0, z_i=0, x_f=0.3, z_f=0.0, t_f=0.7)
+    t = np.linspace(-0.1, 0.9, 101)
+    np.testing.assert_allclose(p.position(t), s.position(t), atol=1e-12)
+    assert p.duration_s == pytest.approx(0.7)
