@@ -1,0 +1,325 @@
+"""ROBOT.csv / ROBOT.json: the FR3 trajectory on disk, and the whole retarget step from a file.
+
+ROBOT.csv
+    Columns ``t, q1..q7, dq1..dq7`` (s, rad, rad/s), one row per 1 kHz sample from ``t = 0``
+    (``t = k / 1000``, the double nearest to it), starting and ending at rest. Numbers are
+    written as Python's ``repr`` (the shortest text that reads back as the same double, at most
+    17 significant digits), so the file round-trips exactly: rounded to 6 decimals, the rounding
+    alone would put 1 kHz third differences near the 5000 rad/s^3 jerk limit.
+ROBOT.json
+    Beside the CSV with the same stem: ``anchor`` [x, y, z] m, ``scale``, ``tool_offset_m``,
+    ``tool_pitch_rad``, ``home_q``, ``strategy_start_s``, ``strategy_end_s``, ``time_scale``,
+    ``utilisation`` (limit -> per-joint ``max |value| / bound``), ``limits_passed``,
+    ``first_violation``, ``target`` and ``predicted_min_tip_distance_m`` (when a target was
+    given), and the source.
+
+Both files are written atomically. An export that violates a limit is refused with
+:class:`~mocapwhip.errors.RobotLimitError` before anything is written (unless
+``allow_limit_violations``); an existing file at the output path is left as it was.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._io import read_json, write_json, write_text
+from ..errors import InputError
+from ..minjerk import PARAM_NAMES, path_from_params
+from . import fr3
+from .retarget import (
+    DEFAULT_ANCHOR,
+    DEFAULT_TOOL_OFFSET_M,
+    DEFAULT_TOOL_PITCH_RAD,
+    HandlePath,
+    RobotTrajectory,
+    SampledHandlePath,
+    predict_tip_distance,
+    retarget_within_limits,
+)
+
+__all__ = ["CSV_COLUMNS", "LoadedHandle", "ExportResult", "write_robot_csv", "read_robot_csv",
+           "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for"]
+
+CSV_COLUMNS = ("t",) + tuple(f"q{i}" for i in range(1, 8)) + tuple(f"dq{i}" for i in range(1, 8))
+
+
+def json_path_for(csv_path: str | Path) -> Path:
+    """``ROBOT.json`` beside ``ROBOT.csv`` (same stem)."""
+    return Path(csv_path).with_suffix(".json")
+
+
+def write_robot_csv(traj: RobotTrajectory, path: str | Path) -> Path:
+    """Write ROBOT.csv (``t, q1..q7, dq1..dq7``, full precision) atomically."""
+    data = np.column_stack([traj.t, traj.q, traj.dq]).tolist()
+    lines = [",".join(CSV_COLUMNS)]
+    lines.extend(",".join(map(repr, row)) for row in data)
+    return write_text(path, "\n".join(lines) + "\n")
+
+
+def read_robot_csv(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                NDArray[np.float64]]:
+    """Read ROBOT.csv; returns ``t`` (n,) s, ``q`` (n, 7) rad, ``dq`` (n, 7) rad/s."""
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8") as fh:
+            header = fh.readline().strip().split(",")
+            if tuple(header) != CSV_COLUMNS:
+                raise InputError(f"expected the columns {','.join(CSV_COLUMNS)}", path=path,
+                                 line=1)
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except FileNotFoundError:
+        raise InputError("file not found", path=path) from None
+    except ValueError as exc:
+        raise InputError(f"not a ROBOT.csv ({exc})", path=path) from None
+    if data.shape[1] != 15:
+        raise InputError(f"expected 15 columns, found {data.shape[1]}", path=path)
+    return data[:, 0], data[:, 1:8], data[:, 8:15]
+
+
+def robot_json(traj: RobotTrajectory, *, source: dict[str, Any] | None = None,
+               exported_with_violations: bool = False) -> dict[str, Any]:
+    """The ROBOT.json content for ``traj``."""
+    lim = traj.limits
+    return {
+        "format": "mocapwhip ROBOT.json",
+        "robot": "Franka Research 3",
+        "csv_columns": list(CSV_COLUMNS),
+        "units": {"t": "s", "q": "rad", "dq": "rad/s"},
+        "sample_rate_hz": fr3.SAMPLE_RATE_HZ,
+        "n_samples": traj.n_samples,
+        "duration_s": traj.duration_s,
+        "anchor": traj.anchor.tolist(),
+        "scale": traj.scale,
+        "tool_offset_m": traj.tool_offset_m,
+        "tool_pitch_rad": traj.tool_pitch_rad,
+        "rest_point": traj.rest_point.tolist(),
+        "home_q": traj.home_q.tolist(),
+        "strategy_start_s": traj.strategy_start_s,
+        "strategy_end_s": traj.strategy_end_s,
+        "time_scale": traj.time_scale,
+        "ik_method": traj.ik_method,
+        "utilisation": {k: list(v) for k, v in lim.utilisation.items()},
+        "position_margin_rad": lim.position_margin_rad,
+        "limits_passed": lim.passed,
+        "first_violation": None if lim.violation is None else lim.violation.to_dict(),
+        "violated": list(lim.violated),
+        "exported_with_violations": exported_with_violations,
+        "target": None if traj.target is None else list(traj.target),
+        "predicted_min_tip_distance_m": traj.predicted_min_tip_distance_m,
+        "target_hit": traj.target_hit,
+        "notes": list(traj.notes),
+        "source": source or {},
+    }
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """What :func:`export_trajectory` wrote.
+
+    Attributes
+    ----------
+    csv_path, json_path
+        The files written.
+    trajectory
+        The exported trajectory.
+    warnings
+        Human-readable warnings (e.g. limits exported anyway).
+    """
+
+    csv_path: Path
+    json_path: Path
+    trajectory: RobotTrajectory
+    warnings: tuple[str, ...] = ()
+
+
+def export_trajectory(traj: RobotTrajectory, csv_path: str | Path, *,
+                      allow_limit_violations: bool = False,
+                      source: dict[str, Any] | None = None) -> ExportResult:
+    """Write ROBOT.csv and ROBOT.json, refusing a trajectory that violates a limit.
+
+    Raises
+    ------
+    RobotLimitError
+        When a limit is violated and ``allow_limit_violations`` is false; nothing is written.
+    """
+    warnings: list[str] = []
+    violation = traj.limits.violation
+    if violation is not None:
+        if not allow_limit_violations:
+            raise violation.error()
+        warnings.append(f"exported despite a limit violation: {violation.message}; "
+                        "the FR3 will abort this motion")
+    csv_path = Path(csv_path)
+    json_path = json_path_for(csv_path)
+    write_robot_csv(traj, csv_path)
+    write_json(json_path, robot_json(traj, source=source,
+                                     exported_with_violations=violation is not None))
+    return ExportResult(csv_path, json_path, traj, tuple(warnings))
+
+
+@dataclass(frozen=True)
+class LoadedHandle:
+    """A handle path read from a file.
+
+    Attributes
+    ----------
+    path
+        The handle path in the whip plane (m).
+    rest_point
+        (2,) the handle's rest position in the same coordinates (m).
+    target
+        A target stored in the file (RESULT.json), else ``None``.
+    source
+        JSON-ready description of where it came from.
+    """
+
+    path: HandlePath
+    rest_point: tuple[float, float]
+    target: tuple[float, float] | None
+    source: dict[str, Any]
+
+
+def _params_of(block: Any, model: str, path: Path) -> dict[str, float]:
+    if not isinstance(block, dict) or not isinstance(block.get("params"), dict):
+        raise InputError(f"no '{model}': {{'params': {{...}}}} block", path=path)
+    params = block["params"]
+    names = PARAM_NAMES[model]
+    missing = [n for n in names if n not in params]
+    if missing:
+        raise InputError(f"{model} params lack {', '.join(missing)}", path=path)
+    try:
+        return {n: float(params[n]) for n in names}
+    except (TypeError, ValueError):
+        raise InputError(f"{model} params must be numbers", path=path) from None
+
+
+def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.2) -> LoadedHandle:
+    """Read a handle path from FIT.json, RESULT.json or TRIAL.parquet.
+
+    FIT.json (``mocapwhip fit``)
+        The chosen model's parameters build a :class:`~mocapwhip.minjerk.MinJerkPath` from the
+        file's ``t0``; the rest position is the path's start point (the hand rests there before
+        moving).
+    RESULT.json (``mocapwhip optimize``)
+        ``strategy`` and ``params`` relative to the handle's rest position (so the rest position
+        is (0, 0)); its ``target`` is used when none is given.
+    TRIAL.parquet (``mocapwhip ingest``)
+        The marker's smoothed path in the trial's motion plane, as a :class:`SampledHandlePath`;
+        the rest position is its first sample.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise InputError("file not found", path=path)
+    if path.suffix.lower() == ".parquet":
+        from ..ingest.trial import read_trial
+
+        trial = read_trial(path)
+        j = trial.marker_index(marker)
+        pos = trial.plane.to_plane(trial.positions[:, j, :])
+        vel = trial.plane.vectors_to_plane(trial.velocities[:, j, :])
+        acc = trial.plane.vectors_to_plane(trial.accelerations[:, j, :])
+        try:
+            hp = SampledHandlePath(trial.time, pos, vel, acc, taper_s=taper_s)
+        except InputError as exc:
+            raise InputError(f"marker {marker!r}: {exc.problem}", path=path) from None
+        rest = (float(pos[0, 0]), float(pos[0, 1]))
+        return LoadedHandle(hp, rest, None, {"file": str(path), "kind": "trial",
+                                             "trial": trial.name, "marker": marker})
+    doc = read_json(path)
+    if not isinstance(doc, dict):
+        raise InputError("expected a JSON object", path=path)
+    if "model" in doc:
+        model = str(doc["model"]).replace("-", "_")
+        if model not in PARAM_NAMES:
+            raise InputError(f"model must be 'strike' or 'prepare_strike', got {doc['model']!r}",
+                             path=path)
+        params = _params_of(doc.get(model), model, path)
+        try:
+            t0 = float(doc.get("t0", 0.0))
+            hp = path_from_params(model, params, t0=t0)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"bad {model} parameters: {exc}", path=path) from None
+        start = hp.start_point
+        return LoadedHandle(hp, (float(start[0]), float(start[1])), None,
+                            {"file": str(path), "kind": "fit", "strategy": model,
+                             "params": params, "t0": t0})
+    if "strategy" in doc and "params" in doc:
+        model = str(doc["strategy"]).replace("-", "_")
+        if model not in PARAM_NAMES:
+            raise InputError(f"strategy must be 'strike' or 'prepare_strike', got "
+                             f"{doc['strategy']!r}", path=path)
+        params = _params_of({"params": doc["params"]}, model, path)
+        try:
+            hp = path_from_params(model, params, t0=0.0)
+        except ValueError as exc:
+            raise InputError(f"bad {model} parameters: {exc}", path=path) from None
+        target = None
+        tg = doc.get("target")
+        if isinstance(tg, (list, tuple)) and len(tg) == 2:
+            target = (float(tg[0]), float(tg[1]))
+        return LoadedHandle(hp, (0.0, 0.0), target, {"file": str(path), "kind": "result",
+                                                     "strategy": model, "params": params})
+    raise InputError("neither a FIT.json ('model', 'strike', 'prepare_strike') nor a RESULT.json "
+                     "('strategy', 'params')", path=path)
+
+
+def retarget_file(input_path: str | Path, out_csv: str | Path, *,
+                  anchor: ArrayLike = DEFAULT_ANCHOR, tool_offset: float = DEFAULT_TOOL_OFFSET_M,
+                  tool_pitch: float = DEFAULT_TOOL_PITCH_RAD, scale: float = 1.0,
+                  target: ArrayLike | None = None, slow_down_to_limits: bool = False,
+                  allow_limit_violations: bool = False, whip: Any = None,
+                  marker: str = "handle") -> ExportResult:
+    """Read a handle path, retarget it to the FR3, check it and export ROBOT.csv / ROBOT.json.
+
+    Parameters
+    ----------
+    input_path
+        FIT.json, RESULT.json or TRIAL.parquet (see :func:`load_handle`).
+    out_csv
+        ROBOT.csv to write; ROBOT.json goes beside it.
+    anchor, tool_offset, tool_pitch, scale
+        See :func:`mocapwhip.robot.retarget.retarget`.
+    target
+        (x, z) target in m relative to the handle's rest position; when given, the whip is
+        re-simulated under the executed handle path and the tip's closest approach reported.
+    slow_down_to_limits
+        Slow the strategy down uniformly (smallest time scale >= 1) until every limit holds.
+    allow_limit_violations
+        Export even if a limit is violated (with a warning).
+    whip
+        :class:`mocapwhip.whip.WhipParams` for the re-simulation (default whip if ``None``).
+    marker
+        Marker role or name of the handle in a trial.
+
+    Raises
+    ------
+    InputError
+        Bad input file or options.
+    RobotLimitError
+        A limit is violated (and not allowed); nothing is written.
+    """
+    loaded = load_handle(input_path, marker=marker)
+    try:
+        traj = retarget_within_limits(loaded.path, slow_down=slow_down_to_limits,
+                                      anchor=anchor, tool_offset=tool_offset,
+                                      tool_pitch=tool_pitch, scale=scale,
+                                      rest_point=loaded.rest_point)
+    except InputError as exc:
+        if exc.path is not None:
+            raise
+        raise InputError(exc.problem, path=input_path) from None
+    if target is None:
+        target = loaded.target
+    if target is not None and (traj.limits.passed or allow_limit_violations):
+        traj = predict_tip_distance(traj, target, whip=whip)
+    source = dict(loaded.source)
+    source["input"] = str(input_path)
+    json.dumps(source)  # the source must stay JSON-ready
+    return export_trajectory(traj, out_csv, allow_limit_violations=allow_limit_violations,
+                             source=source)

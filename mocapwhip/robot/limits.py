@@ -1,0 +1,289 @@
+"""Check an FR3 joint trajectory against every limit, sample by sample.
+
+What is checked (constants and sources in :mod:`mocapwhip.robot.fr3`):
+
+``joint position``
+    ``Q_MIN + margin <= q <= Q_MAX - margin``.
+``joint velocity``
+    libfranka's position-dependent bounds ``lower(q) <= v <= upper(q)`` (which include the
+    datasheet maximum), for both the exported velocity ``dq`` and the 1 kHz backward difference
+    of ``q`` (what a position interface derives from the positions).
+``joint acceleration``, ``joint jerk``
+    1 kHz backward differences of ``dq`` (and of those), as libfranka's rate limiter forms them.
+    The robot rests before ``t = 0``.
+``cartesian translation velocity|acceleration|jerk``, ``cartesian rotation velocity|acceleration|jerk``
+    The flange's linear and angular velocity ``J(q) dq`` (m/s, rad/s) and their 1 kHz backward
+    differences, as vector norms.
+``start at rest``, ``end at rest``
+    ``dq`` and its difference are zero (to 1e-9) at the first and the last sample.
+
+Utilisation is ``max |value| / bound`` over the samples, per joint (Cartesian limits have one
+value). For joint position it is ``max |q - centre| / (half range - margin)`` (1 at the margin);
+for joint velocity it is ``v / upper(q)`` when moving up and ``v / lower(q)`` when moving down.
+A utilisation above 1 means the limit is violated. Torque limits need the arm's inertial model
+and are not checked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import RobotLimitError
+from . import fr3
+
+__all__ = ["JOINT_LIMITS", "CARTESIAN_LIMITS", "DEFAULT_POSITION_MARGIN_RAD", "LimitViolation",
+           "LimitReport", "check_limits"]
+
+#: Names of the per-joint limits, in the order they are reported.
+JOINT_LIMITS = ("joint position", "joint velocity", "joint acceleration", "joint jerk")
+#: Names of the Cartesian (flange) limits with their bounds (SI).
+CARTESIAN_LIMITS: Mapping[str, float] = MappingProxyType({
+    "cartesian translation velocity": fr3.CART_TRANS_VEL_MAX,
+    "cartesian translation acceleration": fr3.CART_TRANS_ACC_MAX,
+    "cartesian translation jerk": fr3.CART_TRANS_JERK_MAX,
+    "cartesian rotation velocity": fr3.CART_ROT_VEL_MAX,
+    "cartesian rotation acceleration": fr3.CART_ROT_ACC_MAX,
+    "cartesian rotation jerk": fr3.CART_ROT_JERK_MAX,
+})
+_UNITS = {"joint position": "rad", "joint velocity": "rad/s", "joint acceleration": "rad/s^2",
+          "joint jerk": "rad/s^3", "cartesian translation velocity": "m/s",
+          "cartesian translation acceleration": "m/s^2", "cartesian translation jerk": "m/s^3",
+          "cartesian rotation velocity": "rad/s", "cartesian rotation acceleration": "rad/s^2",
+          "cartesian rotation jerk": "rad/s^3", "start at rest": "rad/s", "end at rest": "rad/s"}
+
+#: Default distance (rad) kept from the joint position limits.
+DEFAULT_POSITION_MARGIN_RAD = 0.05
+_REST_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class LimitViolation:
+    """The first sample at which a limit is exceeded.
+
+    Attributes
+    ----------
+    limit
+        Name of the limit (see :data:`JOINT_LIMITS`, :data:`CARTESIAN_LIMITS`).
+    joint
+        1-based joint number, or ``None`` for a Cartesian limit.
+    time_s
+        Time of the sample (s).
+    value, bound
+        The offending value and the bound it crosses (SI units of the limit).
+    """
+
+    limit: str
+    joint: int | None
+    time_s: float
+    value: float
+    bound: float
+
+    @property
+    def message(self) -> str:
+        where = f"joint {self.joint}" if self.joint is not None else "flange"
+        unit = _UNITS.get(self.limit, "")
+        return (f"{self.limit} exceeded at {where}, t = {self.time_s:.3f} s: "
+                f"{self.value:.6g} {unit} beyond the bound {self.bound:.6g} {unit}")
+
+    def error(self) -> RobotLimitError:
+        """The :class:`~mocapwhip.errors.RobotLimitError` describing this violation."""
+        return RobotLimitError(self.message + "; slow the strategy down (--slow-down-to-limits) "
+                               "or move the anchor", limit=self.limit, joint=self.joint,
+                               time_s=self.time_s, value=self.value, bound=self.bound)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"limit": self.limit, "joint": self.joint, "time_s": self.time_s,
+                "value": self.value, "bound": self.bound}
+
+
+@dataclass(frozen=True)
+class LimitReport:
+    """Outcome of :func:`check_limits`.
+
+    Attributes
+    ----------
+    utilisation
+        Limit name -> per-joint utilisation (tuple of 7 floats) for the joint limits, or a
+        1-tuple for the Cartesian limits.
+    violation
+        The earliest violation, or ``None`` when every limit holds.
+    violated
+        Names of all limits that are violated somewhere.
+    position_margin_rad
+        The position margin used (rad).
+    """
+
+    utilisation: Mapping[str, tuple[float, ...]]
+    violation: LimitViolation | None
+    violated: tuple[str, ...]
+    position_margin_rad: float
+
+    @property
+    def passed(self) -> bool:
+        return self.violation is None
+
+    def raise_if_violated(self) -> None:
+        """Raise :class:`~mocapwhip.errors.RobotLimitError` for the first violation, if any."""
+        if self.violation is not None:
+            raise self.violation.error()
+
+    def table(self) -> str:
+        """The utilisation as a plain-text table (percent), one row per limit."""
+        head = f"{'limit':<36}" + "".join(f"{'J' + str(j):>8}" for j in range(1, 8))
+        lines = [head]
+        for name, vals in self.utilisation.items():
+            cells = "".join(f"{100 * v:7.1f}%" if np.isfinite(v) else f"{'inf':>8}"
+                            for v in vals)
+            lines.append(f"{name:<36}{cells}")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"utilisation": {k: list(v) for k, v in self.utilisation.items()},
+                "passed": self.passed,
+                "first_violation": None if self.violation is None else self.violation.to_dict(),
+                "violated": list(self.violated),
+                "position_margin_rad": self.position_margin_rad}
+
+
+def _backward_diff(x: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
+    """Backward differences with the sample before the first equal to the first (rest)."""
+    return np.diff(x, axis=0, prepend=x[:1]) / dt
+
+
+def _first(mask: NDArray[np.bool_]) -> int | None:
+    idx = np.flatnonzero(mask)
+    return int(idx[0]) if idx.size else None
+
+
+def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
+                 position_margin: float = DEFAULT_POSITION_MARGIN_RAD,
+                 cartesian: bool = True, require_rest: bool = True) -> LimitReport:
+    """Check a sampled joint trajectory against the FR3's limits at every sample.
+
+    Parameters
+    ----------
+    t
+        (n,) sample times (s), uniformly spaced (normally 1 kHz).
+    q
+        (n, 7) joint positions (rad).
+    dq
+        (n, 7) joint velocities (rad/s).
+    position_margin
+        Distance (rad) to keep from the joint position limits.
+    cartesian
+        Also check the Cartesian flange limits.
+    require_rest
+        Check that the trajectory starts and ends at rest.
+
+    Returns
+    -------
+    LimitReport
+    """
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    dq = np.asarray(dq, dtype=float)
+    n = t.shape[0]
+    if t.ndim != 1 or n < 2:
+        raise ValueError(f"t: expected shape (n,) with n >= 2, got {t.shape}")
+    for name, arr in (("q", q), ("dq", dq)):
+        if arr.shape != (n, 7):
+            raise ValueError(f"{name}: expected shape ({n}, 7), got {arr.shape}")
+    dts = np.diff(t)
+    dt = float(np.median(dts))
+    if not np.allclose(dts, dt, rtol=1e-6, atol=1e-12):
+        raise ValueError("t: samples must be uniformly spaced")
+
+    util: dict[str, tuple[float, ...]] = {}
+    # (time index, order, limit, joint, value, bound) of each limit's first violation
+    firsts: list[tuple[int, int, str, int | None, float, float]] = []
+
+    def record_joint(order: int, name: str, value: NDArray[np.float64],
+                     bad: NDArray[np.bool_], bound: NDArray[np.float64]) -> None:
+        rows = [_first(bad[:, j]) for j in range(7)]
+        cand = [(r, j) for j, r in enumerate(rows) if r is not None]
+        if cand:
+            r, j = min(cand)
+            firsts.append((r, order, name, j + 1, float(value[r, j]), float(bound[r, j])))
+
+    # -- joint position -------------------------------------------------------------------
+    lo = fr3.Q_MIN + position_margin
+    hi = fr3.Q_MAX - position_margin
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    util["joint position"] = tuple(float(v) for v in np.max(np.abs(q - centre) / half, axis=0))
+    bad = (q < lo) | (q > hi)
+    record_joint(0, "joint position", q, bad, np.where(q < lo, lo, hi) * np.ones_like(q))
+
+    # -- joint velocity (position dependent), exported and from differences of q -------------
+    v_lo, v_up = fr3.velocity_limits(q)
+    v_worst = np.zeros(7)
+    best: tuple[int, int, str, int | None, float, float] | None = None
+    for v in (dq, _backward_diff(q, dt)):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(v >= 0.0,
+                             np.where(v_up > 0.0, v / v_up, np.where(v > v_up, np.inf, 0.0)),
+                             np.where(v_lo < 0.0, v / v_lo, np.where(v < v_lo, np.inf, 0.0)))
+        v_worst = np.maximum(v_worst, ratio.max(axis=0))
+        bad = (v > v_up) | (v < v_lo)
+        bound = np.where(v > v_up, v_up, v_lo)
+        before = len(firsts)
+        record_joint(1, "joint velocity", v, bad, bound)
+        if len(firsts) > before:
+            cand = firsts.pop()
+            if best is None or cand[0] < best[0]:
+                best = cand
+    if best is not None:
+        firsts.append(best)
+    util["joint velocity"] = tuple(float(v) for v in v_worst)
+
+    # -- acceleration and jerk by 1 kHz backward differences --------------------------------
+    ddq = _backward_diff(dq, dt)
+    dddq = _backward_diff(ddq, dt)
+    for order, name, val, bmax in ((2, "joint acceleration", ddq, fr3.DDQ_MAX),
+                                   (3, "joint jerk", dddq, fr3.DDDQ_MAX)):
+        util[name] = tuple(float(u) for u in np.max(np.abs(val) / bmax, axis=0))
+        bad = np.abs(val) > bmax
+        record_joint(order, name, np.abs(val), bad, np.broadcast_to(bmax, val.shape))
+
+    # -- Cartesian flange limits ---------------------------------------------------------------
+    if cartesian:
+        J = fr3.jacobian(q)                                             # flange, (n, 6, 7)
+        twist = np.einsum("nij,nj->ni", J, dq)
+        series = {}
+        for kind, sl in (("translation", slice(0, 3)), ("rotation", slice(3, 6))):
+            vel = twist[:, sl]
+            acc = _backward_diff(vel, dt)
+            jerk = _backward_diff(acc, dt)
+            series[f"cartesian {kind} velocity"] = np.linalg.norm(vel, axis=1)
+            series[f"cartesian {kind} acceleration"] = np.linalg.norm(acc, axis=1)
+            series[f"cartesian {kind} jerk"] = np.linalg.norm(jerk, axis=1)
+        for order, (name, bound) in enumerate(CARTESIAN_LIMITS.items(), start=4):
+            val = series[name]
+            util[name] = (float(np.max(val) / bound),)
+            r = _first(val > bound)
+            if r is not None:
+                firsts.append((r, order, name, None, float(val[r]), float(bound)))
+
+    # -- rest at both ends ---------------------------------------------------------------------
+    if require_rest:
+        for order, (name, row) in enumerate((("start at rest", 0), ("end at rest", n - 1)),
+                                            start=20):
+            moving = np.abs(dq[row]) > _REST_TOL
+            if row == n - 1:
+                moving |= np.abs(ddq[row]) * dt > _REST_TOL
+            if moving.any():
+                j = int(np.argmax(moving))
+                firsts.append((row, order, name, j + 1, float(dq[row, j]), 0.0))
+
+    firsts.sort(key=lambda f: (f[0], f[1]))
+    violation = None
+    if firsts:
+        r, _, name, joint, value, bound = firsts[0]
+        violation = LimitViolation(name, joint, float(t[r]), value, bound)
+    violated = tuple(dict.fromkeys(f[2] for f in sorted(firsts, key=lambda f: f[1])))
+    return LimitReport(MappingProxyType(util), violation, violated, float(position_margin))

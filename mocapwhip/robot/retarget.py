@@ -1,0 +1,614 @@
+"""Retarget a human handle path to an FR3 joint trajectory at 1 kHz.
+
+Mapping
+-------
+The whip's plane (x towards the target, z up) is the robot's vertical x-z plane (whip +x is
+robot +x). A handle position ``p = (x, z)`` in the whip plane, with the handle's rest position
+``rest``, becomes the tool point
+
+    (X, Y, Z) = anchor + scale * (p_x - rest_x, 0, p_z - rest_z)
+
+in the robot base frame (m). The tool point (where the whip hangs from the end-plate) lies
+``tool_offset`` beyond the flange along the flange's z axis. During the whole trajectory after
+the lead-in the end-plate keeps one fixed orientation: the tool axis pitched by ``tool_pitch``
+from straight down towards +x, and joint 7 at its home angle.
+
+Defaults (:data:`DEFAULT_ANCHOR`, :data:`DEFAULT_TOOL_OFFSET_M`, :data:`DEFAULT_TOOL_PITCH_RAD`)
+are chosen so that the seed's whole hand box (rest +-0.2 m in x and z) is reachable inside the
+joint limits with at least 0.1 rad to spare; see ``docs/robot.md`` for the search and for why the
+anchor (0.30, 0, 0.70) m, tempting as it is, does not work for the whole box (joint 2 would need
+about -2.0 rad at the box's near, low corner, beyond its -1.78 rad limit).
+
+Timeline (1 kHz, t = k / 1000 s from 0)
+---------------------------------------
+1. lead-in: minimum-jerk joint-space motion from ``home_q`` to the configuration holding the
+   handle at its start point (duration from ``lead_in_s`` or, by default, long enough to stay
+   under 30 % of the joint velocity, acceleration and jerk limits, and at least 1 s);
+2. rest for ``rest_s`` so that the whip hangs still;
+3. the strategy, slowed by ``time_scale >= 1`` if asked (the path's clock runs 1/time_scale as
+   fast; the geometric path is unchanged);
+4. a stop at rest for ``hold_s``.
+
+The lead-in ends, and the strategy starts and ends, at rest; q, dq and ddq are continuous and
+the jerk is bounded. The joint rates during the strategy are exact (closed-form Jacobian of the
+planar arm), not finite differences.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+from ..minjerk import shape
+from . import fr3, ik
+from .limits import DEFAULT_POSITION_MARGIN_RAD, LimitReport, check_limits
+
+__all__ = [
+    "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD", "HIT_DISTANCE_M",
+    "HandlePath", "SampledHandlePath", "RobotTrajectory", "retarget", "retarget_within_limits",
+    "predict_tip_distance", "executed_handle_path",
+]
+
+#: Where the handle's rest position sits in the robot base frame (m).
+DEFAULT_ANCHOR = (0.65, 0.0, 0.25)
+#: Length of the end-plate: tool point beyond the flange along the tool axis (m).
+DEFAULT_TOOL_OFFSET_M = 0.10
+#: Fixed end-plate pitch: tool axis tilted from straight down towards +x (rad), about 43 deg.
+DEFAULT_TOOL_PITCH_RAD = 0.75
+#: A tip closer than this to the target is a hit (seed paper, section II.D).
+HIT_DISTANCE_M = 0.01
+
+_LEAD_IN_FRACTION = 0.3
+_LEAD_IN_MIN_S = 1.0
+
+
+@runtime_checkable
+class HandlePath(Protocol):
+    """A handle path in the whip plane: (n, 2) positions (m) and derivatives at times (s).
+
+    ``t0`` and ``t_end`` (s) bound the movement; before ``t0`` and after ``t_end`` the handle
+    rests (at the start and end point). :class:`mocapwhip.minjerk.MinJerkPath` is one.
+    """
+
+    t0: float
+
+    @property
+    def t_end(self) -> float: ...
+
+    def position(self, t: ArrayLike) -> NDArray[np.float64]: ...
+
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]: ...
+
+    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]: ...
+
+
+def _readonly(a: ArrayLike) -> NDArray[np.float64]:
+    arr = np.array(a, dtype=float, copy=True)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class SampledHandlePath:
+    """A recorded handle path made smooth, starting and ending at rest.
+
+    The samples (positions, velocities and accelerations, e.g. a trial's Kalman-smoothed handle
+    marker in the whip plane) are joined by quintic Hermite pieces, so position, velocity and
+    acceleration are continuous and match the samples. The first and last ``taper_s`` seconds
+    are blended to rest: ``p0 + s(tau) (p(t) - p0)`` at the start and ``p1 + (1 - s(tau)) (p(t)
+    - p1)`` at the end, with ``s`` the minimum-jerk shape, so the path leaves ``p0 = p(t0)`` and
+    reaches ``p1 = p(t_end)`` with zero velocity and acceleration.
+
+    Parameters
+    ----------
+    t
+        (n,) sample times (s), strictly increasing, n >= 4.
+    position, velocity, acceleration
+        (n, 2) samples (m, m/s, m/s^2), (x, z).
+    taper_s
+        Length of each blend to rest (s).
+    """
+
+    t: NDArray[np.float64]
+    position_samples: NDArray[np.float64]
+    velocity_samples: NDArray[np.float64]
+    acceleration_samples: NDArray[np.float64]
+    taper_s: float = 0.2
+    _splines: tuple[Any, Any] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        from scipy.interpolate import BPoly
+
+        t = _readonly(self.t)
+        n = t.shape[0]
+        if t.ndim != 1 or n < 4:
+            raise InputError(f"a sampled handle path needs at least 4 samples, got {t.shape}")
+        if np.any(np.diff(t) <= 0):
+            raise InputError("handle sample times must be strictly increasing")
+        arrs = []
+        for name in ("position_samples", "velocity_samples", "acceleration_samples"):
+            a = _readonly(getattr(self, name))
+            if a.shape != (n, 2):
+                raise InputError(f"{name}: expected shape ({n}, 2), got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
+                raise InputError(f"{name} is not finite at sample {bad} (t = {t[bad]:.3f} s); "
+                                 "was a marker gap too long to fill?")
+            arrs.append(a)
+            object.__setattr__(self, name, a)
+        object.__setattr__(self, "t", t)
+        taper = float(self.taper_s)
+        if not 0.0 < taper <= 0.5 * (t[-1] - t[0]):
+            raise InputError(f"taper_s must be in (0, {0.5 * (t[-1] - t[0]):.3f}] s, got {taper}")
+        object.__setattr__(self, "taper_s", taper)
+        splines = tuple(BPoly.from_derivatives(t, np.stack([arrs[0][:, k], arrs[1][:, k],
+                                                            arrs[2][:, k]], axis=1))
+                        for k in range(2))
+        object.__setattr__(self, "_splines", splines)
+
+    @property
+    def t0(self) -> float:  # type: ignore[override]
+        return float(self.t[0])
+
+    @property
+    def t_end(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def start_point(self) -> NDArray[np.float64]:
+        return self.position_samples[0].copy()
+
+    def _raw(self, t: NDArray[np.float64], order: int) -> NDArray[np.float64]:
+        tc = np.clip(t, self.t[0], self.t[-1])
+        return np.stack([s(tc, order) for s in self._splines], axis=1)
+
+    def derivative(self, t: ArrayLike, order: int) -> NDArray[np.float64]:
+        """The ``order``-th time derivative (0-3) at times ``t`` (s), shape (n, 2)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        raw = [self._raw(t, k) for k in range(order + 1)]
+        out = raw[order].copy()
+        inside = (t >= self.t[0]) & (t <= self.t[-1])
+        if order > 0:
+            out[~inside] = 0.0
+        T = self.taper_s
+        p0, p1 = self._raw(self.t[:1], 0), self._raw(self.t[-1:], 0)
+        for which, (ts, base) in enumerate(((self.t[0], p0), (self.t[-1] - T, p1))):
+            sel = (t >= ts) & (t <= ts + T)
+            if not sel.any():
+                continue
+            tau = (t[sel] - ts) / T
+            # blend weight w = s(tau) at the start, 1 - s(tau) at the end; Leibniz rule
+            acc = np.zeros((int(sel.sum()), 2))
+            for k in range(order + 1):
+                wk = shape(tau, order - k) / T ** (order - k)
+                if which == 1:
+                    wk = (1.0 - wk) if order - k == 0 else -wk
+                f = raw[k][sel] - (base if k == 0 else 0.0)
+                acc += math.comb(order, k) * wk[:, None] * f
+            out[sel] = acc + (base if order == 0 else 0.0)
+        if order == 0:
+            out[t < self.t[0]] = p0[0]
+            out[t > self.t[-1]] = p1[0]
+        return out
+
+    def position(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Handle position (m), shape (n, 2)."""
+        return self.derivative(t, 0)
+
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Handle velocity (m/s), shape (n, 2)."""
+        return self.derivative(t, 1)
+
+    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Handle acceleration (m/s^2), shape (n, 2)."""
+        return self.derivative(t, 2)
+
+    def jerk(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Handle jerk (m/s^3), shape (n, 2)."""
+        return self.derivative(t, 3)
+
+
+@dataclass(frozen=True)
+class RobotTrajectory:
+    """An FR3 joint trajectory at 1 kHz and how it was made (SI units, read-only arrays).
+
+    Attributes
+    ----------
+    t
+        (n,) times (s), exactly ``k / 1000`` from 0.
+    q, dq, ddq
+        (n, 7) joint positions (rad), velocities (rad/s), accelerations (rad/s^2).
+    handle
+        (n, 3) intended tool point (where the whip hangs) in the base frame (m); during the
+        lead-in it is the tool point of the lead-in motion itself.
+    anchor
+        (3,) base-frame position of the handle's rest position (m).
+    scale
+        Scale from whip-plane displacements to robot displacements.
+    rest_point
+        (2,) the handle's rest position in the whip-plane input coordinates (m).
+    tool_offset_m, tool_pitch_rad
+        End-plate length (m) and fixed pitch (rad).
+    home_q
+        (7,) lead-in start (rad).
+    strategy_start_s, strategy_end_s
+        When the strategy starts and ends in the trajectory (s).
+    time_scale
+        Uniform slow-down of the strategy (1.0: human timing).
+    limits
+        Limit check of the whole trajectory.
+    ik_method
+        ``"planar"`` (closed form) or ``"dls"`` (damped least squares).
+    target
+        Target (x, z) in the whip plane relative to the rest position (m), if given.
+    predicted_min_tip_distance_m
+        Minimum tip-target distance of the whip re-simulated under the executed handle path,
+        if computed.
+    notes
+        Human-readable remarks (e.g. why no prediction was made).
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    ddq: NDArray[np.float64]
+    handle: NDArray[np.float64]
+    anchor: NDArray[np.float64]
+    scale: float
+    rest_point: NDArray[np.float64]
+    tool_offset_m: float
+    tool_pitch_rad: float
+    home_q: NDArray[np.float64]
+    strategy_start_s: float
+    strategy_end_s: float
+    time_scale: float
+    limits: LimitReport
+    ik_method: str = "planar"
+    target: tuple[float, float] | None = None
+    predicted_min_tip_distance_m: float | None = None
+    notes: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        for name in ("t", "q", "dq", "ddq", "handle", "anchor", "rest_point", "home_q"):
+            object.__setattr__(self, name, _readonly(getattr(self, name)))
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def target_hit(self) -> bool | None:
+        d = self.predicted_min_tip_distance_m
+        return None if d is None else bool(d < HIT_DISTANCE_M)
+
+
+def _lead_in_duration(dq_total: NDArray[np.float64]) -> float:
+    d = np.abs(dq_total)
+    f = _LEAD_IN_FRACTION
+    need = max(_LEAD_IN_MIN_S,
+               float(np.max(1.875 * d / (f * fr3.DQ_MAX))),
+               float(np.sqrt(np.max(5.7735 * d / (f * fr3.DDQ_MAX)))),
+               float(np.cbrt(np.max(60.0 * d / (f * fr3.DDDQ_MAX)))))
+    return need
+
+
+def _ms(seconds: float) -> int:
+    """Whole samples (1 kHz) covering ``seconds``, robust to float noise."""
+    return int(math.ceil(round(seconds * fr3.SAMPLE_RATE_HZ, 9)))
+
+
+def _fixed_orientation(pitch: float, q7: float) -> NDArray[np.float64]:
+    q = ik.planar_to_full(ik.planar_ik([[0.6, 0.3]], pitch=pitch, tool_offset=0.0), q7)
+    return fr3.flange_pose(q)[0, :3, :3]
+
+
+def _dls_path(points: NDArray[np.float64], R: NDArray[np.float64], seed: NDArray[np.float64],
+              tool_offset: float) -> NDArray[np.float64]:
+    """Joint path through 3-D tool points at a fixed orientation, each solve seeded by the last."""
+    q = np.empty((points.shape[0], 7))
+    cur = seed
+    prev_pt = None
+    for i, p in enumerate(points):
+        if prev_pt is not None and np.array_equal(p, prev_pt):
+            q[i] = cur
+            continue
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = p
+        res = ik.ik_dls(T, cur, tool_offset=tool_offset, null_gain=0.0, tol_m=1e-11,
+                        tol_rad=1e-11)
+        if not res.success:
+            raise InputError(f"no inverse kinematics solution at tool point "
+                             f"({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m: {res.message}")
+        cur = res.q
+        prev_pt = p
+        q[i] = cur
+    return q
+
+
+def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale: float = 1.0,
+             tool_offset: float = DEFAULT_TOOL_OFFSET_M,
+             tool_pitch: float = DEFAULT_TOOL_PITCH_RAD,
+             rest_point: ArrayLike = (0.0, 0.0), home_q: ArrayLike = fr3.HOME_Q,
+             lead_in_s: float | None = None, rest_s: float = 1.0, hold_s: float = 1.0,
+             time_scale: float = 1.0,
+             position_margin: float = DEFAULT_POSITION_MARGIN_RAD) -> RobotTrajectory:
+    """Turn a handle path into a 1 kHz FR3 joint trajectory and check it against every limit.
+
+    Parameters
+    ----------
+    handle
+        The handle path in the whip plane (m), e.g. a :class:`~mocapwhip.minjerk.MinJerkPath`
+        or a :class:`SampledHandlePath`.
+    anchor
+        (3,) base-frame position (m) where the handle's rest position is placed.
+    scale
+        Factor from whip-plane displacements to robot displacements (> 0).
+    tool_offset
+        End-plate length (m): the tool point is this far beyond the flange along its z axis.
+    tool_pitch
+        Fixed end-plate pitch (rad): 0 hangs the tool axis straight down, pi/2 points it to +x.
+    rest_point
+        (2,) the handle's rest position in the path's coordinates (m).
+    home_q
+        (7,) start configuration of the lead-in (rad).
+    lead_in_s
+        Lead-in duration (s); default: long enough to stay under 30 % of the joint limits.
+    rest_s, hold_s
+        Rest before the strategy and stop at rest after it (s).
+    time_scale
+        Uniform slow-down of the strategy (>= 1).
+    position_margin
+        Distance (rad) kept from the joint position limits in the check.
+
+    Returns
+    -------
+    RobotTrajectory
+        With ``limits`` filled in; nothing is raised for a limit violation here.
+
+    Raises
+    ------
+    InputError
+        For bad options or a handle path outside the arm's reach.
+    """
+    anchor_a = np.asarray(anchor, dtype=float)
+    if anchor_a.shape != (3,) or not np.all(np.isfinite(anchor_a)):
+        raise InputError(f"anchor: expected three finite numbers (x, y, z) in m, got {anchor!r}")
+    rest = np.asarray(rest_point, dtype=float)
+    if rest.shape != (2,):
+        raise InputError(f"rest_point: expected (x, z), got {rest_point!r}")
+    home = np.asarray(home_q, dtype=float)
+    if home.shape != (7,):
+        raise InputError(f"home_q: expected 7 joint angles, got shape {home.shape}")
+    for name, val, ok in (("scale", scale, scale > 0), ("tool_offset", tool_offset,
+                          tool_offset >= 0), ("rest_s", rest_s, rest_s >= 0),
+                          ("hold_s", hold_s, hold_s >= 0),
+                          ("time_scale", time_scale, time_scale >= 1.0)):
+        if not (np.isfinite(val) and ok):
+            raise InputError(f"{name} out of range: {val!r}")
+    dt = fr3.DT_S
+    t0, t_end = float(handle.t0), float(handle.t_end)
+    n_strategy = _ms((t_end - t0) * time_scale)
+    n_rest, n_hold = _ms(rest_s), _ms(hold_s)
+
+    def to_robot(p: NDArray[np.float64], order: int) -> NDArray[np.float64]:
+        out = np.zeros((p.shape[0], 3))
+        out[:, [0, 2]] = scale * (p - rest if order == 0 else p) / time_scale**order
+        if order == 0:
+            out += anchor_a
+        return out
+
+    planar = abs(anchor_a[1]) < 1e-12
+    start_pt = to_robot(handle.position([t0]), 0)
+    q7 = float(home[6])
+    if planar:
+        try:
+            q_start = ik.planar_to_full(ik.planar_ik(start_pt[:, [0, 2]], pitch=tool_pitch,
+                                                     tool_offset=tool_offset), q7)[0]
+        except ValueError as exc:
+            raise InputError(f"handle start point: {exc}") from None
+    else:
+        R_fix = _fixed_orientation(tool_pitch, q7)
+        seed = ik.planar_to_full(ik.planar_ik(start_pt[:, [0, 2]], pitch=tool_pitch,
+                                              tool_offset=tool_offset), q7)[0]
+        seed[0] = np.arctan2(start_pt[0, 1], start_pt[0, 0])
+        q_start = _dls_path(start_pt, R_fix, seed, tool_offset)[0]
+
+    lead = lead_in_s if lead_in_s is not None else _lead_in_duration(q_start - home)
+    n_lead = max(1, _ms(lead))
+    k_s = n_lead + n_rest                       # first strategy sample
+    n = k_s + n_strategy + n_hold + 1
+    t = np.arange(n) / fr3.SAMPLE_RATE_HZ
+    T_lead = n_lead * dt
+
+    q = np.empty((n, 7))
+    dq = np.empty((n, 7))
+    ddq = np.empty((n, 7))
+    # 1. lead-in: minimum jerk in joint space
+    tau = t[: n_lead + 1] / T_lead
+    delta = q_start - home
+    q[: n_lead + 1] = home + shape(tau, 0)[:, None] * delta
+    dq[: n_lead + 1] = shape(tau, 1)[:, None] * delta / T_lead
+    ddq[: n_lead + 1] = shape(tau, 2)[:, None] * delta / T_lead**2
+
+    # 2.-4. rest, strategy, stop: the mapped handle path at the path's (scaled) clock
+    ts = t[n_lead:]
+    t_path = t0 + (ts - k_s * dt) / time_scale
+    t_path = np.clip(t_path, t0 - 1.0, t_end + 1.0)
+    pos = to_robot(handle.position(t_path), 0)
+    vel = to_robot(handle.velocity(t_path), 1)
+    acc = to_robot(handle.acceleration(t_path), 2)
+    if planar:
+        try:
+            q3 = ik.planar_ik(pos[:, [0, 2]], pitch=tool_pitch, tool_offset=tool_offset)
+        except ValueError as exc:
+            raise InputError(f"handle path: {exc}") from None
+        dq3, ddq3 = ik.planar_rates(q3, vel[:, [0, 2]], acc[:, [0, 2]])
+        q[n_lead:] = ik.planar_to_full(q3, q7)
+        dq[n_lead:] = ik.planar_to_full(dq3, 0.0)
+        ddq[n_lead:] = ik.planar_to_full(ddq3, 0.0)
+        q[n_lead] = q_start                      # identical up to rounding; make the join exact
+        method = "planar"
+    else:
+        qs = _dls_path(pos, R_fix, q_start, tool_offset)
+        q[n_lead:] = qs
+        dq[n_lead:] = np.gradient(qs, dt, axis=0, edge_order=2)
+        ddq[n_lead:] = np.gradient(dq[n_lead:], dt, axis=0, edge_order=2)
+        method = "dls"
+    dq[n_lead], ddq[n_lead] = 0.0, 0.0
+    dq[-1], ddq[-1] = 0.0, 0.0
+
+    handle_xyz = np.empty((n, 3))
+    handle_xyz[: n_lead] = fr3.tool_pose(q[: n_lead], tool_offset=tool_offset)[:, :3, 3]
+    handle_xyz[n_lead:] = pos
+    report = check_limits(t, q, dq, position_margin=position_margin)
+    return RobotTrajectory(
+        t=t, q=q, dq=dq, ddq=ddq, handle=handle_xyz, anchor=anchor_a, scale=float(scale),
+        rest_point=rest, tool_offset_m=float(tool_offset), tool_pitch_rad=float(tool_pitch),
+        home_q=home, strategy_start_s=k_s * dt, strategy_end_s=k_s * dt + (t_end - t0) * time_scale,
+        time_scale=float(time_scale), limits=report, ik_method=method)
+
+
+#: Limits that slowing the strategy down cannot fix.
+_UNFIXABLE = ("joint position", "start at rest", "end at rest")
+
+
+def _unfixable(report: LimitReport) -> bool:
+    return any(name in _UNFIXABLE for name in report.violated)
+
+
+def retarget_within_limits(handle: HandlePath, /, *, slow_down: bool = False,
+                           max_time_scale: float = 20.0, tolerance: float = 1e-3,
+                           **options: Any) -> RobotTrajectory:
+    """:func:`retarget`, slowing the strategy down uniformly until every limit holds (optional).
+
+    Without ``slow_down`` this is :func:`retarget` at ``time_scale = 1``. With it, the smallest
+    time scale ``s >= 1`` (to ``tolerance`` relative) whose trajectory passes every limit is
+    found by bisection: joint rates scale with 1/s, accelerations with 1/s^2 and jerks with 1/s^3
+    along the unchanged geometric path, so passing is monotone in ``s`` (up to the 1 kHz
+    sampling). Position limits cannot be fixed this way: when one is violated anywhere, the
+    trajectory is returned at ``s = 1`` with its violation.
+
+    Parameters
+    ----------
+    handle
+        The handle path (see :func:`retarget`).
+    slow_down
+        Search for the time scale.
+    max_time_scale
+        Give up above this scale (the returned trajectory then still violates a limit).
+    tolerance
+        Relative precision of the time scale.
+    **options
+        Keyword options of :func:`retarget` (not ``time_scale``).
+
+    Returns
+    -------
+    RobotTrajectory
+    """
+    if "time_scale" in options:
+        raise TypeError("retarget_within_limits() chooses time_scale itself")
+    base = retarget(handle, **options)
+    if not slow_down or base.limits.passed or _unfixable(base.limits):
+        return base
+    lo = 1.0
+    # a first guess from how the utilisation scales, then grow until it passes
+    u = base.limits.utilisation
+    guess = 1.0
+    for name, power in (("joint velocity", 1), ("joint acceleration", 2), ("joint jerk", 3),
+                        ("cartesian translation velocity", 1),
+                        ("cartesian translation acceleration", 2),
+                        ("cartesian translation jerk", 3), ("cartesian rotation velocity", 1),
+                        ("cartesian rotation acceleration", 2), ("cartesian rotation jerk", 3)):
+        if name in u:
+            guess = max(guess, max(u[name]) ** (1.0 / power))
+    hi = min(max(1.0 + tolerance, guess * 1.02), max_time_scale)
+    hi_traj = retarget(handle, time_scale=hi, **options)
+    while not hi_traj.limits.passed:
+        if _unfixable(hi_traj.limits) or hi >= max_time_scale:
+            return hi_traj
+        lo = hi
+        hi = min(2.0 * hi, max_time_scale)
+        hi_traj = retarget(handle, time_scale=hi, **options)
+    while hi / lo - 1.0 > tolerance:
+        mid = math.sqrt(lo * hi)
+        mid_traj = retarget(handle, time_scale=mid, **options)
+        if mid_traj.limits.passed:
+            hi, hi_traj = mid, mid_traj
+        else:
+            lo = mid
+    return hi_traj
+
+
+def executed_handle_path(traj: RobotTrajectory) -> NDArray[np.float64]:
+    """The tool point the joint trajectory actually produces, by forward kinematics, (n, 3) m."""
+    return fr3.tool_pose(traj.q, tool_offset=traj.tool_offset_m)[:, :3, 3]
+
+
+def _min_distance_polyline(points: NDArray[np.float64], target: NDArray[np.float64]) -> float:
+    """Smallest distance (m) from ``target`` (2,) to the polyline through ``points`` (n, 2)."""
+    a, b = points[:-1], points[1:]
+    ab = b - a
+    denom = np.einsum("ij,ij->i", ab, ab)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(denom > 0, np.einsum("ij,ij->i", target - a, ab) / denom, 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    closest = a + s[:, None] * ab
+    return float(np.min(np.linalg.norm(closest - target, axis=1)))
+
+
+def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any = None
+                         ) -> RobotTrajectory:
+    """Re-simulate the whip under the executed handle path and record the tip's closest approach.
+
+    The whip hangs at rest from the handle when the strategy starts (it has had ``rest_s`` to
+    settle) and is simulated until the end of the trajectory with
+    :func:`mocapwhip.whip.simulate`. The handle path is the forward kinematics of the joint
+    trajectory, in the whip plane relative to the anchor (divided by nothing: the whip is
+    physical, so ``target`` is relative to the handle's rest position as the robot executes it;
+    with ``scale = 1`` this is the planner's frame). The closest approach is taken on the tip's
+    1 kHz polyline, not only at its samples.
+
+    Parameters
+    ----------
+    traj
+        The trajectory.
+    target
+        (2,) target (x, z) in m.
+    whip
+        :class:`mocapwhip.whip.WhipParams`; default the engine's default whip.
+
+    Returns
+    -------
+    RobotTrajectory
+        ``traj`` with ``target`` and ``predicted_min_tip_distance_m`` set, or with a note when
+        the whip engine is not available.
+    """
+    tgt = np.asarray(target, dtype=float)
+    if tgt.shape != (2,) or not np.all(np.isfinite(tgt)):
+        raise InputError(f"target: expected (x, z) in m, got {target!r}")
+    target_t = (float(tgt[0]), float(tgt[1]))
+    try:
+        from ..whip import WhipParams, simulate
+    except ImportError as exc:
+        return replace(traj, target=target_t, notes=traj.notes + (
+            f"whip engine not available ({exc}); no tip prediction",))
+    params = WhipParams() if whip is None else whip
+    k0 = int(round(traj.strategy_start_s * fr3.SAMPLE_RATE_HZ))
+    h = executed_handle_path(traj)[k0:]
+    t_rel = traj.t[k0:] - traj.t[k0]
+    x = h[:, 0] - traj.anchor[0]
+    z = h[:, 2] - traj.anchor[2]
+    sim = simulate(params, (t_rel, x, z), t_rel)
+    d = _min_distance_polyline(np.asarray(sim.tip), tgt)
+    return replace(traj, target=target_t, predicted_min_tip_distance_m=d)
+
