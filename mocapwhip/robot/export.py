@@ -304,6 +304,10 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
     RobotLimitError
         A limit is violated (and not allowed); nothing is written.
     """
+    out_csv = Path(out_csv)
+    if Path(input_path).resolve() in (out_csv.resolve(), json_path_for(out_csv).resolve()):
+        raise InputError(f"--out {out_csv} would overwrite the input (ROBOT.json goes beside "
+                         "the CSV with the same stem); choose another name", path=input_path)
     loaded = load_handle(input_path, marker=marker)
     try:
         traj = retarget_within_limits(loaded.path, slow_down=slow_down_to_limits,
