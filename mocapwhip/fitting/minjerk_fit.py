@@ -718,7 +718,7 @@ def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = N
              noise_m: float | None = None, bic_threshold: float = 10.0,
              min_prep_m: float = 0.01, onset_fraction: float = 0.02, pad_s: float = 0.25,
              merge_gap_s: float = 0.5, min_duration_s: float = 0.05, max_nfev: int = 200,
-             trial: str | None = None, marker: str | None = None,
+             window_s: tuple[float, float] | None = None, trial: str | None = None, marker: str | None = None,
              plane: Mapping[str, Any] | None = None) -> HandleFit:
     """Fit both strategies to a handle path given as arrays, and choose one.
 
@@ -746,6 +746,9 @@ def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = N
         Lower bound on every segment's duration (s).
     max_nfev
         Function evaluations per least-squares start.
+    window_s
+        Use only the samples with ``window_s[0] <= t <= window_s[1]`` (s), e.g. to leave out a
+        later movement; default the whole record.
     trial, marker, plane
         Recorded in the result (for FIT.json).
 
@@ -759,6 +762,10 @@ def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = N
         Too few recorded samples, no movement, or shapes that do not match.
     """
     t, raw = _check_path_arrays(t, xz_raw, "xz_raw")
+    keep = np.ones(t.size, dtype=bool)
+    if window_s is not None:
+        keep = (t >= float(window_s[0])) & (t <= float(window_s[1]))
+        t, raw = t[keep], raw[keep]
     n_ok = int(np.all(np.isfinite(raw), axis=1).sum())
     if n_ok == 0:
         raise InputError("handle marker is missing in every frame")
@@ -768,7 +775,10 @@ def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = N
     if xz_smooth is None:
         smooth = _fill_gaps(t, raw)
     else:
-        _, smooth = _check_path_arrays(t, xz_smooth, "xz_smooth")
+        smooth = np.asarray(xz_smooth, dtype=float)
+        if smooth.shape != (keep.size, 2):
+            raise InputError(f"xz_smooth: expected shape ({keep.size}, 2), got {smooth.shape}")
+        smooth = smooth[keep]
         if not np.all(np.isfinite(smooth), axis=1).any():
             smooth = raw
         smooth = _fill_gaps(t, smooth)
@@ -842,7 +852,7 @@ def fit_handle(trial: Any, /, *, marker: str = "handle", **options: Any) -> Hand
         No such marker, too few samples, handle missing throughout, or no movement.
     """
     bad = set(options) - {"noise_m", "bic_threshold", "min_prep_m", "onset_fraction", "pad_s",
-                          "merge_gap_s", "min_duration_s", "max_nfev"}
+                          "merge_gap_s", "min_duration_s", "max_nfev", "window_s"}
     if bad:
         raise TypeError(f"fit_handle() got unexpected keyword arguments: {', '.join(sorted(bad))}")
     j = trial.marker_index(marker)

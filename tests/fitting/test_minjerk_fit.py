@@ -274,6 +274,23 @@ def test_missing_samples_and_time_shift(rng):
         assert shifted.prepare_strike.params[k] == pytest.approx(v, abs=1e-6)
 
 
+def test_window_leaves_out_a_later_movement(rng):
+    """A strike, then (1 s later) a faster return to the start: the speed peak is the return
+    and so is the detected movement; with window_s ending before the return, the fit sees only
+    the strike."""
+    strike = strike_path(x_i=0.0, z_i=0.0, x_f=0.3, z_f=0.1, t_f=0.6, t0=0.6)
+    back = strike_path(x_i=0.3, z_i=0.1, x_f=0.0, z_f=0.0, t_f=0.4, t0=2.2)  # faster
+    t = np.arange(0.0, 3.5, 0.01)
+    clean = np.where((t < 2.0)[:, None], strike.position(t), back.position(t))
+    y = clean + rng.normal(0.0, NOISE_M, clean.shape)
+    whole = fit_path(t, y)
+    assert whole.movement.offset_s > 2.2            # the record's largest span is the return
+    fit = fit_path(t, y, window_s=(0.0, 1.9))
+    assert fit.model == "strike" and fit.movement.window_s[1] <= 1.9
+    pos, dur = param_errors(fit.path, strike)
+    assert max(pos.values()) <= 0.005 and max(dur.values()) <= 0.05
+
+
 def test_fit_handle_uses_the_motion_plane(rng):
     """A trial recorded in a tilted, rotated plane gives the same fit as the plane coordinates."""
     truth = draw_path(rng, "strike")
