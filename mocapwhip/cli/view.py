@@ -1,0 +1,57 @@
+"""``mocapwhip view TRIAL.parquet [--sim SIM.csv] [--robot ROBOT.csv] --rrd OUT.rrd [--spawn]``.
+
+Writes a rerun recording of a trial (:func:`mocapwhip.reports.rerun_log.write_recording`):
+markers, the whip and the handle path in 3-D on the trial's timeline, the simulated whip beside
+the recorded one, handle force and speeds as time series; ``--spawn`` opens the viewer when one
+can run here.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    parser = subparsers.add_parser(
+        "view", help="rerun recording (.rrd) of a trial, its simulation and robot trajectory",
+        description="Write a rerun recording of an ingested trial; optionally with the simulated "
+                    "whip (SIM.csv) and the FR3 joint trajectory (ROBOT.csv).")
+    parser.add_argument("trial", type=Path, help="ingested trial (TRIAL.parquet)")
+    parser.add_argument("--sim", type=Path, default=None, help="SIM.csv of the trial")
+    parser.add_argument("--robot", type=Path, default=None,
+                        help="ROBOT.csv of the trial (ROBOT.json beside it is read too)")
+    parser.add_argument("--whip", type=Path, default=None,
+                        help="WHIP.json for the simulated whip's link lengths "
+                             "(default: inferred from SIM.csv)")
+    parser.add_argument("--sim-offset", type=float, default=0.3, metavar="M",
+                        help="draw the simulated whip this far (m) beside the recorded one "
+                             "along the motion plane's normal (default 0.3; 0 overlays)")
+    parser.add_argument("--rrd", type=Path, required=True, help="recording file to write")
+    parser.add_argument("--spawn", action="store_true",
+                        help="open the rerun viewer on the recording when available")
+    parser.set_defaults(func=run)
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..errors import InputError
+    from ..ingest.trial import read_trial
+    from ..reports.rerun_log import write_recording
+    from ..reports.results import load_robot, load_sim, load_whip_record
+
+    trial = read_trial(args.trial)
+    sim = load_sim(args.sim) if args.sim is not None else None
+    robot = None
+    if args.robot is not None:
+        if not args.robot.exists():
+            raise InputError("file not found", path=args.robot)
+        robot = load_robot(args.robot, args.robot.with_suffix(".json"))
+    lengths = load_whip_record(args.whip).link_length_m if args.whip is not None else None
+    info = write_recording(trial, out=args.rrd, sim=sim, robot=robot, link_lengths=lengths,
+                           sim_offset_m=args.sim_offset, spawn=args.spawn)
+    print(f"recording: {info.path} ({info.n_frames} frames, {len(info.entities)} entities)")
+    if info.viewer:
+        print(info.viewer)
+    return 0

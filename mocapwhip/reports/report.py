@@ -1,0 +1,83 @@
+"""``build_report``: a results folder in, an HTML and a PDF report out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .content import all_missing, assemble
+from .html import write_html
+from .pdf import write_pdf
+from .results import load_results
+from .summary import TrialSummary
+
+__all__ = ["ReportOutput", "build_report"]
+
+
+@dataclass(frozen=True)
+class ReportOutput:
+    """What :func:`build_report` wrote.
+
+    Attributes
+    ----------
+    html, pdf
+        Paths written, or ``None`` when that output was not requested.
+    pdf_pages
+        Number of PDF pages (0 without a PDF).
+    n_figures
+        Figures in the report.
+    missing
+        What the results folder lacked, one line each (the report lists the same).
+    summaries
+        The session summary rows.
+    """
+
+    html: Path | None
+    pdf: Path | None
+    pdf_pages: int
+    n_figures: int
+    missing: tuple[str, ...]
+    summaries: tuple[TrialSummary, ...]
+
+
+def _resolve(choice: str | Path | bool | None, default: Path) -> Path | None:
+    if choice is None or choice is False:
+        return None
+    if choice is True:
+        return default
+    return Path(choice)
+
+
+def build_report(results_dir: str | Path, /, *, html: str | Path | bool | None = True,
+                 pdf: str | Path | bool | None = True) -> ReportOutput:
+    """Write the session report of a results folder.
+
+    Parameters
+    ----------
+    results_dir
+        A results folder (``mocapwhip analyze --out DIR``); every part is optional.
+    html, pdf
+        Output path, ``True`` for the default (``DIR/report.html``, ``DIR/report.pdf``), or
+        ``False``/``None`` to skip that output.
+
+    Raises
+    ------
+    InputError
+        The folder does not exist or holds no results at all.
+    """
+    root = Path(results_dir)
+    res = load_results(root)
+    html_path = _resolve(html, root / "report.html")
+    pdf_path = _resolve(pdf, root / "report.pdf")
+    content = assemble(res)
+    try:
+        if html_path is not None:
+            write_html(content, html_path)
+        pages = 0
+        if pdf_path is not None:
+            _, pages = write_pdf(content, pdf_path)
+        return ReportOutput(html=html_path, pdf=pdf_path, pdf_pages=pages,
+                            n_figures=len(content.figures), missing=tuple(all_missing(content)),
+                            summaries=content.summaries)
+    finally:
+        content.close()

@@ -1,0 +1,257 @@
+"""A rerun recording (``.rrd``) of one trial, with its simulation and robot trajectory.
+
+Entities (lab frame, m; timelines ``time`` (s, the trial's clock), ``frame`` (the trial's own
+frame numbers) and, for the robot, ``robot_time`` (s from the start of ROBOT.csv)):
+
+``world/markers``              every marker's smoothed position per frame (Points3D)
+``world/whip/recorded``        handle and whip link markers as a line strip per frame
+``world/handle/path``          the whole smoothed handle path (static line strip)
+``world/target``               the target marker's mean position (static), when the trial has one
+``world/whip/simulated``       the simulated whip per sample, in the trial's motion plane, moved
+                               ``sim_offset_m`` along the plane normal so it hangs beside the
+                               recorded one
+``plots/speed/handle``, ``plots/speed/tip``   plane speeds (m/s), per frame
+``plots/lambda/x``, ``plots/lambda/z``, ``plots/lambda/norm``   handle force on the whip (N)
+``plots/robot/q1..q7``, ``plots/robot/dq1..dq7``   FR3 joint positions (rad), velocities (rad/s)
+
+Everything is sent with rerun's columnar API (``send_columns``) and written to a temporary file
+that is renamed onto the output when complete.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._io import atomic_path
+from ..errors import InputError
+from ..ingest.trial import Trial
+from .results import RobotRecord, SimRecord
+
+__all__ = ["RecordingInfo", "write_recording", "simulated_points", "spawn_viewer"]
+
+APPLICATION_ID = "mocapwhip"
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """What :func:`write_recording` wrote: the path, rows per entity, and the viewer message."""
+
+    path: Path
+    n_frames: int
+    entities: Mapping[str, int] = field(default_factory=dict)
+    viewer: str = ""
+
+
+def simulated_points(sim: SimRecord, *, link_lengths: NDArray[np.float64] | None = None
+                     ) -> NDArray[np.float64]:
+    """Every link end of a simulated whip, (n, N+1, 2) plane coordinates (m), handle first.
+
+    Joint angles ``q`` (rad) are relative, the first from straight down; the absolute angle of
+    link j is ``sum(q[:j])``. Without ``link_lengths`` (m, (N,)) uniform links are assumed with
+    the length that best reproduces SIM.csv's own tip path (least squares), and the rotation
+    sense (towards +x or -x for positive angles) is the one that matches the tip. Without joint
+    angles the whip is drawn as the segment from handle to tip.
+    """
+    n, nq = sim.q.shape
+    if nq == 0:
+        return np.stack([sim.handle, sim.tip], axis=1)
+    theta = np.cumsum(sim.q, axis=1)
+    rel = sim.tip - sim.handle
+    best = None
+    for sense in (1.0, -1.0):
+        d = np.stack([sense * np.sin(theta), -np.cos(theta)], axis=-1)  # (n, N, 2)
+        if link_lengths is None:
+            dsum = d.sum(axis=1)
+            denom = float(np.sum(dsum * dsum))
+            length = float(np.sum(dsum * rel) / denom) if denom > 0 else 0.05
+            lengths = np.full(nq, length)
+        else:
+            lengths = np.broadcast_to(np.asarray(link_lengths, float), (nq,))
+        pts = sim.handle[:, None, :] + np.cumsum(d * lengths[None, :, None], axis=1)
+        resid = float(np.nanmean(np.sum((pts[:, -1] - sim.tip) ** 2, axis=1)))
+        if best is None or resid < best[0]:
+            best = (resid, pts)
+    assert best is not None
+    return np.concatenate([sim.handle[:, None, :], best[1]], axis=1)
+
+
+def _plane_to_lab(trial: Trial, xz: NDArray[np.float64], offset_m: float) -> NDArray[np.float64]:
+    p = trial.plane
+    return (p.origin + xz[..., :1] * p.x_axis + xz[..., 1:2] * p.z_axis
+            + offset_m * p.normal)
+
+
+def _colours(trial: Trial) -> NDArray[np.uint8]:
+    role_of = {mk: r for r, mk in trial.roles.items()}
+    links = trial.link_markers()
+    out = np.empty((len(trial.markers), 4), np.uint8)
+    for j, mk in enumerate(trial.markers):
+        role = role_of.get(mk, "")
+        if role == "handle":
+            out[j] = (220, 40, 40, 255)
+        elif role == "target":
+            out[j] = (40, 170, 60, 255)
+        elif mk in links:
+            f = links.index(mk) / max(1, len(links) - 1)
+            out[j] = (int(40 + 200 * f), int(90 + 60 * f), int(220 - 180 * f), 255)
+        else:
+            out[j] = (150, 150, 150, 255)
+    return out
+
+
+def spawn_viewer(path: str | Path) -> str:
+    """Open the rerun viewer on ``path`` when one can run here; return what happened."""
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not Path(exe).exists():
+        return f"no rerun viewer found; install rerun-sdk and run: rerun {path}"
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        return f"no display available to open the viewer; open it elsewhere with: rerun {path}"
+    try:
+        subprocess.Popen([exe, str(path)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, start_new_session=True)
+    except OSError as exc:
+        return f"could not start the viewer ({exc}); run: rerun {path}"
+    return f"viewer started: rerun {path}"
+
+
+def write_recording(trial: Trial, /, *, out: str | Path, sim: SimRecord | None = None,
+                    robot: RobotRecord | None = None,
+                    link_lengths: NDArray[np.float64] | None = None,
+                    sim_offset_m: float = 0.3, spawn: bool = False) -> RecordingInfo:
+    """Write a rerun recording of ``trial`` (and ``sim``, ``robot``) to ``out`` atomically.
+
+    Parameters
+    ----------
+    trial
+        The ingested trial; its markers are logged in the lab frame (m).
+    out
+        The ``.rrd`` file to write.
+    sim
+        A simulation of the trial (SIM.csv, motion-plane coordinates on the trial's clock).
+    robot
+        An FR3 export (ROBOT.csv); logged on its own ``robot_time`` timeline.
+    link_lengths
+        (N,) m, for drawing the simulated whip; inferred from SIM.csv when not given.
+    sim_offset_m
+        Distance (m) along the motion plane's normal at which the simulated whip is drawn beside
+        the recorded one (0 overlays them).
+    spawn
+        Open the viewer on the written file when one is available.
+    """
+    import rerun as rr
+
+    if trial.n_frames == 0:
+        raise InputError(f"trial {trial.name!r} has no frames to record")
+    out = Path(out)
+    entities: dict[str, int] = {}
+    n = trial.n_frames
+    t = trial.time
+    colours = _colours(trial)
+    with atomic_path(out) as tmp:
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{trial.name}")
+        rec.save(tmp)
+        try:
+            frame_idx = [rr.TimeColumn("time", duration=t),
+                         rr.TimeColumn("frame", sequence=trial.frame)]
+            pos = trial.positions
+            ok = np.isfinite(pos).all(axis=2)  # (n, m)
+            counts = ok.sum(axis=1)
+            pts = pos[ok]
+            cols = np.broadcast_to(colours[None], (n, *colours.shape))[ok]
+            rec.send_columns("world/markers", indexes=frame_idx,
+                             columns=[*rr.Points3D.columns(positions=pts, colors=cols,
+                                                           radii=np.full(len(pts), 0.008,
+                                                                         np.float32)
+                                                           ).partition(counts)])
+            entities["world/markers"] = n
+
+            chain = []
+            try:
+                chain.append(trial.marker_index("handle"))
+            except InputError:
+                pass
+            chain += [trial.markers.index(mk) for mk in trial.link_markers()]
+            if len(chain) >= 2:
+                strips = [pos[i, chain][np.isfinite(pos[i, chain]).all(axis=1)] for i in range(n)]
+                rec.send_columns("world/whip/recorded", indexes=frame_idx,
+                                 columns=rr.LineStrips3D.columns(
+                                     strips=strips, colors=np.tile([[60, 110, 220, 255]], (n, 1)),
+                                     radii=np.full(n, 0.004, np.float32)).partition(np.ones(n, int)))
+                entities["world/whip/recorded"] = n
+            if "handle" in trial.roles:
+                hp = pos[:, trial.marker_index("handle")]
+                hp = hp[np.isfinite(hp).all(axis=1)]
+                rec.log("world/handle/path", rr.LineStrips3D([hp], colors=[[220, 40, 40, 160]],
+                                                             radii=[0.002]), static=True)
+                entities["world/handle/path"] = 1
+            if "target" in trial.roles:
+                tp = trial.raw[:, trial.marker_index("target")]
+                tp = tp[np.isfinite(tp).all(axis=1)]
+                if len(tp):
+                    rec.log("world/target", rr.Points3D([tp.mean(axis=0)], colors=[[40, 170, 60, 255]],
+                                                        radii=[0.02]), static=True)
+                    entities["world/target"] = 1
+
+            for role in ("handle", "tip"):
+                try:
+                    j = trial.marker_index(role)
+                except InputError:
+                    continue
+                v = trial.plane.vectors_to_plane(trial.velocities[:, j])
+                speed = np.hypot(v[:, 0], v[:, 1])
+                rec.send_columns(f"plots/speed/{role}", indexes=frame_idx,
+                                 columns=rr.Scalars.columns(scalars=speed))
+                entities[f"plots/speed/{role}"] = n
+
+            if sim is not None and sim.t.size:
+                _log_sim(rec, rr, trial, sim, link_lengths, sim_offset_m, entities)
+            if robot is not None and robot.has_trajectory:
+                ridx = [rr.TimeColumn("robot_time", duration=robot.t)]
+                for i in range(robot.q.shape[1]):
+                    rec.send_columns(f"plots/robot/q{i + 1}", indexes=ridx,
+                                     columns=rr.Scalars.columns(scalars=robot.q[:, i]))
+                    rec.send_columns(f"plots/robot/dq{i + 1}", indexes=ridx,
+                                     columns=rr.Scalars.columns(scalars=robot.dq[:, i]))
+                    entities[f"plots/robot/q{i + 1}"] = robot.t.size
+                    entities[f"plots/robot/dq{i + 1}"] = robot.t.size
+            rec.flush()
+        finally:
+            rec.disconnect()
+    viewer = spawn_viewer(out) if spawn else ""
+    return RecordingInfo(path=out, n_frames=n, entities=MappingProxyType(entities), viewer=viewer)
+
+
+def _log_sim(rec, rr, trial: Trial, sim: SimRecord, link_lengths, offset: float,
+             entities: dict[str, int]) -> None:
+    # Keep at most about one simulated sample per trial frame (the viewer scrubs by frame).
+    dt_trial = float(np.median(np.diff(trial.time))) if trial.n_frames > 1 else 0.01
+    dt_sim = float(np.median(np.diff(sim.t))) if sim.t.size > 1 else dt_trial
+    step = max(1, int(round(dt_trial / dt_sim))) if dt_sim > 0 else 1
+    sel = np.arange(0, sim.t.size, step)
+    pts2 = simulated_points(sim, link_lengths=link_lengths)[sel]
+    pts3 = _plane_to_lab(trial, pts2, offset)
+    ns = sel.size
+    idx = [rr.TimeColumn("time", duration=sim.t[sel])]
+    rec.send_columns("world/whip/simulated", indexes=idx,
+                     columns=rr.LineStrips3D.columns(
+                         strips=list(pts3), colors=np.tile([[230, 120, 30, 255]], (ns, 1)),
+                         radii=np.full(ns, 0.004, np.float32)).partition(np.ones(ns, int)))
+    entities["world/whip/simulated"] = ns
+    full = [rr.TimeColumn("time", duration=sim.t)]
+    lam = sim.lam
+    for name, values in (("x", lam[:, 0]), ("z", lam[:, 1]),
+                         ("norm", np.hypot(lam[:, 0], lam[:, 1]))):
+        rec.send_columns(f"plots/lambda/{name}", indexes=full,
+                         columns=rr.Scalars.columns(scalars=values))
+        entities[f"plots/lambda/{name}"] = sim.t.size

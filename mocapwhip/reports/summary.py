@@ -1,0 +1,297 @@
+"""The numbers a report shows: per-trial summary values computed from loaded results.
+
+Pure functions over the dataclasses of :mod:`mocapwhip.reports.results`. Conventions:
+
+- Speeds are the norm of the smoothed marker velocity in the motion plane (m/s).
+- The minimum tip distance to the target uses the smoothed tip path in the motion plane (gaps
+  filled by the smoother count; frames left missing do not), and a hit is a minimum distance
+  below :data:`~mocapwhip.reports.results.HIT_THRESHOLD_M` (1 cm, the seed's definition).
+- The model tip error is the distance between the simulated tip and the *recorded* (raw) tip
+  samples in the motion plane, at the trial's frames inside the simulated time span; missing
+  recorded samples are excluded, not filled. When WHIP.json's identification block holds a
+  value for the trial, that value is the one reported (it is what identification minimised);
+  the simulation gives the error over time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .results import (HIT_THRESHOLD_M, TIP_ERROR_LIMIT_M, RobotRecord, SimRecord, TrialResults,
+                      WhipRecord)
+
+__all__ = ["Fr3Limits", "fr3_limits", "TrialSummary", "summarize_trial", "tip_error_series",
+           "robot_utilisation", "position_dependent_velocity_limits"]
+
+
+@dataclass(frozen=True)
+class Fr3Limits:
+    """FR3 joint limits (rad, rad/s, rad/s², rad/s³), each shape (7,), and where they came from.
+
+    ``vel_a``, ``vel_k``, ``vel_qu``, ``vel_ql`` are the coefficients of libfranka's
+    position-dependent joint velocity limits (see :func:`position_dependent_velocity_limits`).
+    """
+
+    q_min: NDArray[np.float64]
+    q_max: NDArray[np.float64]
+    dq_max: NDArray[np.float64]
+    ddq_max: NDArray[np.float64]
+    dddq_max: NDArray[np.float64]
+    vel_a: NDArray[np.float64]
+    vel_k: NDArray[np.float64]
+    vel_qu: NDArray[np.float64]
+    vel_ql: NDArray[np.float64]
+    source: str
+
+
+# Fallback table, used only while `mocapwhip.robot.fr3` is absent. Values from Franka's FR3
+# documentation (frankaemika/docs: control-parameters-joint-fr3.csv) and libfranka 0.15
+# (include/franka/rate_limiting.h) for the position-dependent velocity limits.
+_FALLBACK = {
+    "q_max": (2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159),
+    "q_min": (-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159),
+    "dq_max": (2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26),
+    "ddq_max": (10.0,) * 7,
+    "dddq_max": (5000.0,) * 7,
+    "vel_a": (-0.30, -0.20, -0.20, -0.30, -0.35, -0.35, -0.35),
+    "vel_k": (12.0, 5.17, 7.00, 8.00, 34.0, 11.0, 34.0),
+    "vel_qu": (2.7501, 1.7918, 2.9065, -0.1458, 2.8101, 4.5205, 3.0196),
+    "vel_ql": (-2.7501, -1.7918, -2.9065, -3.0481, -2.8101, 0.54092, -3.0196),
+}
+
+# Names the robot module may use for each limit (first found wins).
+_ALIASES = {
+    "q_max": ("Q_MAX", "JOINT_POSITION_MAX", "q_max"),
+    "q_min": ("Q_MIN", "JOINT_POSITION_MIN", "q_min"),
+    "dq_max": ("DQ_MAX", "JOINT_VELOCITY_MAX", "dq_max"),
+    "ddq_max": ("DDQ_MAX", "JOINT_ACCELERATION_MAX", "ddq_max"),
+    "dddq_max": ("DDDQ_MAX", "JOINT_JERK_MAX", "dddq_max"),
+    "vel_a": ("VEL_LIMIT_A", "VELOCITY_LIMIT_A", "DQ_LIMIT_A"),
+    "vel_k": ("VEL_LIMIT_K", "VELOCITY_LIMIT_K", "DQ_LIMIT_K"),
+    "vel_qu": ("VEL_LIMIT_QU", "VELOCITY_LIMIT_QU", "DQ_LIMIT_QU"),
+    "vel_ql": ("VEL_LIMIT_QL", "VELOCITY_LIMIT_QL", "DQ_LIMIT_QL"),
+}
+
+
+def fr3_limits() -> Fr3Limits:
+    """The FR3 joint limits: from :mod:`mocapwhip.robot.fr3` when it provides them, else the
+    documented fallback table of this module (``source`` says which)."""
+    values: dict[str, NDArray[np.float64]] = {}
+    source = "fallback table in mocapwhip.reports.summary (Franka FR3 datasheet, libfranka 0.15)"
+    try:
+        from ..robot import fr3 as _fr3  # type: ignore[attr-defined]
+    except Exception:  # module absent (or broken): use the fallback
+        _fr3 = None
+    used_module = False
+    for key, default in _FALLBACK.items():
+        arr = None
+        if _fr3 is not None:
+            for alias in _ALIASES[key]:
+                val = getattr(_fr3, alias, None)
+                if val is not None:
+                    try:
+                        cand = np.asarray(val, float).reshape(-1)
+                    except (TypeError, ValueError):
+                        continue
+                    if cand.shape == (7,):
+                        arr = cand
+                        used_module = True
+                        break
+        values[key] = np.asarray(default, float) if arr is None else arr
+    if used_module:
+        source = "mocapwhip.robot.fr3"
+    for v in values.values():
+        v.setflags(write=False)
+    return Fr3Limits(source=source, **values)
+
+
+def position_dependent_velocity_limits(q: NDArray[np.float64], lim: Fr3Limits
+                                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """libfranka's position-dependent joint velocity limits at joint positions ``q`` (n, 7) rad.
+
+    Returns ``(lower, upper)``, each (n, 7) rad/s:
+    ``upper = min(dq_max, max(0, a + sqrt(max(0, k (qu - q))))) - 0.001`` and
+    ``lower = max(-dq_max, min(0, -a - sqrt(max(0, k (q - ql))))) + 0.001``.
+    """
+    q = np.asarray(q, float)
+    up = np.minimum(lim.dq_max, np.maximum(0.0, lim.vel_a + np.sqrt(np.maximum(
+        0.0, lim.vel_k * (lim.vel_qu - q))))) - 0.001
+    lo = np.maximum(-lim.dq_max, np.minimum(0.0, -lim.vel_a - np.sqrt(np.maximum(
+        0.0, lim.vel_k * (q - lim.vel_ql))))) + 0.001
+    return lo, up
+
+
+def robot_utilisation(robot: RobotRecord, lim: Fr3Limits) -> dict[str, NDArray[np.float64]]:
+    """Per-joint utilisation (7,) of each joint limit computed from the exported trajectory.
+
+    ``position``: how far into its range each joint goes, max over samples of
+    ``|q - centre| / half-range`` (1 = at a limit); ``velocity``, ``acceleration``, ``jerk``:
+    max |value| / limit, with acceleration and jerk from 1 kHz backward differences of ``dq``
+    (as libfranka's rate limiter forms them). Empty mapping without a trajectory.
+    """
+    if not robot.has_trajectory or robot.t.size < 3:
+        return {}
+    centre = 0.5 * (lim.q_max + lim.q_min)
+    half = 0.5 * (lim.q_max - lim.q_min)
+    dt = np.diff(robot.t)
+    ddq = np.diff(robot.dq, axis=0) / dt[:, None]
+    dddq = np.diff(ddq, axis=0) / dt[1:, None]
+    return {
+        "position": np.nanmax(np.abs(robot.q - centre) / half, axis=0),
+        "velocity": np.nanmax(np.abs(robot.dq), axis=0) / lim.dq_max,
+        "acceleration": np.nanmax(np.abs(ddq), axis=0) / lim.ddq_max,
+        "jerk": np.nanmax(np.abs(dddq), axis=0) / lim.dddq_max,
+    }
+
+
+def tip_error_series(tr: TrialResults) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+    """Simulated versus recorded (raw) tip distance over time.
+
+    Returns ``(t, error)`` (s, m), each (k,), at the trial's frames within the simulated span
+    where the recorded tip sample exists; ``None`` without a trial, tip marker or simulation.
+    """
+    if tr.trial is None or tr.sim is None or tr.sim.t.size < 2:
+        return None
+    try:
+        rec = tr.trial.plane_positions("tip", raw=True)
+    except (ValueError, KeyError):
+        return None
+    t = tr.trial.time
+    sim = tr.sim
+    inside = (t >= sim.t[0]) & (t <= sim.t[-1]) & np.isfinite(rec).all(axis=1)
+    if not inside.any():
+        return np.zeros(0), np.zeros(0)
+    ts = t[inside]
+    sx = np.interp(ts, sim.t, sim.tip[:, 0])
+    sz = np.interp(ts, sim.t, sim.tip[:, 1])
+    err = np.hypot(sx - rec[inside, 0], sz - rec[inside, 1])
+    return ts, err
+
+
+@dataclass(frozen=True)
+class TrialSummary:
+    """One row of the session summary (SI units; NaN / ``None`` where unknown).
+
+    ``robot_status`` is one of ``"exported"``, ``"exported (slowed x<f>)"``, ``"refused"``,
+    ``"missing"``; ``max_utilisation`` is the largest limit utilisation (fraction) with
+    ``max_utilisation_of`` naming the limit and joint.
+    """
+
+    name: str
+    strategy: str | None
+    rmse_m: float
+    r2: float
+    target: tuple[float, float] | None
+    min_tip_distance_m: float
+    hit: bool | None
+    peak_handle_speed_mps: float
+    peak_tip_speed_mps: float
+    tip_error_mean_m: float
+    tip_error_source: str
+    passes_5cm: bool | None
+    robot_status: str
+    max_utilisation: float
+    max_utilisation_of: str
+
+
+def _peak_speed(tr: TrialResults, role: str) -> float:
+    if tr.trial is None:
+        return math.nan
+    try:
+        j = tr.trial.marker_index(role)
+    except (ValueError, KeyError):
+        return math.nan
+    v = tr.trial.plane.vectors_to_plane(tr.trial.velocities[:, j, :])
+    s = np.hypot(v[:, 0], v[:, 1])
+    return float(np.nanmax(s)) if np.isfinite(s).any() else math.nan
+
+
+def _min_distance(tr: TrialResults) -> float:
+    if tr.trial is None or tr.target is None:
+        return math.nan
+    try:
+        tip = tr.trial.plane_positions("tip")
+    except (ValueError, KeyError):
+        return math.nan
+    d = np.hypot(tip[:, 0] - tr.target[0], tip[:, 1] - tr.target[1])
+    return float(np.nanmin(d)) if np.isfinite(d).any() else math.nan
+
+
+def robot_status(robot: RobotRecord | None) -> str:
+    """A short status word for a robot export (see :class:`TrialSummary`)."""
+    if robot is None:
+        return "missing"
+    meta = robot.meta
+    refused = bool(meta.get("refused")) or str(meta.get("status", "")).lower() == "refused"
+    if refused or not robot.has_trajectory:
+        return "refused"
+    ts = robot.time_scale
+    if math.isfinite(ts) and abs(ts - 1.0) > 1e-9:
+        return f"exported (slowed x{ts:.2f})"
+    return "exported"
+
+
+def _max_util(util: Mapping[str, NDArray[np.float64]]) -> tuple[float, str]:
+    best, what = math.nan, ""
+    for limit, arr in util.items():
+        a = np.asarray(arr, float)
+        if a.size == 0 or not np.isfinite(a).any():
+            continue
+        j = int(np.nanargmax(a))
+        if not (a[j] <= best):  # also true while best is NaN
+            best = float(a[j])
+            what = f"J{j + 1} {limit}" if a.size > 1 else limit
+    return best, what
+
+
+def summarize_trial(tr: TrialResults, *, whip: WhipRecord | None = None,
+                    limits: Fr3Limits | None = None) -> TrialSummary:
+    """Compute a trial's summary row (see the module docstring for the definitions)."""
+    strategy = rmse = r2 = None
+    if tr.fit is not None:
+        strategy = tr.fit.model
+        chosen = tr.fit.chosen
+        rmse = chosen.rmse_m if chosen is not None else math.nan
+        r2 = chosen.r2 if chosen is not None else math.nan
+    dmin = _min_distance(tr)
+    if not math.isfinite(dmin) and tr.robot is not None:
+        for key in ("min_tip_distance_m", "predicted_min_tip_distance_m", "min_distance_m"):
+            if key in tr.robot.meta:
+                try:
+                    dmin = float(tr.robot.meta[key])
+                except (TypeError, ValueError):
+                    pass
+                break
+    hit = None if not math.isfinite(dmin) else bool(dmin < HIT_THRESHOLD_M)
+
+    err_mean, src = math.nan, ""
+    entry = whip.trial_identification(tr.name) if whip is not None else None
+    if entry is not None and entry.get("tip_error_mean_m") is not None:
+        err_mean, src = float(entry["tip_error_mean_m"]), "identification"
+    else:
+        series = tip_error_series(tr)
+        if series is not None and series[1].size:
+            err_mean, src = float(np.mean(series[1])), "simulation"
+    passes = None if not math.isfinite(err_mean) else bool(err_mean < TIP_ERROR_LIMIT_M)
+    if entry is not None and isinstance(entry.get("passes_5cm"), bool) and src == "identification":
+        passes = bool(entry["passes_5cm"])
+
+    util_value, util_of = math.nan, ""
+    if tr.robot is not None:
+        util: Mapping[str, Any] = tr.robot.utilisation()
+        if not util and limits is not None:
+            util = robot_utilisation(tr.robot, limits)
+        util_value, util_of = _max_util(util)
+    return TrialSummary(
+        name=tr.name, strategy=strategy, rmse_m=math.nan if rmse is None else float(rmse),
+        r2=math.nan if r2 is None else float(r2), target=tr.target, min_tip_distance_m=dmin,
+        hit=hit, peak_handle_speed_mps=_peak_speed(tr, "handle"),
+        peak_tip_speed_mps=_peak_speed(tr, "tip"), tip_error_mean_m=err_mean,
+        tip_error_source=src, passes_5cm=passes, robot_status=robot_status(tr.robot),
+        max_utilisation=util_value, max_utilisation_of=util_of)

@@ -1,0 +1,56 @@
+"""``mocapwhip report`` and ``mocapwhip view`` in-process."""
+
+from __future__ import annotations
+
+from mocapwhip.cli import main
+
+from reports_synthetic import build_results
+
+
+def test_report_cli_defaults_inside_results(tmp_path, rng, capsys):
+    root = tmp_path / "r"
+    build_results(root, rng, parts=("ingest", "fits", "whip"))
+    assert main(["report", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert (root / "report.html").exists() and (root / "report.pdf").exists()
+    assert "HTML report" in out and "strike01: strike" in out and "no hit map" in out
+
+
+def test_report_cli_paths_and_bad_folder(tmp_path, rng, capsys):
+    root = tmp_path / "r"
+    build_results(root, rng, parts=("ingest",))
+    html = tmp_path / "x" / "a.html"
+    assert main(["report", str(root), "--html", str(html), "--no-pdf"]) == 0
+    assert html.exists() and not (root / "report.pdf").exists()
+    capsys.readouterr()
+    assert main(["report", str(tmp_path / "missing")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "results folder not found" in err[0]
+
+
+def test_view_cli(tmp_path, rng, capsys, monkeypatch):
+    root = tmp_path / "r"
+    build_results(root, rng, parts=("ingest", "sims", "robot"))
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    rrd = tmp_path / "o" / "t.rrd"
+    rc = main(["view", str(root / "ingest" / "strike01.parquet"), "--sim",
+               str(root / "sims" / "strike01.csv"), "--robot", str(root / "robot" / "strike01.csv"),
+               "--rrd", str(rrd), "--spawn"])
+    assert rc == 0 and rrd.stat().st_size > 10000
+    out = capsys.readouterr().out
+    assert "301 frames" in out
+    assert "viewer" in out  # no display here: a message, not a failure
+
+
+def test_view_cli_bad_input(tmp_path, rng, capsys):
+    root = tmp_path / "r"
+    build_results(root, rng, parts=("ingest",))
+    bad = tmp_path / "bad.csv"
+    bad.write_text("a,b\n1,2\n")
+    rc = main(["view", str(root / "ingest" / "strike01.parquet"), "--sim", str(bad),
+               "--rrd", str(tmp_path / "t.rrd")])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.csv" in err[0] and "missing columns" in err[0]
+    assert not (tmp_path / "t.rrd").exists()

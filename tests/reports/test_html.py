@@ -1,0 +1,85 @@
+"""The HTML report: one self-contained file that embeds every figure and shows the numbers."""
+
+from __future__ import annotations
+
+import base64
+from html.parser import HTMLParser
+
+from mocapwhip.reports import build_report
+
+
+class _Collect(HTMLParser):
+    def __init__(self) -> None:
+        super().__init__()
+        self.imgs: list[str] = []
+        self.links: list[str] = []
+        self.scripts = 0
+        self.external: list[str] = []
+        self.text: list[str] = []
+        self.ids: set[str] = set()
+        self.stack: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if "id" in a:
+            self.ids.add(a["id"])
+        if tag == "img":
+            self.imgs.append(a.get("src", ""))
+        if tag == "script":
+            self.scripts += 1
+        for key in ("href", "src"):
+            v = a.get(key)
+            if v is not None and tag != "img":
+                self.links.append(v)
+            if v is not None and not (v.startswith("#") or v.startswith("data:")):
+                self.external.append(v)
+        if tag == "link":
+            self.external.append(str(a))
+
+    def handle_data(self, data):
+        if data.strip():
+            self.text.append(data.strip())
+
+
+def test_html_is_self_contained_and_embeds_every_figure(built_report):
+    root, _, out = built_report
+    html = out.html.read_text(encoding="utf-8")
+    p = _Collect()
+    p.feed(html)
+    p.close()
+    assert p.external == [] and p.scripts == 0
+    assert len(p.imgs) == out.n_figures == 9
+    for src in p.imgs:
+        assert src.startswith("data:image/png;base64,")
+        png = base64.b64decode(src.split(",", 1)[1], validate=True)
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
+    # every in-page link points to an element of the page
+    assert p.links and all(href[1:] in p.ids for href in p.links)
+    assert "url(" not in html and "@import" not in html
+
+
+def test_html_contains_the_summary_numbers(built_report):
+    root, _, out = built_report
+    p = _Collect()
+    p.feed(out.html.read_text(encoding="utf-8"))
+    cells = set(p.text)
+    from mocapwhip.reports.content import _summary_row
+
+    for s in out.summaries:
+        for cell in _summary_row(s):
+            assert cell in cells, cell
+    # the strike01 row in closed-form terms: RMSE 1.23 mm, R² 0.9987, peak handle 1.875 D / t_f
+    assert {"1.23", "0.9987", "0.59", "hit", "pass", "exported"} <= cells
+
+
+def test_missing_parts_are_listed_not_fatal(tmp_path, rng):
+    from reports_synthetic import build_results
+
+    root = tmp_path / "r"
+    build_results(root, rng, parts=("ingest",))
+    out = build_report(root, pdf=False)
+    assert out.pdf is None and out.html == root / "report.html"
+    html = out.html.read_text(encoding="utf-8")
+    assert "no hit map" in html and "no whip.json" in html and "no handle fit" in html
+    # coverage and handle path (no fit) per trial are still drawn
+    assert html.count("<img ") == out.n_figures == 4

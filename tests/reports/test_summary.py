@@ -1,0 +1,88 @@
+"""Summary numbers against closed forms of the synthetic folder."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mocapwhip.reports.results import load_results
+from mocapwhip.reports.summary import (fr3_limits, position_dependent_velocity_limits,
+                                       robot_utilisation, summarize_trial, tip_error_series)
+
+from reports_synthetic import (PREP_TIP_ERROR, ROBOT_A, ROBOT_MOVE, SIM_OFFSET_X, STRIKE, TARGET_OFFSET,
+                      TIP_GAP)
+
+
+def _by_name(res):
+    return {t.name: t for t in res.trials}
+
+
+def test_peak_speeds_and_target_distance(results_dir):
+    root, truth = results_dir
+    res = load_results(root)
+    tr = _by_name(res)["strike01"]
+    s = summarize_trial(tr, whip=res.whip, limits=fr3_limits())
+    d = np.hypot(STRIKE["x_f"] - STRIKE["x_i"], STRIKE["z_f"] - STRIKE["z_i"])
+    # minimum-jerk peak speed 1.875 D / t_f, sampled exactly at tau = 0.5 (t = 1.0 s)
+    assert abs(s.peak_handle_speed_mps - 1.875 * d / STRIKE["t_f"]) < 1e-9
+    tv = truth["strike01"].tip_v
+    assert abs(s.peak_tip_speed_mps - np.hypot(tv[:, 0], tv[:, 1]).max()) < 1e-9
+    # the target sits 4 mm beside the tip at t = 2 s; the marker mean carries ~0.1 mm noise
+    tip = truth["strike01"].tip
+    tgt = np.asarray(tr.target)
+    expect = np.hypot(*(tip - tgt).T).min()
+    assert abs(s.min_tip_distance_m - expect) < 1e-12
+    assert abs(s.min_tip_distance_m - np.linalg.norm(TARGET_OFFSET)) < 5e-4
+    assert s.hit is True
+    assert s.strategy == "strike" and s.rmse_m == 0.00123 and s.r2 == 0.99871
+
+
+def test_tip_error_excludes_missing_recorded_samples(results_dir):
+    root, _ = results_dir
+    res = load_results(root)
+    tr = _by_name(res)["strike01"]
+    ts, err = tip_error_series(tr)
+    # the simulation is thrown 1 m off only while the recorded tip is missing: excluded
+    assert err.size == 301 - (TIP_GAP.stop - TIP_GAP.start)
+    assert err.max() < SIM_OFFSET_X + 0.005
+    # offset 2 cm in x, recorded noise 1 mm: mean within 0.5 mm of 2 cm
+    assert abs(err.mean() - SIM_OFFSET_X) < 5e-4
+    s = summarize_trial(tr, whip=res.whip)
+    assert s.tip_error_source == "simulation" and s.passes_5cm is True
+    assert abs(s.tip_error_mean_m - err.mean()) < 1e-15
+
+
+def test_identification_value_preferred_and_robot_status(results_dir):
+    root, _ = results_dir
+    res = load_results(root)
+    p = summarize_trial(_by_name(res)["prep01"], whip=res.whip)
+    assert p.tip_error_source == "identification" and p.tip_error_mean_m == PREP_TIP_ERROR
+    assert p.robot_status == "missing" and np.isnan(p.max_utilisation)
+    s = summarize_trial(_by_name(res)["strike01"], whip=res.whip)
+    assert s.robot_status == "exported"
+    assert s.max_utilisation == 0.73 and s.max_utilisation_of == "J4 acceleration"
+
+
+def test_robot_utilisation_closed_form(results_dir):
+    root, _ = results_dir
+    robot = _by_name(load_results(root))["strike01"].robot
+    lim = fr3_limits()
+    u = robot_utilisation(robot, lim)
+    dur = ROBOT_MOVE[1]
+    # minimum-jerk joint motion: peak velocity 1.875 A / T (sampled at tau = 0.5 exactly)
+    np.testing.assert_allclose(u["velocity"], 1.875 * ROBOT_A / dur / lim.dq_max, rtol=1e-9)
+    assert abs(u["velocity"][3] - 0.25) < 1e-9
+    # peak acceleration (10 / sqrt(3)) A / T^2, from 1 kHz backward differences: within 0.1 %
+    np.testing.assert_allclose(u["acceleration"], 10 / np.sqrt(3) * ROBOT_A / dur**2 / lim.ddq_max,
+                               rtol=1e-3, atol=1e-12)
+
+
+def test_position_dependent_velocity_limits():
+    lim = fr3_limits()
+    mid = 0.5 * (lim.q_min + lim.q_max)
+    lo, up = position_dependent_velocity_limits(mid[None, :], lim)
+    # far from the limits the datasheet velocity limit (minus libfranka's 1 mm/s margin) holds
+    np.testing.assert_allclose(up[0], lim.dq_max - 0.001)
+    np.testing.assert_allclose(lo[0], -lim.dq_max + 0.001)
+    # at the upper position bound qu the upward limit is max(0, a) - 0.001 = -0.001
+    lo, up = position_dependent_velocity_limits(lim.vel_qu[None, :], lim)
+    np.testing.assert_allclose(up[0], -0.001)
