@@ -1,0 +1,454 @@
+"""Kalman filter + Rauch–Tung–Striebel smoother for marker paths, vectorised across series.
+
+Motion model
+------------
+Each coordinate of each marker is a scalar series with state ``(position, velocity,
+acceleration)`` and a constant-acceleration model driven by piecewise-constant white jerk, the
+design of :func:`filterpy.common.Q_discrete_white_noise` (``dim=3``)::
+
+    F = [[1, dt, dt^2/2], [0, 1, dt], [0, 0, 1]]      H = [1, 0, 0]
+    Q = var * g g^T,  g = [dt^2/2, dt, 1],  var = (jerk_std * dt)^2      R = measurement_std^2
+
+Series are grouped: all series of one *group* (the x, y, z coordinates of one marker) share the
+missing-sample pattern and the noise levels, so they share the covariance recursion; the means of
+every series are propagated together.
+
+Segments and gaps
+-----------------
+A group's samples are split into *segments* at gaps longer than ``max_gap_frames``. Every segment
+is filtered and smoothed on its own, starting from the prior ``x0 = (z_first, 0, 0)``,
+``P0 = diag(R, prior_velocity_std^2, prior_acceleration_std^2)`` (exactly what a filterpy
+``KalmanFilter`` with these ``x``/``P`` followed by ``batch_filter`` + ``rts_smoother`` on the
+segment computes). Short gaps inside a segment are filled by the smoother; frames in long gaps and
+before the first / after the last sample of a marker stay NaN.
+
+Speed
+-----
+The covariance (Riccati) recursion runs on blocks of frames in parallel (see ``_riccati``); the mean
+recursions of the filter and of the smoother are affine recursions ``x_t = A_t x_{t-1} + b_t``,
+solved by a blocked two-level scan (``~2 sqrt(n)`` Python iterations per chunk instead of ``n``).
+
+Noise estimation (defaults)
+---------------------------
+See :func:`estimate_noise`: measurement noise from the robust spread of third differences of the
+recorded samples, jerk (process) noise from a robust high quantile of a coarse-scale jerk
+estimate with the measurement-noise share removed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "SmoothedSeries", "motion_model", "estimate_noise", "kalman_rts", "segments",
+    "PRIOR_VELOCITY_STD", "PRIOR_ACCELERATION_STD", "MIN_MEASUREMENT_STD", "MIN_JERK_STD",
+    "DEFAULT_MEASUREMENT_STD", "DEFAULT_JERK_STD",
+]
+
+#: Prior standard deviation of velocity (m/s) and acceleration (m/s^2) at a segment start.
+PRIOR_VELOCITY_STD = 10.0
+PRIOR_ACCELERATION_STD = 1000.0
+#: Floors of the estimated noise levels: measurement (m) and jerk (m/s^3).
+MIN_MEASUREMENT_STD = 1e-5
+MIN_JERK_STD = 1.0
+#: Used when a series has too few consecutive samples to estimate from (m, m/s^3).
+DEFAULT_MEASUREMENT_STD = 1e-3
+DEFAULT_JERK_STD = 100.0
+#: Step (frames) of the coarse third difference used for the jerk estimate.
+JERK_STEP_FRAMES = 4
+
+_MAD_TO_STD = 1.482602218505602  # 1 / Phi^-1(3/4)
+_C3 = 20.0  # variance of the third difference of unit white noise: 1 + 9 + 9 + 1
+
+
+@dataclass(frozen=True)
+class SmoothedSeries:
+    """Smoother output for ``n`` frames, ``G`` groups of ``C`` series.
+
+    Attributes
+    ----------
+    position, velocity, acceleration
+        (n, G, C) smoothed state (m, m/s, m/s^2); NaN outside segments.
+    filled
+        (n, G) bool: the frame had no sample and the smoother filled it.
+    unfilled
+        (n, G) bool: the frame had no sample and stays NaN (long gap, before the first or after
+        the last sample).
+    measurement_std
+        (G,) measurement noise standard deviation used (m).
+    jerk_std
+        (G,) process (white jerk) noise standard deviation used (m/s^3).
+    """
+
+    position: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    acceleration: NDArray[np.float64]
+    filled: NDArray[np.bool_]
+    unfilled: NDArray[np.bool_]
+    measurement_std: NDArray[np.float64]
+    jerk_std: NDArray[np.float64]
+
+
+def motion_model(dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``(F, H, Q1)`` of the constant-acceleration model; ``Q = (jerk_std*dt)^2 * Q1``.
+
+    ``Q1`` is :func:`filterpy.common.Q_discrete_white_noise` with ``dim=3``, ``var=1``.
+    """
+    from filterpy.common import Q_discrete_white_noise
+
+    F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    H = np.array([[1.0, 0.0, 0.0]])
+    Q1 = np.asarray(Q_discrete_white_noise(dim=3, dt=dt, var=1.0), dtype=float)
+    return F, H, Q1
+
+
+def _third_difference(z: NDArray[np.float64], step: int) -> NDArray[np.float64]:
+    """Third difference with spacing ``step`` along axis 0 (NaN where a sample is missing)."""
+    n = z.shape[0]
+    if n <= 3 * step:
+        return np.empty((0,) + z.shape[1:])
+    return (z[3 * step:] - 3.0 * z[2 * step:n - step] + 3.0 * z[step:n - 2 * step]
+            - z[:n - 3 * step])
+
+
+def estimate_noise(z: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Estimate measurement and jerk noise per group from the recorded samples.
+
+    Parameters
+    ----------
+    z
+        (n, G, C) samples (m), NaN where missing.
+    dt
+        Sampling interval (s).
+
+    Returns
+    -------
+    measurement_std
+        (G,) m: ``1.4826 * MAD(d3) / sqrt(20)``, ``d3`` the third differences of consecutive
+        samples (pooled over the group's series). For white noise of standard deviation s the third
+        difference has standard deviation ``sqrt(20) s``; a smooth motion adds little to it at
+        mocap rates, and the median ignores the brief fast phases and glitches. Floored at
+        :data:`MIN_MEASUREMENT_STD`.
+    jerk_std
+        (G,) m/s^3: ``j = d3_h / (h dt)^3`` with step ``h = 4`` frames estimates the jerk; its
+        95th percentile of ``|j|`` divided by 1.96 (the scale of a normal law with that
+        quantile: robust to rare glitches, yet sensitive to the fast phases that matter), with the
+        noise share ``sqrt(20) s / (h dt)^3`` removed in quadrature. Floored at
+        :data:`MIN_JERK_STD`.
+
+    Groups with fewer than ``3h + 1`` consecutive samples get :data:`DEFAULT_MEASUREMENT_STD` /
+    :data:`DEFAULT_JERK_STD`.
+    """
+    z = np.asarray(z, dtype=float)
+    if z.ndim != 3:
+        raise ValueError(f"z: expected shape (n, G, C), got {z.shape}")
+    G = z.shape[1]
+    r = np.full(G, DEFAULT_MEASUREMENT_STD)
+    j = np.full(G, DEFAULT_JERK_STD)
+    d1 = _third_difference(z, 1)
+    h = JERK_STEP_FRAMES
+    dh = _third_difference(z, h)
+    for g in range(G):
+        a = d1[:, g, :]
+        a = a[np.isfinite(a)]
+        b = dh[:, g, :]
+        b = b[np.isfinite(b)]
+        if a.size < 3 or b.size < 3:
+            continue
+        s = _MAD_TO_STD * np.median(np.abs(a - np.median(a))) / np.sqrt(_C3)
+        s = max(float(s), MIN_MEASUREMENT_STD)
+        jerk = np.abs(b) / (h * dt) ** 3
+        j95 = float(np.quantile(jerk, 0.95)) / 1.959963984540054
+        noise = np.sqrt(_C3) * s / (h * dt) ** 3
+        r[g] = s
+        j[g] = max(float(np.sqrt(max(j95 * j95 - noise * noise, 0.0))), MIN_JERK_STD)
+    return r, j
+
+
+def segments(observed: NDArray[np.bool_], max_gap_frames: int) -> list[tuple[int, int]]:
+    """Segments ``[start, stop)`` of one series: runs of samples joined across gaps of at most
+    ``max_gap_frames`` missing frames. ``start`` and ``stop - 1`` are sampled frames."""
+    idx = np.flatnonzero(np.asarray(observed, dtype=bool))
+    if idx.size == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) - 1 > max_gap_frames)
+    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
+    stops = np.concatenate([idx[breaks], [idx[-1]]]) + 1
+    return [(int(a), int(b)) for a, b in zip(starts, stops)]
+
+
+def _segment_masks(obs: NDArray[np.bool_], max_gap_frames: int
+                   ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+    """(n, G) masks: ``active`` (inside a segment), ``start`` (first frame), ``end`` (last)."""
+    n, G = obs.shape
+    active = np.zeros((n, G), bool)
+    start = np.zeros((n, G), bool)
+    end = np.zeros((n, G), bool)
+    for g in range(G):
+        for a, b in segments(obs[:, g], max_gap_frames):
+            active[a:b, g] = True
+            start[a, g] = True
+            end[b - 1, g] = True
+    return active, start, end
+
+
+def _affine_scan(A: NDArray[np.float64], b: NDArray[np.float64], x0: NDArray[np.float64]
+                 ) -> NDArray[np.float64]:
+    """Solve ``x_t = A_t x_{t-1} + b_t`` for ``t = 0..L-1`` with ``x_{-1} = x0``.
+
+    ``A`` (L, G, 3, 3), ``b`` (L, G, C, 3), ``x0`` (G, C, 3); returns (L, G, C, 3). States are row
+    vectors per series, so a step is ``x @ A_t^T``. Blocked: all blocks of ``B ~ sqrt(L)`` steps
+    run together from zero state while accumulating the block's transition products, then the
+    block-start states are chained and added back.
+    """
+    L = A.shape[0]
+    if L == 0:
+        return np.empty_like(b)
+    B = max(1, int(np.ceil(np.sqrt(L))))
+    nb = -(-L // B)
+    pad = nb * B - L
+    AT = np.swapaxes(A, -1, -2)
+    if pad:
+        eye = np.broadcast_to(np.eye(3), (pad,) + A.shape[1:])
+        AT = np.concatenate([AT, eye])
+        b = np.concatenate([b, np.zeros((pad,) + b.shape[1:])])
+    AT = AT.reshape((nb, B) + A.shape[1:])
+    b = b.reshape((nb, B) + b.shape[1:])
+    y = np.empty_like(b)
+    PhiT = np.empty_like(AT)  # transposed cumulative products: y_true = y + s @ PhiT
+    yj = b[:, 0].copy()
+    Pj = AT[:, 0].copy()
+    y[:, 0] = yj
+    PhiT[:, 0] = Pj
+    for k in range(1, B):
+        yj = np.matmul(yj, AT[:, k]) + b[:, k]
+        Pj = np.matmul(Pj, AT[:, k])
+        y[:, k] = yj
+        PhiT[:, k] = Pj
+    s = np.empty((nb,) + x0.shape)
+    s[0] = x0
+    for i in range(1, nb):
+        s[i] = np.matmul(s[i - 1], PhiT[i - 1, B - 1]) + y[i - 1, B - 1]
+    x = y + np.matmul(s[:, None], PhiT)
+    return x.reshape((nb * B,) + x.shape[2:])[:L]
+
+
+def _solve_spd3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Solve ``a x = b`` for symmetric positive definite 3x3 ``a`` (..., 3, 3) and ``b``
+    (..., 3, k) by an LDL^T factorisation written out (vectorised over the leading axes)."""
+    d0 = a[..., 0, 0]
+    l10 = a[..., 1, 0] / d0
+    l20 = a[..., 2, 0] / d0
+    d1 = a[..., 1, 1] - l10 * l10 * d0
+    l21 = (a[..., 2, 1] - l20 * l10 * d0) / d1
+    d2 = a[..., 2, 2] - l20 * l20 * d0 - l21 * l21 * d1
+    b0, b1, b2 = b[..., 0, :], b[..., 1, :], b[..., 2, :]
+    y1 = b1 - l10[..., None] * b0
+    y2 = b2 - l20[..., None] * b0 - l21[..., None] * y1
+    x2 = y2 / d2[..., None]
+    x1 = y1 / d1[..., None] - l21[..., None] * x2
+    x0 = b0 / d0[..., None] - l10[..., None] * x1 - l20[..., None] * x2
+    return np.stack([x0, x1, x2], axis=-2)
+
+
+#: Frames per block of the covariance recursion (at least; grows as sqrt(n)).
+RICCATI_BLOCK = 256
+_RICCATI_MAX_PASSES = 8
+_RICCATI_RTOL = 1e-13
+
+
+def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.float64],
+             P0: NDArray[np.float64], P0p: NDArray[np.float64], upd: NDArray[np.bool_],
+             start: NDArray[np.bool_], active: NDArray[np.bool_]
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Predicted covariances ``(n, G, 9)`` and gains ``(n, G, 3)`` of the Kalman filter.
+
+    The recursion runs on all blocks of ``B`` frames at once, each block starting from a guess
+    of its initial covariance (the end of the previous block in the previous pass; ``P0`` in
+    the first). Outside segments the covariance is reset to ``P0``, so a block's result depends
+    on its start only through segments crossing the boundary, and the Riccati recursion forgets
+    its start geometrically with every sample. Passes repeat until every block's start equals the
+    previous block's end to ``1e-13`` (relative to ``sqrt(P_ii P_jj)``); block ``k`` is exact after pass ``k + 1`` in any
+    case, and after a few passes the remaining blocks are finished sequentially.
+    """
+    n, G = upd.shape
+    B = max(RICCATI_BLOCK, int(np.ceil(np.sqrt(n))))
+    nb = max(1, -(-n // B))
+    N = nb * B
+
+    def pad(a: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        out = np.zeros((N, G), bool)
+        out[:n] = a
+        return np.ascontiguousarray(out.reshape(nb, B, G).swapaxes(0, 1))  # (B, nb, G)
+
+    updb, startb, actb = pad(upd), pad(start), pad(active)
+    obs_f = updb.astype(float)
+    start_any = startb.reshape(B, -1).any(axis=1)
+    inact_any = (~actb).reshape(B, -1).any(axis=1)
+    Pp_all = np.empty((B, nb, G, 9))
+    K_all = np.empty((B, nb, G, 3))
+
+    def run(P: NDArray[np.float64], blocks: slice) -> NDArray[np.float64]:
+        for j in range(B):
+            Pp = P @ MT
+            Pp += Qf
+            if start_any[j]:
+                st = startb[j, blocks]
+                Pp[st] = np.broadcast_to(P0p, Pp.shape)[st]
+            row = Pp[..., 0:3]
+            K = row * (obs_f[j, blocks] / (row[..., 0] + R))[..., None]
+            P = Pp - (K[..., :, None] * row[..., None, :]).reshape(Pp.shape)
+            if inact_any[j]:
+                P = np.where(actb[j, blocks][..., None], P, P0)
+            Pp_all[j, blocks] = Pp
+            K_all[j, blocks] = K
+        return P
+
+    init = np.broadcast_to(P0, (nb, G, 9)).copy()
+    done = 0  # blocks [0, done) are final
+    for _ in range(_RICCATI_MAX_PASSES):
+        end = run(init[done:], slice(done, nb))
+        new_init = init.copy()
+        new_init[done + 1:] = end[:-1]
+        sd = np.sqrt(np.abs(new_init[..., [0, 4, 8]])) + 1e-300
+        scale = (sd[..., :, None] * sd[..., None, :]).reshape(new_init.shape)
+        change = np.max(np.abs(new_init - init) / scale, axis=(1, 2))
+        bad = np.flatnonzero(change > _RICCATI_RTOL)
+        init = new_init
+        if bad.size == 0:
+            break
+        done = max(done + 1, int(bad[0]))
+    else:
+        # Slow convergence (e.g. samples too sparse to forget the start): finish block by block.
+        P = init[done]
+        for k in range(done, nb):
+            P = run(P[None], slice(k, k + 1))[0]
+    Pp_all = Pp_all.swapaxes(0, 1).reshape(N, G, 9)[:n]
+    K_all = K_all.swapaxes(0, 1).reshape(N, G, 3)[:n]
+    return Pp_all, K_all
+
+
+def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np.float64] | float,
+               jerk_std: NDArray[np.float64] | float, max_gap_frames: int,
+               chunk: int = 8192) -> SmoothedSeries:
+    """Kalman filter + RTS smoother of all series at once.
+
+    Parameters
+    ----------
+    z
+        (n, G, C) samples (m), NaN where missing. A frame counts as sampled for group ``g`` only
+        when all ``C`` series of the group are finite.
+    dt
+        Sampling interval (s), > 0.
+    measurement_std
+        (G,) or scalar measurement noise standard deviation (m).
+    jerk_std
+        (G,) or scalar white-jerk process noise standard deviation (m/s^3).
+    max_gap_frames
+        Longest run of missing frames that is filled; longer gaps split segments and stay NaN.
+    chunk
+        Frames per block of the mean recursions (memory bound only; results do not depend on it).
+
+    Returns
+    -------
+    SmoothedSeries
+    """
+    z = np.asarray(z, dtype=float)
+    if z.ndim != 3:
+        raise ValueError(f"z: expected shape (n, G, C), got {z.shape}")
+    if not dt > 0:
+        raise ValueError(f"dt: expected a positive interval, got {dt}")
+    n, G, C = z.shape
+    r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
+    q = np.broadcast_to(np.asarray(jerk_std, dtype=float), (G,)).copy()
+    if np.any(~(r > 0)) or np.any(~(q > 0)):
+        raise ValueError("measurement_std and jerk_std must be positive")
+    obs = np.all(np.isfinite(z), axis=2)
+    active, start, end = _segment_masks(obs, int(max_gap_frames))
+    F, _H, Q1 = motion_model(dt)
+    R = r * r
+    Qvar = (q * dt) ** 2
+    Qf = Qvar[:, None] * Q1.reshape(1, 9)
+    # vec(F P F^T) = M vec(P) (row-major vec), with M symmetrised in both index pairs: it sees
+    # only the symmetric part of P and returns an exactly symmetric result, so rounding cannot
+    # feed an unstable antisymmetric mode of the covariance recursion.
+    M4 = np.einsum("ik,jl->ijkl", F, F)
+    M4 = 0.5 * (M4 + M4.transpose(0, 1, 3, 2))
+    M4 = 0.5 * (M4 + M4.transpose(1, 0, 2, 3))
+    MT = M4.reshape(9, 9).T
+    P0 = np.zeros((G, 9))
+    P0[:, 0] = R
+    P0[:, 4] = PRIOR_VELOCITY_STD ** 2
+    P0[:, 8] = PRIOR_ACCELERATION_STD ** 2
+    P0p = P0 @ MT + Qf
+    # --- covariance recursion (blocked, see _riccati) -----------------------------------------
+    upd = obs & active
+    Pp_all, K_all = _riccati(MT, Qf, R, P0, P0p, upd, start, active)
+    # --- filter means, as deviations u_t = x_t - (zref_t, 0, 0) from the last sample zref -----
+    # x_t = F x_{t-1} + K_t (z_t - F[0] x_{t-1})  becomes  u_t = A_t u_{t-1} + b_t  with
+    # A_t = F - K_t F[0] and b_t = (zref_{t-1} - zref_t, 0, 0) + K_t (z_t - zref_{t-1}): only small
+    # differences enter, so rounding does not grow with the coordinates' magnitude.
+    # At a segment start x_t = (z_t, 0, 0), i.e. u_t = 0 (A_t = 0, b_t = 0).
+    zz = np.where(obs[:, :, None], z, 0.0)
+    last = np.maximum.accumulate(np.where(obs, np.arange(n)[:, None], 0), axis=0)
+    zref = np.take_along_axis(zz, last[:, :, None], axis=0)
+    zprev = np.concatenate([zref[:1], zref[:-1]])
+    innov = np.where(upd[:, :, None], zz - zprev, 0.0)
+    u = np.empty((n, G, C, 3))
+    uprev = np.zeros((G, C, 3))
+    for a in range(0, n, chunk):
+        bnd = slice(a, min(n, a + chunk))
+        Kc = K_all[bnd]
+        Ac = F[None, None] - Kc[:, :, :, None] * F[0][None, None, None, :]
+        bc = Kc[:, :, None, :] * innov[bnd][:, :, :, None]
+        bc[..., 0] += zprev[bnd] - zref[bnd]
+        st = start[bnd]
+        if st.any():
+            Ac[st] = 0.0
+            bc[st] = 0.0
+        u[bnd] = _affine_scan(Ac, bc, uprev)
+        uprev = u[bnd.stop - 1]
+    # --- RTS smoother on deviations w_t = x_s[t] - x_f[t]:  w_t = C_t w_{t+1} + C_t e_t, with
+    # e_t = x_f[t+1] - F x_f[t] = u_{t+1} - F u_t + (zref_{t+1} - zref_t, 0, 0); C_t = 0 at a
+    # segment's last frame.
+    e = np.empty_like(u)
+    e[:-1] = u[1:] - np.matmul(u[:-1], F.T)
+    e[:-1, ..., 0] += zref[1:] - zref[:-1]
+    e[-1] = 0.0
+    w = np.empty_like(u)
+    wnext = np.zeros((G, C, 3))
+    d = np.array([1.0, dt, dt * dt])
+    dinv = 1.0 / d
+    DD = d[:, None] * d[None, :]
+    Fs = d[:, None] * F * dinv[None, :]
+    for b_ in range(n, 0, -chunk):
+        a = max(0, b_ - chunk)
+        L = b_ - a
+        Pp_t = Pp_all[a:b_].reshape(L, G, 3, 3)
+        Kc = K_all[a:b_]
+        Pf = Pp_t - Kc[:, :, :, None] * Pp_t[:, :, 0:1, :]
+        Cm = np.zeros((L, G, 3, 3))
+        nxt_idx = np.arange(a + 1, min(b_ + 1, n))
+        m = len(nxt_idx)
+        if m:
+            valid = active[a:a + m] & ~end[a:a + m] & active[nxt_idx] & ~start[nxt_idx]
+            if valid.any():
+                # C^T = Pp^-1 F Pf, solved in scaled states (p, v dt, a dt^2) for conditioning
+                Ppn = Pp_all[nxt_idx].reshape(m, G, 3, 3)[valid] * DD
+                FPf = np.matmul(Fs, Pf[:m][valid] * DD)
+                CsT = _solve_spd3(Ppn, FPf)
+                Cm[:m][valid] = np.swapaxes(CsT, -1, -2) * (dinv[:, None] * d[None, :])
+        bc = np.matmul(e[a:b_], np.swapaxes(Cm, -1, -2))
+        w[a:b_] = _affine_scan(Cm[::-1], bc[::-1], wnext)[::-1]
+        wnext = w[a]
+    xs = u + w
+    xs[..., 0] += zref
+    nanmask = ~active
+    xs[nanmask] = np.nan
+    missing = ~obs
+    return SmoothedSeries(position=xs[..., 0], velocity=xs[..., 1], acceleration=xs[..., 2],
+                          filled=missing & active, unfilled=missing & ~active,
+                          measurement_std=r, jerk_std=q)

@@ -1,0 +1,170 @@
+"""ingest_file / ingest_paths: trials, JSON metadata, per-file failures, CLI."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import ezc3d
+import numpy as np
+import pytest
+
+from mocapwhip.cli import main
+from mocapwhip.errors import InputError
+from mocapwhip.ingest.pipeline import MissingMarkerWarning, ingest_file, ingest_paths
+from mocapwhip.ingest.trial import read_trial
+
+from ingest_synth import smooth_paths, tsv_text
+
+NAMES = ["Shoulder", "Elbow", "Wrist", "Handle", "W01", "W02", "W03", "Target"]
+
+
+def _session_tsv(tmp_path: Path, rng: np.random.Generator, name: str = "trial1.tsv",
+                 missing: str = "zero", n: int = 800) -> tuple[Path, np.ndarray]:
+    truth = smooth_paths(n, len(NAMES), 100.0, rng)
+    truth[:, -1] = [3.0, 0.5, 1.0]  # a still target
+    d = (truth + rng.normal(0, 0.001, truth.shape)) * 1000.0
+    d[100:110, 4] = np.nan  # 0.1 s: filled
+    d[300:340, 5] = np.nan  # 0.4 s: left missing
+    p = tmp_path / name
+    p.write_text(tsv_text(NAMES, d, missing=missing, first_frame=51,
+                          events=[("crack", 400, 3.99)]))
+    return p, truth
+
+
+def test_ingest_file_trial_and_metadata(tmp_path: Path, rng: np.random.Generator) -> None:
+    p, truth = _session_tsv(tmp_path, rng)
+    tr = ingest_file(p)
+    assert tr.n_frames == 800 and tr.frame[0] == 51 and tr.frequency_hz == pytest.approx(100.0)
+    assert tr.roles["handle"] == "Handle" and tr.roles["link_3"] == "W03"
+    assert tr.marker_index("tip") == NAMES.index("W03")
+    j4, j5 = NAMES.index("W01"), NAMES.index("W02")
+    assert tr.filled[100:110, j4].all() and np.isfinite(tr.positions[100:110, j4]).all()
+    assert np.isnan(tr.positions[300:340, j5]).all()
+    assert np.isnan(tr.raw[100:110, j4]).all()
+    err = tr.positions[:, :-1] - truth[:, :-1]
+    assert np.sqrt(np.nanmean(err ** 2)) < 0.0006  # half the 1 mm noise (m)
+    md = tr.metadata
+    assert md["source"]["sha256"] and md["source"]["path"].endswith("trial1.tsv")
+    assert md["qtm"]["cameras"] == 8 and md["qtm"]["events"][0]["name"] == "crack"
+    g = md["gaps"]
+    assert g["W01"]["gaps"] == 1 and g["W01"]["frames_filled"] == 10
+    assert g["W02"]["longest_gap_frames"] == 40 and g["W02"]["frames_left_missing"] == 40
+    assert g["W02"]["gaps_too_long"] == 1
+    assert md["smoothing"]["max_gap_frames"] == 20
+    assert md["smoothing"]["per_marker"]["W01"]["measurement_std_m"] == pytest.approx(0.001,
+                                                                                     rel=0.25)
+    assert md["plane_detection"]["x_sign_from"] == "target"
+
+
+def test_write_read_roundtrip_and_json(tmp_path: Path, rng: np.random.Generator) -> None:
+    p, _ = _session_tsv(tmp_path, rng, missing="nan")
+    out = tmp_path / "out"
+    s = ingest_paths([p], out)
+    assert s.ok and len(s.written) == 1
+    tr = read_trial(out / "trial1.parquet")
+    ref = ingest_file(p)
+    np.testing.assert_array_equal(tr.positions, ref.positions)
+    np.testing.assert_array_equal(tr.filled, ref.filled)
+    assert tr.roles == ref.roles
+    np.testing.assert_allclose(tr.plane.x_axis, ref.plane.x_axis)
+    js = json.loads((out / "trial1.json").read_text())
+    for key in ("source", "qtm", "markers", "gaps", "smoothing", "plane"):
+        assert key in js
+    assert {m["name"]: m["role"] for m in js["markers"]}["Handle"] == "handle"
+    assert js["plane"]["out_of_plane_rms_m"] >= 0
+
+
+def test_all_missing_marker_warns(tmp_path: Path, rng: np.random.Generator) -> None:
+    d = smooth_paths(200, 2, 100.0, rng) * 1000
+    d[:, 1] = np.nan
+    p = tmp_path / "half.tsv"
+    p.write_text(tsv_text(["W01", "W02"], d))
+    with pytest.warns(MissingMarkerWarning, match="W02"):
+        tr = ingest_file(p)
+    assert np.isnan(tr.positions[:, 1]).all() and tr.metadata["gaps"]["W02"]["all_missing"]
+
+
+def test_folder_with_failures_and_c3d(tmp_path: Path, rng: np.random.Generator) -> None:
+    sess = tmp_path / "session"
+    sess.mkdir()
+    _session_tsv(sess, rng, "a.tsv")
+    (sess / "b.tsv").write_text("")  # empty: fails
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [100.0]
+    c["parameters"]["POINT"]["LABELS"]["value"] = ["Handle", "W01"]
+    c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    pts = np.ones((4, 2, 300))
+    pts[:3] = np.transpose(smooth_paths(300, 2, 100.0, rng), (2, 1, 0)) * 1000
+    c["data"]["points"] = pts
+    c.write(str(sess / "c.c3d"))
+    before = {q.name: q.read_bytes() for q in sess.iterdir()}
+    out = tmp_path / "out"
+    s = ingest_paths([sess], out)
+    assert sorted(q.name for q, _, _ in s.written) == ["a.tsv", "c.c3d"]
+    assert len(s.failed) == 1 and "b.tsv" in s.failed[0][1] and "empty file" in s.failed[0][1]
+    assert not (out / "b.parquet").exists() and not (out / "b.json").exists()
+    assert {q.name: q.read_bytes() for q in sess.iterdir()} == before  # inputs untouched
+    # existing outputs are kept unless --overwrite
+    s2 = ingest_paths([sess / "a.tsv"], out)
+    assert not s2.ok and "--overwrite" in s2.failed[0][1]
+    assert ingest_paths([sess / "a.tsv"], out, overwrite=True).ok
+    assert not list(out.glob(".*tmp"))  # no temporaries left behind
+
+
+def test_cli_ingest_and_inspect(tmp_path: Path, rng: np.random.Generator,
+                                capsys: pytest.CaptureFixture[str]) -> None:
+    good, _ = _session_tsv(tmp_path, rng, "good.tsv")
+    bad = tmp_path / "bad.tsv"
+    lines = good.read_text().splitlines()
+    lines[20] = lines[20].replace("\t", "\tx", 1)
+    bad.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    rc = main(["ingest", str(good), str(bad), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert (out / "good.parquet").exists() and not (out / "bad.parquet").exists()
+    errs = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert len(errs) == 1 and "bad.tsv: line 21: non-numeric value" in errs[0]
+    assert "1 failed: bad.tsv" in err
+    rc = main(["ingest", str(good), "--out", str(tmp_path / "o2"), "--max-gap", "0.5"])
+    assert rc == 0
+    md = json.loads((tmp_path / "o2" / "good.json").read_text())
+    assert md["smoothing"]["max_gap_frames"] == 50 and md["gaps"]["W02"]["frames_filled"] == 40
+    capsys.readouterr()
+    assert main(["inspect", str(good)]) == 0
+    text = capsys.readouterr().out
+    assert "frequency_hz     100.0" in text and "W02" in text and "handle" in text
+    assert main(["inspect", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "line 21" in err[0]
+
+
+def test_cli_missing_token(tmp_path: Path, rng: np.random.Generator,
+                           capsys: pytest.CaptureFixture[str]) -> None:
+    p, _ = _session_tsv(tmp_path, rng, "tok.tsv", missing="o")
+    assert main(["ingest", str(p), "--out", str(tmp_path / "a")]) == 2
+    assert "--missing-token o" in capsys.readouterr().err
+    assert main(["ingest", str(p), "--out", str(tmp_path / "b"), "--missing-token", "o"]) == 0
+
+
+def test_real_exports_ingest(shared_qtm: Path, tmp_path: Path) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MissingMarkerWarning)
+        s = ingest_paths([shared_qtm], tmp_path)
+    assert s.ok and len(s.written) == 7
+    tr = read_trial(tmp_path / "handemb_recording.parquet")
+    assert tr.roles["shoulder"] == "right_shoulder" and tr.roles["elbow"] == "right_elbow"
+    md = json.loads((tmp_path / "handemb_recording.json").read_text())
+    assert md["gaps"]["thumb_tip"]["frames_missing"] == 493
+    assert md["source"]["sha256"] == \
+        "75ea91c0dd0ad54b6ef8860f240ff6a2175a6e2c0db248fc8861cf0c4b640141"
+
+
+def test_bad_options(tmp_path: Path, rng: np.random.Generator) -> None:
+    p, _ = _session_tsv(tmp_path, rng)
+    with pytest.raises(InputError, match="max gap"):
+        ingest_file(p, max_gap_s=-1.0)
+    with pytest.raises(InputError, match="measurement noise"):
+        ingest_file(p, measurement_std_m=0.0)

@@ -1,0 +1,138 @@
+"""Kalman/RTS smoother: equality with filterpy, accuracy on known-truth paths, gap handling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from filterpy.kalman import KalmanFilter
+
+from mocapwhip.ingest import smoothing as sm
+from mocapwhip.ingest.smoothing import estimate_noise, kalman_rts, motion_model, segments
+
+from ingest_synth import smooth_paths
+
+FREQ = 100.0
+DT = 1.0 / FREQ
+
+
+def _with_gaps(truth: np.ndarray, rng: np.random.Generator, noise: float, n_gaps: int,
+               max_len: int) -> np.ndarray:
+    z = truth + rng.normal(0.0, noise, truth.shape)
+    n = truth.shape[0]
+    for j in range(truth.shape[1]):
+        for _ in range(n_gaps):
+            a = int(rng.integers(5, n - max_len - 5))
+            z[a:a + int(rng.integers(1, max_len + 1)), j, :] = np.nan
+    return z
+
+
+def _filterpy_segment(z: np.ndarray, r: float, j: float) -> np.ndarray:
+    """Reference: filterpy KalmanFilter.batch_filter + rts_smoother on one segment."""
+    F, H, Q1 = motion_model(DT)
+    kf = KalmanFilter(dim_x=3, dim_z=1)
+    kf.F, kf.H = F, H
+    kf.Q = Q1 * (j * DT) ** 2
+    kf.R = np.array([[r * r]])
+    kf.x = np.array([[z[0]], [0.0], [0.0]])
+    kf.P = np.diag([r * r, sm.PRIOR_VELOCITY_STD ** 2, sm.PRIOR_ACCELERATION_STD ** 2])
+    mu, cov, _, _ = kf.batch_filter([None if not np.isfinite(v) else v for v in z])
+    xs, _, _, _ = kf.rts_smoother(mu, cov)
+    return xs[:, :, 0]
+
+
+def test_equals_filterpy(rng: np.random.Generator) -> None:
+    n, m = 1500, 3
+    truth = smooth_paths(n, m, FREQ, rng)
+    z = _with_gaps(truth, rng, 0.0015, 12, 30)  # some gaps > 20 frames split segments
+    z[:7, 1] = np.nan
+    r, j = estimate_noise(z, DT)
+    j[2] = 5.0  # a stiff, long-memory filter too (the hard case numerically)
+    res = kalman_rts(z, DT, measurement_std=r, jerk_std=j, max_gap_frames=20, chunk=400)
+    checked = 0
+    for g in range(m):
+        obs = np.all(np.isfinite(z[:, g]), axis=1)
+        segs = segments(obs, 20)
+        assert len(segs) > 1
+        for a, b in segs:
+            for c in range(3):
+                ref = _filterpy_segment(z[a:b, g, c], r[g], j[g])
+                np.testing.assert_allclose(res.position[a:b, g, c], ref[:, 0], rtol=0, atol=1e-9)
+                np.testing.assert_allclose(res.velocity[a:b, g, c], ref[:, 1], rtol=1e-9,
+                                           atol=1e-7)
+                checked += b - a
+        outside = np.ones(n, bool)
+        for a, b in segs:
+            outside[a:b] = False
+        assert np.isnan(res.position[outside, g]).all()
+    assert checked > 0.9 * n * m * 3
+
+
+def test_chunking_does_not_change_results(rng: np.random.Generator) -> None:
+    truth = smooth_paths(3000, 2, FREQ, rng)
+    z = _with_gaps(truth, rng, 0.001, 10, 15)
+    kw = dict(measurement_std=0.001, jerk_std=50.0, max_gap_frames=20)
+    a = kalman_rts(z, DT, chunk=8192, **kw)
+    b = kalman_rts(z, DT, chunk=333, **kw)
+    np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("noise", [0.001, 0.002])
+def test_accuracy_on_known_truth(rng: np.random.Generator, noise: float) -> None:
+    n, m = 2000, 4
+    truth = smooth_paths(n, m, FREQ, rng)
+    z = _with_gaps(truth, rng, noise, 8, 15)  # all gaps <= 0.15 s: filled
+    r, j = estimate_noise(z, DT)
+    np.testing.assert_allclose(r, noise, rtol=0.2)  # noise estimated from the data
+    res = kalman_rts(z, DT, measurement_std=r, jerk_std=j, max_gap_frames=20)
+    obs = np.isfinite(z)
+    err = res.position - truth
+    rmse = np.sqrt(np.mean(err[obs] ** 2))
+    raw = np.sqrt(np.mean((z - truth)[obs] ** 2))
+    assert rmse <= 0.5 * raw
+    vtrue = np.gradient(truth, DT, axis=0)
+    inner = slice(5, -5)
+    vrmse = np.sqrt(np.mean((res.velocity - vtrue)[inner] ** 2))
+    assert vrmse < 20 * noise / 1.0  # e.g. < 0.02 m/s for 1 mm noise
+    filled = ~obs
+    assert res.filled.sum() == np.any(filled, axis=2).sum()
+    assert np.isfinite(res.position[filled]).all()
+    # Gaps up to 0.15 s on paths with |jerk| up to ~300 m/s^3: a cubic through the gap is off by
+    # at most ~ |jerk| T^3 / 72 ~ 14 mm; the smoother does better than that bound.
+    jmax = np.max(np.abs(np.gradient(np.gradient(vtrue, DT, axis=0), DT, axis=0)))
+    assert np.max(np.abs(err[filled])) < jmax * 0.15 ** 3 / 72
+    assert np.sqrt(np.mean(err[filled] ** 2)) < 2.5 * noise
+
+
+def test_long_gap_stays_nan_and_short_is_filled(rng: np.random.Generator) -> None:
+    truth = smooth_paths(600, 1, FREQ, rng)
+    z = truth + rng.normal(0, 0.001, truth.shape)
+    z[100:120] = np.nan  # 20 frames = 0.2 s: filled
+    z[300:321] = np.nan  # 21 frames: too long
+    z[:3] = np.nan  # leading: never filled
+    res = kalman_rts(z, DT, measurement_std=0.001, jerk_std=50.0, max_gap_frames=20)
+    assert np.isfinite(res.position[100:120]).all() and res.filled[100:120, 0].all()
+    assert np.isnan(res.position[300:321]).all() and res.unfilled[300:321, 0].all()
+    assert np.isnan(res.position[:3]).all() and res.unfilled[:3, 0].all()
+    assert np.isfinite(res.position[3:300]).all() and np.isfinite(res.position[321:]).all()
+
+
+def test_constant_velocity_is_reproduced_exactly() -> None:
+    # With no noise a constant-velocity path is a fixed point of the smoother (limit case).
+    t = np.arange(400) * DT
+    z = np.stack([0.3 + 1.5 * t, -0.2 * t, np.full_like(t, 1.0)], axis=1)[:, None, :]
+    z[50:60] = np.nan
+    res = kalman_rts(z, DT, measurement_std=1e-4, jerk_std=10.0, max_gap_frames=20)
+    sl = slice(40, 360)
+    np.testing.assert_allclose(res.position[sl, 0], np.nan_to_num(z[sl, 0], nan=0) +
+                               np.isnan(z[sl, 0]) * np.stack([0.3 + 1.5 * t, -0.2 * t, 1.0 + 0 * t],
+                                                             1)[sl], atol=2e-6)
+    np.testing.assert_allclose(res.velocity[sl, 0], np.broadcast_to([1.5, -0.2, 0.0], (320, 3)),
+                               atol=1e-3)
+
+
+def test_bad_arguments() -> None:
+    z = np.zeros((10, 1, 3))
+    with pytest.raises(ValueError, match="z: expected shape"):
+        kalman_rts(np.zeros((10, 3)), DT, measurement_std=1.0, jerk_std=1.0, max_gap_frames=1)
+    with pytest.raises(ValueError, match="positive"):
+        kalman_rts(z, DT, measurement_std=0.0, jerk_std=1.0, max_gap_frames=1)
