@@ -1,0 +1,246 @@
+"""A differentiable fixed-step rollout of the whip model, for identification.
+
+The whip is the N-link planar chain of :mod:`mocapwhip.whip` (absolute link angles ``phi`` from
+straight down are integrated here; the joint angles are ``q_1 = phi_1``,
+``q_j = phi_j - phi_{j-1}``). It is driven by the handle's acceleration only: in the frame moving
+with the handle point, the links feel the effective gravity ``(0, -g) - H''(t)``.
+
+Equations of motion (Euler--Lagrange, absolute angles)::
+
+    sum_b A_ab cos(phi_a - phi_b) phi_b'' + sum_b A_ab sin(phi_a - phi_b) phi_b'^2
+        + l_a s_a (cos(phi_a) a_x + sin(phi_a) (a_z + g)) = (T^T tau)_a,
+
+with ``A_ab = l_a l_b mu_ab (+ I_a on the diagonal)``, ``s_a = sum_{i>a} m_i + m_a/2``,
+``mu_ab = s_max(a,b)`` off the diagonal and ``sum_{i>a} m_i + m_a/4`` on it, ``a = H''`` and the
+joint torques ``tau = -k q - b q'`` mapped by the difference matrix ``T`` (``q = T phi``).
+
+Integrator: the two-stage, L-stable, stiffly accurate SDIRK method of order 2
+(``gamma = 1 - 1/sqrt(2)``) with a fixed step ``h``. Each stage is solved for the stage velocity by
+a fixed number of full Newton iterations (Jacobian by CasADi AD). Damping up to 0.05 N m s/rad on
+10 g links makes the joint modes very stiff; the L-stable scheme damps them instead of ringing.
+
+Derivatives: the converged stage equations ``R(Omega; C, a, k, b) = 0`` are differentiated by
+CasADi (exact AD of the residual) and chained through the steps by the implicit function theorem
+(discrete forward sensitivities), giving the exact derivative of the discrete rollout with respect
+to the initial state, the handle accelerations at the stage times, k and b.
+
+The CasADi functions are built once per whip structure (N, lengths, masses, inertias, g, h) and
+cached in memory; building takes well under a second.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["WhipStructure", "RolloutResult", "rollout", "GAMMA"]
+
+#: SDIRK2 coefficient.
+GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
+_NEWTON_ITERS = 3
+
+
+@dataclass(frozen=True)
+class WhipStructure:
+    """What the compiled equations depend on (hashable; k and b are inputs)."""
+
+    lengths: tuple[float, ...]
+    masses: tuple[float, ...]
+    inertias: tuple[float, ...]
+    gravity: float
+    h: float
+
+    @property
+    def n(self) -> int:
+        return len(self.lengths)
+
+    @classmethod
+    def from_params(cls, params: object, h: float) -> WhipStructure:
+        """From a :class:`~mocapwhip.whip.params.WhipParams` and the step ``h`` (s)."""
+        return cls(tuple(float(v) for v in params.lengths),  # type: ignore[attr-defined]
+                   tuple(float(v) for v in params.masses),  # type: ignore[attr-defined]
+                   tuple(float(v) for v in params.inertias),  # type: ignore[attr-defined]
+                   float(params.gravity), float(h))  # type: ignore[attr-defined]
+
+
+def _coefficients(s: WhipStructure) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    l, m, inertia = np.array(s.lengths), np.array(s.masses), np.array(s.inertias)
+    n = l.size
+    beyond = np.concatenate([np.cumsum(m[::-1])[::-1][1:], [0.0]])  # sum_{i>a} m_i
+    sa = beyond + m / 2
+    mu = np.empty((n, n))
+    for a in range(n):
+        for b in range(n):
+            mu[a, b] = sa[max(a, b)] if a != b else beyond[a] + m[a] / 4
+    amat = np.outer(l, l) * mu + np.diag(inertia)
+    return amat, l * sa
+
+
+@functools.lru_cache(maxsize=8)
+def _functions(s: WhipStructure) -> dict[str, ca.Function]:
+    n = s.n
+    amat, ls = _coefficients(s)
+    hg = s.h * GAMMA
+    om = ca.SX.sym("om", n)
+    cc = ca.SX.sym("c", 2 * n)
+    acc = ca.SX.sym("a", 2)
+    k = ca.SX.sym("k", n)
+    b = ca.SX.sym("b", n)
+    phi = cc[:n] + hg * om
+    dphi = ca.repmat(phi, 1, n) - ca.repmat(phi.T, n, 1)
+    mass = ca.DM(amat) * ca.cos(dphi)
+    cor = ca.mtimes(ca.DM(amat) * ca.sin(dphi), om**2)
+    ext = ca.DM(ls) * (ca.cos(phi) * acc[0] + ca.sin(phi) * (acc[1] + s.gravity))
+    diff = np.eye(n) - np.eye(n, k=-1)  # q = T phi
+    tmat = ca.DM(diff)
+    q = ca.mtimes(tmat, phi)
+    dq = ca.mtimes(tmat, om)
+    tau = -k * q - b * dq
+    qjoint = ca.mtimes(tmat.T, tau)
+    force = qjoint - cor - ext
+    res = ca.mtimes(mass, om - cc[n:]) - hg * force
+    jac_om = ca.jacobian(res, om)
+    # Newton solve of one stage, starting from the stage's explicit part.
+    om_k = cc[n:]
+    for _ in range(_NEWTON_ITERS):
+        r_k = ca.substitute(res, om, om_k)
+        j_k = ca.substitute(jac_om, om, om_k)
+        om_k = om_k - ca.solve(j_k, r_k)
+    stage = ca.Function("stage", [cc, acc, k, b], [om_k])
+
+    # One SDIRK2 step: y = (phi, om); a1 at t + gamma h, a2 at t + h.
+    y = ca.SX.sym("y", 2 * n)
+    a1 = ca.SX.sym("a1", 2)
+    a2 = ca.SX.sym("a2", 2)
+    o1 = stage(y, a1, k, b)
+    y1 = ca.vertcat(y[:n] + hg * o1, o1)
+    c2 = y + (1.0 - GAMMA) / GAMMA * (y1 - y)
+    o2 = stage(c2, a2, k, b)
+    y2 = ca.vertcat(c2[:n] + hg * o2, o2)
+    step = ca.Function("step", [y, ca.vertcat(a1, a2), k, b], [y2, o1])
+    # Derivatives of the residual at a converged stage (for the sensitivities).
+    derivs = ca.Function("derivs", [om, cc, acc, k, b],
+                         [jac_om, ca.jacobian(res, cc), ca.jacobian(res, acc),
+                          ca.jacobian(res, k), ca.jacobian(res, b)])
+    energy_phi = ca.SX.sym("phi", n)
+    energy_om = ca.SX.sym("om", n)
+    d2 = ca.repmat(energy_phi, 1, n) - ca.repmat(energy_phi.T, n, 1)
+    kin = 0.5 * ca.mtimes(energy_om.T, ca.mtimes(ca.DM(amat) * ca.cos(d2), energy_om))
+    return {"stage": stage, "step": step, "derivs": derivs,
+            "kinetic": ca.Function("kinetic", [energy_phi, energy_om], [kin])}
+
+
+@functools.lru_cache(maxsize=8)
+def _mapped(s: WhipStructure, n_steps: int) -> tuple[ca.Function, ca.Function]:
+    f = _functions(s)
+    acc_fun = f["step"].mapaccum("roll", n_steps)
+    der = f["derivs"].map(2 * n_steps, "serial")
+    return acc_fun, der
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """States of a rollout at every step, and optionally their sensitivities.
+
+    Attributes
+    ----------
+    phi, omega
+        (n_steps + 1, N) absolute link angles (rad) and rates (rad/s) at ``t0 + i h``.
+    dphi
+        (n_steps + 1, N, P) derivative of ``phi`` with respect to the P directions given, or
+        ``None``.
+    """
+
+    phi: NDArray[np.float64]
+    omega: NDArray[np.float64]
+    dphi: NDArray[np.float64] | None
+
+
+def rollout(structure: WhipStructure, phi0: NDArray[np.float64], omega0: NDArray[np.float64],
+            acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64], *,
+            dacc: NDArray[np.float64] | None = None, dk: NDArray[np.float64] | None = None,
+            db: NDArray[np.float64] | None = None) -> RolloutResult:
+    """Integrate the whip over ``n_steps`` fixed steps of ``structure.h``.
+
+    Parameters
+    ----------
+    structure
+        Whip structure and step.
+    phi0, omega0
+        (N,) initial absolute angles (rad) and rates (rad/s).
+    acc
+        (n_steps, 2, 2) handle acceleration (m/s^2) of step i at its two stage times
+        ``t_i + gamma h`` and ``t_i + h``: ``acc[i, stage] = (a_x, a_z)``.
+    k, b
+        (N,) joint stiffness (N m/rad) and damping (N m s/rad).
+    dacc
+        (n_steps, 2, 2, P) derivative of ``acc`` along P parameter directions (optional).
+    dk, db
+        (N, P) derivatives of k and b along the same directions (zeros when omitted).
+
+    Returns
+    -------
+    RolloutResult
+        With ``dphi`` when ``dacc`` is given.
+    """
+    n = structure.n
+    acc = np.asarray(acc, float)
+    n_steps = acc.shape[0]
+    roll, der = _mapped(structure, n_steps)
+    y0 = np.concatenate([phi0, omega0])
+    a_flat = acc.reshape(n_steps, 4).T
+    kk, bb = np.asarray(k, float), np.asarray(b, float)
+    ys, o1s = roll(y0, a_flat, kk, bb)
+    ys = np.asarray(ys)  # (2n, n_steps)
+    o1s = np.asarray(o1s)
+    states = np.concatenate([y0[:, None], ys], axis=1).T  # (n_steps+1, 2n)
+    phi, omega = states[:, :n], states[:, n:]
+    if dacc is None:
+        return RolloutResult(phi=phi, omega=omega, dphi=None)
+    p = dacc.shape[-1]
+    dk = np.zeros((n, p)) if dk is None else np.asarray(dk, float)
+    db = np.zeros((n, p)) if db is None else np.asarray(db, float)
+    hg = structure.h * GAMMA
+    ratio = (1.0 - GAMMA) / GAMMA
+    # Stage constants: C1 = y_i, C2 = y_i + ratio (Y1 - y_i).
+    yi = states[:-1].T  # (2n, n_steps)
+    y1 = np.concatenate([yi[:n] + hg * o1s, o1s], axis=0)
+    c2 = yi + ratio * (y1 - yi)
+    o2s = ys[n:]
+    om_all = np.empty((n, 2 * n_steps))
+    c_all = np.empty((2 * n, 2 * n_steps))
+    a_all = np.empty((2, 2 * n_steps))
+    om_all[:, 0::2], om_all[:, 1::2] = o1s, o2s
+    c_all[:, 0::2], c_all[:, 1::2] = yi, c2
+    a_all[:, 0::2], a_all[:, 1::2] = acc[:, 0, :].T, acc[:, 1, :].T
+    r_om, r_c, r_a, r_k, r_b = (np.asarray(m) for m in der(om_all, c_all, a_all, kk, bb))
+    # Unpack the horizontally stacked jacobians: (rows, cols * 2 n_steps).
+    def blocks(m: NDArray[np.float64], cols: int) -> NDArray[np.float64]:
+        return m.reshape(n, cols, 2 * n_steps, order="F").transpose(2, 0, 1)
+
+    r_om, r_c, r_a = blocks(r_om, n), blocks(r_c, 2 * n), blocks(r_a, 2)
+    r_k, r_b = blocks(r_k, n), blocks(r_b, n)
+    rkb = r_k @ dk + r_b @ db  # (2 n_steps, n, p)
+    sens = np.zeros((2 * n, p))
+    dphi = np.empty((n_steps + 1, n, p))
+    dphi[0] = 0.0
+    for i in range(n_steps):
+        for st in range(2):
+            j = 2 * i + st
+            if st == 0:
+                dc = sens
+            else:
+                dc = sens + ratio * (dy1 - sens)
+            rhs = r_c[j] @ dc + r_a[j] @ dacc[i, st] + rkb[j]
+            dom = -np.linalg.solve(r_om[j], rhs)
+            dy = np.concatenate([dc[:n] + hg * dom, dom], axis=0)
+            if st == 0:
+                dy1 = dy
+        sens = dy
+        dphi[i + 1] = sens[:n]
+    return RolloutResult(phi=phi, omega=omega, dphi=dphi)
