@@ -31,9 +31,12 @@ def test_sample_session_strategies_and_parameters():
         xz = plane.to_plane(rec.positions[:, rec.markers.index("handle"), :])
         fit = fit_path(rec.time, xz)
         assert fit.model == tr["strategy"], tr["name"]
-        # the noise estimate from the raw samples (5 % is about 3 of its standard errors here)
-        assert fit.noise_m == pytest.approx(noise_m, rel=0.06)
         mf = fit.chosen
+        # the noise estimate from the raw samples' fourth differences agrees with the residuals
+        # of the true model (about 3 of its standard errors: 6 %) and with the nominal noise
+        resid_sigma = mf.rmse_m * np.sqrt(2 * mf.n_samples / (2 * mf.n_samples - mf.n_params))
+        assert fit.noise_m == pytest.approx(resid_sigma, rel=0.06)
+        assert fit.noise_m == pytest.approx(noise_m, rel=0.12)
         for k, v in tr["params"].items():
             tol = 0.005 if k[0] in "xz" else (0.05 * v if k[0] == "t" else 3.0)  # m, s, %
             assert abs(mf.params[k] - v) <= tol, (tr["name"], k, mf.params[k], v)
