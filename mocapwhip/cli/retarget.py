@@ -80,6 +80,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"predicted closest tip approach to the target: "
               f"{traj.predicted_min_tip_distance_m * 1000:.1f} mm "
               f"({'hit' if traj.target_hit else 'miss'})")
+        if traj.human_timing_min_tip_distance_m is not None:
+            print(f"  at human timing (time scale 1) it would be "
+                  f"{traj.human_timing_min_tip_distance_m * 1000:.1f} mm")
     for note in traj.notes:
         print(f"note: {note}")
     return 0

@@ -10,8 +10,10 @@ ROBOT.json
     Beside the CSV with the same stem: ``anchor`` [x, y, z] m, ``scale``, ``tool_offset_m``,
     ``tool_pitch_rad``, ``home_q``, ``strategy_start_s``, ``strategy_end_s``, ``time_scale``,
     ``utilisation`` (limit -> per-joint ``max |value| / bound``), ``limits_passed``,
-    ``first_violation``, ``target`` and ``predicted_min_tip_distance_m`` (when a target was
-    given), and the source.
+    ``first_violation``, ``target``, ``predicted_min_tip_distance_m`` and ``target_hit`` (when a
+    target was given; the whip re-simulated under the executed handle path), with
+    ``human_timing_min_tip_distance_m`` for comparison when the strategy was slowed down, and
+    the source.
 
 Both files are written atomically. An export that violates a limit is refused with
 :class:`~mocapwhip.errors.RobotLimitError` before anything is written (unless
@@ -113,6 +115,7 @@ def robot_json(traj: RobotTrajectory, *, source: dict[str, Any] | None = None,
         "target": None if traj.target is None else list(traj.target),
         "predicted_min_tip_distance_m": traj.predicted_min_tip_distance_m,
         "target_hit": traj.target_hit,
+        "human_timing_min_tip_distance_m": traj.human_timing_min_tip_distance_m,
         "notes": list(traj.notes),
         "source": source or {},
     }
@@ -321,7 +324,12 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
     if target is None:
         target = loaded.target
     if target is not None and (traj.limits.passed or allow_limit_violations):
-        traj = predict_tip_distance(traj, target, whip=whip)
+        human = None
+        if traj.time_scale != 1.0:
+            human = retarget_within_limits(loaded.path, anchor=anchor, tool_offset=tool_offset,
+                                           tool_pitch=tool_pitch, scale=scale,
+                                           rest_point=loaded.rest_point)
+        traj = predict_tip_distance(traj, target, whip=whip, human_timing=human)
     source = dict(loaded.source)
     source["input"] = str(input_path)
     json.dumps(source)  # the source must stay JSON-ready

@@ -131,6 +131,30 @@ def _as_q(q: ArrayLike) -> tuple[NDArray[np.float64], bool]:
     return arr, single
 
 
+def _links_major(qa: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Link transforms in link-major layout (8, n, 4, 4): each link's stack is contiguous."""
+    n = qa.shape[0]
+    theta = np.zeros((8, n))
+    theta[:7] = qa.T
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(DH_ALPHA)[:, None], np.sin(DH_ALPHA)[:, None]     # (8, 1)
+    a, d = DH_A[:, None], DH_D[:, None]
+    T = np.zeros((8, n, 4, 4))
+    T[..., 0, 0] = ct
+    T[..., 0, 1] = -st
+    T[..., 0, 3] = a
+    T[..., 1, 0] = st * ca
+    T[..., 1, 1] = ct * ca
+    T[..., 1, 2] = -sa
+    T[..., 1, 3] = -sa * d
+    T[..., 2, 0] = st * sa
+    T[..., 2, 1] = ct * sa
+    T[..., 2, 2] = ca
+    T[..., 2, 3] = ca * d
+    T[..., 3, 3] = 1.0
+    return T
+
+
 def link_transforms(q: ArrayLike) -> NDArray[np.float64]:
     """The eight link transforms ``^{i-1}T_i`` (joints 1-7, then the flange).
 
@@ -145,46 +169,33 @@ def link_transforms(q: ArrayLike) -> NDArray[np.float64]:
         Shape (n, 8, 4, 4) (or (8, 4, 4) for a single configuration).
     """
     qa, single = _as_q(q)
-    n = qa.shape[0]
-    theta = np.concatenate([qa, np.zeros((n, 1))], axis=1)            # (n, 8)
-    ct, st = np.cos(theta), np.sin(theta)
-    ca, sa = np.cos(DH_ALPHA), np.sin(DH_ALPHA)                       # (8,)
-    T = np.zeros((n, 8, 4, 4))
-    T[..., 0, 0] = ct
-    T[..., 0, 1] = -st
-    T[..., 0, 3] = DH_A
-    T[..., 1, 0] = st * ca
-    T[..., 1, 1] = ct * ca
-    T[..., 1, 2] = -sa
-    T[..., 1, 3] = -sa * DH_D
-    T[..., 2, 0] = st * sa
-    T[..., 2, 1] = ct * sa
-    T[..., 2, 2] = ca
-    T[..., 2, 3] = ca * DH_D
-    T[..., 3, 3] = 1.0
+    T = _links_major(qa).transpose(1, 0, 2, 3)
     return T[0] if single else T
 
 
 def joint_frames(q: ArrayLike) -> NDArray[np.float64]:
     """Base-frame poses of frames 1-7 and the flange, shape (n, 8, 4, 4) (or (8, 4, 4))."""
     qa, single = _as_q(q)
-    L = link_transforms(qa)
+    res = _frames_major(qa).transpose(1, 0, 2, 3)
+    return res[0] if single else res
+
+
+def _frames_major(qa: NDArray[np.float64]) -> NDArray[np.float64]:
+    L = _links_major(qa)
     out = np.empty_like(L)
-    acc = L[:, 0]
-    out[:, 0] = acc
+    out[0] = L[0]
     for i in range(1, 8):
-        acc = acc @ L[:, i]
-        out[:, i] = acc
-    return out[0] if single else out
+        np.matmul(out[i - 1], L[i], out=out[i])
+    return out
 
 
 def flange_pose(q: ArrayLike) -> NDArray[np.float64]:
     """Flange pose ``^0T_F`` in the base frame, shape (n, 4, 4) (or (4, 4)); positions in m."""
     qa, single = _as_q(q)
-    L = link_transforms(qa)
-    acc = L[:, 0]
+    L = _links_major(qa)
+    acc = L[0]
     for i in range(1, 8):
-        acc = acc @ L[:, i]
+        acc = acc @ L[i]
     return acc[0] if single else acc
 
 
@@ -205,13 +216,16 @@ def jacobian(q: ArrayLike, *, tool_offset: float = 0.0) -> NDArray[np.float64]:
     angular velocity (rad/s). Shape (n, 6, 7) (or (6, 7)).
     """
     qa, single = _as_q(q)
-    F = joint_frames(qa)
-    p = F[:, 7, :3, 3] + tool_offset * F[:, 7, :3, 2]                  # (n, 3)
-    z = F[:, :7, :3, 2]                                                # (n, 7, 3) joint axes
-    o = F[:, :7, :3, 3]                                                # (n, 7, 3)
+    F = _frames_major(qa)                                              # (8, n, 4, 4)
+    p = F[7, :, :3, 3] + tool_offset * F[7, :, :3, 2]                  # (n, 3)
+    z = F[:7, :, :3, 2]                                                # (7, n, 3) joint axes
+    r = p[None] - F[:7, :, :3, 3]                                      # (7, n, 3)
     J = np.empty((qa.shape[0], 6, 7))
-    J[:, :3, :] = np.cross(z, p[:, None, :] - o).transpose(0, 2, 1)
-    J[:, 3:, :] = z.transpose(0, 2, 1)
+    # z x r, written out (np.cross is slow on small trailing axes)
+    J[:, 0, :] = (z[..., 1] * r[..., 2] - z[..., 2] * r[..., 1]).T
+    J[:, 1, :] = (z[..., 2] * r[..., 0] - z[..., 0] * r[..., 2]).T
+    J[:, 2, :] = (z[..., 0] * r[..., 1] - z[..., 1] * r[..., 0]).T
+    J[:, 3:, :] = z.transpose(1, 2, 0)
     return J[0] if single else J
 
 

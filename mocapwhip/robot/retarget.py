@@ -43,7 +43,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import InputError
+from ..errors import InputError, SimulationError
 from ..minjerk import shape
 from . import fr3, ik
 from .limits import DEFAULT_POSITION_MARGIN_RAD, LimitReport, check_limits
@@ -249,6 +249,9 @@ class RobotTrajectory:
     predicted_min_tip_distance_m
         Minimum tip-target distance of the whip re-simulated under the executed handle path,
         if computed.
+    human_timing_min_tip_distance_m
+        The same for the strategy at human timing (``time_scale = 1``), computed when the
+        strategy was slowed down, so the two can be compared.
     notes
         Human-readable remarks (e.g. why no prediction was made).
     """
@@ -271,6 +274,7 @@ class RobotTrajectory:
     ik_method: str = "planar"
     target: tuple[float, float] | None = None
     predicted_min_tip_distance_m: float | None = None
+    human_timing_min_tip_distance_m: float | None = None
     notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -566,8 +570,8 @@ def _min_distance_polyline(points: NDArray[np.float64], target: NDArray[np.float
     return float(np.min(np.linalg.norm(closest - target, axis=1)))
 
 
-def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any = None
-                         ) -> RobotTrajectory:
+def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any = None,
+                         human_timing: RobotTrajectory | None = None) -> RobotTrajectory:
     """Re-simulate the whip under the executed handle path and record the tip's closest approach.
 
     The whip hangs at rest from the handle when the strategy starts (it has had ``rest_s`` to
@@ -586,12 +590,17 @@ def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any 
         (2,) target (x, z) in m.
     whip
         :class:`mocapwhip.whip.WhipParams`; default the engine's default whip.
+    human_timing
+        The same strategy retargeted at ``time_scale = 1`` (limits need not hold); when given,
+        its closest approach is recorded too, so a slowed-down export says whether the target
+        is still hit.
 
     Returns
     -------
     RobotTrajectory
         ``traj`` with ``target`` and ``predicted_min_tip_distance_m`` set, or with a note when
-        the whip engine is not available.
+        the whip engine is not available or its simulation fails (the robot trajectory does
+        not depend on the prediction, so that is not an error).
     """
     tgt = np.asarray(target, dtype=float)
     if tgt.shape != (2,) or not np.all(np.isfinite(tgt)):
@@ -603,12 +612,25 @@ def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any 
         return replace(traj, target=target_t, notes=traj.notes + (
             f"whip engine not available ({exc}); no tip prediction",))
     params = WhipParams() if whip is None else whip
-    k0 = int(round(traj.strategy_start_s * fr3.SAMPLE_RATE_HZ))
-    h = executed_handle_path(traj)[k0:]
-    t_rel = traj.t[k0:] - traj.t[k0]
-    x = h[:, 0] - traj.anchor[0]
-    z = h[:, 2] - traj.anchor[2]
-    sim = simulate(params, (t_rel, x, z), t_rel)
-    d = _min_distance_polyline(np.asarray(sim.tip), tgt)
-    return replace(traj, target=target_t, predicted_min_tip_distance_m=d)
+
+    def closest(tr: RobotTrajectory) -> float:
+        k0 = int(round(tr.strategy_start_s * fr3.SAMPLE_RATE_HZ))
+        h = executed_handle_path(tr)[k0:]
+        t_rel = tr.t[k0:] - tr.t[k0]
+        sim = simulate(params, (t_rel, h[:, 0] - tr.anchor[0], h[:, 2] - tr.anchor[2]), t_rel)
+        return _min_distance_polyline(np.asarray(sim.tip), tgt)
+
+    notes = list(traj.notes)
+    d = d_human = None
+    try:
+        d = closest(traj)
+    except SimulationError as exc:
+        notes.append(f"whip re-simulation under the executed path failed: {exc}")
+    if human_timing is not None and human_timing is not traj:
+        try:
+            d_human = closest(human_timing)
+        except SimulationError as exc:
+            notes.append(f"whip simulation at human timing failed: {exc}")
+    return replace(traj, target=target_t, predicted_min_tip_distance_m=d,
+                   human_timing_min_tip_distance_m=d_human, notes=tuple(notes))
 

@@ -102,6 +102,13 @@ def test_slowed_export_passes_from_the_file(tmp_path):
     assert check_limits(t, q, dq).passed
     meta = json.loads(res.json_path.read_text())
     assert meta["time_scale"] > 1.0 and meta["limits_passed"]
+    # the RESULT.json's target: the whip re-simulated under the slowed, executed path, and at
+    # human timing for comparison (slowing a strike changes what the whip does)
+    assert meta["target"] == [0.5, -0.7]
+    d, d_human = meta["predicted_min_tip_distance_m"], meta["human_timing_min_tip_distance_m"]
+    assert d is not None and d_human is not None
+    assert abs(d - d_human) > 0.01
+    assert meta["target_hit"] == (d < 0.01)
 
 
 def test_export_trajectory_refuses_directly(tmp_path):

@@ -1,0 +1,93 @@
+"""Benchmark: retargeting and limit-checking a 5 s FR3 trajectory (target: at most 1 s).
+
+Run::
+
+    /work/venv/bin/python benchmarks/bench_robot.py [--repeats 7]
+
+Measures, as medians over the repeats:
+
+* ``retarget``: the closed-form planar retargeting plus the check of every limit at every sample,
+  for a 5 s preparing-and-striking strategy at 1 kHz; with the lead-in from home, the rest and
+  the stop around it the exported trajectory lasts about 9.6 s (so this is conservative);
+* ``check only``: :func:`mocapwhip.robot.limits.check_limits` on that trajectory;
+* ``slow-down search``: the same strategy at a human timing too fast for the FR3, with the
+  bisection for the smallest time scale;
+* ``export``: writing ROBOT.csv (full precision) and ROBOT.json;
+* baseline ``dls``: the same trajectory solved sample by sample with the general damped
+  least-squares IK (an anchor 1 micrometre off the plane forces it), i.e. the straightforward
+  approach without the closed form. The ratio baseline / retarget is printed.
+
+Timings depend on the machine's load: compare the ratio, which is measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mocapwhip.minjerk import prepare_strike_path  # noqa: E402
+from mocapwhip.robot.export import export_trajectory  # noqa: E402
+from mocapwhip.robot.limits import check_limits  # noqa: E402
+from mocapwhip.robot.retarget import (  # noqa: E402
+    DEFAULT_ANCHOR,
+    retarget,
+    retarget_within_limits,
+)
+
+
+def _median(fn, repeats: int) -> tuple[float, object]:
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args(argv)
+
+    # a strategy lasting 5 s (the part that grows with the trajectory), with the default lead-in
+    # from home (about 2.6 s here), 1 s rest and 1 s stop around it
+    path = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=0.1, t1_f=2.5, x2_f=0.2,
+                               z2_f=0.0, t2_f=2.5, overlap=0.0)
+    opts: dict = {}
+    t_ret, traj = _median(lambda: retarget(path, **opts), args.repeats)
+    assert traj.strategy_end_s - traj.strategy_start_s == 5.0
+    t_chk, _ = _median(lambda: check_limits(traj.t, traj.q, traj.dq), args.repeats)
+
+    fast = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=0.1, t1_f=0.5, x2_f=0.2,
+                               z2_f=0.0, t2_f=0.5, overlap=20.0)
+    t_slow, slowed = _median(lambda: retarget_within_limits(fast, slow_down=True, **opts),
+                             max(1, args.repeats // 2))
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t_exp, _ = _median(lambda: export_trajectory(traj, Path(tmp) / "ROBOT.csv"),
+                           args.repeats)
+
+    off_plane = (DEFAULT_ANCHOR[0], 1e-6, DEFAULT_ANCHOR[2])
+    t_dls, dls = _median(lambda: retarget(path, anchor=off_plane, **opts), 1)
+
+    print(f"trajectory: {traj.n_samples} samples at 1 kHz ({traj.duration_s:.3f} s), "
+          f"limits passed: {traj.limits.passed}")
+    print(f"retarget + check (closed form)   median {t_ret * 1e3:8.1f} ms  (target <= 1000 ms)")
+    print(f"  of which check_limits          median {t_chk * 1e3:8.1f} ms")
+    print(f"slow-down search                 median {t_slow * 1e3:8.1f} ms  "
+          f"(time scale {slowed.time_scale:.3f}, passed {slowed.limits.passed})")
+    print(f"export ROBOT.csv + ROBOT.json    median {t_exp * 1e3:8.1f} ms")
+    print(f"baseline: per-sample DLS IK      once   {t_dls * 1e3:8.1f} ms "
+          f"(limits passed: {dls.limits.passed})")
+    print(f"ratio baseline / closed form: {t_dls / t_ret:.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
