@@ -39,6 +39,7 @@ import json
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -352,23 +353,16 @@ def _import(module: str, what: str) -> Any:
 def _ingest_file(src: Path, out_dir: Path, *, max_gap_s: float | None) -> Path:
     """Ingest one export into ``out_dir/<stem>.parquet|json``; return the Parquet path."""
     mod = _import("mocapwhip.ingest.pipeline", "ingest")
-    fn = None
-    for name in ("ingest_file", "ingest_one", "ingest_path"):
-        fn = getattr(mod, name, None)
-        if fn is not None:
-            break
-    if fn is None:
-        raise StageUnavailable("ingest is not available (mocapwhip.ingest.pipeline has no "
-                               "ingest_file)")
+    from .ingest.trial import write_trial
+
     kwargs: dict[str, Any] = {}
     if max_gap_s is not None:
         kwargs["max_gap_s"] = max_gap_s
-    result = fn(src, out_dir, **kwargs)
-    pq = out_dir / f"{src.stem}.parquet"
-    if isinstance(result, (str, Path)) and Path(result).suffix == ".parquet":
-        pq = Path(result)
-    if not pq.exists():
-        raise InputError("ingest wrote no trial file", path=src)
+    with warnings.catch_warnings():
+        # markers missing in every frame are listed in the trial's metadata already
+        warnings.simplefilter("ignore", getattr(mod, "MissingMarkerWarning", UserWarning))
+        trial = mod.ingest_file(src, **kwargs)
+    pq, _ = write_trial(trial, out_dir)
     return pq
 
 

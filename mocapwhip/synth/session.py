@@ -11,7 +11,7 @@ A session is a few trials of one person hitting targets with the 20-link whip, r
    handle, the whip link markers (link ``j``'s marker at its far end; the last one is the tip)
    and a static ``target`` marker in a lab frame that is *not* the whip's plane frame (the plane
    is turned about the vertical by ``yaw_deg`` and shifted by ``origin_m``);
-4. adds isotropic Gaussian marker noise (``noise_mm``, 1.5 mm by default) and occlusions: fast
+4. adds isotropic Gaussian marker noise (``noise_mm``, 1.2 mm by default) and occlusions: fast
    links near the tip drop out in short runs (more often the faster they move), the other
    markers rarely.
 
@@ -118,7 +118,7 @@ class TrialSpec:
     params: Mapping[str, float]
     target_group: str
     hold_before_s: float = 0.6
-    hold_after_s: float = 0.8
+    hold_after_s: float = 1.0
     missing: Literal["zero", "nan"] = "zero"
     c3d: bool = False
 
@@ -146,7 +146,7 @@ class SessionSpec:
     frame: LabFrame = field(default_factory=LabFrame)
     arm: ArmGeometry = field(default_factory=ArmGeometry)
     frequency_hz: float = 100.0
-    noise_mm: float = 1.5
+    noise_mm: float = 1.2
     seed: int = 20260312
     link_prefix: str = "W"
     tune_targets: bool = True
@@ -425,7 +425,7 @@ def default_session_spec(**overrides: Any) -> SessionSpec:
         strike("trial03", "B", 0.015, -0.010, 0.120, 0.190, 1.30, hold_before_s=0.7),
         prepare("trial04", "B", -0.005, 0.010, -0.110, -0.080, 1.05, 0.100, 0.150, 1.20, 25.0),
         prepare("trial05", "C", 0.000, 0.000, -0.150, 0.150, 1.00, 0.190, 0.100, 1.00, 40.0,
-                hold_after_s=1.0),
+                hold_before_s=0.5),
         strike("trial06", "C", 0.010, 0.015, 0.200, 0.190, 1.00, missing="nan"),
     )
     return replace(SessionSpec(trials=trials), **overrides)

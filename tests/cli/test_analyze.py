@@ -1,0 +1,105 @@
+"""``mocapwhip analyze`` on the command line (in-process, slow stages replaced by stand-ins)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+import mocapwhip.pipeline as P
+from mocapwhip.cli import main
+
+REPO = Path(__file__).resolve().parents[2]
+SAMPLE = REPO / "sample_data"
+TRUTH = {t["name"]: t for t in json.loads((SAMPLE / "truth.json").read_text())["trials"]}
+
+
+@pytest.fixture
+def quick(monkeypatch):
+    """Identification, report and recording replaced by quick stand-ins."""
+    from mocapwhip._io import write_bytes, write_text
+    from mocapwhip.whip import WhipParams, save_whip
+
+    def identify(trial_paths, out_path):
+        ident = {"tip_error_mean_m": 0.003, "passes_5cm": True,
+                 "trials": [{"trial": Path(p).stem, "tip_error_mean_m": 0.003,
+                             "passes_5cm": True} for p in trial_paths]}
+        save_whip(out_path, WhipParams(stiffness=0.05, damping=0.005), identification=ident)
+        return json.loads(Path(out_path).read_text())
+
+    monkeypatch.setattr(P, "_identify", identify)
+    monkeypatch.setattr(P, "_report", lambda d: (write_text(d / "report.html", "<html/>"),
+                                                 None))
+    monkeypatch.setattr(P, "_recording", lambda d, out, names: write_bytes(out, b"rrd"))
+
+
+def _session(tmp: Path, names: list[str]) -> Path:
+    src = tmp / "session"
+    src.mkdir()
+    for n in names:
+        shutil.copy(SAMPLE / f"{n}.tsv", src)
+    return src
+
+
+def test_analyze_prints_the_summary(tmp_path: Path, quick, capsys) -> None:
+    src = _session(tmp_path, ["trial02", "trial03"])
+    out = tmp_path / "res"
+    assert main(["analyze", str(src), "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    lines = cap.out.splitlines()
+    row = {ln.split()[0]: ln.split() for ln in lines if ln.startswith("trial0")}
+    assert row["trial02"][1] == TRUTH["trial02"]["strategy"] == "prepare_strike"
+    assert row["trial03"][1] == TRUTH["trial03"]["strategy"] == "strike"
+    assert any("passes the 5 cm check" in ln for ln in lines)
+    assert f"report: {out / 'report.html'}" in lines
+    assert "[1/7] ingest" in cap.err and "[7/7] report" in cap.err   # progress on stderr
+    assert "[1/7]" not in cap.out
+    assert json.loads((out / "session.json").read_text())["trials"][0]["name"] == "trial02"
+    # resume: same summary, nothing recomputed
+    assert main(["analyze", str(src), "--out", str(out), "--resume"]) == 0
+    again = capsys.readouterr().out.splitlines()
+    assert [ln for ln in again if ln.startswith("trial0")] == \
+        [ln for ln in lines if ln.startswith("trial0")]
+
+
+def test_missing_input_folder_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    missing = tmp_path / "nowhere"
+    assert main(["analyze", str(missing), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"error: {missing}: session folder not found"]
+
+
+def test_no_exports_is_exit_2(tmp_path: Path, capsys) -> None:
+    assert main(["analyze", str(tmp_path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"error: {tmp_path}: no QTM exports (*.tsv, *.c3d) in the session folder"
+
+
+def test_an_unreadable_trial_gives_exit_2_and_the_others_are_analysed(tmp_path: Path, quick,
+                                                                      capsys) -> None:
+    src = _session(tmp_path, ["trial01"])
+    (src / "broken.tsv").write_text("NO_OF_FRAMES\tmany\r\n")
+    assert main(["analyze", str(src), "--out", str(tmp_path / "o")]) == 2
+    out = capsys.readouterr().out
+    assert "problem: ingest:" in out and "broken.tsv" in out
+    assert any(ln.startswith("trial01") and "strike" in ln for ln in out.splitlines())
+
+
+def test_bad_max_gap_is_exit_2(tmp_path: Path, capsys) -> None:
+    assert main(["analyze", str(tmp_path), "--out", str(tmp_path / "o"),
+                 "--max-gap", "-1"]) == 2
+    assert "--max-gap must be a non-negative number" in capsys.readouterr().err
+
+
+def test_default_input_is_the_bundled_session(tmp_path: Path, monkeypatch, capsys) -> None:
+    seen = {}
+
+    def fake(input_dir, out_dir, **kw):
+        seen["input"] = P.default_session_dir() if input_dir is None else input_dir
+        raise P.InputError("stop here")
+
+    monkeypatch.setattr(P, "analyze", fake)
+    assert main(["analyze", "--out", str(tmp_path / "o")]) == 2
+    assert (Path(seen["input"]) / "truth.json").exists()
