@@ -20,7 +20,8 @@ from matplotlib.figure import Figure
 
 from .. import __version__
 from . import figures as F
-from .results import TIP_ERROR_LIMIT_M, SessionResults, TrialResults, WhipRecord
+from .results import (TIP_ERROR_LIMIT_M, SessionResults, TrialResults, WhipRecord,
+                      session_trial_entry)
 from .summary import Fr3Limits, TrialSummary, fr3_limits, summarize_trial, tip_error_series
 
 __all__ = ["Table", "FigureItem", "Section", "ReportContent", "assemble", "fmt",
@@ -30,7 +31,7 @@ NA = "n/a"
 
 SUMMARY_COLUMNS = (
     "trial", "strategy", "fit RMSE (mm)", "fit R²", "target x, z (m)", "hit", "min tip dist (cm)",
-    "peak handle speed (m/s)", "peak tip speed (m/s)", "model tip error (cm)", "5 cm check",
+    "model min tip dist (cm)", "peak handle speed (m/s)", "peak tip speed (m/s)", "model tip error (cm)", "5 cm check",
     "robot export", "max limit use",
 )
 
@@ -112,6 +113,7 @@ def _summary_row(s: TrialSummary) -> tuple[str, ...]:
         else f"{100 * s.max_utilisation:.0f} %")
     return (s.name, s.strategy or NA, fmt(s.rmse_m, ".2f", scale=1e3), fmt(s.r2, ".4f"), target,
             _yes_no(s.hit, "hit", "miss"), fmt(s.min_tip_distance_m, ".2f", scale=100),
+            fmt(s.model_min_tip_distance_m, ".2f", scale=100),
             fmt(s.peak_handle_speed_mps, ".2f"), fmt(s.peak_tip_speed_mps, ".1f"),
             fmt(s.tip_error_mean_m, ".2f", scale=100), _yes_no(s.passes_5cm, "pass", "FAIL"),
             s.robot_status, util)
@@ -226,8 +228,10 @@ def _robot_table(tr: TrialResults, limits: Fr3Limits) -> Table | None:
     if not util:
         util = robot_utilisation(tr.robot, limits)
         src = f"computed from ROBOT.csv ({limits.source})"
-    rows = tuple((limit, *(fmt(v, ".0f", scale=100) for v in np.resize(np.asarray(vals, float), 7)))
+    rows = tuple((limit, *(fmt(v, ".0f", scale=100) for v in np.asarray(vals, float)))
                  for limit, vals in util.items() if np.asarray(vals).size == 7)
+    other = "; ".join(f"{limit} {fmt(np.max(np.asarray(vals, float)), '.0f', scale=100)} %"
+                      for limit, vals in util.items() if np.asarray(vals).size != 7)
     meta = tr.robot.meta
     facts = []
     for key, label in (("anchor", "anchor (m)"), ("scale", "scale"), ("tool_offset_m", "tool offset (m)"),
@@ -238,7 +242,8 @@ def _robot_table(tr: TrialResults, limits: Fr3Limits) -> Table | None:
                                          if isinstance(v, (list, tuple)) else fmt(v, ".3f")))
     return Table(("limit use (%)", *(f"J{i}" for i in range(1, 8))), rows,
                  title="Robot limit utilisation (max |value| / limit)",
-                 note=f"source: {src}. " + "; ".join(facts))
+                 note=f"source: {src}. " + (f"Cartesian/other limits: {other}. " if other else "")
+                      + "; ".join(facts))
 
 
 def _trial_section(tr: TrialResults, summary: TrialSummary, limits: Fr3Limits) -> Section:
@@ -340,10 +345,13 @@ def _hitmap_section(res: SessionResults) -> Section:
 def assemble(res: SessionResults, *, limits: Fr3Limits | None = None) -> ReportContent:
     """Build the report content of a loaded results folder (draws every figure)."""
     limits = fr3_limits() if limits is None else limits
-    summaries = tuple(summarize_trial(tr, whip=res.whip, limits=limits) for tr in res.trials)
+    summaries = tuple(summarize_trial(tr, whip=res.whip, limits=limits,
+                                      session_entry=session_trial_entry(res.session, tr.name))
+                      for tr in res.trials)
     summary = Table(SUMMARY_COLUMNS, tuple(_summary_row(s) for s in summaries),
                     title="Session summary",
-                    note=("Hit: minimum distance of the smoothed tip to the target below 1 cm. "
+                    note=("Hit: minimum distance of the recorded (smoothed) tip to the target below 1 cm; "
+                          "model min tip dist: the same for the simulated tip. "
                           f"Model tip error: mean distance between simulated and recorded tip; "
                           f"5 cm check: below {100 * TIP_ERROR_LIMIT_M:.0f} cm. Max limit use: "
                           "largest max |value| / limit over joints and limits."))

@@ -37,7 +37,8 @@ from ..errors import InputError
 from ..ingest.trial import Trial
 from .results import RobotRecord, SimRecord
 
-__all__ = ["RecordingInfo", "write_recording", "simulated_points", "spawn_viewer"]
+__all__ = ["RecordingInfo", "write_recording", "write_session_recording", "simulated_points",
+           "spawn_viewer"]
 
 APPLICATION_ID = "mocapwhip"
 
@@ -155,85 +156,136 @@ def write_recording(trial: Trial, /, *, out: str | Path, sim: SimRecord | None =
         raise InputError(f"trial {trial.name!r} has no frames to record")
     out = Path(out)
     entities: dict[str, int] = {}
-    n = trial.n_frames
-    t = trial.time
-    colours = _colours(trial)
     with atomic_path(out) as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{trial.name}")
         rec.save(tmp)
         try:
-            frame_idx = [rr.TimeColumn("time", duration=t),
-                         rr.TimeColumn("frame", sequence=trial.frame)]
-            pos = trial.positions
-            ok = np.isfinite(pos).all(axis=2)  # (n, m)
-            counts = ok.sum(axis=1)
-            pts = pos[ok]
-            cols = np.broadcast_to(colours[None], (n, *colours.shape))[ok]
-            rec.send_columns("world/markers", indexes=frame_idx,
-                             columns=[*rr.Points3D.columns(positions=pts, colors=cols,
-                                                           radii=np.full(len(pts), 0.008,
-                                                                         np.float32)
-                                                           ).partition(counts)])
-            entities["world/markers"] = n
-
-            chain = []
-            try:
-                chain.append(trial.marker_index("handle"))
-            except InputError:
-                pass
-            chain += [trial.markers.index(mk) for mk in trial.link_markers()]
-            if len(chain) >= 2:
-                strips = [pos[i, chain][np.isfinite(pos[i, chain]).all(axis=1)] for i in range(n)]
-                rec.send_columns("world/whip/recorded", indexes=frame_idx,
-                                 columns=rr.LineStrips3D.columns(
-                                     strips=strips, colors=np.tile([[60, 110, 220, 255]], (n, 1)),
-                                     radii=np.full(n, 0.004, np.float32)).partition(np.ones(n, int)))
-                entities["world/whip/recorded"] = n
-            if "handle" in trial.roles:
-                hp = pos[:, trial.marker_index("handle")]
-                hp = hp[np.isfinite(hp).all(axis=1)]
-                rec.log("world/handle/path", rr.LineStrips3D([hp], colors=[[220, 40, 40, 160]],
-                                                             radii=[0.002]), static=True)
-                entities["world/handle/path"] = 1
-            if "target" in trial.roles:
-                tp = trial.raw[:, trial.marker_index("target")]
-                tp = tp[np.isfinite(tp).all(axis=1)]
-                if len(tp):
-                    rec.log("world/target", rr.Points3D([tp.mean(axis=0)], colors=[[40, 170, 60, 255]],
-                                                        radii=[0.02]), static=True)
-                    entities["world/target"] = 1
-
-            for role in ("handle", "tip"):
-                try:
-                    j = trial.marker_index(role)
-                except InputError:
-                    continue
-                v = trial.plane.vectors_to_plane(trial.velocities[:, j])
-                speed = np.hypot(v[:, 0], v[:, 1])
-                rec.send_columns(f"plots/speed/{role}", indexes=frame_idx,
-                                 columns=rr.Scalars.columns(scalars=speed))
-                entities[f"plots/speed/{role}"] = n
-
-            if sim is not None and sim.t.size:
-                _log_sim(rec, rr, trial, sim, link_lengths, sim_offset_m, entities)
-            if robot is not None and robot.has_trajectory:
-                ridx = [rr.TimeColumn("robot_time", duration=robot.t)]
-                for i in range(robot.q.shape[1]):
-                    rec.send_columns(f"plots/robot/q{i + 1}", indexes=ridx,
-                                     columns=rr.Scalars.columns(scalars=robot.q[:, i]))
-                    rec.send_columns(f"plots/robot/dq{i + 1}", indexes=ridx,
-                                     columns=rr.Scalars.columns(scalars=robot.dq[:, i]))
-                    entities[f"plots/robot/q{i + 1}"] = robot.t.size
-                    entities[f"plots/robot/dq{i + 1}"] = robot.t.size
+            _log_trial(rec, rr, trial, sim=sim, robot=robot, link_lengths=link_lengths,
+                       offset=sim_offset_m, prefix="", timeline_prefix="", entities=entities)
             rec.flush()
         finally:
             rec.disconnect()
     viewer = spawn_viewer(out) if spawn else ""
-    return RecordingInfo(path=out, n_frames=n, entities=MappingProxyType(entities), viewer=viewer)
+    return RecordingInfo(path=out, n_frames=trial.n_frames, entities=MappingProxyType(entities),
+                         viewer=viewer)
+
+
+def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
+                            sim_offset_m: float = 0.3, spawn: bool = False) -> RecordingInfo:
+    """One recording of every ingested trial of a results folder (with sims and robot exports).
+
+    Each trial's entities live under ``trials/<name>/`` (the same layout as
+    :func:`write_recording` below that prefix) and on its own timelines ``<name>/time``,
+    ``<name>/frame`` and ``<name>/robot_time``: choosing a trial's timeline in the viewer shows
+    that trial. ``n_frames`` of the result is the total over trials.
+    """
+    import rerun as rr
+
+    from .results import load_results
+
+    res = load_results(results_dir)
+    link_lengths = res.whip.link_length_m if res.whip is not None else None
+    trials = [tr for tr in res.trials if tr.trial is not None and tr.trial.n_frames]
+    if not trials:
+        raise InputError("no ingested trial to record (ingest/*.parquet)", path=results_dir)
+    out = Path(out)
+    entities: dict[str, int] = {}
+    with atomic_path(out) as tmp:
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"session-{res.name}")
+        rec.save(tmp)
+        try:
+            for tr in trials:
+                lengths = link_lengths
+                if (lengths is not None and tr.sim is not None
+                        and tr.sim.q.shape[1] != lengths.size):
+                    lengths = None  # the simulation used another whip: infer from SIM.csv
+                _log_trial(rec, rr, tr.trial, sim=tr.sim, robot=tr.robot, link_lengths=lengths,
+                           offset=sim_offset_m, prefix=f"trials/{tr.name}/",
+                           timeline_prefix=f"{tr.name}/", entities=entities)
+            rec.flush()
+        finally:
+            rec.disconnect()
+    viewer = spawn_viewer(out) if spawn else ""
+    return RecordingInfo(path=out, n_frames=sum(tr.trial.n_frames for tr in trials),
+                         entities=MappingProxyType(entities), viewer=viewer)
+
+
+def _log_trial(rec, rr, trial: Trial, *, sim: SimRecord | None, robot: RobotRecord | None,
+               link_lengths: NDArray[np.float64] | None, offset: float, prefix: str,
+               timeline_prefix: str, entities: dict[str, int]) -> None:
+    """Send one trial's entities (names under ``prefix``, timelines named
+    ``<timeline_prefix>time`` etc.) to ``rec``; count rows per entity into ``entities``."""
+    n = trial.n_frames
+    t = trial.time
+    colours = _colours(trial)
+    frame_idx = [rr.TimeColumn(f"{timeline_prefix}time", duration=t),
+                 rr.TimeColumn(f"{timeline_prefix}frame", sequence=trial.frame)]
+    pos = trial.positions
+    ok = np.isfinite(pos).all(axis=2)  # (n, m)
+    counts = ok.sum(axis=1)
+    pts = pos[ok]
+    cols = np.broadcast_to(colours[None], (n, *colours.shape))[ok]
+    rec.send_columns(f"{prefix}world/markers", indexes=frame_idx,
+                     columns=[*rr.Points3D.columns(positions=pts, colors=cols,
+                                                   radii=np.full(len(pts), 0.008,
+                                                                 np.float32)
+                                                   ).partition(counts)])
+    entities[f"{prefix}world/markers"] = n
+
+    chain = []
+    try:
+        chain.append(trial.marker_index("handle"))
+    except InputError:
+        pass
+    chain += [trial.markers.index(mk) for mk in trial.link_markers()]
+    if len(chain) >= 2:
+        strips = [pos[i, chain][np.isfinite(pos[i, chain]).all(axis=1)] for i in range(n)]
+        rec.send_columns(f"{prefix}world/whip/recorded", indexes=frame_idx,
+                         columns=rr.LineStrips3D.columns(
+                             strips=strips, colors=np.tile([[60, 110, 220, 255]], (n, 1)),
+                             radii=np.full(n, 0.004, np.float32)).partition(np.ones(n, int)))
+        entities[f"{prefix}world/whip/recorded"] = n
+    if "handle" in trial.roles:
+        hp = pos[:, trial.marker_index("handle")]
+        hp = hp[np.isfinite(hp).all(axis=1)]
+        rec.log(f"{prefix}world/handle/path", rr.LineStrips3D([hp], colors=[[220, 40, 40, 160]],
+                                                     radii=[0.002]), static=True)
+        entities[f"{prefix}world/handle/path"] = 1
+    if "target" in trial.roles:
+        tp = trial.raw[:, trial.marker_index("target")]
+        tp = tp[np.isfinite(tp).all(axis=1)]
+        if len(tp):
+            rec.log(f"{prefix}world/target", rr.Points3D([tp.mean(axis=0)], colors=[[40, 170, 60, 255]],
+                                                radii=[0.02]), static=True)
+            entities[f"{prefix}world/target"] = 1
+
+    for role in ("handle", "tip"):
+        try:
+            j = trial.marker_index(role)
+        except InputError:
+            continue
+        v = trial.plane.vectors_to_plane(trial.velocities[:, j])
+        speed = np.hypot(v[:, 0], v[:, 1])
+        rec.send_columns(f"{prefix}plots/speed/{role}", indexes=frame_idx,
+                         columns=rr.Scalars.columns(scalars=speed))
+        entities[f"{prefix}plots/speed/{role}"] = n
+
+    if sim is not None and sim.t.size:
+        _log_sim(rec, rr, trial, sim, link_lengths, offset, entities, prefix=prefix,
+                 timeline_prefix=timeline_prefix)
+    if robot is not None and robot.has_trajectory:
+        ridx = [rr.TimeColumn(f"{timeline_prefix}robot_time", duration=robot.t)]
+        for i in range(robot.q.shape[1]):
+            rec.send_columns(f"{prefix}plots/robot/q{i + 1}", indexes=ridx,
+                             columns=rr.Scalars.columns(scalars=robot.q[:, i]))
+            rec.send_columns(f"{prefix}plots/robot/dq{i + 1}", indexes=ridx,
+                             columns=rr.Scalars.columns(scalars=robot.dq[:, i]))
+            entities[f"{prefix}plots/robot/q{i + 1}"] = robot.t.size
+            entities[f"{prefix}plots/robot/dq{i + 1}"] = robot.t.size
 
 
 def _log_sim(rec, rr, trial: Trial, sim: SimRecord, link_lengths, offset: float,
-             entities: dict[str, int]) -> None:
+             entities: dict[str, int], *, prefix: str = "", timeline_prefix: str = "") -> None:
     # Keep at most about one simulated sample per trial frame (the viewer scrubs by frame).
     dt_trial = float(np.median(np.diff(trial.time))) if trial.n_frames > 1 else 0.01
     dt_sim = float(np.median(np.diff(sim.t))) if sim.t.size > 1 else dt_trial
@@ -242,16 +294,16 @@ def _log_sim(rec, rr, trial: Trial, sim: SimRecord, link_lengths, offset: float,
     pts2 = simulated_points(sim, link_lengths=link_lengths)[sel]
     pts3 = _plane_to_lab(trial, pts2, offset)
     ns = sel.size
-    idx = [rr.TimeColumn("time", duration=sim.t[sel])]
-    rec.send_columns("world/whip/simulated", indexes=idx,
+    idx = [rr.TimeColumn(f"{timeline_prefix}time", duration=sim.t[sel])]
+    rec.send_columns(f"{prefix}world/whip/simulated", indexes=idx,
                      columns=rr.LineStrips3D.columns(
                          strips=list(pts3), colors=np.tile([[230, 120, 30, 255]], (ns, 1)),
                          radii=np.full(ns, 0.004, np.float32)).partition(np.ones(ns, int)))
-    entities["world/whip/simulated"] = ns
-    full = [rr.TimeColumn("time", duration=sim.t)]
+    entities[f"{prefix}world/whip/simulated"] = ns
+    full = [rr.TimeColumn(f"{timeline_prefix}time", duration=sim.t)]
     lam = sim.lam
     for name, values in (("x", lam[:, 0]), ("z", lam[:, 1]),
                          ("norm", np.hypot(lam[:, 0], lam[:, 1]))):
-        rec.send_columns(f"plots/lambda/{name}", indexes=full,
+        rec.send_columns(f"{prefix}plots/lambda/{name}", indexes=full,
                          columns=rr.Scalars.columns(scalars=values))
-        entities[f"plots/lambda/{name}"] = sim.t.size
+        entities[f"{prefix}plots/lambda/{name}"] = sim.t.size

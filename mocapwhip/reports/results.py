@@ -51,6 +51,7 @@ __all__ = [
     "load_sim",
     "load_robot",
     "load_whip_record",
+    "session_trial_entry",
 ]
 
 #: A hit is a minimum tip-target distance below this (m), as in the seed paper (1 cm).
@@ -349,7 +350,9 @@ def _target_from(obj: Any) -> tuple[float, float] | None:
     return None
 
 
-def _session_trial_entry(session: Mapping[str, Any], name: str) -> Mapping[str, Any] | None:
+def session_trial_entry(session: Mapping[str, Any], name: str) -> Mapping[str, Any] | None:
+    """The entry of session.json's ``trials`` (a list with ``name``/``trial`` keys, or a
+    mapping by name) for one trial, if any."""
     trials = session.get("trials")
     if isinstance(trials, Mapping):
         entry = trials.get(name)
@@ -365,7 +368,7 @@ def _session_trial_entry(session: Mapping[str, Any], name: str) -> Mapping[str, 
 
 def _find_target(name: str, trial: Trial | None, session: Mapping[str, Any],
                  robot: RobotRecord | None) -> tuple[tuple[float, float] | None, str]:
-    entry = _session_trial_entry(session, name)
+    entry = session_trial_entry(session, name)
     if entry is not None and (tg := _target_from(entry)) is not None:
         return tg, "session.json"
     if trial is not None:

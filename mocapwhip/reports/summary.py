@@ -130,8 +130,9 @@ def position_dependent_velocity_limits(q: NDArray[np.float64], lim: Fr3Limits
 def robot_utilisation(robot: RobotRecord, lim: Fr3Limits) -> dict[str, NDArray[np.float64]]:
     """Per-joint utilisation (7,) of each joint limit computed from the exported trajectory.
 
-    ``position``: how far into its range each joint goes, max over samples of
-    ``|q - centre| / half-range`` (1 = at a limit); ``velocity``, ``acceleration``, ``jerk``:
+    Keys as :mod:`mocapwhip.robot.limits` names them. ``joint position``: how far into its
+    range each joint goes, max over samples of ``|q - centre| / half-range`` (1 = at a limit);
+    ``joint velocity``, ``joint acceleration``, ``joint jerk``:
     max |value| / limit, with acceleration and jerk from 1 kHz backward differences of ``dq``
     (as libfranka's rate limiter forms them). Empty mapping without a trajectory.
     """
@@ -143,10 +144,10 @@ def robot_utilisation(robot: RobotRecord, lim: Fr3Limits) -> dict[str, NDArray[n
     ddq = np.diff(robot.dq, axis=0) / dt[:, None]
     dddq = np.diff(ddq, axis=0) / dt[1:, None]
     return {
-        "position": np.nanmax(np.abs(robot.q - centre) / half, axis=0),
-        "velocity": np.nanmax(np.abs(robot.dq), axis=0) / lim.dq_max,
-        "acceleration": np.nanmax(np.abs(ddq), axis=0) / lim.ddq_max,
-        "jerk": np.nanmax(np.abs(dddq), axis=0) / lim.dddq_max,
+        "joint position": np.nanmax(np.abs(robot.q - centre) / half, axis=0),
+        "joint velocity": np.nanmax(np.abs(robot.dq), axis=0) / lim.dq_max,
+        "joint acceleration": np.nanmax(np.abs(ddq), axis=0) / lim.ddq_max,
+        "joint jerk": np.nanmax(np.abs(dddq), axis=0) / lim.dddq_max,
     }
 
 
@@ -180,7 +181,8 @@ class TrialSummary:
 
     ``robot_status`` is one of ``"exported"``, ``"exported (slowed x<f>)"``, ``"refused"``,
     ``"missing"``; ``max_utilisation`` is the largest limit utilisation (fraction) with
-    ``max_utilisation_of`` naming the limit and joint.
+    ``max_utilisation_of`` naming the limit and joint. ``model_min_tip_distance_m`` is the
+    closest approach of the simulated tip to the target (NaN without simulation or target).
     """
 
     name: str
@@ -190,6 +192,7 @@ class TrialSummary:
     target: tuple[float, float] | None
     min_tip_distance_m: float
     hit: bool | None
+    model_min_tip_distance_m: float
     peak_handle_speed_mps: float
     peak_tip_speed_mps: float
     tip_error_mean_m: float
@@ -223,18 +226,34 @@ def _min_distance(tr: TrialResults) -> float:
     return float(np.nanmin(d)) if np.isfinite(d).any() else math.nan
 
 
-def robot_status(robot: RobotRecord | None) -> str:
-    """A short status word for a robot export (see :class:`TrialSummary`)."""
+def _model_distance(tr: TrialResults) -> float:
+    if tr.sim is None or tr.target is None or tr.sim.t.size == 0:
+        return math.nan
+    d = np.hypot(tr.sim.tip[:, 0] - tr.target[0], tr.sim.tip[:, 1] - tr.target[1])
+    return float(np.nanmin(d)) if np.isfinite(d).any() else math.nan
+
+
+def robot_status(robot: RobotRecord | None, session_status: Any = None) -> str:
+    """A short status for a robot export (see :class:`TrialSummary`).
+
+    Without robot files, a status recorded by ``analyze`` in session.json (e.g. ``"refused:
+    joint velocity"``: a refused export writes no CSV) is shown; else ``"missing"``.
+    """
     if robot is None:
+        if isinstance(session_status, str) and session_status.startswith("refused"):
+            return session_status
         return "missing"
     meta = robot.meta
     refused = bool(meta.get("refused")) or str(meta.get("status", "")).lower() == "refused"
     if refused or not robot.has_trajectory:
         return "refused"
     ts = robot.time_scale
+    status = "exported"
     if math.isfinite(ts) and abs(ts - 1.0) > 1e-9:
-        return f"exported (slowed x{ts:.2f})"
-    return "exported"
+        status = f"exported (slowed x{ts:.2f})"
+    if meta.get("exported_with_violations") or meta.get("limits_passed") is False:
+        status += ", LIMITS VIOLATED"
+    return status
 
 
 def _max_util(util: Mapping[str, NDArray[np.float64]]) -> tuple[float, str]:
@@ -251,8 +270,10 @@ def _max_util(util: Mapping[str, NDArray[np.float64]]) -> tuple[float, str]:
 
 
 def summarize_trial(tr: TrialResults, *, whip: WhipRecord | None = None,
-                    limits: Fr3Limits | None = None) -> TrialSummary:
-    """Compute a trial's summary row (see the module docstring for the definitions)."""
+                    limits: Fr3Limits | None = None,
+                    session_entry: Mapping[str, Any] | None = None) -> TrialSummary:
+    """Compute a trial's summary row (see the module docstring for the definitions);
+    ``session_entry`` is the trial's entry of session.json, if any."""
     strategy = rmse = r2 = None
     if tr.fit is not None:
         strategy = tr.fit.model
@@ -291,7 +312,9 @@ def summarize_trial(tr: TrialResults, *, whip: WhipRecord | None = None,
     return TrialSummary(
         name=tr.name, strategy=strategy, rmse_m=math.nan if rmse is None else float(rmse),
         r2=math.nan if r2 is None else float(r2), target=tr.target, min_tip_distance_m=dmin,
-        hit=hit, peak_handle_speed_mps=_peak_speed(tr, "handle"),
+        hit=hit, model_min_tip_distance_m=_model_distance(tr),
+        peak_handle_speed_mps=_peak_speed(tr, "handle"),
         peak_tip_speed_mps=_peak_speed(tr, "tip"), tip_error_mean_m=err_mean,
-        tip_error_source=src, passes_5cm=passes, robot_status=robot_status(tr.robot),
+        tip_error_source=src, passes_5cm=passes,
+        robot_status=robot_status(tr.robot, (session_entry or {}).get("robot_status")),
         max_utilisation=util_value, max_utilisation_of=util_of)

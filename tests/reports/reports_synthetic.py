@@ -227,10 +227,12 @@ def build_results(root: Path, rng: np.random.Generator, parts: Iterable[str] = A
         write_json(root / "robot" / "strike01.json", {
             "anchor": [0.3, 0.0, 0.7], "scale": 1.0, "tool_offset_m": 0.1,
             "home_q": ROBOT_HOME.tolist(), "strategy_start_s": ROBOT_MOVE[0], "time_scale": 1.0,
-            "utilisation": {"position": [0.1, 0.2, 0.0, 0.61, 0.0, 0.3, 0.2],
-                            "velocity": [0.2, 0.3, 0.0, 0.5, 0.0, 0.25, 0.05],
-                            "acceleration": [0.1, 0.1, 0.0, 0.73, 0.0, 0.1, 0.02],
-                            "jerk": [0.01, 0.01, 0.0, 0.02, 0.0, 0.01, 0.0]}})
+            "utilisation": {"joint position": [0.1, 0.2, 0.0, 0.61, 0.0, 0.3, 0.2],
+                            "joint velocity": [0.2, 0.3, 0.0, 0.5, 0.0, 0.25, 0.05],
+                            "joint acceleration": [0.1, 0.1, 0.0, 0.73, 0.0, 0.1, 0.02],
+                            "joint jerk": [0.01, 0.01, 0.0, 0.02, 0.0, 0.01, 0.0],
+                            "cartesian translation velocity": [0.42]},
+            "limits_passed": True, "exported_with_violations": False})
     if "hitmap" in parts:
         (root / "hitmap").mkdir(parents=True, exist_ok=True)
         hitmap_frame().to_parquet(root / "hitmap" / "hitmap.parquet", index=False)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 from rerun.chunk import RrdReader
 
-from mocapwhip.reports.rerun_log import simulated_points, write_recording
+from mocapwhip.reports.rerun_log import (simulated_points, write_recording,
+                                         write_session_recording)
 from mocapwhip.reports.results import SimRecord, load_results
 
 from reports_synthetic import LINK, N_FRAMES, N_LINKS
@@ -73,3 +74,17 @@ def test_simulated_points_rebuild_a_consistent_whip(rng):
                                    rtol=1e-12)
         given = simulated_points(sim, link_lengths=np.full(N_LINKS, LINK))
         np.testing.assert_allclose(given, pts, atol=1e-12)
+
+
+def test_session_recording_holds_every_trial(results_dir, tmp_path):
+    root, _ = results_dir
+    out = tmp_path / "session.rrd"
+    info = write_session_recording(root, out=out)
+    rows, timelines = _rows(out)
+    assert info.n_frames == 2 * N_FRAMES
+    for name in ("strike01", "prep01"):
+        assert rows[f"/trials/{name}/world/markers"] == N_FRAMES
+        assert rows[f"/trials/{name}/world/whip/simulated"] == 301
+        assert timelines[f"/trials/{name}/world/markers"] == {f"{name}/time", f"{name}/frame"}
+    assert rows["/trials/strike01/plots/robot/q4"] == 4001
+    assert not any(k.startswith("/trials/prep01/plots/robot") for k in rows)

@@ -8,7 +8,7 @@ from mocapwhip.reports.results import load_results
 from mocapwhip.reports.summary import (fr3_limits, position_dependent_velocity_limits,
                                        robot_utilisation, summarize_trial, tip_error_series)
 
-from reports_synthetic import (PREP_TIP_ERROR, ROBOT_A, ROBOT_MOVE, SIM_OFFSET_X, STRIKE, TARGET_OFFSET,
+from reports_synthetic import (PREP_TIP_ERROR, sim_frame, ROBOT_A, ROBOT_MOVE, SIM_OFFSET_X, STRIKE, TARGET_OFFSET,
                       TIP_GAP)
 
 
@@ -36,6 +36,26 @@ def test_peak_speeds_and_target_distance(results_dir):
     assert s.strategy == "strike" and s.rmse_m == 0.00123 and s.r2 == 0.99871
 
 
+def test_model_distance_from_the_simulated_tip(results_dir):
+    root, truth = results_dir
+    res = load_results(root)
+    tr = _by_name(res)["strike01"]
+    s = summarize_trial(tr)
+    sim = sim_frame(truth["strike01"])
+    expect = np.hypot(sim["tip_x"] - tr.target[0], sim["tip_z"] - tr.target[1]).min()
+    assert abs(s.model_min_tip_distance_m - expect) < 1e-12
+    # the simulation's own tip path, not the recorded one (which passes 4 mm from the target)
+    assert abs(s.model_min_tip_distance_m - s.min_tip_distance_m) > 1e-3
+
+
+def test_refused_export_status_comes_from_session(results_dir):
+    root, _ = results_dir
+    res = load_results(root)
+    p = _by_name(res)["prep01"]
+    s = summarize_trial(p, session_entry={"name": "prep01", "robot_status": "refused: joint jerk"})
+    assert s.robot_status == "refused: joint jerk"
+
+
 def test_tip_error_excludes_missing_recorded_samples(results_dir):
     root, _ = results_dir
     res = load_results(root)
@@ -59,7 +79,7 @@ def test_identification_value_preferred_and_robot_status(results_dir):
     assert p.robot_status == "missing" and np.isnan(p.max_utilisation)
     s = summarize_trial(_by_name(res)["strike01"], whip=res.whip)
     assert s.robot_status == "exported"
-    assert s.max_utilisation == 0.73 and s.max_utilisation_of == "J4 acceleration"
+    assert s.max_utilisation == 0.73 and s.max_utilisation_of == "J4 joint acceleration"
 
 
 def test_robot_utilisation_closed_form(results_dir):
@@ -69,10 +89,10 @@ def test_robot_utilisation_closed_form(results_dir):
     u = robot_utilisation(robot, lim)
     dur = ROBOT_MOVE[1]
     # minimum-jerk joint motion: peak velocity 1.875 A / T (sampled at tau = 0.5 exactly)
-    np.testing.assert_allclose(u["velocity"], 1.875 * ROBOT_A / dur / lim.dq_max, rtol=1e-9)
-    assert abs(u["velocity"][3] - 0.25) < 1e-9
+    np.testing.assert_allclose(u["joint velocity"], 1.875 * ROBOT_A / dur / lim.dq_max, rtol=1e-9)
+    assert abs(u["joint velocity"][3] - 0.25) < 1e-9
     # peak acceleration (10 / sqrt(3)) A / T^2, from 1 kHz backward differences: within 0.1 %
-    np.testing.assert_allclose(u["acceleration"], 10 / np.sqrt(3) * ROBOT_A / dur**2 / lim.ddq_max,
+    np.testing.assert_allclose(u["joint acceleration"], 10 / np.sqrt(3) * ROBOT_A / dur**2 / lim.ddq_max,
                                rtol=1e-3, atol=1e-12)
 
 
