@@ -30,7 +30,7 @@ Examples
 --------
 >>> import numpy as np
 >>> T = flange_pose(HOME_Q)
->>> np.round(T[:3, 3], 4).tolist()
+>>> (np.round(T[:3, 3], 4) + 0.0).tolist()  # + 0.0 turns -0.0 into 0.0
 [0.3069, 0.0, 0.5903]
 """
 

@@ -11,7 +11,7 @@ What is checked (constants and sources in :mod:`mocapwhip.robot.fr3`):
 ``joint acceleration``, ``joint jerk``
     1 kHz backward differences of ``dq`` (and of those), as libfranka's rate limiter forms them.
     The robot rests before ``t = 0``.
-``cartesian translation velocity|acceleration|jerk``, ``cartesian rotation velocity|acceleration|jerk``
+``cartesian translation|rotation velocity|acceleration|jerk``
     The flange's linear and angular velocity ``J(q) dq`` (m/s, rad/s) and their 1 kHz backward
     differences, as vector norms.
 ``start at rest``, ``end at rest``

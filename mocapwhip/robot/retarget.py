@@ -16,8 +16,9 @@ from straight down towards +x, and joint 7 at its home angle.
 Defaults (:data:`DEFAULT_ANCHOR`, :data:`DEFAULT_TOOL_OFFSET_M`, :data:`DEFAULT_TOOL_PITCH_RAD`)
 are chosen so that the seed's whole hand box (rest +-0.2 m in x and z) is reachable inside the
 joint limits with at least 0.1 rad to spare; see ``docs/robot.md`` for the search and for why the
-anchor (0.30, 0, 0.70) m, tempting as it is, does not work for the whole box (joint 2 would need
-about -2.0 rad at the box's near, low corner, beyond its -1.78 rad limit).
+anchor (0.30, 0, 0.70) m, tempting as it is, does not work for the whole box (with the default
+end-plate joint 2 would need -2.05 rad at the box's near, low corner, beyond its -1.78 rad limit,
+and no other end-plate pitch or length we tried fits every corner).
 
 Timeline (1 kHz, t = k / 1000 s from 0)
 ---------------------------------------

@@ -1,4 +1,4 @@
-"""FR3 kinematics and limit formulas against the published check value and independent references."""
+"""FR3 kinematics and limit formulas against the published check value and independent checks."""
 
 from __future__ import annotations
 
