@@ -81,6 +81,36 @@ def _coefficients(s: WhipStructure) -> tuple[NDArray[np.float64], NDArray[np.flo
     return amat, l * sa
 
 
+def _lu_factor(mat: ca.SX, n: int) -> list[list[ca.SX]]:
+    """Doolittle LU without pivoting of an SX matrix (the stage matrices are dominated by the
+    positive definite mass and damping terms); returns L (unit, below) and U packed."""
+    a = [[mat[i, j] for j in range(n)] for i in range(n)]
+    for kk in range(n):
+        inv = 1.0 / a[kk][kk]
+        for i in range(kk + 1, n):
+            a[i][kk] = a[i][kk] * inv
+            f = a[i][kk]
+            for j in range(kk + 1, n):
+                a[i][j] = a[i][j] - f * a[kk][j]
+    return a
+
+
+def _lu_solve(lu: list[list[ca.SX]], rhs: ca.SX, n: int) -> ca.SX:
+    y: list[ca.SX] = []
+    for i in range(n):
+        v = rhs[i]
+        for j in range(i):
+            v = v - lu[i][j] * y[j]
+        y.append(v)
+    x: list[ca.SX] = [ca.SX(0)] * n
+    for i in reversed(range(n)):
+        v = y[i]
+        for j in range(i + 1, n):
+            v = v - lu[i][j] * x[j]
+        x[i] = v / lu[i][i]
+    return ca.vertcat(*x)
+
+
 @functools.lru_cache(maxsize=8)
 def _functions(s: WhipStructure) -> dict[str, ca.Function]:
     n = s.n
@@ -105,12 +135,13 @@ def _functions(s: WhipStructure) -> dict[str, ca.Function]:
     force = qjoint - cor - ext
     res = ca.mtimes(mass, om - cc[n:]) - hg * force
     jac_om = ca.jacobian(res, om)
-    # Newton solve of one stage, starting from the stage's explicit part.
+    # Chord Newton solve of one stage from the stage's explicit part: the Jacobian is
+    # evaluated and LU-factored once, at the predictor, then reused.
     om_k = cc[n:]
+    lu = _lu_factor(ca.substitute(jac_om, om, om_k), n)
     for _ in range(_NEWTON_ITERS):
         r_k = ca.substitute(res, om, om_k)
-        j_k = ca.substitute(jac_om, om, om_k)
-        om_k = om_k - ca.solve(j_k, r_k)
+        om_k = om_k - _lu_solve(lu, r_k, n)
     stage = ca.Function("stage", [cc, acc, k, b], [om_k])
 
     # One SDIRK2 step: y = (phi, om); a1 at t + gamma h, a2 at t + h.
@@ -125,8 +156,9 @@ def _functions(s: WhipStructure) -> dict[str, ca.Function]:
     step = ca.Function("step", [y, ca.vertcat(a1, a2), k, b], [y2, o1])
     # Derivatives of the residual at a converged stage (for the sensitivities).
     derivs = ca.Function("derivs", [om, cc, acc, k, b],
-                         [jac_om, ca.jacobian(res, cc), ca.jacobian(res, acc),
-                          ca.jacobian(res, k), ca.jacobian(res, b)])
+                         [ca.densify(ca.horzcat(jac_om, ca.jacobian(res, cc),
+                                                ca.jacobian(res, acc), ca.jacobian(res, k),
+                                                ca.jacobian(res, b)))])
     energy_phi = ca.SX.sym("phi", n)
     energy_om = ca.SX.sym("om", n)
     d2 = ca.repmat(energy_phi, 1, n) - ca.repmat(energy_phi.T, n, 1)
@@ -218,13 +250,10 @@ def rollout(structure: WhipStructure, phi0: NDArray[np.float64], omega0: NDArray
     om_all[:, 0::2], om_all[:, 1::2] = o1s, o2s
     c_all[:, 0::2], c_all[:, 1::2] = yi, c2
     a_all[:, 0::2], a_all[:, 1::2] = acc[:, 0, :].T, acc[:, 1, :].T
-    r_om, r_c, r_a, r_k, r_b = (np.asarray(m) for m in der(om_all, c_all, a_all, kk, bb))
-    # Unpack the horizontally stacked jacobians: (rows, cols * 2 n_steps).
-    def blocks(m: NDArray[np.float64], cols: int) -> NDArray[np.float64]:
-        return m.reshape(n, cols, 2 * n_steps, order="F").transpose(2, 0, 1)
-
-    r_om, r_c, r_a = blocks(r_om, n), blocks(r_c, 2 * n), blocks(r_a, 2)
-    r_k, r_b = blocks(r_k, n), blocks(r_b, n)
+    allj = np.asarray(der(om_all, c_all, a_all, kk, bb))  # (n, (5n + 2) * 2 n_steps)
+    allj = allj.reshape(n, 5 * n + 2, 2 * n_steps, order="F").transpose(2, 0, 1)
+    r_om, r_c = allj[:, :, :n], allj[:, :, n:3 * n]
+    r_a, r_k, r_b = allj[:, :, 3 * n:3 * n + 2], allj[:, :, 3 * n + 2:4 * n + 2], allj[:, :, 4 * n + 2:]
     rkb = r_k @ dk + r_b @ db  # (2 n_steps, n, p)
     sens = np.zeros((2 * n, p))
     dphi = np.empty((n_steps + 1, n, p))
