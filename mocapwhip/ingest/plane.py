@@ -14,6 +14,9 @@ Method
    largest excursion of the tip (last link) — or the handle when there is no link — from its
    median position, measured in the plane; else the sign of the lab x component is kept positive.
 5. ``out_of_plane_rms_m``: RMS distance of the points from the plane.
+6. ``origin``: the handle at rest (median of its first 25 samples) when there is a handle, so
+   that the handle starts near plane (0, 0); else the centroid of the points. The origin only
+   shifts plane coordinates; it does not change the axes.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ __all__ = ["estimate_plane", "MOVING_SPREAD_M"]
 
 #: A marker counts as moving when the RMS spread of its positions exceeds this (m).
 MOVING_SPREAD_M = 0.02
+#: Samples of the handle whose median is the plane origin (the handle at rest, before the stroke).
+HANDLE_REST_SAMPLES = 25
 _MAX_POINTS = 200_000
 _UP = np.array([0.0, 0.0, 1.0])
 
@@ -135,4 +140,10 @@ def estimate_plane(positions: NDArray[np.float64], markers: Sequence[str],
     info["x_sign_from"] = sign_from
     normal = np.cross(x_axis, z_axis)
     rms = float(np.sqrt(np.mean(((pts - origin) @ normal) ** 2)))
+    info["origin_from"] = "centroid of the points"
+    if "handle" in roles and idx[roles["handle"]] in has_data:
+        hp = pos[:, idx[roles["handle"]]]
+        hp = hp[np.all(np.isfinite(hp), axis=1)][:HANDLE_REST_SAMPLES]
+        origin = np.median(hp, axis=0)
+        info["origin_from"] = f"handle at rest (median of its first {len(hp)} samples)"
     return PlaneMapping(origin=origin, x_axis=x_axis, z_axis=z_axis, out_of_plane_rms_m=rms), info

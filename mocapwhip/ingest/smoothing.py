@@ -415,7 +415,10 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
     # e_t = x_f[t+1] - F x_f[t] = u_{t+1} - F u_t + (zref_{t+1} - zref_t, 0, 0); C_t = 0 at a
     # segment's last frame.
     e = np.empty_like(u)
-    e[:-1] = u[1:] - np.matmul(u[:-1], F.T)
+    h = 0.5 * dt * dt
+    e[:-1, ..., 0] = u[1:, ..., 0] - (u[:-1, ..., 0] + dt * u[:-1, ..., 1] + h * u[:-1, ..., 2])
+    e[:-1, ..., 1] = u[1:, ..., 1] - (u[:-1, ..., 1] + dt * u[:-1, ..., 2])
+    e[:-1, ..., 2] = u[1:, ..., 2] - u[:-1, ..., 2]
     e[:-1, ..., 0] += zref[1:] - zref[:-1]
     e[-1] = 0.0
     w = np.empty_like(u)
@@ -430,17 +433,18 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
         Pp_t = Pp_all[a:b_].reshape(L, G, 3, 3)
         Kc = K_all[a:b_]
         Pf = Pp_t - Kc[:, :, :, None] * Pp_t[:, :, 0:1, :]
+        m = min(b_ + 1, n) - (a + 1)  # frames of this chunk that have a next frame
         Cm = np.zeros((L, G, 3, 3))
-        nxt_idx = np.arange(a + 1, min(b_ + 1, n))
-        m = len(nxt_idx)
         if m:
-            valid = active[a:a + m] & ~end[a:a + m] & active[nxt_idx] & ~start[nxt_idx]
-            if valid.any():
-                # C^T = Pp^-1 F Pf, solved in scaled states (p, v dt, a dt^2) for conditioning
-                Ppn = Pp_all[nxt_idx].reshape(m, G, 3, 3)[valid] * DD
-                FPf = np.matmul(Fs, Pf[:m][valid] * DD)
-                CsT = _solve_spd3(Ppn, FPf)
-                Cm[:m][valid] = np.swapaxes(CsT, -1, -2) * (dinv[:, None] * d[None, :])
+            nxt = slice(a + 1, a + 1 + m)
+            valid = active[a:a + m] & ~end[a:a + m] & active[nxt] & ~start[nxt]
+            # C^T = Pp^-1 F Pf, solved in scaled states (p, v dt, a dt^2) for conditioning;
+            # Pp is positive definite at every frame (P is reset to P0 outside segments).
+            Ppn = Pp_all[nxt].reshape(m, G, 3, 3) * DD
+            FPf = np.matmul(Fs, Pf[:m] * DD)
+            CsT = _solve_spd3(Ppn, FPf)
+            CsT *= valid[:, :, None, None]
+            Cm[:m] = np.swapaxes(CsT, -1, -2) * (dinv[:, None] * d[None, :])
         bc = np.matmul(e[a:b_], np.swapaxes(Cm, -1, -2))
         w[a:b_] = _affine_scan(Cm[::-1], bc[::-1], wnext)[::-1]
         wnext = w[a]

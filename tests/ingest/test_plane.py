@@ -54,3 +54,15 @@ def test_falls_back_to_moving_markers(rng: np.random.Generator) -> None:
     plane, info = estimate_plane(np.concatenate([pts, still], 1), ["a", "b", "c", "d"], {})
     assert info["points_from"] == "moving markers" and info["markers_used"] == ["a", "b", "c"]
     assert abs(abs(plane.x_axis @ u) - 1) < 1e-9
+
+
+def test_origin_is_handle_at_rest(rng: np.random.Generator) -> None:
+    pts, u = _planar_whip(rng, heading=0.3, links=4)
+    handle = pts[:, :1].copy()
+    handle[:30] = [1.0, 2.0, 1.2]  # holds still first
+    allp = np.concatenate([handle, pts], axis=1)
+    names = ["handle", "W1", "W2", "W3", "W4"]
+    roles = {"handle": "handle"} | {f"link_{k}": f"W{k}" for k in range(1, 5)}
+    plane, info = estimate_plane(allp, names, roles)
+    np.testing.assert_allclose(plane.origin, [1.0, 2.0, 1.2])
+    np.testing.assert_allclose(plane.to_plane(handle[:30]), 0.0, atol=1e-12)

@@ -1,0 +1,122 @@
+"""Benchmark: ingest + smoothing of a 10-minute session against a per-series filterpy loop.
+
+Run from the repository root::
+
+    python benchmarks/bench_ingest.py [--frames 60000] [--markers 23] [--repeat 3]
+                                      [--baseline-series 3]
+
+A synthetic QTM TSV export (100 Hz, ``--markers`` markers, 5 % of frames missing in gaps of
+1-10 frames) is written to a temporary folder. Timed:
+
+* ``ingest_file`` (parse + noise estimation + Kalman/RTS smoothing of every marker + roles +
+  plane + metadata), median of ``--repeat`` runs;
+* the baseline: a straightforward loop over every coordinate series and segment with filterpy's
+  ``KalmanFilter.batch_filter`` + ``rts_smoother`` on the same settings. It is slow, so it is
+  run on ``--baseline-series`` series and extrapolated linearly to all ``3 * markers`` series
+  (its cost is linear in the number of series); the parsing time of ``ingest_file`` is not
+  added to the baseline, which favours the baseline.
+
+The baseline's outputs are compared with the ingest's (max abs difference in position, m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "ingest"))
+
+from ingest_synth import smooth_paths, tsv_text  # noqa: E402
+
+from mocapwhip.ingest import smoothing as sm  # noqa: E402
+from mocapwhip.ingest.pipeline import ingest_file  # noqa: E402
+
+FREQ = 100.0
+
+
+def make_session(n: int, m: int, rng: np.random.Generator) -> np.ndarray:
+    """(n, m, 3) mm with 1 mm noise and 5 % of frames missing per marker (gaps of 1-10)."""
+    d = (smooth_paths(n, m, FREQ, rng) + rng.normal(0, 0.001, (n, m, 3))) * 1000.0
+    for j in range(m):
+        target = int(0.05 * n)
+        miss = np.zeros(n, bool)
+        while miss.sum() < target:
+            a = int(rng.integers(1, n - 12))
+            miss[a:a + int(rng.integers(1, 11))] = True
+        d[miss, j] = np.nan
+    return d
+
+
+def filterpy_series(z: np.ndarray, r: float, j: float, dt: float, max_gap: int) -> np.ndarray:
+    """Smoothed positions of one series (n,) with filterpy, segment by segment."""
+    from filterpy.kalman import KalmanFilter
+
+    F, H, Q1 = sm.motion_model(dt)
+    out = np.full(z.shape[0], np.nan)
+    for a, b in sm.segments(np.isfinite(z), max_gap):
+        kf = KalmanFilter(dim_x=3, dim_z=1)
+        kf.F, kf.H, kf.Q = F, H, Q1 * (j * dt) ** 2
+        kf.R = np.array([[r * r]])
+        kf.x = np.array([[z[a]], [0.0], [0.0]])
+        kf.P = np.diag([r * r, sm.PRIOR_VELOCITY_STD ** 2, sm.PRIOR_ACCELERATION_STD ** 2])
+        mu, cov, _, _ = kf.batch_filter([None if not np.isfinite(v) else v for v in z[a:b]])
+        xs, _, _, _ = kf.rts_smoother(mu, cov)
+        out[a:b] = xs[:, 0, 0]
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=60_000)
+    ap.add_argument("--markers", type=int, default=23)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline-series", type=int, default=3)
+    args = ap.parse_args()
+    rng = np.random.default_rng(2)
+    n, m = args.frames, args.markers
+    d = make_session(n, m, rng)
+    names = [f"W{k:02d}" for k in range(1, m - 2)] + ["handle", "wrist", "target"]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "session.tsv"
+        path.write_text(tsv_text(names[:m], d, missing="nan"))
+        print(f"session: {n} frames x {m} markers at {FREQ:g} Hz, "
+              f"{np.isnan(d[:, :, 0]).mean() * 100:.1f} % missing, "
+              f"{path.stat().st_size / 1e6:.1f} MB TSV")
+        times = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            trial = ingest_file(path)
+            times.append(time.perf_counter() - t0)
+        t_ours = statistics.median(times)
+        print(f"ingest_file (parse + smooth + plane): median {t_ours:.3f} s over "
+              f"{args.repeat} runs ({', '.join(f'{t:.3f}' for t in times)})")
+        per = trial.metadata["smoothing"]["per_marker"]
+        mgf = trial.metadata["smoothing"]["max_gap_frames"]
+        k = args.baseline_series
+        picks = [(jj % m, jj % 3) for jj in range(0, 3 * m, max(1, 3 * m // k))][:k]
+        t0 = time.perf_counter()
+        diffs = []
+        for jm, c in picks:
+            mk = trial.markers[jm]
+            ref = filterpy_series(trial.raw[:, jm, c], per[mk]["measurement_std_m"],
+                                  per[mk]["jerk_std_m_s3"], 1.0 / FREQ, mgf)
+            ours = trial.positions[:, jm, c]
+            assert np.array_equal(np.isnan(ref), np.isnan(ours))
+            diffs.append(float(np.nanmax(np.abs(ref - ours))))
+        t_base_k = time.perf_counter() - t0
+        t_base = t_base_k * (3 * m) / k
+        print(f"filterpy per-series loop: {t_base_k:.2f} s for {k} series -> "
+              f"{t_base:.1f} s extrapolated to {3 * m} series")
+        print(f"speed-up (baseline / ingest_file): {t_base / t_ours:.0f}x")
+        print(f"max |position difference| vs filterpy: {max(diffs):.2e} m")
+
+
+if __name__ == "__main__":
+    main()
