@@ -469,8 +469,6 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         dq[n_lead:] = np.gradient(qs, dt, axis=0, edge_order=2)
         ddq[n_lead:] = np.gradient(dq[n_lead:], dt, axis=0, edge_order=2)
         method = "dls"
-    dq[n_lead], ddq[n_lead] = 0.0, 0.0
-    dq[-1], ddq[-1] = 0.0, 0.0
 
     handle_xyz = np.empty((n, 3))
     handle_xyz[: n_lead] = fr3.tool_pose(q[: n_lead], tool_offset=tool_offset)[:, :3, 3]
