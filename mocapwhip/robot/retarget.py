@@ -523,24 +523,31 @@ def retarget_within_limits(handle: HandlePath, /, *, slow_down: bool = False,
     base = retarget(handle, **options)
     if not slow_down or base.limits.passed or _unfixable(base.limits):
         return base
-    lo = 1.0
-    # a first guess from how the utilisation scales, then grow until it passes
-    u = base.limits.utilisation
+    # The strategy's own utilisation scales exactly as 1/s^power along the unchanged path, so
+    # it predicts the scale; bracket the prediction closely, widen if needed, then bisect.
+    k0 = int(round(base.strategy_start_s * fr3.SAMPLE_RATE_HZ))
+    u = check_limits(base.t[k0 - 3:], base.q[k0 - 3:], base.dq[k0 - 3:],
+                     position_margin=base.limits.position_margin_rad,
+                     require_rest=False).utilisation
     guess = 1.0
     for name, power in (("joint velocity", 1), ("joint acceleration", 2), ("joint jerk", 3),
                         ("cartesian translation velocity", 1),
                         ("cartesian translation acceleration", 2),
                         ("cartesian translation jerk", 3), ("cartesian rotation velocity", 1),
                         ("cartesian rotation acceleration", 2), ("cartesian rotation jerk", 3)):
-        if name in u:
-            guess = max(guess, max(u[name]) ** (1.0 / power))
-    hi = min(max(1.0 + tolerance, guess * 1.02), max_time_scale)
-    hi_traj = retarget(handle, time_scale=hi, **options)
+        guess = max(guess, max(u[name]) ** (1.0 / power))
+    lo = max(1.0, min(guess / 1.01, max_time_scale))
+    if lo > 1.0 and retarget(handle, time_scale=lo, **options).limits.passed:
+        hi, lo = lo, 1.0
+        hi_traj = retarget(handle, time_scale=hi, **options)
+    else:
+        hi = min(max(lo * (1.0 + tolerance), guess * 1.01), max_time_scale)
+        hi_traj = retarget(handle, time_scale=hi, **options)
     while not hi_traj.limits.passed:
         if _unfixable(hi_traj.limits) or hi >= max_time_scale:
             return hi_traj
         lo = hi
-        hi = min(2.0 * hi, max_time_scale)
+        hi = min(1.5 * hi, max_time_scale)
         hi_traj = retarget(handle, time_scale=hi, **options)
     while hi / lo - 1.0 > tolerance:
         mid = math.sqrt(lo * hi)
