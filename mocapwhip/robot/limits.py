@@ -93,8 +93,11 @@ class LimitViolation:
 
     def error(self) -> RobotLimitError:
         """The :class:`~mocapwhip.errors.RobotLimitError` describing this violation."""
-        return RobotLimitError(self.message + "; slow the strategy down (--slow-down-to-limits) "
-                               "or move the anchor", limit=self.limit, joint=self.joint,
+        if self.limit in ("joint position", "start at rest", "end at rest"):
+            hint = "move the anchor (--anchor) or scale the path down (--scale)"
+        else:
+            hint = "slow the strategy down (--slow-down-to-limits) or move the anchor"
+        return RobotLimitError(f"{self.message}; {hint}", limit=self.limit, joint=self.joint,
                                time_s=self.time_s, value=self.value, bound=self.bound)
 
     def to_dict(self) -> dict[str, Any]:

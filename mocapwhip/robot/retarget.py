@@ -456,7 +456,8 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         try:
             q3 = ik.planar_ik(pos[:, [0, 2]], pitch=tool_pitch, tool_offset=tool_offset)
         except ValueError as exc:
-            raise InputError(f"handle path: {exc}") from None
+            raise InputError(f"handle path: {exc}; move the anchor (--anchor) or scale the path "
+                             "down (--scale)") from None
         dq3, ddq3 = ik.planar_rates(q3, vel[:, [0, 2]], acc[:, [0, 2]])
         q[n_lead:] = ik.planar_to_full(q3, q7)
         dq[n_lead:] = ik.planar_to_full(dq3, 0.0)
