@@ -65,6 +65,8 @@ DEFAULT_TOOL_PITCH_RAD = 0.75
 HIT_DISTANCE_M = 0.01
 
 _LEAD_IN_FRACTION = 0.3
+#: Largest allowed distance (m) between the forward kinematics and the intended handle path.
+_FK_TOL_M = 1e-6
 _LEAD_IN_MIN_S = 1.0
 
 
@@ -245,6 +247,9 @@ class RobotTrajectory:
         Limit check of the whole trajectory.
     ik_method
         ``"planar"`` (closed form) or ``"dls"`` (damped least squares).
+    fk_error_m
+        Largest distance (m) between the forward kinematics of ``q`` and the intended handle
+        path after the lead-in (checked below 1e-6 m).
     target
         Target (x, z) in the whip plane relative to the rest position (m), if given.
     predicted_min_tip_distance_m
@@ -273,6 +278,7 @@ class RobotTrajectory:
     time_scale: float
     limits: LimitReport
     ik_method: str = "planar"
+    fk_error_m: float = 0.0
     target: tuple[float, float] | None = None
     predicted_min_tip_distance_m: float | None = None
     human_timing_min_tip_distance_m: float | None = None
@@ -471,15 +477,22 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         ddq[n_lead:] = np.gradient(dq[n_lead:], dt, axis=0, edge_order=2)
         method = "dls"
 
+    # every sample checked against forward kinematics of the full 7-joint model
+    fk = fr3.tool_pose(q, tool_offset=tool_offset)[:, :3, 3]
     handle_xyz = np.empty((n, 3))
-    handle_xyz[: n_lead] = fr3.tool_pose(q[: n_lead], tool_offset=tool_offset)[:, :3, 3]
+    handle_xyz[: n_lead] = fk[: n_lead]
     handle_xyz[n_lead:] = pos
+    fk_err = float(np.max(np.linalg.norm(fk[n_lead:] - pos, axis=1)))
+    if not fk_err < _FK_TOL_M:
+        i = int(np.argmax(np.linalg.norm(fk[n_lead:] - pos, axis=1))) + n_lead
+        raise InputError(f"inverse kinematics check failed: forward kinematics is {fk_err:.3g} m "
+                         f"off the handle path at t = {t[i]:.3f} s")
     report = check_limits(t, q, dq, position_margin=position_margin)
     return RobotTrajectory(
         t=t, q=q, dq=dq, ddq=ddq, handle=handle_xyz, anchor=anchor_a, scale=float(scale),
         rest_point=rest, tool_offset_m=float(tool_offset), tool_pitch_rad=float(tool_pitch),
         home_q=home, strategy_start_s=k_s * dt, strategy_end_s=k_s * dt + (t_end - t0) * time_scale,
-        time_scale=float(time_scale), limits=report, ik_method=method)
+        time_scale=float(time_scale), limits=report, ik_method=method, fk_error_m=fk_err)
 
 
 #: Limits that slowing the strategy down cannot fix.

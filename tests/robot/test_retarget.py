@@ -81,6 +81,7 @@ def test_fk_reproduces_the_handle_path_at_every_sample(path):
     err = np.linalg.norm(h[k0:] - want, axis=1)
     assert err.max() < 1e-3
     assert err.max() < 1e-9          # in fact exact up to rounding
+    assert traj.fk_error_m == pytest.approx(err.max(), abs=1e-12)
     # the stored intended path covers the lead-in too
     np.testing.assert_allclose(h, traj.handle, atol=1e-9)
     # the end-plate keeps its orientation from the end of the lead-in on
