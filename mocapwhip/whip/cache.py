@@ -25,18 +25,73 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+import ctypes
+
 import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
 
 from . import model
 from .params import WhipParams
 
-__all__ = ["Integrator", "get_integrator", "cache_dir", "CHUNK_STEPS"]
+__all__ = ["Integrator", "CFunction", "get_integrator", "cache_dir", "CHUNK_STEPS"]
 
 #: Steps per call of the compiled roll-out (longer runs call it repeatedly).
-CHUNK_STEPS = 500
+CHUNK_STEPS = 512
 _CFLAGS = ("-O2", "-fPIC", "-shared")
 _lock = threading.Lock()
 _memory: dict[str, Integrator] = {}
+
+
+class CFunction:
+    """A CasADi-generated C function in a shared library, called through ``ctypes``.
+
+    ``fun(args, results)`` evaluates the function on float64 numpy arrays in place: ``args`` and
+    ``results`` are sequences of contiguous arrays whose memory holds each (dense) input and
+    output in column-major order (so a C-ordered ``(n, m)`` array is an ``(m, n)`` CasADi
+    matrix). No copies are made, and the call releases the GIL, so threads run in parallel.
+    """
+
+    def __init__(self, library: Path, name: str, sizes_in: list[int],
+                 sizes_out: list[int]) -> None:
+        self._lib = ctypes.CDLL(str(library))
+        self.name = name
+        self.sizes_in = sizes_in
+        self.sizes_out = sizes_out
+        work = getattr(self._lib, f"{name}_work")
+        work.restype = ctypes.c_int
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        if work(*[ctypes.byref(v) for v in sz]) != 0:
+            raise RuntimeError(f"{name}_work failed")
+        self._sz_arg, self._sz_res, self._sz_iw, self._sz_w = (int(v.value) for v in sz)
+        size_fun = getattr(self._lib, f"{library.stem}_casadi_int_size", None)
+        if size_fun is not None and int(size_fun()) != ctypes.sizeof(ctypes.c_longlong):
+            raise RuntimeError("unexpected casadi_int size in the compiled library")
+        self._fun = getattr(self._lib, name)
+        self._fun.restype = ctypes.c_int
+        self._fun.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p),
+                              ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+
+    def __call__(self, args: list[NDArray[np.float64]],
+                 results: list[NDArray[np.float64]]) -> None:
+        for arr, size in zip(args, self.sizes_in):
+            if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size:
+                raise ValueError(f"{self.name}: bad input array (need {size} contiguous float64)")
+        for arr, size in zip(results, self.sizes_out):
+            if (arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size
+                    or not arr.flags.writeable):
+                raise ValueError(f"{self.name}: bad output array (need {size} contiguous float64)")
+        arg = (ctypes.c_void_p * max(self._sz_arg, 1))()
+        res = (ctypes.c_void_p * max(self._sz_res, 1))()
+        for i, arr in enumerate(args):
+            arg[i] = arr.ctypes.data
+        for i, arr in enumerate(results):
+            res[i] = arr.ctypes.data
+        iw = np.zeros(max(self._sz_iw, 1), dtype=np.int64)
+        w = np.zeros(max(self._sz_w, 1), dtype=np.float64)
+        status = self._fun(arg, res, iw.ctypes.data, w.ctypes.data, 0)
+        if status != 0:
+            raise RuntimeError(f"{self.name} returned status {status}")
 
 
 @dataclass(frozen=True)
@@ -63,6 +118,23 @@ class Integrator:
     chunk_steps: int
     compiled: bool
     library: Path | None
+    chunk_c: CFunction | None = None
+
+    def run_chunk(self, x0: NDArray[np.float64], acc: NDArray[np.float64], h: float,
+                  k: NDArray[np.float64], b: NDArray[np.float64], states: NDArray[np.float64],
+                  lam: NDArray[np.float64], res: NDArray[np.float64]) -> None:
+        """One chunk in place: ``acc`` (chunk_steps, 6) -> ``states`` (chunk_steps, 4N),
+        ``lam`` (chunk_steps, 2), ``res`` (chunk_steps,) (C-ordered, time on axis 0)."""
+        if self.chunk_c is not None:
+            self.chunk_c([np.ascontiguousarray(x0, dtype=float),
+                          np.ascontiguousarray(acc, dtype=float), np.array([float(h)]),
+                          np.ascontiguousarray(k, dtype=float),
+                          np.ascontiguousarray(b, dtype=float)], [states, lam, res])
+            return
+        xs, ls, rs = self.chunk(x0, acc.T, h, k, b)
+        states[...] = np.asarray(xs).T
+        lam[...] = np.asarray(ls).T
+        res[...] = np.asarray(rs).ravel()
 
 
 def cache_dir() -> Path:
@@ -87,7 +159,7 @@ def _key(params: WhipParams, chunk_steps: int) -> str:
 def _build(functions: list[ca.Function], target: Path, name: str) -> None:
     """Generate C for ``functions`` and compile it to ``target`` (atomically)."""
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmpdir = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=target.parent))
+    tmpdir = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent))
     try:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         for fun in functions:
@@ -119,21 +191,27 @@ def get_integrator(params: WhipParams, *, compile: bool = True) -> Integrator:
         found = _memory.get(key)
         if found is not None:
             return found
-        chunk = model.chunk_function(params, CHUNK_STEPS)
-        accel = model.accel_function(params)
-        integ = Integrator(chunk=chunk, accel=accel, chunk_steps=CHUNK_STEPS, compiled=False,
-                           library=None)
         if compile:
             name = f"whip_{key}"
             lib = cache_dir() / f"{name}.so"
             try:
                 if not lib.exists():
-                    _build([chunk, accel], lib, name)
-                integ = Integrator(chunk=ca.external(chunk.name(), str(lib)),
-                                   accel=ca.external(accel.name(), str(lib)),
-                                   chunk_steps=CHUNK_STEPS, compiled=True, library=lib)
+                    _build([model.chunk_function(params, CHUNK_STEPS),
+                            model.accel_function(params)], lib, name)
+                chunk = ca.external(f"whip_chunk{CHUNK_STEPS}", str(lib))
+                accel = ca.external("whip_accel", str(lib))
+                sizes_in = [chunk.nnz_in(i) for i in range(chunk.n_in())]
+                sizes_out = [chunk.nnz_out(i) for i in range(chunk.n_out())]
+                integ = Integrator(chunk=chunk, accel=accel, chunk_steps=CHUNK_STEPS,
+                                   compiled=True, library=lib,
+                                   chunk_c=CFunction(lib, chunk.name(), sizes_in, sizes_out))
+                _memory[key] = integ
+                return integ
             except Exception as exc:  # noqa: BLE001 - any build problem falls back to the VM
                 warnings.warn(f"whip model compilation failed, using CasADi's virtual machine "
                               f"(slower): {exc}", RuntimeWarning, stacklevel=2)
+        integ = Integrator(chunk=model.chunk_function(params, CHUNK_STEPS),
+                           accel=model.accel_function(params), chunk_steps=CHUNK_STEPS,
+                           compiled=False, library=None)
         _memory[key] = integ
         return integ

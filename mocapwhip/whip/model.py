@@ -30,14 +30,15 @@ theta_b) + I_a delta_ab`` as ``M_q = L^T M_theta L`` (``L`` the lower-triangular
 Integrator
 ----------
 Alexander's three-stage, third-order, L-stable, stiffly accurate SDIRK method with a fixed step
-``h``. The stage unknowns are the accelerations; each stage is solved by a fixed number of
-simplified Newton iterations with the matrix ``S = M_q(q_n) + gamma h B + (gamma h)^2 K``
+``h``. The stage unknowns are the accelerations; each stage is solved by ``N_NEWTON`` (one)
+simplified Newton iteration with the matrix ``S = M_q(q_n) + gamma h B + (gamma h)^2 K``
 (the stiff linear joint forces exactly, the mildly nonlinear rest neglected), factored once per
 step by a Cholesky decomposition. The joint forces are therefore treated implicitly and the
 step is stable for any ``k``, ``b``; accuracy is set by ``h`` (see ``docs/whip.md``).
 
-State layout: ``x = (q, q', q'')`` (3N,); the acceleration is carried along as the Newton
-predictor of the next step. The handle acceleration is needed at the three stage times
+State layout: ``x = (q, q', q'', jerk)`` (4N,); the acceleration and a jerk estimate are
+carried along to predict the next step's first stage (later stages extrapolate linearly from
+the earlier ones), so one Newton iteration per stage suffices. The handle acceleration is needed at the three stage times
 ``t_n + c_s h`` of every step (:func:`stage_times`).
 
 Differentiable rollout
@@ -83,10 +84,12 @@ BUTCHER_A = ((GAMMA, 0.0, 0.0),
              (_B1, _B2, GAMMA))
 #: Stage times as fractions of the step.
 STAGE_C = (GAMMA, (1.0 + GAMMA) / 2.0, 1.0)
-#: Simplified Newton iterations per stage.
-N_NEWTON = 2
+#: Simplified Newton iterations per stage (the stage predictors extrapolate linearly in time).
+N_NEWTON = 1
+#: The integrator state is (q, dq, ddq, jerk estimate): 4 blocks of N.
+STATE_BLOCKS = 4
 #: Version of the generated equations (part of the compiled-code cache key).
-MODEL_VERSION = "sdirk3-ne-v1"
+MODEL_VERSION = "sdirk3-ne-v4"
 
 
 def _consts(params: WhipParams) -> tuple[list[float], list[float], list[float], float]:
@@ -94,7 +97,7 @@ def _consts(params: WhipParams) -> tuple[list[float], list[float], list[float], 
             float(params.gravity))
 
 
-def residual(params: WhipParams, q, dq, ddq, acc, k, b):
+def residual(params: WhipParams, q, dq, ddq, acc, k, b, trig=None):
     """Equation-of-motion residual and handle force, by one recursive Newton-Euler pass.
 
     Parameters
@@ -107,6 +110,8 @@ def residual(params: WhipParams, q, dq, ddq, acc, k, b):
         Handle acceleration (m/s^2), (2,).
     k, b
         Joint stiffness (N m/rad) and damping (N m s/rad), (N,).
+    trig
+        Optional precomputed ``(sin theta, cos theta)`` lists of the absolute angles.
 
     Returns
     -------
@@ -124,7 +129,10 @@ def residual(params: WhipParams, q, dq, ddq, acc, k, b):
         th = th + q[i]
         w = w + dq[i]
         al = al + ddq[i]
-        s, c = ca.sin(th), ca.cos(th)
+        if trig is None:
+            s, c = ca.sin(th), ca.cos(th)
+        else:
+            s, c = trig[0][i], trig[1][i]
         w2 = w * w
         tx = al * c - w2 * s  # d2/dt2 of e_i: al e'_i - w^2 e_i
         tz = al * s + w2 * c
@@ -153,19 +161,24 @@ def residual(params: WhipParams, q, dq, ddq, acc, k, b):
     return ca.vertcat(*res), ca.vertcat(fx, fz)
 
 
-def mass_matrix(params: WhipParams, q) -> list[list]:
-    """The mass matrix ``M_q(q)`` (kg m^2) in relative joint angles, as nested lists of SX."""
-    lengths, masses, inertias, _ = _consts(params)
-    n = params.n_links
-    suffix = [0.0] * (n + 1)
-    for i in reversed(range(n)):
-        suffix[i] = suffix[i + 1] + masses[i]
+def _abs_trig(q, n: int) -> tuple[list, list]:
     th = 0
     s, c = [], []
     for i in range(n):
         th = th + q[i]
         s.append(ca.sin(th))
         c.append(ca.cos(th))
+    return s, c
+
+
+def mass_matrix(params: WhipParams, q, trig=None) -> list[list]:
+    """The mass matrix ``M_q(q)`` (kg m^2) in relative joint angles, as nested lists of SX."""
+    lengths, masses, inertias, _ = _consts(params)
+    n = params.n_links
+    suffix = [0.0] * (n + 1)
+    for i in reversed(range(n)):
+        suffix[i] = suffix[i + 1] + masses[i]
+    s, c = _abs_trig(q, n) if trig is None else trig
     mt = [[None] * n for _ in range(n)]
     for a in range(n):
         for bb in range(a, n):
@@ -227,9 +240,9 @@ def _chol_solve(low: list[list], inv_diag: list, rhs) -> list:
     return x
 
 
-def _newton_matrix_factor(params: WhipParams, q, h, k, b):
+def _newton_matrix_factor(params: WhipParams, q, h, k, b, trig=None):
     n = params.n_links
-    mq = mass_matrix(params, q)
+    mq = mass_matrix(params, q, trig)
     gh = GAMMA * h
     for j in range(n):
         mq[j][j] = mq[j][j] + gh * b[j] + gh * gh * k[j]
@@ -241,23 +254,27 @@ def _newton_matrix_factor(params: WhipParams, q, h, k, b):
 def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Function:
     """One SDIRK step as a CasADi SX function.
 
-    ``step(x, acc, h, k, b) -> (x_next, lam, res)`` with ``x = (q, dq, ddq)`` (3N,) at ``t_n``,
+    ``step(x, acc, h, k, b) -> (x_next, lam, res)`` with ``x = (q, dq, ddq, dddq)`` (4N,) at
+    ``t_n`` (the jerk ``dddq`` is only an estimate, used with ``ddq`` to predict the first
+    stage; start it at zero),
     ``acc`` (6,) the handle accelerations (m/s^2) at the three stage times stacked
     ``(ax1, az1, ax2, az2, ax3, az3)``, ``h`` the step (s), ``k``, ``b`` (N,). Outputs: the state
-    at ``t_n + h``, the handle force ``lam`` (2,) (N) there, and ``res`` (1,), the largest
-    remaining equation residual (N m) at the end of the step.
+    at ``t_n + h``, the handle force ``lam`` (2,) (N) there, and ``res`` (1,), the Newton
+    defect: the largest joint-rate change (rad/s) that one more Newton iteration on the last
+    stage would make (``gamma h |S^-1 R|``).
     """
     n = params.n_links
-    x = ca.SX.sym("x", 3 * n)
+    x = ca.SX.sym("x", STATE_BLOCKS * n)
     acc = ca.SX.sym("acc", 6)
     h = ca.SX.sym("h")
     k = ca.SX.sym("k", n)
     b = ca.SX.sym("b", n)
-    q, v, a_prev = x[:n], x[n:2 * n], x[2 * n:]
+    q, v, a_prev = x[:n], x[n:2 * n], x[2 * n:3 * n]
     low, inv_diag = _newton_matrix_factor(params, q, h, k, b)
+
     vel_stages: list = []  # stage velocities (= stage derivatives of q)
     acc_stages: list = []  # stage accelerations (= stage derivatives of v)
-    pred = a_prev
+    pred = a_prev + (STAGE_C[0] * h) * x[3 * n:]  # linear extrapolation with the jerk
     qs = vs = kv = None
     for st in range(3):
         row = BUTCHER_A[st]
@@ -278,10 +295,17 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
         qs = q_known + (GAMMA * h) * vs
         vel_stages.append(vs)
         acc_stages.append(kv)
-        pred = kv
+        if st == 0:  # linear through (0, a_n), (c1, K1) to c2
+            pred = a_prev + (STAGE_C[1] / STAGE_C[0]) * (kv - a_prev)
+        else:  # linear through (c1, K1), (c2, K2) to 1
+            pred = kv + ((1.0 - STAGE_C[1]) / (STAGE_C[1] - STAGE_C[0])) * (kv - acc_stages[0])
     r, lam = residual(params, qs, vs, kv, acc[4:6], k, b)
-    res = ca.mmax(ca.fabs(r))
-    return ca.Function("whip_step", [x, acc, h, k, b], [ca.vertcat(qs, vs, kv), lam, res],
+    # velocity change (rad/s) one more Newton iteration would make: the convergence defect
+    defect = ca.vertcat(*_chol_solve(low, inv_diag, [r[i] for i in range(n)]))
+    res = (GAMMA * h) * ca.mmax(ca.fabs(defect))
+    jerk = (kv - acc_stages[1]) / ((1.0 - STAGE_C[1]) * h)
+    x_next = ca.vertcat(qs, vs, kv, jerk)
+    return ca.Function("whip_step", [x, acc, h, k, b], [x_next, lam, res],
                        ["x", "acc", "h", "k", "b"], ["x_next", "lam", "res"])
 
 
@@ -308,13 +332,13 @@ def chunk_function(params: WhipParams, n_steps: int, *,
                    n_newton: int = N_NEWTON) -> ca.Function:
     """``n_steps`` steps rolled with ``mapaccum``: ``(x0, acc, h, k, b) -> (X, lam, res)``.
 
-    ``x0`` (3N,), ``acc`` (6, n_steps), ``h`` scalar (s), ``k``, ``b`` (N,); outputs ``X``
-    (3N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (1, n_steps).
+    ``x0`` (4N,), ``acc`` (6, n_steps), ``h`` scalar (s), ``k``, ``b`` (N,); outputs ``X``
+    (4N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (1, n_steps).
     """
     n = params.n_links
     step = step_function(params, n_newton=n_newton)
     roll = step.mapaccum("whip_roll", n_steps, 1)
-    x0 = ca.MX.sym("x0", 3 * n)
+    x0 = ca.MX.sym("x0", STATE_BLOCKS * n)
     acc = ca.MX.sym("acc", 6, n_steps)
     h = ca.MX.sym("h")
     k = ca.MX.sym("k", n)
@@ -370,7 +394,7 @@ def rollout_function(params: WhipParams, n_steps: int, dt: float, *,
     k = ca.MX.sym("k", n)
     b = ca.MX.sym("b", n)
     ddq0, _ = accel(x0[:n], x0[n:], acc0, k, b)
-    xs, lam, _res = roll(ca.vertcat(x0, ddq0), acc, ca.repmat(float(dt), 1, n_steps),
+    xs, lam, _res = roll(ca.vertcat(x0, ddq0, ca.DM.zeros(n)), acc, ca.repmat(float(dt), 1, n_steps),
                          ca.repmat(k, 1, n_steps), ca.repmat(b, 1, n_steps))
     qs = xs[:n, :]
     th = ca.cumsum(qs, 0)

@@ -67,7 +67,9 @@ class WhipSimulation:
     params : the whip.
     step_s : integrator step (s).
     n_steps : integrator steps taken.
-    max_residual : largest equation residual left by the Newton iterations (N m).
+    max_defect : largest Newton defect (rad/s): the joint-rate change one more Newton
+        iteration would have made in any step.
+    refined_chunks : how many chunks were redone with a halved step.
     compiled : whether compiled code was used (``False``: CasADi virtual machine).
     """
 
@@ -82,7 +84,8 @@ class WhipSimulation:
     params: WhipParams
     step_s: float
     n_steps: int
-    max_residual: float
+    max_defect: float
+    refined_chunks: int
     compiled: bool
 
 
@@ -165,35 +168,46 @@ def _handle_eval(fn: Callable[[ArrayLike], NDArray[np.float64]], t: NDArray[np.f
     return out
 
 
-def whip_points(params: WhipParams, handle_pos: ArrayLike, q: ArrayLike) -> NDArray[np.float64]:
+def _trig(q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    th = np.cumsum(q, axis=1)
+    return np.sin(th), np.cos(th)
+
+
+def whip_points(params: WhipParams, handle_pos: ArrayLike, q: ArrayLike, *,
+                _trig_cache: tuple | None = None) -> NDArray[np.float64]:
     """Handle and link end points (m), shape (n, N + 1, 2), from handle (n, 2) and q (n, N)."""
     handle_pos = np.asarray(handle_pos, dtype=float)
-    th = np.cumsum(np.asarray(q, dtype=float), axis=1)
-    seg = params.lengths[None, :, None] * np.stack([np.sin(th), -np.cos(th)], axis=2)
-    return np.concatenate([handle_pos[:, None, :],
-                           handle_pos[:, None, :] + np.cumsum(seg, axis=1)], axis=1)
+    s, c = _trig(np.asarray(q, dtype=float)) if _trig_cache is None else _trig_cache
+    n_t, n = s.shape
+    out = np.empty((n_t, n + 1, 2))
+    out[:, 0, :] = handle_pos
+    np.cumsum(params.lengths * s, axis=1, out=out[:, 1:, 0])
+    np.cumsum(params.lengths * c, axis=1, out=out[:, 1:, 1])
+    out[:, 1:, 1] *= -1.0
+    out[:, 1:, :] += handle_pos[:, None, :]
+    return out
 
 
 def whip_energy(params: WhipParams, handle_pos: ArrayLike, handle_vel: ArrayLike, q: ArrayLike,
-                dq: ArrayLike) -> NDArray[np.float64]:
+                dq: ArrayLike, *, _trig_cache: tuple | None = None) -> NDArray[np.float64]:
     """Total energy (J), shape (n,): kinetic + gravity (zero at z = 0) + joint springs."""
     handle_pos = np.asarray(handle_pos, dtype=float)
     handle_vel = np.asarray(handle_vel, dtype=float)
     q = np.asarray(q, dtype=float)
     dq = np.asarray(dq, dtype=float)
     lengths, masses, inert = params.lengths, params.masses, params.inertias
-    th = np.cumsum(q, axis=1)
+    s, c = _trig(q) if _trig_cache is None else _trig_cache
     om = np.cumsum(dq, axis=1)
-    s, c = np.sin(th), np.cos(th)
     # end-point velocities relative to the handle, then the centres of mass at mid-link
-    vx_end = np.cumsum(lengths * om * c, axis=1)
-    vz_end = np.cumsum(lengths * om * s, axis=1)
-    vcx = handle_vel[:, :1] + vx_end - 0.5 * lengths * om * c
-    vcz = handle_vel[:, 1:] + vz_end - 0.5 * lengths * om * s
-    zc = handle_pos[:, 1:] - np.cumsum(lengths * c, axis=1) + 0.5 * lengths * c
-    kinetic = 0.5 * np.sum(masses * (vcx**2 + vcz**2) + inert * om**2, axis=1)
-    gravity = params.gravity * np.sum(masses * zc, axis=1)
-    spring = 0.5 * np.sum(params.k * q**2, axis=1)
+    lwc = lengths * om * c
+    lws = lengths * om * s
+    vcx = handle_vel[:, :1] + np.cumsum(lwc, axis=1) - 0.5 * lwc
+    vcz = handle_vel[:, 1:] + np.cumsum(lws, axis=1) - 0.5 * lws
+    lc = lengths * c
+    zc = handle_pos[:, 1:] - np.cumsum(lc, axis=1) + 0.5 * lc
+    kinetic = 0.5 * ((vcx**2 + vcz**2) @ masses + om**2 @ inert)
+    gravity = params.gravity * (zc @ masses)
+    spring = 0.5 * (q**2 @ params.k)
     return kinetic + gravity + spring
 
 
@@ -315,63 +329,99 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     k, b = params.k, params.b
     acc0 = _handle_eval(motion.acceleration, np.array([t_start]), "acceleration")[0]
     ddq0, lam0 = (np.asarray(v, dtype=float).ravel() for v in integ.accel(q0, dq0, acc0, k, b))
-    stage_t = model.stage_times(t_start, h, n_steps).ravel()
-    acc = _handle_eval(motion.acceleration, stage_t, "acceleration").reshape(n_steps, 6)
-    cs = integ.chunk_steps
-    n_chunks = -(-n_steps // cs)
-    acc_all = np.zeros((n_chunks * cs, 6))
-    acc_all[:n_steps] = acc
-    acc_all[n_steps:] = acc[-1]
-    states = np.empty((n_chunks * cs, 3 * n))
-    lams = np.empty((n_chunks * cs, 2))
-    resid = np.empty(n_chunks * cs)
-    x = np.concatenate([q0, dq0, ddq0])
-    with np.errstate(all="ignore"):
-        for c in range(n_chunks):
-            sl = slice(c * cs, (c + 1) * cs)
-            xs, lam, res = integ.chunk(x, acc_all[sl].T, h, k, b)
-            states[sl] = np.asarray(xs).T
-            lams[sl] = np.asarray(lam).T
-            resid[sl] = np.asarray(res).ravel()
-            x = states[sl][-1]
-            if not np.all(np.isfinite(x)):
-                break
-    states = np.concatenate([np.concatenate([q0, dq0, ddq0])[None, :], states[:n_steps]])
-    lams = np.concatenate([lam0[None, :], lams[:n_steps]])
-    resid = resid[:n_steps]
-    _check_divergence(params, states, resid, acc, t_start, h)
+    states, lams, defect, refined = _integrate(integ, motion, params, t_start, h, n_steps,
+                                               np.concatenate([q0, dq0, ddq0, np.zeros(n)]), lam0)
 
     if uniform:
         sel = np.arange(0, n_steps + 1, sub)
         q, dq, lam = states[sel, :n], states[sel, n:2 * n], lams[sel]
     else:
-        q, dq = _hermite5(t_out, t_start, h, states[:, :n], states[:, n:2 * n], states[:, 2 * n:])
+        q, dq = _hermite5(t_out, t_start, h, states[:, :n], states[:, n:2 * n],
+                          states[:, 2 * n:3 * n])
         acc_out = _handle_eval(motion.acceleration, t_out, "acceleration")
         lam = np.asarray(integ.accel.map(t_out.size)(q.T, dq.T, acc_out.T, k, b)[1]).T
     pos = _handle_eval(motion.position, t_out, "position")
     vel = _handle_eval(motion.velocity, t_out, "velocity")
-    points = whip_points(params, pos, q)
-    energy = whip_energy(params, pos, vel, q, dq)
+    trig = _trig(q)
+    points = whip_points(params, pos, q, _trig_cache=trig)
+    energy = whip_energy(params, pos, vel, q, dq, _trig_cache=trig)
     return WhipSimulation(
         t=_readonly(t_out), handle=_readonly(pos), tip=_readonly(points[:, -1, :]),
         points=_readonly(points), q=_readonly(q), dq=_readonly(dq), lam=_readonly(lam),
         energy=_readonly(energy), params=params, step_s=h, n_steps=n_steps,
-        max_residual=float(np.max(resid)) if resid.size else 0.0, compiled=integ.compiled)
+        max_defect=float(np.max(defect)) if defect.size else 0.0,
+        refined_chunks=refined, compiled=integ.compiled)
 
 
-def _check_divergence(params: WhipParams, states: NDArray[np.float64], resid: NDArray[np.float64],
-                      acc: NDArray[np.float64], t_start: float, h: float) -> None:
+#: Largest Newton defect accepted (rad/s joint-rate change of one more iteration).
+MAX_DEFECT = 1e-4
+#: Largest rotation (rad) of any link in one step (the compiled step's trigonometry and its
+#: accuracy rely on it; see :func:`mocapwhip.whip.model.step_function`).
+MAX_ROTATION_PER_STEP = 0.25
+#: Deepest step refinement: the step is divided by at most 2**MAX_REFINE.
+MAX_REFINE = 6
+
+
+def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h: float,
+               n_steps: int, x0: NDArray[np.float64], lam0: NDArray[np.float64]):
+    """Run the compiled chunks over ``n_steps`` steps of ``h`` with local step refinement.
+
+    A chunk whose steps leave a Newton defect above :data:`MAX_DEFECT`, rotate a joint by more
+    than :data:`MAX_ROTATION_PER_STEP`, or go non-finite is redone with the step halved (down to
+    ``h / 2**MAX_REFINE``); the next chunk tries the coarser step again.
+
+    Returns states (n_steps + 1, 4N) as (q, dq, ddq, jerk estimate), handle forces (n_steps + 1, 2), the Newton defect per
+    step (n_steps,), and the number of refined chunks.
+    """
     n = params.n_links
-    finite = np.all(np.isfinite(states), axis=1) & np.concatenate([[True], np.isfinite(resid)])
-    # a runaway state: rates beyond 1e4 rad/s are far outside any whip motion
-    runaway = np.max(np.abs(states[:, n:2 * n]), axis=1) > 1e4
-    # Newton iterations that did not converge: residual beyond 1 % of the largest static torque
-    scale = params.total_mass * (params.gravity + float(np.max(np.abs(acc)))) \
-        * params.total_length
-    unconverged = np.concatenate([[False], resid > 1e-2 * max(scale, 1e-12)])
-    bad = ~finite | runaway | unconverged
-    if np.any(bad):
-        i = int(np.flatnonzero(bad)[0])
-        raise SimulationError(f"the whip simulation diverged at t = {t_start + i * h:.4f} s "
-                              f"(step {h:.3g} s); try a smaller max_step, or check the stiffness, "
-                              "damping and handle path")
+    cs = integ.chunk_steps
+    states = np.empty((n_steps + 1, model.STATE_BLOCKS * n))
+    lams = np.empty((n_steps + 1, 2))
+    defect = np.empty(n_steps)
+    states[0] = x0
+    lams[0] = lam0
+    buf_x = np.empty((cs, model.STATE_BLOCKS * n))
+    buf_lam = np.empty((cs, 2))
+    buf_res = np.empty(cs)
+    acc = np.empty((cs, 6))
+    k, b = params.k, params.b
+    i = 0
+    level = 0
+    refined = 0
+    x = x0.copy()
+    while i < n_steps:
+        m = 2**level
+        n_orig = min(max(cs // m, 1), n_steps - i)
+        n_sub = n_orig * m
+        hs = h / m
+        t_i = t_start + i * h
+        stage_t = model.stage_times(t_i, hs, n_sub).ravel()
+        acc[:n_sub] = _handle_eval(motion.acceleration, stage_t, "acceleration").reshape(n_sub, 6)
+        acc[n_sub:] = acc[n_sub - 1]
+        with np.errstate(all="ignore"):
+            integ.run_chunk(x, acc, hs, k, b, buf_x, buf_lam, buf_res)
+            sub_x = buf_x[:n_sub]
+            prev = np.concatenate([x[None, :n], sub_x[:-1, :n]])
+            rot = np.max(np.abs(np.cumsum(sub_x[:, :n] - prev, axis=1)), axis=1)
+            ok = (np.all(np.isfinite(sub_x), axis=1) & np.isfinite(buf_res[:n_sub])
+                  & (buf_res[:n_sub] <= MAX_DEFECT) & (rot <= MAX_ROTATION_PER_STEP)
+                  & (np.max(np.abs(sub_x[:, n:2 * n]), axis=1) < 1e5))
+        if not np.all(ok):
+            if level < MAX_REFINE:
+                level += 1
+                refined += 1
+                continue
+            bad = int(np.flatnonzero(~ok)[0])
+            raise SimulationError(
+                f"the whip simulation diverged at t = {t_i + (bad + 1) * hs:.4f} s even with "
+                f"steps of {hs:.3g} s; check the stiffness, damping and handle path (a very "
+                "violent handle motion or a whip without damping may need max_step smaller)")
+        sel = slice(m - 1, n_sub, m)
+        states[i + 1:i + 1 + n_orig] = sub_x[sel]
+        lams[i + 1:i + 1 + n_orig] = buf_lam[:n_sub][sel]
+        defect[i:i + n_orig] = buf_res[:n_sub].reshape(n_orig, m).max(axis=1)
+        x = sub_x[-1].copy()
+        i += n_orig
+        if level > 0:
+            level -= 1
+    return states, lams, defect, refined

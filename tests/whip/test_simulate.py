@@ -37,11 +37,16 @@ def test_static_handle_force_is_the_weight(whip20: WhipParams) -> None:
 def test_energy_is_conserved_without_springs_and_dampers() -> None:
     p = WhipParams(n_links=3)
     t = np.linspace(0.0, 5.0, 5001)
-    sim = simulate(p, FIXED, t, q0=[0.8, -0.5, 0.4], dq0=[1.0, 0.0, -2.0], max_step=2.5e-4)
-    drift = np.max(np.abs(sim.energy - sim.energy[0])) / abs(sim.energy[0])
-    assert drift < 1e-6
-    # the motion is large: the whip really swings
-    assert np.ptp(sim.tip[:, 0]) > 0.1
+
+    def drift(max_step: float) -> float:
+        sim = simulate(p, FIXED, t, q0=[0.8, -0.5, 0.4], dq0=[1.0, 0.0, -2.0],
+                       max_step=max_step)
+        assert np.ptp(sim.tip[:, 0]) > 0.1  # the motion is large: the whip really swings
+        return float(np.max(np.abs(sim.energy - sim.energy[0])) / abs(sim.energy[0]))
+
+    assert drift(1.25e-4) < 1e-6
+    # the energy error is the integrator's: third order, so halving the step divides it by ~8
+    assert 6.0 < drift(5e-4) / drift(2.5e-4) < 10.0
 
 
 def test_energy_decreases_with_damping() -> None:
@@ -206,9 +211,9 @@ def test_bad_handle_samples() -> None:
         simulate(p, FIXED, t, q0=[0.1])
 
 
-def test_divergence_is_reported() -> None:
-    # a 50 ms violent jerk of the handle integrated with 0.1 s steps cannot converge
-    p = WhipParams(n_links=10)
+def test_divergence_is_reported(whip20: WhipParams) -> None:
+    # a 2 m handle jerk in 50 ms, integrated with 0.1 s steps refined at most 64 times
+    p = whip20
     jerk = strike_path(x_i=0.0, z_i=0.0, x_f=2.0, z_f=0.0, t_f=0.05)
     with pytest.raises(SimulationError, match="diverged"):
         simulate(p, jerk, np.linspace(0.0, 1.0, 11), max_step=0.1)
@@ -222,3 +227,15 @@ def test_failed_compilation_falls_back_to_the_virtual_machine(monkeypatch, tmp_p
         sim = simulate(p, FIXED, np.linspace(0.0, 0.1, 11))
     assert not sim.compiled
     assert np.allclose(sim.lam[:, 1], p.total_mass * p.gravity, rtol=1e-9)
+
+
+def test_steps_are_refined_where_the_whip_moves_fast() -> None:
+    # an undamped whip and a hard, fast strike: the tip outruns 1 ms steps around the crack
+    p = WhipParams(n_links=20)
+    path = strike_path(x_i=-0.3, z_i=0.0, x_f=0.3, z_f=0.1, t_f=0.5)
+    t = np.linspace(0.0, 0.8, 801)
+    coarse = simulate(p, path, t)
+    fine = simulate(p, path, t, max_step=1.25e-4)
+    assert coarse.refined_chunks > 0
+    assert coarse.max_defect <= 1e-4
+    assert np.max(np.linalg.norm(coarse.tip - fine.tip, axis=1)) < 1e-3
