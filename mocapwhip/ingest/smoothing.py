@@ -31,19 +31,22 @@ solved by a blocked two-level scan (``~2 sqrt(n)`` Python iterations per chunk i
 Noise estimation (defaults)
 ---------------------------
 See :func:`estimate_noise`: measurement noise from the robust spread of third differences of the
-recorded samples, jerk (process) noise from a robust high quantile of a coarse-scale jerk
-estimate with the measurement-noise share removed.
+recorded samples; jerk (process) noise by maximum likelihood of the filter's innovations over a
+grid of levels (all levels and markers filtered at once), on the 2000 frames of each marker with
+the most motion.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
-    "SmoothedSeries", "motion_model", "estimate_noise", "kalman_rts", "segments",
+    "SmoothedSeries", "motion_model", "estimate_noise", "estimate_jerk_ml", "jerk_likelihood",
+    "kalman_rts", "segments", "JERK_GRID", "ML_WINDOW_FRAMES",
     "PRIOR_VELOCITY_STD", "PRIOR_ACCELERATION_STD", "MIN_MEASUREMENT_STD", "MIN_JERK_STD",
     "DEFAULT_MEASUREMENT_STD", "DEFAULT_JERK_STD",
 ]
@@ -57,8 +60,6 @@ MIN_JERK_STD = 1.0
 #: Used when a series has too few consecutive samples to estimate from (m, m/s^3).
 DEFAULT_MEASUREMENT_STD = 1e-3
 DEFAULT_JERK_STD = 100.0
-#: Step (frames) of the coarse third difference used for the jerk estimate.
-JERK_STEP_FRAMES = 4
 
 _MAD_TO_STD = 1.482602218505602  # 1 / Phi^-1(3/4)
 _C3 = 20.0  # variance of the third difference of unit white noise: 1 + 9 + 9 + 1
@@ -95,13 +96,14 @@ class SmoothedSeries:
 def motion_model(dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """``(F, H, Q1)`` of the constant-acceleration model; ``Q = (jerk_std*dt)^2 * Q1``.
 
-    ``Q1`` is :func:`filterpy.common.Q_discrete_white_noise` with ``dim=3``, ``var=1``.
+    ``Q1 = g g^T`` with ``g = (dt^2/2, dt, 1)`` is exactly
+    :func:`filterpy.common.Q_discrete_white_noise` with ``dim=3``, ``var=1`` (a test checks the
+    two agree); it is written out here because importing filterpy takes seconds.
     """
-    from filterpy.common import Q_discrete_white_noise
-
     F = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
     H = np.array([[1.0, 0.0, 0.0]])
-    Q1 = np.asarray(Q_discrete_white_noise(dim=3, dt=dt, var=1.0), dtype=float)
+    g = np.array([0.5 * dt * dt, dt, 1.0])
+    Q1 = np.outer(g, g)
     return F, H, Q1
 
 
@@ -133,13 +135,11 @@ def estimate_noise(z: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float6
         mocap rates, and the median ignores the brief fast phases and glitches. Floored at
         :data:`MIN_MEASUREMENT_STD`.
     jerk_std
-        (G,) m/s^3: ``j = d3_h / (h dt)^3`` with step ``h = 4`` frames estimates the jerk; its
-        95th percentile of ``|j|`` divided by 1.96 (the scale of a normal law with that
-        quantile: robust to rare glitches, yet sensitive to the fast phases that matter), with the
-        noise share ``sqrt(20) s / (h dt)^3`` removed in quadrature. Floored at
-        :data:`MIN_JERK_STD`.
+        (G,) m/s^3: the maximum-likelihood level (:func:`estimate_jerk_ml`) given that
+        measurement noise: the value under which the filter's innovations are most probable.
+        Floored at :data:`MIN_JERK_STD`.
 
-    Groups with fewer than ``3h + 1`` consecutive samples get :data:`DEFAULT_MEASUREMENT_STD` /
+    Groups with fewer than 4 consecutive samples get :data:`DEFAULT_MEASUREMENT_STD` and
     :data:`DEFAULT_JERK_STD`.
     """
     z = np.asarray(z, dtype=float)
@@ -147,25 +147,103 @@ def estimate_noise(z: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float6
         raise ValueError(f"z: expected shape (n, G, C), got {z.shape}")
     G = z.shape[1]
     r = np.full(G, DEFAULT_MEASUREMENT_STD)
-    j = np.full(G, DEFAULT_JERK_STD)
+    ok = np.zeros(G, bool)
     d1 = _third_difference(z, 1)
-    h = JERK_STEP_FRAMES
-    dh = _third_difference(z, h)
     for g in range(G):
         a = d1[:, g, :]
         a = a[np.isfinite(a)]
-        b = dh[:, g, :]
-        b = b[np.isfinite(b)]
-        if a.size < 3 or b.size < 3:
+        if a.size < 3:
             continue
         s = _MAD_TO_STD * np.median(np.abs(a - np.median(a))) / np.sqrt(_C3)
-        s = max(float(s), MIN_MEASUREMENT_STD)
-        jerk = np.abs(b) / (h * dt) ** 3
-        j95 = float(np.quantile(jerk, 0.95)) / 1.959963984540054
-        noise = np.sqrt(_C3) * s / (h * dt) ** 3
-        r[g] = s
-        j[g] = max(float(np.sqrt(max(j95 * j95 - noise * noise, 0.0))), MIN_JERK_STD)
+        r[g] = max(float(s), MIN_MEASUREMENT_STD)
+        ok[g] = True
+    j = np.full(G, DEFAULT_JERK_STD)
+    if ok.any():
+        j[ok] = np.maximum(estimate_jerk_ml(z[:, ok], dt, r[ok]), MIN_JERK_STD)
     return r, j
+
+
+#: Candidate jerk noise levels (m/s^3) of the likelihood search, and its window (frames).
+JERK_GRID = np.logspace(0.0, 6.0, 9)
+ML_WINDOW_FRAMES = 2000
+
+
+def jerk_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray[np.float64],
+                    grid: NDArray[np.float64], *, max_gap_frames: int = 20
+                    ) -> NDArray[np.float64]:
+    """Log-likelihood of the samples under each jerk noise level of ``grid``.
+
+    Parameters
+    ----------
+    z
+        (n, G, C) samples (m), NaN where missing.
+    dt
+        Sampling interval (s).
+    measurement_std
+        (G,) measurement noise (m).
+    grid
+        (K,) candidate jerk noise levels (m/s^3).
+
+    Returns
+    -------
+    (G, K) array: the Gaussian log-likelihood of the Kalman filter's innovations
+    ``-1/2 sum(log(2 pi S_t) + nu_t^2 / S_t)`` over every sample after a segment's first.
+    All ``G * K`` filters run together.
+    """
+    n, G, C = z.shape
+    K = len(grid)
+    zz = np.repeat(z, K, axis=1)
+    r = np.repeat(np.asarray(measurement_std, dtype=float), K)
+    q = np.tile(np.asarray(grid, dtype=float), G)
+    f = _filter(zz, dt, r, q, max_gap_frames, 8192)
+    u, F = f["u"], f["F"]
+    pred0 = np.zeros_like(f["innov"])
+    pred0[1:] = u[:-1, ..., 0] + F[0, 1] * u[:-1, ..., 1] + F[0, 2] * u[:-1, ..., 2]
+    nu = f["innov"] - pred0
+    S = f["Pp_all"][..., 0] + f["R"]
+    use = (f["upd"] & ~f["start"])[:, :, None]
+    ll = np.where(use, -0.5 * (np.log(2 * np.pi * S)[:, :, None] + nu * nu / S[:, :, None]), 0.0)
+    return ll.sum(axis=(0, 2)).reshape(G, K)
+
+
+def estimate_jerk_ml(z: NDArray[np.float64], dt: float, measurement_std: NDArray[np.float64],
+                     *, grid: NDArray[np.float64] = JERK_GRID,
+                     window: int = ML_WINDOW_FRAMES) -> NDArray[np.float64]:
+    """Maximum-likelihood jerk noise per group (m/s^3).
+
+    The likelihood (:func:`jerk_likelihood`) is evaluated on ``grid`` over the ``window`` frames
+    of each group with the most motion (largest sum of absolute second differences), and the
+    maximum is refined by a parabola in ``log(jerk)`` through the best grid point and its
+    neighbours (clamped to the grid's range).
+    """
+    z = np.asarray(z, dtype=float)
+    n, G, C = z.shape
+    W = min(n, window)
+    zw = np.empty((W, G, C))
+    d2 = np.abs(np.diff(z, n=2, axis=0)).sum(axis=2)
+    d2 = np.where(np.isfinite(d2), d2, 0.0)
+    cs = np.concatenate([np.zeros((1, G)), np.cumsum(d2, axis=0)])
+    for g in range(G):
+        if n > W and cs.shape[0] > W - 1:
+            act = cs[W - 2:, g] - cs[: cs.shape[0] - W + 2, g]
+            a = int(np.argmax(act))
+        else:
+            a = 0
+        zw[:, g] = z[a:a + W, g]
+    ll = jerk_likelihood(zw, dt, measurement_std, grid)
+    lg = np.log(np.asarray(grid, dtype=float))
+    out = np.empty(G)
+    for g in range(G):
+        k = int(np.argmax(ll[g]))
+        x = lg[k]
+        if 0 < k < len(lg) - 1:
+            y0, y1, y2 = ll[g, k - 1], ll[g, k], ll[g, k + 1]
+            den = y0 - 2 * y1 + y2
+            if den < 0:
+                step = 0.5 * (y0 - y2) / den
+                x = lg[k] + np.clip(step, -1.0, 1.0) * (lg[k + 1] - lg[k])
+        out[g] = float(np.exp(x))
+    return out
 
 
 def segments(observed: NDArray[np.bool_], max_gap_frames: int) -> list[tuple[int, int]]:
@@ -195,44 +273,42 @@ def _segment_masks(obs: NDArray[np.bool_], max_gap_frames: int
     return active, start, end
 
 
-def _affine_scan(A: NDArray[np.float64], b: NDArray[np.float64], x0: NDArray[np.float64]
+def _affine_scan(AT: NDArray[np.float64], b: NDArray[np.float64], x0: NDArray[np.float64]
                  ) -> NDArray[np.float64]:
     """Solve ``x_t = A_t x_{t-1} + b_t`` for ``t = 0..L-1`` with ``x_{-1} = x0``.
 
-    ``A`` (L, G, 3, 3), ``b`` (L, G, C, 3), ``x0`` (G, C, 3); returns (L, G, C, 3). States are row
-    vectors per series, so a step is ``x @ A_t^T``. Blocked: all blocks of ``B ~ sqrt(L)`` steps
-    run together from zero state while accumulating the block's transition products, then the
-    block-start states are chained and added back.
+    ``AT`` (L, G, 3, 3) holds the *transposed* transitions ``A_t^T``, ``b`` (L, G, C, 3),
+    ``x0`` (G, C, 3); returns (L, G, C, 3). States are row vectors per series, so a step is
+    ``x @ A_t^T``. Blocked: all blocks of ``B ~ sqrt(L)`` steps run together from zero state
+    while accumulating the block's transition products, then the block-start states are chained
+    and added back.
     """
-    L = A.shape[0]
+    L = AT.shape[0]
     if L == 0:
         return np.empty_like(b)
     B = max(1, int(np.ceil(np.sqrt(L))))
     nb = -(-L // B)
     pad = nb * B - L
-    AT = np.swapaxes(A, -1, -2)
     if pad:
-        eye = np.broadcast_to(np.eye(3), (pad,) + A.shape[1:])
+        eye = np.broadcast_to(np.eye(3), (pad,) + AT.shape[1:])
         AT = np.concatenate([AT, eye])
         b = np.concatenate([b, np.zeros((pad,) + b.shape[1:])])
-    AT = AT.reshape((nb, B) + A.shape[1:])
+    AT = AT.reshape((nb, B) + AT.shape[1:])
     b = b.reshape((nb, B) + b.shape[1:])
     y = np.empty_like(b)
-    PhiT = np.empty_like(AT)  # transposed cumulative products: y_true = y + s @ PhiT
-    yj = b[:, 0].copy()
-    Pj = AT[:, 0].copy()
-    y[:, 0] = yj
-    PhiT[:, 0] = Pj
+    PhiT = np.empty_like(AT)  # transposed cumulative products: x = y + s @ PhiT
+    y[:, 0] = b[:, 0]
+    PhiT[:, 0] = AT[:, 0]
     for k in range(1, B):
-        yj = np.matmul(yj, AT[:, k]) + b[:, k]
-        Pj = np.matmul(Pj, AT[:, k])
-        y[:, k] = yj
-        PhiT[:, k] = Pj
+        np.matmul(y[:, k - 1], AT[:, k], out=y[:, k])
+        y[:, k] += b[:, k]
+        np.matmul(PhiT[:, k - 1], AT[:, k], out=PhiT[:, k])
     s = np.empty((nb,) + x0.shape)
     s[0] = x0
     for i in range(1, nb):
         s[i] = np.matmul(s[i - 1], PhiT[i - 1, B - 1]) + y[i - 1, B - 1]
-    x = y + np.matmul(s[:, None], PhiT)
+    x = np.matmul(s[:, None], PhiT)
+    x += y
     return x.reshape((nb * B,) + x.shape[2:])[:L]
 
 
@@ -331,41 +407,10 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
     return Pp_all, K_all
 
 
-def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np.float64] | float,
-               jerk_std: NDArray[np.float64] | float, max_gap_frames: int,
-               chunk: int = 8192) -> SmoothedSeries:
-    """Kalman filter + RTS smoother of all series at once.
-
-    Parameters
-    ----------
-    z
-        (n, G, C) samples (m), NaN where missing. A frame counts as sampled for group ``g`` only
-        when all ``C`` series of the group are finite.
-    dt
-        Sampling interval (s), > 0.
-    measurement_std
-        (G,) or scalar measurement noise standard deviation (m).
-    jerk_std
-        (G,) or scalar white-jerk process noise standard deviation (m/s^3).
-    max_gap_frames
-        Longest run of missing frames that is filled; longer gaps split segments and stay NaN.
-    chunk
-        Frames per block of the mean recursions (memory bound only; results do not depend on it).
-
-    Returns
-    -------
-    SmoothedSeries
-    """
-    z = np.asarray(z, dtype=float)
-    if z.ndim != 3:
-        raise ValueError(f"z: expected shape (n, G, C), got {z.shape}")
-    if not dt > 0:
-        raise ValueError(f"dt: expected a positive interval, got {dt}")
+def _filter(z: NDArray[np.float64], dt: float, r: NDArray[np.float64], q: NDArray[np.float64],
+            max_gap_frames: int, chunk: int) -> dict[str, Any]:
+    """Forward Kalman pass of :func:`kalman_rts` (arrays shared with the smoother pass)."""
     n, G, C = z.shape
-    r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
-    q = np.broadcast_to(np.asarray(jerk_std, dtype=float), (G,)).copy()
-    if np.any(~(r > 0)) or np.any(~(q > 0)):
-        raise ValueError("measurement_std and jerk_std must be positive")
     obs = np.all(np.isfinite(z), axis=2)
     active, start, end = _segment_masks(obs, int(max_gap_frames))
     F, _H, Q1 = motion_model(dt)
@@ -399,55 +444,102 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
     innov = np.where(upd[:, :, None], zz - zprev, 0.0)
     u = np.empty((n, G, C, 3))
     uprev = np.zeros((G, C, 3))
+    FT = np.ascontiguousarray(F.T)
+    sq = max(1, int(np.sqrt(chunk)))
+    chunk = sq * sq  # whole blocks of the scan: no padding copies except in the last chunk
     for a in range(0, n, chunk):
         bnd = slice(a, min(n, a + chunk))
         Kc = K_all[bnd]
-        Ac = F[None, None] - Kc[:, :, :, None] * F[0][None, None, None, :]
+        ATc = FT[None, None] - F[0][None, None, :, None] * Kc[:, :, None, :]  # (F - K F0)^T
         bc = Kc[:, :, None, :] * innov[bnd][:, :, :, None]
         bc[..., 0] += zprev[bnd] - zref[bnd]
         st = start[bnd]
         if st.any():
-            Ac[st] = 0.0
+            ATc[st] = 0.0
             bc[st] = 0.0
-        u[bnd] = _affine_scan(Ac, bc, uprev)
+        u[bnd] = _affine_scan(ATc, bc, uprev)
         uprev = u[bnd.stop - 1]
-    # --- RTS smoother on deviations w_t = x_s[t] - x_f[t]:  w_t = C_t w_{t+1} + C_t e_t, with
+    return dict(n=n, G=G, C=C, F=F, R=R, obs=obs, active=active, start=start, end=end, upd=upd,
+                u=u, zref=zref, zprev=zprev, innov=innov, Pp_all=Pp_all, K_all=K_all, chunk=chunk)
+
+
+def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np.float64] | float,
+               jerk_std: NDArray[np.float64] | float, max_gap_frames: int,
+               chunk: int = 8192) -> SmoothedSeries:
+    """Kalman filter + RTS smoother of all series at once.
+
+    Parameters
+    ----------
+    z
+        (n, G, C) samples (m), NaN where missing. A frame counts as sampled for group ``g`` only
+        when all ``C`` series of the group are finite.
+    dt
+        Sampling interval (s), > 0.
+    measurement_std
+        (G,) or scalar measurement noise standard deviation (m).
+    jerk_std
+        (G,) or scalar white-jerk process noise standard deviation (m/s^3).
+    max_gap_frames
+        Longest run of missing frames that is filled; longer gaps split segments and stay NaN.
+    chunk
+        Frames per block of the mean recursions (memory bound only; results do not depend on it).
+
+    Returns
+    -------
+    SmoothedSeries
+    """
+    z = np.asarray(z, dtype=float)
+    if z.ndim != 3:
+        raise ValueError(f"z: expected shape (n, G, C), got {z.shape}")
+    if not dt > 0:
+        raise ValueError(f"dt: expected a positive interval, got {dt}")
+    G = z.shape[1]
+    r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
+    q = np.broadcast_to(np.asarray(jerk_std, dtype=float), (G,)).copy()
+    if np.any(~(r > 0)) or np.any(~(q > 0)):
+        raise ValueError("measurement_std and jerk_std must be positive")
+    f = _filter(z, dt, r, q, int(max_gap_frames), chunk)
+    n, C, F = f["n"], f["C"], f["F"]
+    obs, active, start, end = f["obs"], f["active"], f["start"], f["end"]
+    u, zref, Pp_all, K_all, chunk = f["u"], f["zref"], f["Pp_all"], f["K_all"], f["chunk"]
+    # --- RTS smoother on deviations w_t = x_s[t] - x_f[t]:  w_t = C_t (w_{t+1} + e_t), with
     # e_t = x_f[t+1] - F x_f[t] = u_{t+1} - F u_t + (zref_{t+1} - zref_t, 0, 0); C_t = 0 at a
-    # segment's last frame.
-    e = np.empty_like(u)
+    # segment's last frame. Scanned as q_t = w_t + e_{t-1} = C_t q_{t+1} + e_{t-1}.
     h = 0.5 * dt * dt
-    e[:-1, ..., 0] = u[1:, ..., 0] - (u[:-1, ..., 0] + dt * u[:-1, ..., 1] + h * u[:-1, ..., 2])
-    e[:-1, ..., 1] = u[1:, ..., 1] - (u[:-1, ..., 1] + dt * u[:-1, ..., 2])
-    e[:-1, ..., 2] = u[1:, ..., 2] - u[:-1, ..., 2]
-    e[:-1, ..., 0] += zref[1:] - zref[:-1]
-    e[-1] = 0.0
+    e = np.zeros((n + 1, G, C, 3))  # e[t + 1] = e_t; e[0] = 0
+    e[1:n, ..., 0] = u[1:, ..., 0] - (u[:-1, ..., 0] + dt * u[:-1, ..., 1] + h * u[:-1, ..., 2])
+    e[1:n, ..., 1] = u[1:, ..., 1] - (u[:-1, ..., 1] + dt * u[:-1, ..., 2])
+    e[1:n, ..., 2] = u[1:, ..., 2] - u[:-1, ..., 2]
+    e[1:n, ..., 0] += zref[1:] - zref[:-1]
     w = np.empty_like(u)
-    wnext = np.zeros((G, C, 3))
+    qnext = np.zeros((G, C, 3))  # q_n = w_n + e_{n-1} with w_n = 0 and C_{n-1} = 0
     d = np.array([1.0, dt, dt * dt])
     dinv = 1.0 / d
     DD = d[:, None] * d[None, :]
-    Fs = d[:, None] * F * dinv[None, :]
+    back = dinv[None, :] * d[:, None]  # C^T = diag(d) Cs^T diag(1/d)
     for b_ in range(n, 0, -chunk):
         a = max(0, b_ - chunk)
         L = b_ - a
         Pp_t = Pp_all[a:b_].reshape(L, G, 3, 3)
         Kc = K_all[a:b_]
-        Pf = Pp_t - Kc[:, :, :, None] * Pp_t[:, :, 0:1, :]
+        Pf = (Pp_t - Kc[:, :, :, None] * Pp_t[:, :, 0:1, :]) * DD
         m = min(b_ + 1, n) - (a + 1)  # frames of this chunk that have a next frame
-        Cm = np.zeros((L, G, 3, 3))
+        CT = np.zeros((L, G, 3, 3))
         if m:
             nxt = slice(a + 1, a + 1 + m)
             valid = active[a:a + m] & ~end[a:a + m] & active[nxt] & ~start[nxt]
-            # C^T = Pp^-1 F Pf, solved in scaled states (p, v dt, a dt^2) for conditioning;
-            # Pp is positive definite at every frame (P is reset to P0 outside segments).
-            Ppn = Pp_all[nxt].reshape(m, G, 3, 3) * DD
-            FPf = np.matmul(Fs, Pf[:m] * DD)
-            CsT = _solve_spd3(Ppn, FPf)
-            CsT *= valid[:, :, None, None]
-            Cm[:m] = np.swapaxes(CsT, -1, -2) * (dinv[:, None] * d[None, :])
-        bc = np.matmul(e[a:b_], np.swapaxes(Cm, -1, -2))
-        w[a:b_] = _affine_scan(Cm[::-1], bc[::-1], wnext)[::-1]
-        wnext = w[a]
+            # C^T = Pp^-1 F Pf, solved in scaled states (p, v dt, a dt^2) for conditioning
+            # (scaled F = [[1, 1, 1/2], [0, 1, 1], [0, 0, 1]]); Pp is positive definite at
+            # every frame (P is reset to P0 outside segments).
+            FPf = Pf[:m].copy()
+            FPf[..., 0, :] += Pf[:m, ..., 1, :] + 0.5 * Pf[:m, ..., 2, :]
+            FPf[..., 1, :] += Pf[:m, ..., 2, :]
+            CsT = _solve_spd3(Pp_all[nxt].reshape(m, G, 3, 3) * DD, FPf)
+            CsT *= valid[:, :, None, None] * back
+            CT[:m] = CsT
+        q = _affine_scan(CT[::-1], e[a:b_][::-1], qnext)[::-1]
+        w[a:b_] = q - e[a:b_]
+        qnext = q[0]
     xs = u + w
     xs[..., 0] += zref
     nanmask = ~active

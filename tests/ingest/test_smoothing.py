@@ -136,3 +136,15 @@ def test_bad_arguments() -> None:
         kalman_rts(np.zeros((10, 3)), DT, measurement_std=1.0, jerk_std=1.0, max_gap_frames=1)
     with pytest.raises(ValueError, match="positive"):
         kalman_rts(z, DT, measurement_std=0.0, jerk_std=1.0, max_gap_frames=1)
+
+
+@pytest.mark.parametrize("dt", [0.01, 1 / 120, 0.005])
+def test_model_is_filterpy_design(dt: float) -> None:
+    from filterpy.common import Q_discrete_white_noise
+
+    F, H, Q1 = motion_model(dt)
+    np.testing.assert_allclose(Q1, Q_discrete_white_noise(dim=3, dt=dt, var=1.0), rtol=1e-15,
+                               atol=0)
+    np.testing.assert_allclose(F @ np.array([1.0, 2.0, 3.0]),
+                               [1 + 2 * dt + 1.5 * dt * dt, 2 + 3 * dt, 3.0])
+    assert H.tolist() == [[1.0, 0.0, 0.0]]
