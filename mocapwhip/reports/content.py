@@ -349,7 +349,6 @@ def assemble(res: SessionResults, *, limits: Fr3Limits | None = None) -> ReportC
                                       session_entry=session_trial_entry(res.session, tr.name))
                       for tr in res.trials)
     summary = Table(SUMMARY_COLUMNS, tuple(_summary_row(s) for s in summaries),
-                    title="Session summary",
                     note=("Hit: minimum distance of the recorded (smoothed) tip to the target below 1 cm; "
                           "model min tip dist: the same for the simulated tip. "
                           f"Model tip error: mean distance between simulated and recorded tip; "

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from numpy.typing import NDArray
 
@@ -164,7 +165,11 @@ def tip_figure(tr: TrialResults) -> Figure:
     series = tip_error_series(tr)
     if series is not None and series[1].size:
         ts, err = series
-        ax1.plot(ts, 100 * err, "-", lw=1.2, color="#d62728", label="tip error")
+        # break the line where recorded samples are missing instead of bridging the gap
+        dt = float(np.median(np.diff(tr.trial.time))) if tr.trial.n_frames > 1 else 1.0
+        gap = np.flatnonzero(np.diff(ts) > 1.5 * dt) + 1
+        ax1.plot(np.insert(ts, gap, np.nan), np.insert(100 * err, gap, np.nan), "-", lw=1.2,
+                 color="#d62728", label="tip error (recorded samples)")
         ax1.axhline(100 * float(np.mean(err)), color="#d62728", ls=":", lw=1.0,
                     label=f"mean {100 * float(np.mean(err)):.2f} cm")
     else:
@@ -205,6 +210,12 @@ def robot_figure(robot: RobotRecord, limits: Fr3Limits) -> Figure:
                 ax.axvline(float(start), color="0.6", lw=0.8, ls=":")
     axes[-1, 0].set_xlabel("time (s)")
     axes[-1, 1].set_xlabel("time (s)")
+    axes[0, 1].legend(handles=[
+        Line2D([], [], color="k", lw=1.0, label="exported"),
+        Line2D([], [], color="#d62728", ls="--", lw=0.8, label="FR3 limit"),
+        Line2D([], [], color="#ff7f0e", ls=":", lw=0.9, label="position-dependent limit"),
+        Line2D([], [], color="0.6", ls=":", lw=0.8, label="strategy start")],
+        fontsize=6, ncols=2, loc="upper right")
     axes[0, 0].set_title("joint positions; dashed: FR3 limits", fontsize=9)
     axes[0, 1].set_title("joint velocities; dashed: FR3 limits, dotted: position-dependent",
                          fontsize=9)
@@ -255,7 +266,7 @@ def hitmap_figure(df: pd.DataFrame) -> Figure:
     xs, zs, grid = _grid(wide, pd.Series(cat))
     colours = ["#e8e8e8", "#f0a030", "#5fb3f0", "#1f4e9c"]
     names = ["neither", "striking only", "preparing and striking only", "both strategies"]
-    fig = Figure(figsize=(7.5, 5.6), layout="constrained")
+    fig = Figure(figsize=(8.0, 4.8), layout="constrained")
     ax = fig.subplots()
     ax.pcolormesh(_edges(xs), _edges(zs), grid, cmap=ListedColormap(colours), vmin=-0.5,
                   vmax=3.5, edgecolors="white", linewidth=0.3)

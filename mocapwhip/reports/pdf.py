@@ -201,6 +201,7 @@ def page_plan(content: ReportContent) -> list[_Page]:
     for k, v in content.meta:
         front.paragraph(f"{k}: {v}", size=8.5)
     front.bullets("Not in this results folder", content.missing)
+    front.heading("Session summary", size=13.0)
     front.table(content.summary)
     figure_sections = []
     for s in content.sections:

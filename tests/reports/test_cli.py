@@ -9,11 +9,14 @@ from reports_synthetic import build_results
 
 def test_report_cli_defaults_inside_results(tmp_path, rng, capsys):
     root = tmp_path / "r"
-    build_results(root, rng, parts=("ingest", "fits", "whip"))
+    build_results(root, rng, parts=("fits", "whip"))  # small: only the fitted handle paths
     assert main(["report", str(root)]) == 0
     out = capsys.readouterr().out
     assert (root / "report.html").exists() and (root / "report.pdf").exists()
     assert "HTML report" in out and "strike01: strike" in out and "no hit map" in out
+    html = (root / "report.html").read_text(encoding="utf-8")
+    assert "no simulation of the identified whip" in html and "no robot export" in html
+    assert "no ingested trial" in html and html.count("<img ") == 2
 
 
 def test_report_cli_paths_and_bad_folder(tmp_path, rng, capsys):
@@ -22,6 +25,10 @@ def test_report_cli_paths_and_bad_folder(tmp_path, rng, capsys):
     html = tmp_path / "x" / "a.html"
     assert main(["report", str(root), "--html", str(html), "--no-pdf"]) == 0
     assert html.exists() and not (root / "report.pdf").exists()
+    text = html.read_text(encoding="utf-8")
+    # missing parts are listed, not fatal; coverage and handle path (no fit) are still drawn
+    assert "no hit map" in text and "no whip.json" in text and "no handle fit" in text
+    assert text.count("<img ") == 4
     capsys.readouterr()
     assert main(["report", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()

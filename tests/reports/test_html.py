@@ -5,9 +5,6 @@ from __future__ import annotations
 import base64
 from html.parser import HTMLParser
 
-from mocapwhip.reports import build_report
-
-
 class _Collect(HTMLParser):
     def __init__(self) -> None:
         super().__init__()
@@ -70,16 +67,3 @@ def test_html_contains_the_summary_numbers(built_report):
             assert cell in cells, cell
     # the strike01 row in closed-form terms: RMSE 1.23 mm, R² 0.9987, peak handle 1.875 D / t_f
     assert {"1.23", "0.9987", "0.59", "hit", "pass", "exported"} <= cells
-
-
-def test_missing_parts_are_listed_not_fatal(tmp_path, rng):
-    from reports_synthetic import build_results
-
-    root = tmp_path / "r"
-    build_results(root, rng, parts=("ingest",))
-    out = build_report(root, pdf=False)
-    assert out.pdf is None and out.html == root / "report.html"
-    html = out.html.read_text(encoding="utf-8")
-    assert "no hit map" in html and "no whip.json" in html and "no handle fit" in html
-    # coverage and handle path (no fit) per trial are still drawn
-    assert html.count("<img ") == out.n_figures == 4

@@ -47,21 +47,19 @@ def test_pdf_contains_the_summary_numbers(built_report):
 
 
 def test_page_plan_paginates_long_tables(built_report):
-    from dataclasses import replace
+    from mocapwhip.reports.content import SUMMARY_COLUMNS, ReportContent, Table
 
-    from mocapwhip.reports.content import assemble
-    from mocapwhip.reports.results import load_results
-
-    root, _, _ = built_report
-    content = assemble(load_results(root))
-    long = replace(content, summary=replace(content.summary,
-                                            rows=content.summary.rows * 40))
-    try:
-        base = [p for p in page_plan(content) if p.figure is None]
-        more = [p for p in page_plan(long) if p.figure is None]
-        # 80 rows of ~0.15 in each need at least 2 more landscape pages
-        assert len(more) >= len(base) + 2
-        header_pages = [p for p in more if any(op.text == "strategy" for op in p.ops)]
-        assert len(header_pages) >= 3  # the header row repeats on every page of the table
-    finally:
-        content.close()
+    _, _, out = built_report
+    rows = tuple(_summary_row(s) for s in out.summaries)
+    short = ReportContent(title="t", meta=(), summary=Table(SUMMARY_COLUMNS, rows),
+                          summaries=(), sections=())
+    long = ReportContent(title="t", meta=(), summary=Table(SUMMARY_COLUMNS, rows * 40),
+                         summaries=(), sections=())
+    assert len(page_plan(short)) == 1
+    pages = page_plan(long)
+    # 80 single-line rows of ~0.15 in on 7 in of usable landscape height: 2-3 pages
+    assert 2 <= len(pages) <= 3
+    # the header row repeats on every page of the table, every row is placed once
+    assert all(any(op.text == "strategy" for op in p.ops) for p in pages)
+    placed = sum(op.text == "prepare_strike" for p in pages for op in p.ops)
+    assert placed == 40
