@@ -273,7 +273,8 @@ class _TrialProblem:
     """Precomputed design matrices and the model evaluation of one trial (a solver workspace)."""
 
     def __init__(self, data: WhipTrialData, params: WhipParams, *, max_step_s: float,
-                 knot_spacing_s: float, link_weight: float, handle_weight: float) -> None:
+                 knot_spacing_s: float, link_weight: float, handle_weight: float,
+                 compile: bool = True) -> None:
         self.data = data
         self.params = params
         n = params.n_links
@@ -319,6 +320,7 @@ class _TrialProblem:
         self.tip_ok = data.tip_valid
         self.link_weight = float(link_weight)
         self.handle_weight = float(handle_weight)
+        self.compile = bool(compile)
         lv = np.all(np.isfinite(data.links_raw[:, :-1]), axis=2)  # (n, L-1)
         self.link_ok = lv if link_weight > 0 else np.zeros_like(lv)
 
@@ -346,7 +348,8 @@ class _TrialProblem:
             kw = {"dacc": dacc,
                   "dk": np.zeros((n, p)) if dk is None else np.hstack([dk, np.zeros((n, 2 * nb))]),
                   "db": np.zeros((n, p)) if db is None else np.hstack([db, np.zeros((n, 2 * nb))])}
-        r = rollout(self.structure, self.phi0, self.omega0, acc, k, b, **kw)
+        r = rollout(self.structure, self.phi0, self.omega0, acc, k, b, compile=self.compile,
+                    **kw)
         phi = r.phi[self.idx]
         lengths = self.params.lengths
         u = np.stack([np.sin(phi), -np.cos(phi)], axis=-1) * lengths[None, :, None]
@@ -505,7 +508,8 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
                   knot_spacing_s: float = 0.075, max_step_s: float = 2e-3,
                   start_grid: bool = True,
                   max_handle_gap_s: float = 0.15, length_tol: float = 0.15,
-                  max_nfev: int = 40, _allow_fixed: bool = False) -> Identification:
+                  max_nfev: int = 40, compile: bool = True,
+                  _allow_fixed: bool = False) -> Identification:
     """Identify k and b (uniform or tapered) from recorded trials.
 
     Parameters
@@ -541,6 +545,9 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
         lengths between pooled trials.
     max_nfev
         Most model evaluations of the solver (each with its Jacobian).
+    compile
+        Run the model as compiled C code (built on first use for a whip structure, about
+        half a minute, and cached on disk; CasADi's virtual machine when no C compiler works).
 
     Raises
     ------
@@ -570,7 +577,8 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
             notes.append(f"trial {d.name!r}: the recorded whip is {data_len:.3f} m long, the "
                          f"model {model_len:.3f} m")
     problems = [_TrialProblem(d, params, max_step_s=max_step_s, knot_spacing_s=knot_spacing_s,
-                              link_weight=link_weight, handle_weight=handle_weight)
+                              link_weight=link_weight, handle_weight=handle_weight,
+                              compile=compile)
                 for d in data]
     shared = _Shared(n=n, free=free_t, k_fixed=np.array(params.k), b_fixed=np.array(params.b))
     k0 = float(np.mean(params.k)) or 0.1
@@ -614,7 +622,8 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
 def assess_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipParams,
                 link_weight: float = 0.0, handle_weight: float = 3.0,
                 knot_spacing_s: float = 0.075, max_step_s: float = 2e-3,
-                max_handle_gap_s: float = 0.15, max_nfev: int = 40) -> Identification:
+                max_handle_gap_s: float = 0.15, max_nfev: int = 40,
+                compile: bool = True) -> Identification:
     """How well a given whip (k and b fixed) reproduces recorded tips.
 
     Only the smooth handle drive of every trial is estimated (jointly with the tip error, as in
@@ -625,4 +634,4 @@ def assess_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipParam
                          handle_weight=handle_weight,
                          knot_spacing_s=knot_spacing_s, max_step_s=max_step_s,
                          start_grid=False, max_handle_gap_s=max_handle_gap_s,
-                         max_nfev=max_nfev, _allow_fixed=True)
+                         max_nfev=max_nfev, compile=compile, _allow_fixed=True)

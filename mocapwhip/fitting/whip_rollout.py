@@ -31,8 +31,18 @@ cached in memory; building takes well under a second.
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
 import math
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+import warnings
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -43,6 +53,7 @@ __all__ = ["WhipStructure", "RolloutResult", "rollout", "GAMMA"]
 #: SDIRK2 coefficient.
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 _NEWTON_ITERS = 3
+_MODEL_VERSION = "sdirk2-chord-v1"
 
 
 @dataclass(frozen=True)
@@ -167,6 +178,111 @@ def _functions(s: WhipStructure) -> dict[str, ca.Function]:
             "kinetic": ca.Function("kinetic", [energy_phi, energy_om], [kin])}
 
 
+_DERIV_CHUNK = 512
+_CFLAGS = ("-O0", "-fPIC", "-shared")
+_build_lock = threading.Lock()
+
+
+def _structure_key(s: WhipStructure) -> str:
+    payload = json.dumps({"l": [float.hex(v) for v in s.lengths],
+                          "m": [float.hex(v) for v in s.masses],
+                          "I": [float.hex(v) for v in s.inertias], "g": float.hex(s.gravity),
+                          "h": float.hex(s.h), "newton": _NEWTON_ITERS, "chunk": _DERIV_CHUNK,
+                          "version": _MODEL_VERSION, "casadi": ca.__version__,
+                          "cc": os.environ.get("CC", "gcc"), "flags": _CFLAGS}, sort_keys=True)
+    return hashlib.sha256(payload.encode()).hexdigest()[:20]
+
+
+@dataclass(frozen=True)
+class _Compiled:
+    step: Any
+    derivs: Any
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled(s: WhipStructure) -> _Compiled | None:
+    """Step and stage-derivative functions as compiled C (built once per structure and cached
+    on disk beside the whip engine's libraries); ``None`` when no C compiler works."""
+    from ..whip.cache import CFunction, cache_dir
+
+    n = s.n
+    f = _functions(s)
+    name = f"whipid_{_structure_key(s)}"
+    folder = cache_dir().parent / "identify"
+    lib = folder / f"{name}.so"
+    der = f["derivs"].map(_DERIV_CHUNK)
+    try:
+        with _build_lock:
+            if not lib.exists():
+                folder.mkdir(parents=True, exist_ok=True)
+                tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=folder))
+                try:
+                    cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+                    cg.add(f["step"])
+                    cg.add(der)
+                    cg.generate(str(tmp) + os.sep)
+                    out = tmp / f"{name}.so"
+                    proc = subprocess.run([os.environ.get("CC", "gcc"), *_CFLAGS,
+                                           str(tmp / f"{name}.c"), "-o", str(out), "-lm"],
+                                          capture_output=True, text=True, timeout=900)
+                    if proc.returncode != 0:
+                        raise RuntimeError(proc.stderr.strip()[:300])
+                    os.replace(out, lib)
+                finally:
+                    shutil.rmtree(tmp, ignore_errors=True)
+        step = CFunction(lib, "step", [2 * n, 4, n, n], [2 * n, n])
+        derivs = CFunction(lib, der.name(), [n * _DERIV_CHUNK, 2 * n * _DERIV_CHUNK,
+                                             2 * _DERIV_CHUNK, n * _DERIV_CHUNK,
+                                             n * _DERIV_CHUNK],
+                           [n * (5 * n + 2) * _DERIV_CHUNK])
+    except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+        warnings.warn(f"whip identification runs uncompiled (C build failed: {exc})",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    return _Compiled(step=step, derivs=derivs)
+
+
+def _roll_compiled(c: _Compiled, y0: NDArray[np.float64], acc: NDArray[np.float64],
+                   k: NDArray[np.float64], b: NDArray[np.float64],
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    n_steps = acc.shape[0]
+    n = y0.size // 2
+    ys = np.empty((n_steps, 2 * n))
+    o1s = np.empty((n_steps, n))
+    a = np.ascontiguousarray(acc.reshape(n_steps, 4))
+    kk, bb = np.ascontiguousarray(k, float), np.ascontiguousarray(b, float)
+    y = np.ascontiguousarray(y0, float)
+    for i in range(n_steps):
+        c.step([y, a[i], kk, bb], [ys[i], o1s[i]])
+        y = ys[i]
+    return ys.T, o1s.T
+
+
+def _derivs_compiled(c: _Compiled, om: NDArray[np.float64], cc: NDArray[np.float64],
+                     a: NDArray[np.float64], k: NDArray[np.float64],
+                     b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(n_stages, n, 5n + 2) stage derivatives from (n, S), (2n, S), (2, S) inputs."""
+    n, total = om.shape
+    out = np.empty((total, n, 5 * n + 2))
+    # the mapped C function takes every input once per stage
+    kk = np.ascontiguousarray(np.tile(np.asarray(k, float), (_DERIV_CHUNK, 1)))
+    bb = np.ascontiguousarray(np.tile(np.asarray(b, float), (_DERIV_CHUNK, 1)))
+    buf = np.empty((_DERIV_CHUNK, 5 * n + 2, n))
+    for start in range(0, total, _DERIV_CHUNK):
+        stop = min(total, start + _DERIV_CHUNK)
+        m = stop - start
+        ins = []
+        for arr in (om, cc, a):
+            blk = np.zeros((_DERIV_CHUNK, arr.shape[0]))
+            blk[:m] = arr[:, start:stop].T
+            if m < _DERIV_CHUNK:
+                blk[m:] = blk[m - 1]
+            ins.append(blk)
+        c.derivs([ins[0], ins[1], ins[2], kk, bb], [buf])
+        out[start:stop] = buf[:m].transpose(0, 2, 1)
+    return out
+
+
 @functools.lru_cache(maxsize=8)
 def _mapped(s: WhipStructure, n_steps: int) -> tuple[ca.Function, ca.Function]:
     f = _functions(s)
@@ -196,7 +312,7 @@ class RolloutResult:
 def rollout(structure: WhipStructure, phi0: NDArray[np.float64], omega0: NDArray[np.float64],
             acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64], *,
             dacc: NDArray[np.float64] | None = None, dk: NDArray[np.float64] | None = None,
-            db: NDArray[np.float64] | None = None) -> RolloutResult:
+            db: NDArray[np.float64] | None = None, compile: bool = False) -> RolloutResult:
     """Integrate the whip over ``n_steps`` fixed steps of ``structure.h``.
 
     Parameters
@@ -214,6 +330,10 @@ def rollout(structure: WhipStructure, phi0: NDArray[np.float64], omega0: NDArray
         (n_steps, 2, 2, P) derivative of ``acc`` along P parameter directions (optional).
     dk, db
         (N, P) derivatives of k and b along the same directions (zeros when omitted).
+    compile
+        Run compiled C code (built with the system C compiler on the first call for a
+        structure, about half a minute, and cached on disk); falls back to CasADi's virtual
+        machine (same results) when the build fails.
 
     Returns
     -------
@@ -223,13 +343,16 @@ def rollout(structure: WhipStructure, phi0: NDArray[np.float64], omega0: NDArray
     n = structure.n
     acc = np.asarray(acc, float)
     n_steps = acc.shape[0]
-    roll, der = _mapped(structure, n_steps)
+    comp = _compiled(structure) if compile else None
     y0 = np.concatenate([phi0, omega0])
-    a_flat = acc.reshape(n_steps, 4).T
     kk, bb = np.asarray(k, float), np.asarray(b, float)
-    ys, o1s = roll(y0, a_flat, kk, bb)
-    ys = np.asarray(ys)  # (2n, n_steps)
-    o1s = np.asarray(o1s)
+    if comp is not None:
+        ys, o1s = _roll_compiled(comp, y0, acc, kk, bb)
+    else:
+        roll, der = _mapped(structure, n_steps)
+        ys, o1s = roll(y0, acc.reshape(n_steps, 4).T, kk, bb)
+        ys = np.asarray(ys)  # (2n, n_steps)
+        o1s = np.asarray(o1s)
     states = np.concatenate([y0[:, None], ys], axis=1).T  # (n_steps+1, 2n)
     phi, omega = states[:, :n], states[:, n:]
     if dacc is None:
@@ -250,26 +373,33 @@ def rollout(structure: WhipStructure, phi0: NDArray[np.float64], omega0: NDArray
     om_all[:, 0::2], om_all[:, 1::2] = o1s, o2s
     c_all[:, 0::2], c_all[:, 1::2] = yi, c2
     a_all[:, 0::2], a_all[:, 1::2] = acc[:, 0, :].T, acc[:, 1, :].T
-    allj = np.asarray(der(om_all, c_all, a_all, kk, bb))  # (n, (5n + 2) * 2 n_steps)
-    allj = allj.reshape(n, 5 * n + 2, 2 * n_steps, order="F").transpose(2, 0, 1)
+    if comp is not None:
+        allj = _derivs_compiled(comp, om_all, c_all, a_all, kk, bb)
+    else:
+        allj = np.asarray(der(om_all, c_all, a_all, kk, bb))  # (n, (5n + 2) * 2 n_steps)
+        allj = allj.reshape(n, 5 * n + 2, 2 * n_steps, order="F").transpose(2, 0, 1)
     r_om, r_c = allj[:, :, :n], allj[:, :, n:3 * n]
     r_a, r_k, r_b = allj[:, :, 3 * n:3 * n + 2], allj[:, :, 3 * n + 2:4 * n + 2], allj[:, :, 4 * n + 2:]
-    rkb = r_k @ dk + r_b @ db  # (2 n_steps, n, p)
+    # Batched precomputation: dOmega_j = -(G_j dC_j + g_j) with G = R_om^-1 R_c and
+    # g = R_om^-1 (R_a dacc + R_k dk + R_b db).
+    inv = np.linalg.inv(r_om)  # (2 n_steps, n, n)
+    gmat = inv @ r_c  # (2 n_steps, n, 2n)
+    da = dacc.reshape(2 * n_steps, 2, p)
+    gvec = inv @ (r_a @ da + r_k @ dk + r_b @ db)  # (2 n_steps, n, p)
     sens = np.zeros((2 * n, p))
     dphi = np.empty((n_steps + 1, n, p))
     dphi[0] = 0.0
+    dy1 = np.empty((2 * n, p))
+    dy = np.empty((2 * n, p))
     for i in range(n_steps):
-        for st in range(2):
-            j = 2 * i + st
-            if st == 0:
-                dc = sens
-            else:
-                dc = sens + ratio * (dy1 - sens)
-            rhs = r_c[j] @ dc + r_a[j] @ dacc[i, st] + rkb[j]
-            dom = -np.linalg.solve(r_om[j], rhs)
-            dy = np.concatenate([dc[:n] + hg * dom, dom], axis=0)
-            if st == 0:
-                dy1 = dy
-        sens = dy
+        j = 2 * i
+        dom = -(gmat[j] @ sens + gvec[j])
+        dy1[:n] = sens[:n] + hg * dom
+        dy1[n:] = dom
+        dc = sens + ratio * (dy1 - sens)
+        dom = -(gmat[j + 1] @ dc + gvec[j + 1])
+        dy[:n] = dc[:n] + hg * dom
+        dy[n:] = dom
+        sens = dy.copy()
         dphi[i + 1] = sens[:n]
     return RolloutResult(phi=phi, omega=omega, dphi=dphi)

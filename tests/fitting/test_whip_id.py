@@ -150,6 +150,21 @@ def test_rollout_sensitivities_match_central_differences(rng: np.random.Generato
     np.testing.assert_allclose(r.dphi[..., 0], fd, atol=1e-6 * np.abs(fd).max())
 
 
+def test_compiled_rollout_equals_the_virtual_machine(rng: np.random.Generator) -> None:
+    p = WhipParams(n_links=3, stiffness=0.2, damping=0.03)
+    s = WhipStructure.from_params(p, 2e-3)
+    n = 700  # more stages than one compiled chunk (512)
+    acc = rng.normal(size=(n, 2, 2))
+    dacc = rng.normal(size=(n, 2, 2, 4))
+    dk, db = rng.normal(size=(3, 4)), rng.normal(size=(3, 4))
+    args = (s, np.full(3, 0.1), np.zeros(3), acc, p.k, p.b)
+    vm = rollout(*args, dacc=dacc, dk=dk, db=db, compile=False)
+    cc = rollout(*args, dacc=dacc, dk=dk, db=db, compile=True)
+    np.testing.assert_allclose(cc.phi, vm.phi, rtol=0, atol=1e-12)
+    assert cc.dphi is not None and vm.dphi is not None
+    np.testing.assert_allclose(cc.dphi, vm.dphi, rtol=0, atol=1e-9 * np.abs(vm.dphi).max())
+
+
 def test_rollout_agrees_with_the_engine_on_a_stiff_whip() -> None:
     """Stiff, strongly damped corner (k = 0.5, b = 0.05): tip within 0.5 mm of simulate."""
     p = WhipParams(stiffness=0.5, damping=0.05)
@@ -244,7 +259,8 @@ def test_extreme_parameters_recovered_per_trial(rng: np.random.Generator) -> Non
         t, h, links = simulated_points(p, handle_path())
         trials.append(marker_trial(name, t, h, links, rng))
     start = WhipParams(n_links=6, link_length=0.1, link_mass=0.02, stiffness=0.1, damping=0.01)
-    res = identify_whip(trials, params=start, per_trial=True, link_weight=1.0)
+    res = identify_whip(trials, params=start, per_trial=True, link_weight=1.0,
+                        compile=False)
     for name, (k, b) in cases.items():
         assert res.estimates[f"{name}/stiffness"] == pytest.approx(k, rel=0.10)
         assert res.estimates[f"{name}/damping"] == pytest.approx(b, rel=0.10)
