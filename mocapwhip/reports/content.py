@@ -65,12 +65,17 @@ class Table:
 
 @dataclass(frozen=True)
 class FigureItem:
-    """A drawn figure with its title and caption; ``key`` is unique in the report."""
+    """A drawn figure with its title and caption; ``key`` is unique in the report.
+
+    ``png`` holds ready-made PNG bytes when the figure comes from elsewhere as an image (the
+    HTML embeds them as they are; ``figure`` then shows the same image for the PDF).
+    """
 
     key: str
     title: str
     caption: str
     figure: Figure
+    png: bytes | None = None
 
 
 @dataclass(frozen=True)
@@ -293,6 +298,41 @@ def _trial_section(tr: TrialResults, summary: TrialSummary, limits: Fr3Limits) -
                    figures=tuple(figs), missing=tuple(missing))
 
 
+def _planning_hitmap(df: Any) -> tuple[Figure, bytes] | None:
+    """The planning module's own hit-map figure (PNG) and a Figure showing it, when available.
+
+    :func:`mocapwhip.planning.hitmap.plot_hitmap` writes a file; it is drawn into a temporary
+    folder and read back. ``None`` when the module is absent or cannot draw this table (the
+    report then draws its own :func:`~mocapwhip.reports.figures.hitmap_figure` and
+    :func:`~mocapwhip.reports.figures.effort_figure`).
+    """
+    import tempfile
+    from pathlib import Path
+
+    try:
+        from ..planning.hitmap import plot_hitmap
+    except Exception:  # planning absent or broken: the report's own figures serve
+        return None
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = plot_hitmap(df, Path(tmp) / "hitmap.png")
+            png = Path(path).read_bytes()
+    except Exception:
+        return None
+    import io
+
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(io.BytesIO(png), format="png")
+    h, w = img.shape[:2]
+    dpi = 120.0
+    fig = Figure(figsize=(w / dpi, h / dpi), dpi=dpi)
+    ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
+    ax.imshow(img, interpolation="antialiased")
+    ax.set_axis_off()
+    return fig, png
+
+
 def _hitmap_section(res: SessionResults) -> Section:
     if res.hitmap is None:
         return Section(id="hitmap", title="Hit map and effort maps",
@@ -300,17 +340,29 @@ def _hitmap_section(res: SessionResults) -> Section:
     df = res.hitmap
     figs: list[FigureItem] = []
     missing: list[str] = []
-    _draw(figs, missing, "hitmap", "Hit map",
-          "Targets hit by both strategies, only by preparing and striking, only by striking, or by "
-          "neither (hit: minimum tip-target distance below 1 cm).", lambda: F.hitmap_figure(df))
-    if "lambda_rms_N" in df.columns or "J_effort" in df.columns:
-        _draw(figs, missing, "effort", "Effort maps",
-              "Control effort per strategy (handle force RMS, or J_effort = sum of squared handle "
-              "force), masked to the targets both strategies hit; one colour scale.",
-              lambda: F.effort_figure(df))
+    planning = _planning_hitmap(df)
+    if planning is not None:
+        fig, png = planning
+        figs.append(FigureItem(
+            key="hitmap", title="Hit map (A) and effort maps (B, C)", figure=fig, png=png,
+            caption="As the planning module draws it (mocapwhip.planning.hitmap.plot_hitmap). "
+                    "A: targets hit by both strategies, only by preparing and striking, only by "
+                    "striking, or by neither (hit: minimum tip-target distance below 1 cm). "
+                    "B, C: control effort (handle force RMS) per strategy, masked to the targets "
+                    "both strategies hit, on one colour scale."))
     else:
-        missing.append("hitmap.parquet has no lambda_rms_N or J_effort column: effort maps "
-                       "not drawn")
+        _draw(figs, missing, "hitmap", "Hit map",
+              "Targets hit by both strategies, only by preparing and striking, only by striking, "
+              "or by neither (hit: minimum tip-target distance below 1 cm).",
+              lambda: F.hitmap_figure(df))
+        if "lambda_rms_N" in df.columns or "J_effort" in df.columns:
+            _draw(figs, missing, "effort", "Effort maps",
+                  "Control effort per strategy (handle force RMS, or J_effort = sum of squared "
+                  "handle force), masked to the targets both strategies hit; one colour scale.",
+                  lambda: F.effort_figure(df))
+        else:
+            missing.append("hitmap.parquet has no lambda_rms_N or J_effort column: effort maps "
+                           "not drawn")
     strat = df["strategy"].astype(str).str.replace("-", "_")
     eff_key = "lambda_rms_N" if "lambda_rms_N" in df.columns else (
         "J_effort" if "J_effort" in df.columns else None)

@@ -54,7 +54,8 @@ def _environment() -> jinja2.Environment:
 
 def render_html(content: ReportContent, *, dpi: int = HTML_DPI) -> str:
     """The report as an HTML string (figures rendered to PNG and embedded)."""
-    images = {f.key: base64.b64encode(figure_png(f.figure, dpi=dpi)).decode("ascii")
+    images = {f.key: base64.b64encode(f.png if f.png is not None
+                                      else figure_png(f.figure, dpi=dpi)).decode("ascii")
               for f in content.figures}
     template = _environment().get_template("report.html.j2")
     return template.render(c=content, images=images, missing=list(content.missing),

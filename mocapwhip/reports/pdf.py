@@ -262,9 +262,16 @@ def _save_figure_page(pdf: PdfPages, page: _Page, title: str, i: int, n: int) ->
     bottom = (_BOTTOM + 0.15 + len(caption_lines) * 1.45 * 8 / 72) / h
     top = 1 - (_TOP + 0.3) / h
     old_rect = None
+    old_positions = []
     if engine is not None and hasattr(engine, "set"):
         old_rect = engine.get().get("rect", (0, 0, 1, 1))
         engine.set(rect=(0.02, bottom, 0.96, top - bottom))
+    else:  # fixed axes positions (e.g. an embedded image): squeeze them into the same band
+        for ax in fig.axes:
+            pos = ax.get_position()
+            old_positions.append((ax, pos))
+            ax.set_position((0.02 + 0.96 * pos.x0, bottom + (top - bottom) * pos.y0,
+                             0.96 * pos.width, (top - bottom) * pos.height))
     fig.set_size_inches(size)
     added = [fig.text(_MARGIN / w, 1 - _TOP / h, page.header, fontsize=11, fontweight="bold",
                       va="top", **_NOLIGA)]
@@ -280,6 +287,8 @@ def _save_figure_page(pdf: PdfPages, page: _Page, title: str, i: int, n: int) ->
         fig.set_size_inches(old_size)
         if old_rect is not None and engine is not None:
             engine.set(rect=old_rect)
+        for ax, pos in old_positions:
+            ax.set_position(pos)
 
 
 def write_pdf(content: ReportContent, path: str | Path) -> tuple[Path, int]:

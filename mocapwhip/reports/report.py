@@ -24,8 +24,9 @@ class ReportOutput:
         Paths written, or ``None`` when that output was not requested.
     pdf_pages
         Number of PDF pages (0 without a PDF).
-    n_figures
-        Figures in the report.
+    n_figures, figure_keys
+        Figures in the report, and their keys (``<trial>-coverage``, ``<trial>-handle``,
+        ``<trial>-tip``, ``<trial>-robot``, ``hitmap``, ``effort``).
     missing
         What the results folder lacked, one line each (the report lists the same).
     summaries
@@ -36,6 +37,7 @@ class ReportOutput:
     pdf: Path | None
     pdf_pages: int
     n_figures: int
+    figure_keys: tuple[str, ...]
     missing: tuple[str, ...]
     summaries: tuple[TrialSummary, ...]
 
@@ -77,7 +79,8 @@ def build_report(results_dir: str | Path, /, *, html: str | Path | bool | None =
         if pdf_path is not None:
             _, pages = write_pdf(content, pdf_path)
         return ReportOutput(html=html_path, pdf=pdf_path, pdf_pages=pages,
-                            n_figures=len(content.figures), missing=tuple(all_missing(content)),
+                            n_figures=len(content.figures),
+                            figure_keys=tuple(f.key for f in content.figures), missing=tuple(all_missing(content)),
                             summaries=content.summaries)
     finally:
         content.close()

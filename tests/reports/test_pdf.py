@@ -29,8 +29,11 @@ def test_pdf_has_one_page_per_figure_plus_text_pages(built_report):
     # 4 figures of strike01 (coverage, handle, tip, robot) + 3 of prep01 (no robot)
     assert sum(t.startswith("Trial strike01: ") for t in titles) == 4
     assert sum(t.startswith("Trial prep01: ") for t in titles) == 3
-    assert any("Hit map and effort maps: Hit map" in t for texts in pages for t in texts)
-    assert out.n_figures == 9
+    assert any(t.startswith("Hit map and effort maps: Hit map") for texts in pages for t in texts)
+    figure_pages = [texts for texts in pages if any(": " in t and t.split(": ")[0] in
+                                                    ("Trial strike01", "Trial prep01",
+                                                     "Hit map and effort maps") for t in texts)]
+    assert len(figure_pages) == out.n_figures
 
 
 def test_pdf_contains_the_summary_numbers(built_report):
