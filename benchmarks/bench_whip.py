@@ -85,8 +85,8 @@ def main(argv: list[str] | None = None) -> int:
         lam_rms = np.sqrt(np.mean(np.sum(ref.lam**2, axis=1)))
         lam_err = np.sqrt(np.mean(np.sum((sim.lam - ref.lam) ** 2, axis=1))) / lam_rms
         print(f"tight reference (Radau, rtol 1e-10) took {ref_s:.1f} s; engine tip error max "
-              f"{tip_err.max() * 1e3:.4f} mm, lambda RMS error {lam_err * 100:.4f} %; "
-              f"rtol 1e-6 solve_ivp tip error max {base_err.max() * 1e3:.4f} mm")
+              f"{tip_err.max():.2e} m, lambda RMS error {lam_err:.2e} (relative); "
+              f"rtol 1e-6 solve_ivp tip error max {base_err.max():.2e} m")
 
     rng = np.random.default_rng(7)
     paths = []

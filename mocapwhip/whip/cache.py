@@ -122,19 +122,22 @@ class Integrator:
 
     def run_chunk(self, x0: NDArray[np.float64], acc: NDArray[np.float64], h: float,
                   k: NDArray[np.float64], b: NDArray[np.float64], states: NDArray[np.float64],
-                  lam: NDArray[np.float64], res: NDArray[np.float64]) -> None:
+                  lam: NDArray[np.float64], res: NDArray[np.float64],
+                  aux: NDArray[np.float64]) -> None:
         """One chunk in place: ``acc`` (chunk_steps, 6) -> ``states`` (chunk_steps, 4N),
-        ``lam`` (chunk_steps, 2), ``res`` (chunk_steps,) (C-ordered, time on axis 0)."""
+        ``lam`` (chunk_steps, 2), ``res`` (chunk_steps,), ``aux`` (chunk_steps, 2N + 3)
+        (C-ordered, time on axis 0)."""
         if self.chunk_c is not None:
             self.chunk_c([np.ascontiguousarray(x0, dtype=float),
                           np.ascontiguousarray(acc, dtype=float), np.array([float(h)]),
                           np.ascontiguousarray(k, dtype=float),
-                          np.ascontiguousarray(b, dtype=float)], [states, lam, res])
+                          np.ascontiguousarray(b, dtype=float)], [states, lam, res, aux])
             return
-        xs, ls, rs = self.chunk(x0, acc.T, h, k, b)
+        xs, ls, rs, au = self.chunk(x0, acc.T, h, k, b)
         states[...] = np.asarray(xs).T
         lam[...] = np.asarray(ls).T
         res[...] = np.asarray(rs).ravel()
+        aux[...] = np.asarray(au).T
 
 
 def cache_dir() -> Path:

@@ -89,7 +89,7 @@ N_NEWTON = 1
 #: The integrator state is (q, dq, ddq, jerk estimate): 4 blocks of N.
 STATE_BLOCKS = 4
 #: Version of the generated equations (part of the compiled-code cache key).
-MODEL_VERSION = "sdirk3-ne-v4"
+MODEL_VERSION = "sdirk3-ne-v5"
 
 
 def _consts(params: WhipParams) -> tuple[list[float], list[float], list[float], float]:
@@ -259,9 +259,10 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
     stage; start it at zero),
     ``acc`` (6,) the handle accelerations (m/s^2) at the three stage times stacked
     ``(ax1, az1, ax2, az2, ax3, az3)``, ``h`` the step (s), ``k``, ``b`` (N,). Outputs: the state
-    at ``t_n + h``, the handle force ``lam`` (2,) (N) there, and ``res`` (1,), the Newton
+    at ``t_n + h``, the handle force ``lam`` (2,) (N) there, ``res`` (1,), the Newton
     defect: the largest joint-rate change (rad/s) that one more Newton iteration on the last
-    stage would make (``gamma h |S^-1 R|``).
+    stage would make (``gamma h |S^-1 R|``), and ``aux`` (2N + 3,): link end points relative
+    to the handle and the energy parts of ``_relative_geometry``.
     """
     n = params.n_links
     x = ca.SX.sym("x", STATE_BLOCKS * n)
@@ -299,14 +300,52 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
             pred = a_prev + (STAGE_C[1] / STAGE_C[0]) * (kv - a_prev)
         else:  # linear through (c1, K1), (c2, K2) to 1
             pred = kv + ((1.0 - STAGE_C[1]) / (STAGE_C[1] - STAGE_C[0])) * (kv - acc_stages[0])
-    r, lam = residual(params, qs, vs, kv, acc[4:6], k, b)
+    trig = _abs_trig(qs, n)
+    r, lam = residual(params, qs, vs, kv, acc[4:6], k, b, trig)
     # velocity change (rad/s) one more Newton iteration would make: the convergence defect
     defect = ca.vertcat(*_chol_solve(low, inv_diag, [r[i] for i in range(n)]))
     res = (GAMMA * h) * ca.mmax(ca.fabs(defect))
     jerk = (kv - acc_stages[1]) / ((1.0 - STAGE_C[1]) * h)
     x_next = ca.vertcat(qs, vs, kv, jerk)
-    return ca.Function("whip_step", [x, acc, h, k, b], [x_next, lam, res],
-                       ["x", "acc", "h", "k", "b"], ["x_next", "lam", "res"])
+    aux = _relative_geometry(params, qs, vs, k, trig)
+    return ca.Function("whip_step", [x, acc, h, k, b], [x_next, lam, res, aux],
+                       ["x", "acc", "h", "k", "b"], ["x_next", "lam", "res", "aux"])
+
+
+#: Layout of the ``aux`` output: 2N link end points relative to the handle, then AUX_ENERGY.
+AUX_ENERGY = 3
+
+
+def _relative_geometry(params: WhipParams, q, dq, k, trig):
+    """Link end points relative to the handle (x1, z1, ..., xN, zN) and energy parts.
+
+    Energy parts ``(E_rel, Px, Pz)``: with the handle at ``H`` moving with ``V``, the total
+    energy is ``E_rel + M |V|^2 / 2 + V . P + M g H_z`` where ``P`` is the whip's linear
+    momentum relative to the handle and ``E_rel`` holds the kinetic energy relative to the
+    handle, gravity at ``H_z = 0`` and the springs.
+    """
+    lengths, masses, inertias, g = _consts(params)
+    n = params.n_links
+    s, c = trig
+    px = pz = 0  # end point of the previous link, relative to the handle
+    vx = vz = 0  # its velocity relative to the handle
+    w = 0
+    e_rel = 0
+    mom_x = mom_z = 0
+    pts = []
+    for i in range(n):
+        w = w + dq[i]
+        half = 0.5 * lengths[i]
+        cx, cz = px + half * s[i], pz - half * c[i]
+        ux, uz = vx + half * w * c[i], vz + half * w * s[i]
+        e_rel = (e_rel + 0.5 * masses[i] * (ux * ux + uz * uz) + 0.5 * inertias[i] * w * w
+                 + masses[i] * g * cz + 0.5 * k[i] * q[i] * q[i])
+        mom_x = mom_x + masses[i] * ux
+        mom_z = mom_z + masses[i] * uz
+        px, pz = px + lengths[i] * s[i], pz - lengths[i] * c[i]
+        vx, vz = vx + lengths[i] * w * c[i], vz + lengths[i] * w * s[i]
+        pts += [px, pz]
+    return ca.vertcat(*pts, e_rel, mom_x, mom_z)
 
 
 def accel_function(params: WhipParams) -> ca.Function:
@@ -330,10 +369,11 @@ def accel_function(params: WhipParams) -> ca.Function:
 
 def chunk_function(params: WhipParams, n_steps: int, *,
                    n_newton: int = N_NEWTON) -> ca.Function:
-    """``n_steps`` steps rolled with ``mapaccum``: ``(x0, acc, h, k, b) -> (X, lam, res)``.
+    """``n_steps`` steps rolled with ``mapaccum``: ``(x0, acc, h, k, b) -> (X, lam, res, aux)``.
 
     ``x0`` (4N,), ``acc`` (6, n_steps), ``h`` scalar (s), ``k``, ``b`` (N,); outputs ``X``
-    (4N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (1, n_steps).
+    (4N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (1, n_steps),
+    ``aux`` (2N + 3, n_steps) (see ``_relative_geometry``).
     """
     n = params.n_links
     step = step_function(params, n_newton=n_newton)
@@ -343,10 +383,10 @@ def chunk_function(params: WhipParams, n_steps: int, *,
     h = ca.MX.sym("h")
     k = ca.MX.sym("k", n)
     b = ca.MX.sym("b", n)
-    xs, lam, res = roll(x0, acc, ca.repmat(h, 1, n_steps), ca.repmat(k, 1, n_steps),
-                        ca.repmat(b, 1, n_steps))
-    return ca.Function(f"whip_chunk{n_steps}", [x0, acc, h, k, b], [xs, lam, res],
-                       ["x0", "acc", "h", "k", "b"], ["X", "lam", "res"])
+    xs, lam, res, aux = roll(x0, acc, ca.repmat(h, 1, n_steps), ca.repmat(k, 1, n_steps),
+                             ca.repmat(b, 1, n_steps))
+    return ca.Function(f"whip_chunk{n_steps}", [x0, acc, h, k, b], [xs, lam, res, aux],
+                       ["x0", "acc", "h", "k", "b"], ["X", "lam", "res", "aux"])
 
 
 def stage_times(t0: float, dt: float, n_steps: int) -> NDArray[np.float64]:
@@ -394,7 +434,7 @@ def rollout_function(params: WhipParams, n_steps: int, dt: float, *,
     k = ca.MX.sym("k", n)
     b = ca.MX.sym("b", n)
     ddq0, _ = accel(x0[:n], x0[n:], acc0, k, b)
-    xs, lam, _res = roll(ca.vertcat(x0, ddq0, ca.DM.zeros(n)), acc, ca.repmat(float(dt), 1, n_steps),
+    xs, lam, _res, _aux = roll(ca.vertcat(x0, ddq0, ca.DM.zeros(n)), acc, ca.repmat(float(dt), 1, n_steps),
                          ca.repmat(k, 1, n_steps), ca.repmat(b, 1, n_steps))
     qs = xs[:n, :]
     th = ca.cumsum(qs, 0)

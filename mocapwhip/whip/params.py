@@ -178,6 +178,14 @@ class WhipParams:
 
         Stiffness and damping are inputs of the compiled functions, so they are not part of it.
         """
+        cached = self.__dict__.get("_structure_key")
+        if cached is not None:
+            return cached
+        key = self._compute_structure_key()
+        object.__setattr__(self, "_structure_key", key)
+        return key
+
+    def _compute_structure_key(self) -> str:
         payload = json.dumps({
             "n": self.n_links,
             "l": [float.hex(v) for v in self.lengths.tolist()],

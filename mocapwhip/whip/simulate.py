@@ -329,22 +329,32 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     k, b = params.k, params.b
     acc0 = _handle_eval(motion.acceleration, np.array([t_start]), "acceleration")[0]
     ddq0, lam0 = (np.asarray(v, dtype=float).ravel() for v in integ.accel(q0, dq0, acc0, k, b))
-    states, lams, defect, refined = _integrate(integ, motion, params, t_start, h, n_steps,
-                                               np.concatenate([q0, dq0, ddq0, np.zeros(n)]), lam0)
+    x0 = np.concatenate([q0, dq0, ddq0, np.zeros(n)])
+    states, lams, aux, defect, refined = _integrate(integ, motion, params, t_start, h,
+                                                    n_steps, x0, lam0)
 
+    pos = _handle_eval(motion.position, t_out, "position")
+    vel = _handle_eval(motion.velocity, t_out, "velocity")
     if uniform:
         sel = np.arange(0, n_steps + 1, sub)
         q, dq, lam = states[sel, :n], states[sel, n:2 * n], lams[sel]
+        # link end points and energy from the compiled step (row 0: the initial state)
+        rel = aux[sel, :2 * n].reshape(-1, n, 2)
+        rel[0] = whip_points(params, np.zeros((1, 2)), q[:1])[0, 1:]
+        points = np.concatenate([pos[:, None, :], pos[:, None, :] + rel], axis=1)
+        e_rel, mom = aux[sel, 2 * n], aux[sel, 2 * n + 1:2 * n + 3]
+        mtot = params.total_mass
+        energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
+                  + mtot * params.gravity * pos[:, 1])
+        energy[0] = whip_energy(params, pos[:1], vel[:1], q[:1], dq[:1])[0]
     else:
         q, dq = _hermite5(t_out, t_start, h, states[:, :n], states[:, n:2 * n],
                           states[:, 2 * n:3 * n])
         acc_out = _handle_eval(motion.acceleration, t_out, "acceleration")
         lam = np.asarray(integ.accel.map(t_out.size)(q.T, dq.T, acc_out.T, k, b)[1]).T
-    pos = _handle_eval(motion.position, t_out, "position")
-    vel = _handle_eval(motion.velocity, t_out, "velocity")
-    trig = _trig(q)
-    points = whip_points(params, pos, q, _trig_cache=trig)
-    energy = whip_energy(params, pos, vel, q, dq, _trig_cache=trig)
+        trig = _trig(q)
+        points = whip_points(params, pos, q, _trig_cache=trig)
+        energy = whip_energy(params, pos, vel, q, dq, _trig_cache=trig)
     return WhipSimulation(
         t=_readonly(t_out), handle=_readonly(pos), tip=_readonly(points[:, -1, :]),
         points=_readonly(points), q=_readonly(q), dq=_readonly(dq), lam=_readonly(lam),
@@ -370,19 +380,23 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
     than :data:`MAX_ROTATION_PER_STEP`, or go non-finite is redone with the step halved (down to
     ``h / 2**MAX_REFINE``); the next chunk tries the coarser step again.
 
-    Returns states (n_steps + 1, 4N) as (q, dq, ddq, jerk estimate), handle forces (n_steps + 1, 2), the Newton defect per
-    step (n_steps,), and the number of refined chunks.
+    Returns states (n_steps + 1, 4N) as (q, dq, ddq, jerk estimate), handle forces
+    (n_steps + 1, 2), the step function's ``aux`` output (n_steps + 1, 2N + 3; row 0 is NaN),
+    the Newton defect per step (n_steps,), and the number of refined chunks.
     """
     n = params.n_links
     cs = integ.chunk_steps
     states = np.empty((n_steps + 1, model.STATE_BLOCKS * n))
     lams = np.empty((n_steps + 1, 2))
     defect = np.empty(n_steps)
+    aux = np.empty((n_steps + 1, 2 * n + model.AUX_ENERGY))
     states[0] = x0
     lams[0] = lam0
+    aux[0] = np.nan  # filled by the caller from the initial state
     buf_x = np.empty((cs, model.STATE_BLOCKS * n))
     buf_lam = np.empty((cs, 2))
     buf_res = np.empty(cs)
+    buf_aux = np.empty((cs, 2 * n + model.AUX_ENERGY))
     acc = np.empty((cs, 6))
     k, b = params.k, params.b
     i = 0
@@ -399,7 +413,7 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
         acc[:n_sub] = _handle_eval(motion.acceleration, stage_t, "acceleration").reshape(n_sub, 6)
         acc[n_sub:] = acc[n_sub - 1]
         with np.errstate(all="ignore"):
-            integ.run_chunk(x, acc, hs, k, b, buf_x, buf_lam, buf_res)
+            integ.run_chunk(x, acc, hs, k, b, buf_x, buf_lam, buf_res, buf_aux)
             sub_x = buf_x[:n_sub]
             prev = np.concatenate([x[None, :n], sub_x[:-1, :n]])
             rot = np.max(np.abs(np.cumsum(sub_x[:, :n] - prev, axis=1)), axis=1)
@@ -419,9 +433,10 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
         sel = slice(m - 1, n_sub, m)
         states[i + 1:i + 1 + n_orig] = sub_x[sel]
         lams[i + 1:i + 1 + n_orig] = buf_lam[:n_sub][sel]
+        aux[i + 1:i + 1 + n_orig] = buf_aux[:n_sub][sel]
         defect[i:i + n_orig] = buf_res[:n_sub].reshape(n_orig, m).max(axis=1)
         x = sub_x[-1].copy()
         i += n_orig
         if level > 0:
             level -= 1
-    return states, lams, defect, refined
+    return states, lams, aux, defect, refined

@@ -239,3 +239,16 @@ def test_steps_are_refined_where_the_whip_moves_fast() -> None:
     assert coarse.refined_chunks > 0
     assert coarse.max_defect <= 1e-4
     assert np.max(np.linalg.norm(coarse.tip - fine.tip, axis=1)) < 1e-3
+
+
+def test_compiled_geometry_and_energy_match_numpy(whip20: WhipParams) -> None:
+    from mocapwhip.whip.simulate import whip_energy, whip_points
+
+    path = prepare_strike_path(**MOTION)
+    t = np.linspace(0.0, 2.0, 401)
+    sim = simulate(whip20, path, t)
+    assert np.allclose(sim.points, whip_points(whip20, sim.handle, sim.q), atol=1e-12)
+    energy = whip_energy(whip20, sim.handle, path.velocity(t), sim.q, sim.dq)
+    assert np.allclose(sim.energy, energy, rtol=0, atol=1e-12)
+    # and the energy really changes along this motion (the handle does work)
+    assert np.ptp(sim.energy) > 1e-3
