@@ -15,7 +15,8 @@ frame numbers) and, for the robot, ``robot_time`` (s from the start of ROBOT.csv
 ``plots/robot/q1..q7``, ``plots/robot/dq1..dq7``   FR3 joint positions (rad), velocities (rad/s)
 
 Everything is sent with rerun's columnar API (``send_columns``) and written to a temporary file
-that is renamed onto the output when complete.
+that is renamed onto the output when complete. A default blueprint lays out a 3-D view beside the
+time series (one tab per trial in a session recording).
 """
 
 from __future__ import annotations
@@ -84,6 +85,24 @@ def simulated_points(sim: SimRecord, *, link_lengths: NDArray[np.float64] | None
             best = (resid, pts)
     assert best is not None
     return np.concatenate([sim.handle[:, None, :], best[1]], axis=1)
+
+
+def _blueprint(prefixes: list[str], *, robot: list[bool]):
+    """The default layout: per trial a 3-D view beside its time series (tabs per trial)."""
+    import rerun.blueprint as rrb
+
+    tabs = []
+    for prefix, has_robot in zip(prefixes, robot):
+        series = [rrb.TimeSeriesView(origin=f"{prefix}plots/speed", name="speed (m/s)"),
+                  rrb.TimeSeriesView(origin=f"{prefix}plots/lambda", name="handle force (N)")]
+        if has_robot:
+            series.append(rrb.TimeSeriesView(origin=f"{prefix}plots/robot",
+                                             name="FR3 joints (rad, rad/s)"))
+        name = prefix.rstrip("/").rsplit("/", 1)[-1] or "trial"
+        tabs.append(rrb.Horizontal(rrb.Spatial3DView(origin=f"{prefix}world", name="whip (m)"),
+                                   rrb.Vertical(*series), column_shares=[3, 2], name=name))
+    root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
+    return rrb.Blueprint(root, collapse_panels=True)
 
 
 def _plane_to_lab(trial: Trial, xz: NDArray[np.float64], offset_m: float) -> NDArray[np.float64]:
@@ -158,7 +177,8 @@ def write_recording(trial: Trial, /, *, out: str | Path, sim: SimRecord | None =
     entities: dict[str, int] = {}
     with atomic_path(out) as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{trial.name}")
-        rec.save(tmp)
+        rec.save(tmp, default_blueprint=_blueprint(
+            [""], robot=[robot is not None and robot.has_trajectory]))
         try:
             _log_trial(rec, rr, trial, sim=sim, robot=robot, link_lengths=link_lengths,
                        offset=sim_offset_m, prefix="", timeline_prefix="", entities=entities)
@@ -192,7 +212,9 @@ def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
     entities: dict[str, int] = {}
     with atomic_path(out) as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"session-{res.name}")
-        rec.save(tmp)
+        rec.save(tmp, default_blueprint=_blueprint(
+            [f"trials/{tr.name}/" for tr in trials],
+            robot=[tr.robot is not None and tr.robot.has_trajectory for tr in trials]))
         try:
             for tr in trials:
                 lengths = link_lengths

@@ -40,6 +40,8 @@ def test_recording_holds_entities_and_frames(results_dir, tmp_path):
     assert {"time", "frame"} <= timelines["/world/markers"]
     assert timelines["/plots/robot/q1"] == {"robot_time"}
     assert {k.lstrip("/"): v for k, v in rows.items() if k != "/__properties"} == dict(info.entities)
+    reader = RrdReader(out)
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
 
 
 def test_markers_per_frame_skip_missing_samples(results_dir, tmp_path):
