@@ -155,7 +155,7 @@ def smooth_recording(rec: Recording, *, max_gap_s: float = DEFAULT_MAX_GAP_S,
         "estimated: 1.4826*MAD(third differences)/sqrt(20)",
         "jerk_std_source": "given" if jerk_std_m_s3 is not None else
         "estimated: maximum likelihood of the filter innovations over 1..1e6 m/s^3 "
-        "(9 levels, parabolic refinement), on the 2000 frames with the most motion",
+        "(9 levels, parabolic refinement), on the 1000 frames with the most motion",
         "prior": {"velocity_std_m_s": PRIOR_VELOCITY_STD,
                   "acceleration_std_m_s2": PRIOR_ACCELERATION_STD},
         "per_marker": {mk: {"measurement_std_m": float(r[k]), "jerk_std_m_s3": float(j[k])}

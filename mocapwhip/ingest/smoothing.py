@@ -32,7 +32,7 @@ Noise estimation (defaults)
 ---------------------------
 See :func:`estimate_noise`: measurement noise from the robust spread of third differences of the
 recorded samples; jerk (process) noise by maximum likelihood of the filter's innovations over a
-grid of levels (all levels and markers filtered at once), on the 2000 frames of each marker with
+grid of levels (all levels and markers filtered at once), on the 1000 frames of each marker with
 the most motion.
 """
 
@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 __all__ = [
-    "SmoothedSeries", "motion_model", "estimate_noise", "estimate_jerk_ml", "jerk_likelihood",
+    "SmoothedSeries", "motion_model", "estimate_noise", "estimate_jerk_ml", "noise_likelihood",
     "kalman_rts", "segments", "JERK_GRID", "ML_WINDOW_FRAMES",
     "PRIOR_VELOCITY_STD", "PRIOR_ACCELERATION_STD", "MIN_MEASUREMENT_STD", "MIN_JERK_STD",
     "DEFAULT_MEASUREMENT_STD", "DEFAULT_JERK_STD",
@@ -129,16 +129,19 @@ def estimate_noise(z: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float6
     Returns
     -------
     measurement_std
-        (G,) m: ``1.4826 * MAD(d3) / sqrt(20)``, ``d3`` the third differences of consecutive
-        samples (pooled over the group's series). For white noise of standard deviation s the third
-        difference has standard deviation ``sqrt(20) s``; a smooth motion adds little to it at
-        mocap rates, and the median ignores the brief fast phases and glitches. Floored at
+        (G,) m. A first value ``1.4826 * MAD(d3) / sqrt(20)``, ``d3`` the third differences of
+        consecutive samples (pooled over the group's series): for white noise of standard
+        deviation s the third difference has standard deviation ``sqrt(20) s``, and the median
+        ignores brief fast phases and glitches. Fast motion still inflates it, so it is refined
+        by maximum likelihood over 0.25-1.6 times that value (:data:`MEASUREMENT_FACTORS`,
+        parabolic refinement) at the jerk level found for it. Floored at
         :data:`MIN_MEASUREMENT_STD`.
     jerk_std
-        (G,) m/s^3: the maximum-likelihood level (:func:`estimate_jerk_ml`) given that
-        measurement noise: the value under which the filter's innovations are most probable.
-        Floored at :data:`MIN_JERK_STD`.
+        (G,) m/s^3: the maximum-likelihood level (:func:`estimate_jerk_ml`) given the refined
+        measurement noise. Floored at :data:`MIN_JERK_STD`.
 
+    The likelihoods are evaluated on the :data:`ML_WINDOW_FRAMES` frames of each group with the
+    most motion.
     Groups with fewer than 4 consecutive samples get :data:`DEFAULT_MEASUREMENT_STD` and
     :data:`DEFAULT_JERK_STD`.
     """
@@ -159,19 +162,30 @@ def estimate_noise(z: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float6
         ok[g] = True
     j = np.full(G, DEFAULT_JERK_STD)
     if ok.any():
-        j[ok] = np.maximum(estimate_jerk_ml(z[:, ok], dt, r[ok]), MIN_JERK_STD)
+        zw = _most_active_window(z[:, ok], ML_WINDOW_FRAMES)
+        r_ok = r[ok]
+        j_ok = estimate_jerk_ml(zw, dt, r_ok)
+        # Fast motion inflates the third differences: refine the measurement noise by
+        # likelihood too (over 0.25..1.6 times the MAD value), then the jerk once more.
+        rg = r_ok[:, None] * MEASUREMENT_FACTORS[None, :]
+        ll = noise_likelihood(zw, dt, rg, np.broadcast_to(j_ok[:, None], rg.shape))
+        r_ok = np.maximum(_argmax_log(ll, rg), MIN_MEASUREMENT_STD)
+        r[ok] = r_ok
+        j[ok] = np.maximum(estimate_jerk_ml(zw, dt, r_ok), MIN_JERK_STD)
     return r, j
 
 
 #: Candidate jerk noise levels (m/s^3) of the likelihood search, and its window (frames).
 JERK_GRID = np.logspace(0.0, 6.0, 9)
-ML_WINDOW_FRAMES = 2000
+#: Factors applied to the MAD measurement noise in its likelihood refinement.
+MEASUREMENT_FACTORS = 10.0 ** np.linspace(-0.6, 0.2, 5)
+ML_WINDOW_FRAMES = 1000
 
 
-def jerk_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray[np.float64],
-                    grid: NDArray[np.float64], *, max_gap_frames: int = 20
-                    ) -> NDArray[np.float64]:
-    """Log-likelihood of the samples under each jerk noise level of ``grid``.
+def noise_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray[np.float64],
+                     jerk_std: NDArray[np.float64], *, max_gap_frames: int = 20
+                     ) -> NDArray[np.float64]:
+    """Log-likelihood of the samples under candidate noise levels.
 
     Parameters
     ----------
@@ -179,10 +193,8 @@ def jerk_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray[
         (n, G, C) samples (m), NaN where missing.
     dt
         Sampling interval (s).
-    measurement_std
-        (G,) measurement noise (m).
-    grid
-        (K,) candidate jerk noise levels (m/s^3).
+    measurement_std, jerk_std
+        (G, K) candidate measurement (m) and jerk (m/s^3) noise levels per group.
 
     Returns
     -------
@@ -191,11 +203,11 @@ def jerk_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray[
     All ``G * K`` filters run together.
     """
     n, G, C = z.shape
-    K = len(grid)
+    r = np.asarray(measurement_std, dtype=float)
+    q = np.asarray(jerk_std, dtype=float)
+    K = r.shape[1]
     zz = np.repeat(z, K, axis=1)
-    r = np.repeat(np.asarray(measurement_std, dtype=float), K)
-    q = np.tile(np.asarray(grid, dtype=float), G)
-    f = _filter(zz, dt, r, q, max_gap_frames, 8192)
+    f = _filter(zz, dt, r.reshape(-1), q.reshape(-1), max_gap_frames, 8192)
     u, F = f["u"], f["F"]
     pred0 = np.zeros_like(f["innov"])
     pred0[1:] = u[:-1, ..., 0] + F[0, 1] * u[:-1, ..., 1] + F[0, 2] * u[:-1, ..., 2]
@@ -206,44 +218,57 @@ def jerk_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray[
     return ll.sum(axis=(0, 2)).reshape(G, K)
 
 
-def estimate_jerk_ml(z: NDArray[np.float64], dt: float, measurement_std: NDArray[np.float64],
-                     *, grid: NDArray[np.float64] = JERK_GRID,
-                     window: int = ML_WINDOW_FRAMES) -> NDArray[np.float64]:
-    """Maximum-likelihood jerk noise per group (m/s^3).
-
-    The likelihood (:func:`jerk_likelihood`) is evaluated on ``grid`` over the ``window`` frames
-    of each group with the most motion (largest sum of absolute second differences), and the
-    maximum is refined by a parabola in ``log(jerk)`` through the best grid point and its
-    neighbours (clamped to the grid's range).
-    """
-    z = np.asarray(z, dtype=float)
-    n, G, C = z.shape
-    W = min(n, window)
-    zw = np.empty((W, G, C))
-    d2 = np.abs(np.diff(z, n=2, axis=0)).sum(axis=2)
-    d2 = np.where(np.isfinite(d2), d2, 0.0)
-    cs = np.concatenate([np.zeros((1, G)), np.cumsum(d2, axis=0)])
-    for g in range(G):
-        if n > W and cs.shape[0] > W - 1:
-            act = cs[W - 2:, g] - cs[: cs.shape[0] - W + 2, g]
-            a = int(np.argmax(act))
-        else:
-            a = 0
-        zw[:, g] = z[a:a + W, g]
-    ll = jerk_likelihood(zw, dt, measurement_std, grid)
-    lg = np.log(np.asarray(grid, dtype=float))
+def _argmax_log(ll: NDArray[np.float64], values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per row, the maximiser of ``ll`` over log-spaced ``values`` (G, K), refined by a parabola
+    in ``log(value)`` through the best point and its neighbours."""
+    G, K = ll.shape
+    lv = np.log(values)
     out = np.empty(G)
     for g in range(G):
         k = int(np.argmax(ll[g]))
-        x = lg[k]
-        if 0 < k < len(lg) - 1:
+        x = lv[g, k]
+        if 0 < k < K - 1:
             y0, y1, y2 = ll[g, k - 1], ll[g, k], ll[g, k + 1]
             den = y0 - 2 * y1 + y2
             if den < 0:
-                step = 0.5 * (y0 - y2) / den
-                x = lg[k] + np.clip(step, -1.0, 1.0) * (lg[k + 1] - lg[k])
+                step = float(np.clip(0.5 * (y0 - y2) / den, -1.0, 1.0))
+                x = lv[g, k] + step * (lv[g, k + 1] - lv[g, k] if step > 0 else lv[g, k] - lv[g, k - 1])
         out[g] = float(np.exp(x))
     return out
+
+
+def _most_active_window(z: NDArray[np.float64], window: int) -> NDArray[np.float64]:
+    """(W, G, C): per group the ``window`` consecutive frames with the largest sum of absolute
+    second differences."""
+    n, G, C = z.shape
+    W = min(n, window)
+    zw = np.empty((W, G, C))
+    d2 = np.abs(np.diff(z, n=2, axis=0)).sum(axis=2) if n > 2 else np.zeros((0, G))
+    d2 = np.where(np.isfinite(d2), d2, 0.0)
+    cs = np.concatenate([np.zeros((1, G)), np.cumsum(d2, axis=0)])
+    for g in range(G):
+        a = 0
+        if n > W and W > 2:
+            act = cs[W - 2:, g] - cs[: cs.shape[0] - W + 2, g]
+            a = int(np.argmax(act))
+        zw[:, g] = z[a:a + W, g]
+    return zw
+
+
+def estimate_jerk_ml(z: NDArray[np.float64], dt: float, measurement_std: NDArray[np.float64],
+                     *, grid: NDArray[np.float64] = JERK_GRID,
+                     window: int = ML_WINDOW_FRAMES) -> NDArray[np.float64]:
+    """Maximum-likelihood jerk noise per group (m/s^3) for a given measurement noise.
+
+    The likelihood (:func:`noise_likelihood`) is evaluated on ``grid`` over the ``window``
+    frames of each group with the most motion (largest sum of absolute second differences);
+    the maximum is refined by a parabola in ``log(jerk)``.
+    """
+    zw = _most_active_window(np.asarray(z, dtype=float), window)
+    G = zw.shape[1]
+    r = np.broadcast_to(np.asarray(measurement_std, dtype=float)[:, None], (G, len(grid)))
+    qg = np.broadcast_to(np.asarray(grid, dtype=float)[None, :], (G, len(grid)))
+    return _argmax_log(noise_likelihood(zw, dt, r, qg), qg)
 
 
 def segments(observed: NDArray[np.bool_], max_gap_frames: int) -> list[tuple[int, int]]:
@@ -332,6 +357,8 @@ def _solve_spd3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.fl
 
 #: Frames per block of the covariance recursion (at least; grows as sqrt(n)).
 RICCATI_BLOCK = 256
+#: Up to this many frames the covariance recursion runs as a single block.
+RICCATI_SINGLE_BLOCK = 1500
 _RICCATI_MAX_PASSES = 8
 _RICCATI_RTOL = 1e-13
 
@@ -351,7 +378,8 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
     case, and after a few passes the remaining blocks are finished sequentially.
     """
     n, G = upd.shape
-    B = max(RICCATI_BLOCK, int(np.ceil(np.sqrt(n))))
+    # Short series: one block, i.e. the plain sequential recursion (one pass, exact).
+    B = n if n <= RICCATI_SINGLE_BLOCK else max(RICCATI_BLOCK, int(np.ceil(np.sqrt(n))))
     nb = max(1, -(-n // B))
     N = nb * B
 

@@ -148,3 +148,17 @@ def test_model_is_filterpy_design(dt: float) -> None:
     np.testing.assert_allclose(F @ np.array([1.0, 2.0, 3.0]),
                                [1 + 2 * dt + 1.5 * dt * dt, 2 + 3 * dt, 3.0])
     assert H.tolist() == [[1.0, 0.0, 0.0]]
+
+
+def test_jerk_noise_recovered_by_likelihood(rng: np.random.Generator) -> None:
+    # Paths drawn from the model itself: acceleration is a random walk with steps of std
+    # jerk*dt; the maximum-likelihood level must land near the true one.
+    n, G = 2000, 3
+    jerk = np.array([20.0, 300.0, 5000.0])
+    a = np.cumsum(rng.normal(0, 1, (n, G, 3)) * (jerk * DT)[None, :, None], axis=0)
+    v = np.cumsum(a, axis=0) * DT
+    p = np.cumsum(v, axis=0) * DT
+    z = p + rng.normal(0, 0.001, p.shape)
+    r, j = estimate_noise(z, DT)
+    np.testing.assert_allclose(r, 0.001, rtol=0.25)
+    np.testing.assert_allclose(np.log(j), np.log(jerk), atol=np.log(2.0))
