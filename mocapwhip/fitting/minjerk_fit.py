@@ -68,6 +68,7 @@ from scipy.signal import find_peaks, savgol_coeffs
 from .._io import read_json, write_json
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES, MinJerkPath, Strategy, path_from_params
+from ._blas import single_threaded_blas
 
 __all__ = [
     "ModelFit",
@@ -92,6 +93,7 @@ _D4_GAIN = float(np.sqrt(np.sum(_D4**2)))
 #: Full width at half maximum of a minimum-jerk speed profile, as a fraction of the duration.
 _FWHM_FRACTION = 2.0 * math.sqrt(0.25 - math.sqrt(0.5) / 4.0)
 _MIN_SAMPLES = 20
+_TR_SOLVER = "exact"
 
 
 # -- results ---------------------------------------------------------------------------------
@@ -622,6 +624,13 @@ def _solve(strategy: str, d: _Data, starts: Sequence[NDArray[np.float64]],
         _, j = model_jacobian(strategy, theta, d.t)
         return np.concatenate([j[:, 0, :], j[:, 1, :]], axis=0)
 
+    with single_threaded_blas():
+        return _solve_starts(fun, jac, lo, hi, starts, strategy, max_nfev)
+
+
+def _solve_starts(fun: Any, jac: Any, lo: NDArray[np.float64], hi: NDArray[np.float64],
+                  starts: Sequence[NDArray[np.float64]], strategy: str, max_nfev: int,
+                  ) -> tuple[Any, int]:
     best = None
     n = 0
     for x0 in starts:
@@ -629,7 +638,7 @@ def _solve(strategy: str, d: _Data, starts: Sequence[NDArray[np.float64]],
         if not np.all(np.isfinite(x0)):
             continue
         n += 1
-        res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac",
+        res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac", tr_solver=_TR_SOLVER,
                             max_nfev=max_nfev, ftol=1e-10, xtol=1e-10, gtol=1e-10)
         if best is None or res.cost < best.cost:
             best = res
@@ -675,7 +684,7 @@ def _model_fit(strategy: Strategy, d: _Data, res: Any, n_starts: int, noise_m: f
 
 def fit_model(strategy: str, t: ArrayLike, xz_raw: ArrayLike, *,
               starts: Sequence[ArrayLike], noise_m: float, window_s: tuple[float, float] | None = None,
-              min_duration_s: float = 0.05, max_nfev: int = 200) -> ModelFit:
+              min_duration_s: float = 0.05, max_nfev: int = 100) -> ModelFit:
     """Fit one strategy to raw samples from given starting points (``[t0, *params]`` each).
 
     The lower-level step of :func:`fit_path`, for callers that bring their own starts.
@@ -717,7 +726,7 @@ def _window_data(t: NDArray[np.float64], xz_raw: NDArray[np.float64], xz_smooth:
 def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = None,
              noise_m: float | None = None, bic_threshold: float = 10.0,
              min_prep_m: float = 0.01, onset_fraction: float = 0.02, pad_s: float = 0.25,
-             merge_gap_s: float = 0.5, min_duration_s: float = 0.05, max_nfev: int = 200,
+             merge_gap_s: float = 0.5, min_duration_s: float = 0.05, max_nfev: int = 100,
              window_s: tuple[float, float] | None = None, trial: str | None = None, marker: str | None = None,
              plane: Mapping[str, Any] | None = None) -> HandleFit:
     """Fit both strategies to a handle path given as arrays, and choose one.
