@@ -47,6 +47,7 @@ __all__ = [
     "ClosestApproach",
     "StrikeCost",
     "closest_approach",
+    "closest_approaches",
     "effort_sum",
     "error_term",
     "strike_cost",
@@ -302,3 +303,91 @@ def strike_cost(sim: Any, target: ArrayLike, settings: CostSettings = CostSettin
         hit=bool(approach.distance_m < settings.hit_radius_m),
         lambda_rms_N=math.sqrt(effort / n),
     )
+
+
+def closest_approaches(t: ArrayLike, tip: ArrayLike, targets: ArrayLike, *,
+                       tip_velocity: ArrayLike | None = None, n_probe: int = 17,
+                       n_newton: int = 6) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`closest_approach` for many targets at once (vectorised).
+
+    The same branch-and-bound on the Hermite interpolant; each candidate interval is probed at
+    ``n_probe`` points and the best probe polished by Newton steps on the derivative of the
+    squared distance (clamped to the interval), which agrees with the exact root solve of
+    :func:`closest_approach` to well below a micrometre on smooth paths.
+
+    Parameters
+    ----------
+    t, tip, tip_velocity
+        As in :func:`closest_approach`: (n,) s, (n, 2) m, (n, 2) m/s.
+    targets
+        Targets (m), shape (m, 2).
+
+    Returns
+    -------
+    distance, time
+        Minimum distance (m) and its time (s) per target, each shape (m,).
+    """
+    t = np.asarray(t, dtype=float)
+    p = np.asarray(tip, dtype=float)
+    c = np.atleast_2d(np.asarray(targets, dtype=float))
+    if p.shape != (t.size, 2) or c.shape[1:] != (2,):
+        raise InputError(f"tip must have shape ({t.size}, 2) and targets (m, 2), got "
+                         f"{p.shape} and {c.shape}")
+    dx = p[:, 0][:, None] - c[:, 0][None, :]
+    dz = p[:, 1][:, None] - c[:, 1][None, :]
+    d = np.hypot(dx, dz)                                   # (n, m)
+    k = np.argmin(d, axis=0)
+    cols = np.arange(c.shape[0])
+    best_d = d[k, cols].copy()
+    best_t = t[k].copy()
+    if t.size < 2:
+        return best_d, best_t
+    v = spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
+    h = np.diff(t)
+    secant = np.diff(p, axis=0) / h[:, None]
+    bound = 0.5 * h * (1.5 * np.hypot(secant[:, 0], secant[:, 1])
+                       + np.hypot(v[:-1, 0], v[:-1, 1]) + np.hypot(v[1:, 0], v[1:, 1]))
+    lower = np.minimum(d[:-1], d[1:]) - bound[:, None]     # (n-1, m)
+    jj, mm = np.nonzero(lower < best_d[None, :])
+    if jj.size == 0:
+        return best_d, best_t
+    # Hermite coefficients of each candidate (interval, target) pair, relative to the target.
+    r0 = p[jj] - c[mm]
+    r1 = p[jj + 1] - c[mm]
+    hv0 = h[jj, None] * v[jj]
+    hv1 = h[jj, None] * v[jj + 1]
+    a1 = hv0
+    a2 = 3.0 * (r1 - r0) - 2.0 * hv0 - hv1
+    a3 = 2.0 * (r0 - r1) + hv0 + hv1
+
+    def pos(s: NDArray[np.float64]) -> NDArray[np.float64]:
+        s = s[..., None]
+        return r0 + s * (a1 + s * (a2 + s * a3))
+
+    def vel(s: NDArray[np.float64]) -> NDArray[np.float64]:
+        s = s[..., None]
+        return a1 + s * (2.0 * a2 + 3.0 * s * a3)
+
+    def acc(s: NDArray[np.float64]) -> NDArray[np.float64]:
+        s = s[..., None]
+        return 2.0 * a2 + 6.0 * s * a3
+
+    probes = np.linspace(0.0, 1.0, n_probe)
+    vals = np.stack([np.sum(pos(np.full(jj.size, s)) ** 2, axis=-1) for s in probes])
+    s = probes[np.argmin(vals, axis=0)]
+    for _ in range(n_newton):
+        r, dr, ddr = pos(s), vel(s), acc(s)
+        g = np.sum(r * dr, axis=-1)
+        hess = np.sum(dr * dr + r * ddr, axis=-1)
+        step = np.where(hess > 0, g / np.where(hess > 0, hess, 1.0), 0.0)
+        s = np.clip(s - step, 0.0, 1.0)
+    dist = np.sqrt(np.sum(pos(s) ** 2, axis=-1))
+    times = t[jj] + s * h[jj]
+    order = np.lexsort((dist, mm))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = mm[order][1:] != mm[order][:-1]
+    sel = order[first]
+    better = dist[sel] < best_d[mm[sel]]
+    best_d[mm[sel][better]] = dist[sel][better]
+    best_t[mm[sel][better]] = times[sel][better]
+    return best_d, best_t

@@ -113,9 +113,12 @@ def result_row(result: StrikeResult) -> dict[str, Any]:
 
 def _solve_target(target: tuple[float, float], simulator: Simulator, method: str,
                   bounds: Bounds, settings: CostSettings, default: DefaultMethodSettings,
-                  starts: Mapping[str, NDArray[np.float64]] | None) -> list[dict[str, Any]]:
+                  starts: tuple[Mapping[str, NDArray[np.float64]],
+                                Mapping[str, NDArray[np.float64]]] | None
+                  ) -> list[dict[str, Any]]:
+    x, j = (None, None) if starts is None else starts
     results = optimize_both(target, simulator=simulator, method=method, bounds=bounds,
-                            settings=settings, starts=starts, default=default)
+                            settings=settings, starts=x, starts_J=j, default=default)
     return [result_row(r) for r in results]
 
 
@@ -154,12 +157,13 @@ def _library(out_dir: Path, problem: StrikeProblem, targets: NDArray[np.float64]
 
 
 def _starts(libraries: Mapping[str, Library], j: int, n_starts: int,
-            settings: CostSettings) -> dict[str, NDArray[np.float64]]:
-    kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m}
-    strike = libraries["strike"].best_starts(j, n_starts, **kw)
+            settings: CostSettings) -> tuple[dict[str, NDArray[np.float64]],
+                                             dict[str, NDArray[np.float64]]]:
+    kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m, "return_costs": True}
+    sx, sj = libraries["strike"].best_starts(j, n_starts, **kw)
     combined = libraries["prepare_strike"].concat(libraries["strike"].as_prepare_strike())
-    prep = combined.best_starts(j, max(n_starts - 1, 1), **kw)
-    return {"strike": strike, "prepare_strike": prep}
+    px, pj = combined.best_starts(j, n_starts, **kw)
+    return {"strike": sx, "prepare_strike": px}, {"strike": sj, "prepare_strike": pj}
 
 
 @dataclass(frozen=True)
@@ -208,7 +212,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     out_dir
         Output folder (created).
     whip
-        :class:`mocapwhip.whip.WhipParams` (default :func:`default_whip`).
+        :class:`mocapwhip.whip.WhipParams` or a WHIP.json path (default :func:`default_whip`).
     x_range, z_range, step
         The grid (m), both ends included.
     workers, scheduler
@@ -238,7 +242,9 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         raise InputError(f"unknown figure formats {bad}; use png, svg or pdf")
     targets = grid_targets(x_range, z_range, step)
     if simulator is None:
-        whip = default_whip() if whip is None else whip
+        from .optimize import _whip_from
+
+        whip = _whip_from(whip)
         simulator = EngineSimulator(whip)
     whip_desc = whip.to_dict() if hasattr(whip, "to_dict") else repr(simulator)
     config = {
@@ -260,7 +266,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
                          "output folder", path=table_path)
     write_json(config_path, config)
 
-    starts_per_target: list[Mapping[str, NDArray[np.float64]] | None] = [None] * len(targets)
+    starts_per_target: list[Any] = [None] * len(targets)
     done_keys: set[tuple[float, float]] = set()
     if resume and table_path.exists():
         old_table = read_table(table_path)

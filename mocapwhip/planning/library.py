@@ -12,13 +12,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._io import atomic_path
 from ..errors import InputError, SimulationError
-from .cost import closest_approach, effort_sum, error_term, spline_velocity
+from .cost import closest_approaches, effort_sum, error_term, spline_velocity
 from .problem import StrikeProblem, embed_strike
 
 __all__ = ["Library", "sample_box", "score_samples", "load_library", "save_library"]
@@ -81,11 +82,12 @@ class Library:
                        np.vstack([self.distance, other.distance]), self.targets)
 
     def best_starts(self, target_index: int, k: int, *, alpha: float, hit_radius_m: float,
-                    min_separation: float = 0.05) -> NDArray[np.float64]:
+                    min_separation: float = 0.05, return_costs: bool = False) -> Any:
         """The ``k`` lowest-``J`` samples for one target, mutually apart in the normalised box.
 
         Samples closer than ``min_separation`` (as a fraction of each parameter's range, max
-        norm) to a better one already chosen are skipped. Returns shape (<= k, N).
+        norm) to a better one already chosen are skipped. Returns shape (<= k, N), and with
+        ``return_costs`` also their ``J`` against the target, shape (<= k,).
         """
         j = alpha * np.where(self.distance[:, target_index] < hit_radius_m, 0.0,
                              self.distance[:, target_index] ** 2) + self.effort
@@ -101,6 +103,8 @@ class Library:
                 chosen.append(int(i))
             if len(chosen) == k:
                 break
+        if return_costs:
+            return self.x[chosen], j[chosen]
         return self.x[chosen]
 
 
@@ -149,9 +153,7 @@ def score_samples(problem: StrikeProblem, x: ArrayLike, targets: ArrayLike
         vel = getattr(sim, "tip_velocity", None)
         if vel is None:
             vel = spline_velocity(sim.t, sim.tip)
-        for j, target in enumerate(tg):
-            distance[i, j] = closest_approach(sim.t, sim.tip, target,
-                                              tip_velocity=vel).distance_m
+        distance[i] = closest_approaches(sim.t, sim.tip, tg, tip_velocity=vel)[0]
     return effort, distance
 
 

@@ -50,6 +50,7 @@ __all__ = [
     "write_result",
     "read_result",
     "RESULT_FIELDS",
+    "optimize_to_file",
 ]
 
 METHODS = ("default", "patternsearch")
@@ -67,9 +68,9 @@ class DefaultMethodSettings:
     Attributes
     ----------
     n_library
-        Library samples per strategy when no start points are given (one target).
+        Library samples per strategy when no start points are given (one target alone).
     n_starts
-        Distinct start points refined per target.
+        Distinct start points refined per target (each with its own budget).
     initial_mesh, mesh_tolerance
         Mesh of the local pattern search, as fractions of each parameter's range.
     evaluations_per_start
@@ -79,10 +80,10 @@ class DefaultMethodSettings:
     """
 
     n_library: int = 256
-    n_starts: int = 3
-    initial_mesh: float = 1.0 / 8.0
-    mesh_tolerance: float = 1.0 / 1024.0
-    evaluations_per_start: int = 60
+    n_starts: int = 1
+    initial_mesh: float = 1.0 / 256.0
+    mesh_tolerance: float = 1.0 / 4096.0
+    evaluations_per_start: int = 150
     seed: int = 0
 
 
@@ -185,6 +186,7 @@ class _Counted:
         self.evaluations = 0
         self.best_x: NDArray[np.float64] | None = None
         self.best: StrikeCost | None = None
+        self.pending: tuple[NDArray[np.float64], float] | None = None
 
     def to_params(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         return self.lower + u * self.span if self.normalised else u
@@ -222,7 +224,8 @@ def _check_target(target: ArrayLike) -> NDArray[np.float64]:
 def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator | None = None,
                     whip: Any = None, method: str = "default", bounds: Bounds = Bounds(),
                     settings: CostSettings = CostSettings(),
-                    starts: ArrayLike | None = None, x0: ArrayLike | None = None,
+                    starts: ArrayLike | None = None, starts_J: ArrayLike | None = None,
+                    x0: ArrayLike | None = None,
                     default: DefaultMethodSettings = DefaultMethodSettings(),
                     max_iterations: int = 200, initial_mesh: float = 1e-4,
                     mesh_tolerance: float = 1e-4) -> StrikeResult:
@@ -245,6 +248,8 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
     starts
         Default method: start points, shape (k, N) (e.g. from a shared library); when omitted a
         library of ``default.n_library`` samples is simulated for this target alone.
+    starts_J
+        ``J`` of each start point against this target if known (saves re-simulating it).
     x0
         Pattern search: the start point, shape (N,) (default the centre of the box).
     default
@@ -279,22 +284,33 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         effort, distance = score_samples(problem, xs, tg[None, :])
         obj.evaluations += xs.shape[0]
         lib = Library(problem.strategy, xs, effort, distance, tg[None, :])
-        candidates = lib.best_starts(0, default.n_starts, alpha=settings.alpha,
-                                     hit_radius_m=settings.hit_radius_m)
+        candidates, known = lib.best_starts(0, default.n_starts, alpha=settings.alpha,
+                                            hit_radius_m=settings.hit_radius_m,
+                                            return_costs=True)
     else:
         candidates = np.atleast_2d(np.asarray(starts, dtype=float))
         if candidates.shape[1] != lo.size:
             raise InputError(f"starts must have shape (k, {lo.size}) for {problem.strategy}, "
                              f"got {candidates.shape}")
+        known = None if starts_J is None else np.asarray(starts_J, dtype=float).reshape(-1)
     converged = False
-    for cand in candidates:
+    for i, cand in enumerate(candidates):
         u0 = np.clip((np.clip(cand, lo, hi) - lo) / span, 0.0, 1.0)
-        res = pattern_search(obj, u0, lower=np.zeros(lo.size), upper=np.ones(lo.size),
+        f0 = None
+        if known is not None and np.isfinite(known[i]) and np.allclose(obj.to_params(u0), cand,
+                                                                        rtol=0, atol=1e-12):
+            f0 = float(known[i])
+            if obj.best is None or f0 < obj.best.J:
+                obj.pending = (np.array(cand, dtype=float), f0)
+        res = pattern_search(obj, u0, lower=np.zeros(lo.size), upper=np.ones(lo.size), f0=f0,
                              initial_mesh=default.initial_mesh,
                              mesh_tolerance=default.mesh_tolerance,
                              max_evaluations=default.evaluations_per_start,
-                             max_iterations=10**6)
+                             max_iterations=10**6, poll_order="success")
         converged = converged or res.converged
+    if obj.pending is not None and (obj.best is None or obj.pending[1] < obj.best.J):
+        # The best point is a start whose J was given: simulate it once for the full record.
+        obj.cost(obj.pending[0])
     if obj.best is None or obj.best_x is None:
         raise InputError("no start point to optimize from")
     return _result(problem, tg, obj.best_x, obj.best, evaluations=obj.evaluations,
@@ -305,6 +321,7 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
                   method: str = "default", bounds: Bounds = Bounds(),
                   settings: CostSettings = CostSettings(),
                   starts: Mapping[str, ArrayLike] | None = None,
+                  starts_J: Mapping[str, ArrayLike] | None = None,
                   default: DefaultMethodSettings = DefaultMethodSettings(),
                   max_iterations: int = 200) -> tuple[StrikeResult, StrikeResult]:
     """Both strategies for one target; striking only's optimum seeds preparing and striking.
@@ -313,6 +330,8 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
     ----------
     starts
         Default method: start points per strategy name (shape (k, N) each).
+    starts_J
+        Their ``J`` against this target, if known (shape (k,) each).
     max_iterations
         Pattern search: iteration limit (the seed's 200).
 
@@ -325,8 +344,11 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
     """
     sim = simulator if simulator is not None else EngineSimulator(whip)
     starts = {} if starts is None else {canonical_strategy(k): v for k, v in starts.items()}
+    if starts_J is not None:
+        starts_J = {canonical_strategy(k): v for k, v in starts_J.items()}
     strike = optimize_target(target, strategy="strike", simulator=sim, method=method,
                              bounds=bounds, settings=settings, starts=starts.get("strike"),
+                             starts_J=None if starts_J is None else starts_J.get("strike"),
                              default=default, max_iterations=max_iterations)
     embedded = embed_strike(strike.x, bounds)
     if method == "patternsearch":
@@ -335,22 +357,54 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
                                max_iterations=max_iterations)
     else:
         own = starts.get("prepare_strike")
+        own_j = None if starts_J is None else starts_J.get("prepare_strike")
+        extra = 0
         if own is None:
             lo, hi = bounds.arrays("prepare_strike")
-            own = sample_box(lo, hi, default.n_library, seed=default.seed)
+            xs = sample_box(lo, hi, default.n_library, seed=default.seed)
             problem = StrikeProblem("prepare_strike", sim, bounds, settings)
             tg = _check_target(target)
-            effort, distance = score_samples(problem, own, tg[None, :])
-            lib = Library("prepare_strike", own, effort, distance, tg[None, :])
-            own = lib.best_starts(0, max(default.n_starts - 1, 1), alpha=settings.alpha,
-                                  hit_radius_m=settings.hit_radius_m)
+            effort, distance = score_samples(problem, xs, tg[None, :])
+            lib = Library("prepare_strike", xs, effort, distance, tg[None, :])
+            own, own_j = lib.best_starts(0, default.n_starts, alpha=settings.alpha,
+                                         hit_radius_m=settings.hit_radius_m, return_costs=True)
             extra = default.n_library
-        else:
-            extra = 0
-        cands = np.vstack([embedded[None, :], np.atleast_2d(np.asarray(own, dtype=float))])
+        own = np.atleast_2d(np.asarray(own, dtype=float)).reshape(-1, 9)
+        own_j = np.full(own.shape[0], np.inf) if own_j is None else \
+            np.asarray(own_j, dtype=float).reshape(-1)
+        cands = np.vstack([embedded[None, :], own])
+        cands_j = np.concatenate([[strike.J], own_j])
+        order = np.argsort(cands_j, kind="stable")[:max(default.n_starts, 1)]
         prep = optimize_target(target, strategy="prepare_strike", simulator=sim,
-                               method=method, bounds=bounds, settings=settings, starts=cands,
-                               default=default)
+                               method=method, bounds=bounds, settings=settings,
+                               starts=cands[order], starts_J=cands_j[order], default=default)
         if extra:
             prep = replace(prep, evaluations=prep.evaluations + int(extra))
     return strike, prep
+
+
+def _whip_from(whip: Any) -> Any:
+    """A WhipParams from ``None`` (the hit-map default whip), a WHIP.json path or WhipParams."""
+    if whip is None:
+        from .hitmap import default_whip
+
+        return default_whip()
+    if isinstance(whip, (str, Path)):
+        from ..whip import load_whip
+
+        return load_whip(whip)
+    return whip
+
+
+def optimize_to_file(out: str | Path, target: ArrayLike, /, *, strategy: str,
+                     method: str = "default", whip: Any = None, **options: Any
+                     ) -> StrikeResult:
+    """Optimize one target (:func:`optimize_target`) and write RESULT.json to ``out``.
+
+    ``whip`` is a :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the
+    hit-map default whip (20 links, k = 0.05 N m/rad, b = 0.005 N m s/rad).
+    """
+    result = optimize_target(target, strategy=strategy, method=method,
+                             simulator=EngineSimulator(_whip_from(whip)), **options)
+    write_result(out, result)
+    return result

@@ -75,7 +75,8 @@ def pattern_search(fun: Callable[[NDArray[np.float64]], float], x0: ArrayLike, *
                    mesh_tolerance: float = 1e-4, expansion: float = 2.0,
                    contraction: float = 0.5, max_evaluations: int | None = None,
                    complete_poll: bool = False, scale: ArrayLike | None = None,
-                   f0: float | None = None) -> PatternSearchResult:
+                   f0: float | None = None, poll_order: str = "consecutive"
+                   ) -> PatternSearchResult:
     """Minimise ``fun`` over a box with the GPS 2N poll (MATLAB ``patternsearch`` defaults).
 
     Parameters
@@ -97,6 +98,9 @@ def pattern_search(fun: Callable[[NDArray[np.float64]], float], x0: ArrayLike, *
         Per-coordinate mesh scale, shape (N,) (default ones).
     f0
         Objective at ``x0`` if already known (saves one evaluation).
+    poll_order
+        ``"consecutive"`` (MATLAB's default: always +e_1, ..., -e_N) or ``"success"`` (MATLAB
+        ``PollOrderAlgorithm="Success"``: the last successful direction is polled first).
     """
     x = np.asarray(x0, dtype=float).reshape(-1).copy()
     n = x.size
@@ -111,6 +115,8 @@ def pattern_search(fun: Callable[[NDArray[np.float64]], float], x0: ArrayLike, *
     if not (initial_mesh > 0 and mesh_tolerance > 0 and expansion >= 1 and 0 < contraction < 1):
         raise InputError("need initial_mesh > 0, mesh_tolerance > 0, expansion >= 1 and "
                          "0 < contraction < 1")
+    if poll_order not in ("consecutive", "success"):
+        raise InputError(f"poll_order must be 'consecutive' or 'success', got {poll_order!r}")
     if max_evaluations is None:
         max_evaluations = 2000 * n
     x = np.clip(x, lo, hi)
@@ -137,8 +143,8 @@ def pattern_search(fun: Callable[[NDArray[np.float64]], float], x0: ArrayLike, *
             message = f"reached the maximum of {max_evaluations} evaluations"
             break
         iterations += 1
-        best_x, best_f = None, fx
-        for d in directions:
+        best_x, best_f, best_i = None, fx, -1
+        for i, d in enumerate(directions):
             trial = x + delta * d
             if np.any(trial < lo) or np.any(trial > hi):
                 continue
@@ -147,12 +153,15 @@ def pattern_search(fun: Callable[[NDArray[np.float64]], float], x0: ArrayLike, *
             ft = evaluate(trial)
             evaluations += 1
             if ft < best_f:
-                best_x, best_f = trial, ft
+                best_x, best_f, best_i = trial, ft, i
                 if not complete_poll:
                     break
         if best_x is not None:
             x, fx = best_x, best_f
             delta *= expansion
+            if poll_order == "success" and best_i > 0:
+                directions = np.vstack([directions[best_i:best_i + 1],
+                                        np.delete(directions, best_i, axis=0)])
         else:
             delta *= contraction
     x.setflags(write=False)

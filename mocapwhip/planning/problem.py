@@ -26,6 +26,7 @@ __all__ = [
     "StrikeProblem",
     "canonical_strategy",
     "embed_strike",
+    "tip_velocity",
     "EngineSimulator",
 ]
 
@@ -131,7 +132,36 @@ class EngineSimulator:
         from ..whip import WhipParams, simulate  # lazily: the engine compiles on first use
 
         whip = WhipParams() if self.whip is None else self.whip
-        return simulate(whip, path, t_out)
+        sim = simulate(whip, path, t_out)
+        return _WithTipVelocity(sim, tip_velocity(sim, path.velocity(sim.t)))
+
+
+@dataclass(frozen=True)
+class _WithTipVelocity:
+    """A simulation with its exact tip velocity (for the closest-approach interpolation)."""
+
+    sim: Any
+    tip_velocity: NDArray[np.float64]
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.sim, name)
+
+
+def tip_velocity(sim: Any, handle_velocity: ArrayLike) -> NDArray[np.float64]:
+    """Exact tip velocity (m/s), shape (n, 2), from the joint angles and rates of a simulation.
+
+    With absolute link angles ``theta_i = q_1 + ... + q_i`` and link ``i`` along
+    ``(sin theta_i, -cos theta_i)``, ``v_tip = v_H + sum_i l_i theta_i' (cos theta_i,
+    sin theta_i)``.
+    """
+    theta = np.cumsum(np.asarray(sim.q, dtype=float), axis=1)
+    rate = np.cumsum(np.asarray(sim.dq, dtype=float), axis=1)
+    lengths = np.asarray(sim.params.lengths, dtype=float)
+    w = rate * lengths[None, :]
+    v = np.asarray(handle_velocity, dtype=float).copy()
+    v[:, 0] += np.sum(w * np.cos(theta), axis=1)
+    v[:, 1] += np.sum(w * np.sin(theta), axis=1)
+    return v
 
 
 @dataclass(frozen=True)

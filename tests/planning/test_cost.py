@@ -96,3 +96,19 @@ def test_bad_inputs():
         closest_approach([0, 1, 2], np.zeros((3, 3)), [0, 0])
     with pytest.raises(InputError, match="strictly increasing"):
         closest_approach([0, 1, 1], np.zeros((3, 2)), [0, 0])
+
+
+def test_many_targets_agree_with_one_at_a_time(rng):
+    from mocapwhip.planning.cost import closest_approaches
+
+    t = np.arange(0, 1.5, 1e-3)
+    tip = np.column_stack([0.6 * np.sin(9 * t**2), -0.8 + 0.3 * np.cos(13 * t)])
+    vel = np.column_stack([0.6 * 18 * t * np.cos(9 * t**2), -0.3 * 13 * np.sin(13 * t)])
+    targets = np.vstack([rng.uniform([-0.7, -1.2], [0.7, -0.4], size=(40, 2)),
+                         tip[[100, 777]] + [0.004, -0.003]])
+    dist, when = closest_approaches(t, tip, targets, tip_velocity=vel)
+    for j, target in enumerate(targets):
+        one = closest_approach(t, tip, target, tip_velocity=vel)
+        assert dist[j] == pytest.approx(one.distance_m, abs=1e-9)
+        if one.distance_m < 0.05:
+            assert when[j] == pytest.approx(one.t_s, abs=1e-6)

@@ -15,7 +15,7 @@ from mocapwhip.planning.problem import Bounds, StrikeProblem, embed_strike
 from .toy import ToySimulator
 
 FAST = CostSettings(sample_rate_hz=200.0, t_after_s=0.2)
-SMALL = DefaultMethodSettings(n_library=32, n_starts=2, evaluations_per_start=150)
+SMALL = DefaultMethodSettings(n_library=32, n_starts=2, evaluations_per_start=60)
 
 
 def test_embedded_strike_is_the_same_handle_path(rng):
