@@ -139,7 +139,7 @@ _WHIP_ROWS = (("n_links", "links", "", "d"), ("link_length", "link length", "m",
               ("link_mass", "link mass", "kg", ".4g"),
               ("stiffness", "joint stiffness k", "N·m/rad", ".4g"),
               ("damping", "joint damping b", "N·m·s/rad", ".4g"),
-              ("gravity", "gravity", "m/s²", ".4g"))
+              ("gravity", "gravity", "m/s²", ".4g"), ("link_radius", "link radius", "m", ".4g"))
 
 
 def _whip_tables(whip: WhipRecord) -> tuple[Table, ...]:
@@ -167,8 +167,12 @@ def _whip_tables(whip: WhipRecord) -> tuple[Table, ...]:
                 continue
             if isinstance(v, str):
                 pooled.append((k, v))
-            elif isinstance(v, (int, float)) and not isinstance(v, bool):
-                pooled.append((k, fmt(v, ".4g")))
+            elif isinstance(v, bool):
+                pooled.append((k, "yes" if v else "no"))
+            elif isinstance(v, (int, float)) and k.endswith("_m"):
+                pooled.append((k[:-2].replace("_", " "), fmt(v, ".2f", scale=100) + " cm"))
+            elif isinstance(v, (int, float)):
+                pooled.append((k.replace("_", " "), fmt(v, ".4g")))
         tables.append(Table(("identification (pooled)", "value"), tuple(pooled),
                             title="Identification",
                             note="Tip error against the recorded (raw) tip samples in the motion "

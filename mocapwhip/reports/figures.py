@@ -176,9 +176,17 @@ def tip_figure(tr: TrialResults) -> Figure:
         ax1.text(0.5, 0.5, "no recorded tip samples in the simulated span",
                  transform=ax1.transAxes, ha="center")
     ax1.axhline(100 * TIP_ERROR_LIMIT_M, color="k", ls="--", lw=1.0, label="5 cm check")
-    ax1.set_ylim(bottom=0)
+    ylabel = "tip error (cm)"
+    if series is not None and series[1].size and 0 < np.max(series[1]) < 0.5 * TIP_ERROR_LIMIT_M:
+        # errors far below the line: a log axis shows both the error and the 5 cm line
+        positive = series[1][series[1] > 0]
+        ax1.set_yscale("log")
+        ax1.set_ylim(max(1e-3, 0.5 * 100 * float(positive.min())), 2 * 100 * TIP_ERROR_LIMIT_M)
+        ylabel = "tip error (cm, log scale)"
+    else:
+        ax1.set_ylim(bottom=0)
     ax1.set_xlabel("time (s)")
-    ax1.set_ylabel("tip error (cm)")
+    ax1.set_ylabel(ylabel)
     ax1.set_title("simulated vs recorded tip distance", fontsize=10)
     ax1.legend(fontsize=7, loc="best")
     return fig
