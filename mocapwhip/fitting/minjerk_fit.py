@@ -840,40 +840,47 @@ def backward_excursion(path: MinJerkPath, *, n: int = 2001) -> float:
     return max(0.0, float(back.max()))
 
 
-def fit_handle(trial: Any, /, *, marker: str = "handle", **options: Any) -> HandleFit:
+def fit_handle(trial: Any, /, *, marker: str = "handle", noise_m: float | None = None,
+               bic_threshold: float = 10.0, min_prep_m: float = 0.01,
+               onset_fraction: float = 0.02, pad_s: float = 0.25, merge_gap_s: float = 0.5,
+               min_duration_s: float = 0.05, max_nfev: int = 100,
+               window_s: tuple[float, float] | None = None) -> HandleFit:
     """Fit both strategies to a trial's handle marker in the motion plane and choose one.
 
     Parameters
     ----------
     trial
         A :class:`~mocapwhip.ingest.trial.Trial`. Its raw samples (``trial.plane_positions(marker,
-        raw=True)``) are fitted; the smoothed ones (``raw=False``) drive movement detection and
-        the starting guesses.
+        raw=True)``, NaN where missing) are fitted; the smoothed ones (``raw=False``) drive
+        movement detection and the starting guesses.
     marker
         Role (``"handle"``) or marker name.
-    **options
-        Keyword options of :func:`fit_path` (``noise_m``, ``bic_threshold``, ...); unknown
-        keywords raise ``TypeError``.
+    noise_m, bic_threshold, min_prep_m, onset_fraction, pad_s, merge_gap_s, min_duration_s, max_nfev, window_s
+        As in :func:`fit_path`.
+
+    Returns
+    -------
+    HandleFit
+        With ``trial``, ``marker`` (the marker's name) and ``plane`` (the trial's plane mapping).
 
     Raises
     ------
     InputError
         No such marker, too few samples, handle missing throughout, or no movement.
     """
-    bad = set(options) - {"noise_m", "bic_threshold", "min_prep_m", "onset_fraction", "pad_s",
-                          "merge_gap_s", "min_duration_s", "max_nfev", "window_s"}
-    if bad:
-        raise TypeError(f"fit_handle() got unexpected keyword arguments: {', '.join(sorted(bad))}")
     j = trial.marker_index(marker)
     name = trial.markers[j]
-    raw = trial.plane_positions(name, raw=True)
-    smooth = trial.plane_positions(name, raw=False)
     if trial.n_frames < _MIN_SAMPLES:
         raise InputError(f"trial {trial.name!r} is too short: {trial.n_frames} frames, at least "
                          f"{_MIN_SAMPLES} are needed")
+    raw = trial.plane_positions(name, raw=True)
+    smooth = trial.plane_positions(name, raw=False)
     try:
-        return fit_path(trial.time, raw, xz_smooth=smooth, trial=trial.name, marker=name,
-                        plane=trial.plane.to_dict(), **options)
+        return fit_path(trial.time, raw, xz_smooth=smooth, noise_m=noise_m,
+                        bic_threshold=bic_threshold, min_prep_m=min_prep_m,
+                        onset_fraction=onset_fraction, pad_s=pad_s, merge_gap_s=merge_gap_s,
+                        min_duration_s=min_duration_s, max_nfev=max_nfev, window_s=window_s,
+                        trial=trial.name, marker=name, plane=trial.plane.to_dict())
     except InputError as exc:
         if exc.path is None:
             raise InputError(f"trial {trial.name!r}, marker {name!r}: {exc.problem}") from None

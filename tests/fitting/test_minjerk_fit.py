@@ -325,6 +325,23 @@ def test_fit_json_round_trip(tmp_path, rng):
     assert back.strike.bic == pytest.approx(fit.strike.bic)
 
 
+def test_read_fit_accepts_the_minimal_layout(tmp_path):
+    """FIT.json with only the fields issue 4 requires (no extras) is readable."""
+    ps = dict(x_i=0.0, z_i=0.0, x_f=0.3, z_f=0.1, t_f=0.8)
+    pp = dict(x1_i=0.0, z1_i=0.0, x1_f=-0.1, z1_f=0.05, t1_f=0.7, x2_f=0.3, z2_f=0.1,
+              t2_f=0.8, overlap=20.0)
+    entry = {"stderr": {}, "rmse_m": 0.001, "r2": 0.99, "bic": -100.0}
+    f = tmp_path / "min.json"
+    f.write_text(json.dumps({"model": "prepare_strike", "t0": 1.25,
+                             "strike": {"params": ps, **entry},
+                             "prepare_strike": {"params": pp, **entry}}))
+    fit = read_fit(f)
+    assert fit.model == "prepare_strike" and fit.t0 == 1.25
+    expected = prepare_strike_path(**pp, t0=1.25)
+    t = np.linspace(0.0, 4.0, 81)
+    np.testing.assert_allclose(fit.path.position(t), expected.position(t), atol=1e-15)
+
+
 def test_read_fit_rejects_bad_files(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text('{"model": "strike", "t0": 0.0}')
@@ -350,7 +367,7 @@ def test_bad_input(rng):
         fit_path(t, still)
     with pytest.raises(InputError, match=r"expected shape \(\d+, 2\)"):
         fit_path(t, y[:, :1])
-    with pytest.raises(TypeError, match="unexpected keyword"):
+    with pytest.raises(TypeError, match="unexpected keyword argument 'noise'"):
         fit_handle(make_trial(t, y), noise=0.001)
 
 
