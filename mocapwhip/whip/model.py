@@ -23,9 +23,11 @@ whole whip: ``lambda = sum_i m_i (a_ci - g_vec)`` with ``g_vec = (0, -g)``; at r
 
 The left-hand side ``R(q, q', q'') = M_q q'' + c - tau`` is evaluated in O(N) by a recursive
 Newton-Euler pass (:func:`residual`): link accelerations outwards from the handle, then the
-moments of the sub-chains beyond each joint inwards. ``M_q`` itself (needed only for the Newton
-matrix) is built in O(N^2) from the absolute-angle form ``M_theta[a, b] = A_ab cos(theta_a -
-theta_b) + I_a delta_ab`` as ``M_q = L^T M_theta L`` (``L`` the lower-triangular matrix of ones).
+moments of the sub-chains beyond each joint inwards. Linear systems with the Newton matrix
+``S = M_q + diag(d)`` are solved in O(N) by the articulated-body recursion
+(:func:`newton_factor`, :func:`newton_solve`), never forming ``M_q``; :func:`mass_matrix`
+builds ``M_q`` explicitly (O(N^2), from the absolute-angle form ``M_theta[a, b] = A_ab
+cos(theta_a - theta_b) + I_a delta_ab`` as ``M_q = L^T M_theta L``) for checks.
 
 Integrator
 ----------
@@ -33,7 +35,7 @@ Alexander's three-stage, third-order, L-stable, stiffly accurate SDIRK method wi
 ``h``. The stage unknowns are the accelerations; each stage is solved by ``N_NEWTON`` (one)
 simplified Newton iteration with the matrix ``S = M_q(q_n) + gamma h B + (gamma h)^2 K``
 (the stiff linear joint forces exactly, the mildly nonlinear rest neglected), factored once per
-step by a Cholesky decomposition. The joint forces are therefore treated implicitly and the
+step by the articulated-body recursion. The joint forces are therefore treated implicitly and the
 step is stable for any ``k``, ``b``; accuracy is set by ``h`` (see ``docs/whip.md``).
 
 State layout: ``x = (q, q', q'', jerk)`` (4N,); the acceleration and a jerk estimate are
@@ -65,6 +67,8 @@ __all__ = [
     "N_NEWTON",
     "residual",
     "mass_matrix",
+    "newton_factor",
+    "newton_solve",
     "step_function",
     "accel_function",
     "chunk_function",
@@ -89,7 +93,7 @@ N_NEWTON = 1
 #: The integrator state is (q, dq, ddq, jerk estimate): 4 blocks of N.
 STATE_BLOCKS = 4
 #: Version of the generated equations (part of the compiled-code cache key).
-MODEL_VERSION = "sdirk3-ne-v5"
+MODEL_VERSION = "sdirk3-aba-v6"
 
 
 def _consts(params: WhipParams) -> tuple[list[float], list[float], list[float], float]:
@@ -205,50 +209,88 @@ def mass_matrix(params: WhipParams, q, trig=None) -> list[list]:
     return mq
 
 
-def _cholesky(mat: list[list]) -> list[list]:
-    n = len(mat)
-    low = [[0] * n for _ in range(n)]
-    for j in range(n):
-        d = mat[j][j]
-        for p in range(j):
-            d = d - low[j][p] * low[j][p]
-        d = ca.sqrt(d)
-        low[j][j] = d
-        inv = 1.0 / d
-        for i in range(j + 1, n):
-            v = mat[i][j]
-            for p in range(j):
-                v = v - low[i][p] * low[j][p]
-            low[i][j] = v * inv
-    return low
+@dataclass(frozen=True)
+class _AbaFactor:
+    """The rhs-independent part of an articulated-body solve (see :func:`newton_factor`)."""
+
+    u_col: tuple  # U_i = first column of the articulated inertia at joint i, 3 entries each
+    inv_d: tuple  # 1 / D_i
+    arm: tuple  # (a_i, b_i) = (l_i cos theta_i, l_i sin theta_i): joint i -> joint i + 1
 
 
-def _chol_solve(low: list[list], inv_diag: list, rhs) -> list:
-    n = len(low)
-    y = [None] * n
-    for i in range(n):
-        v = rhs[i]
-        for p in range(i):
-            v = v - low[i][p] * y[p]
-        y[i] = v * inv_diag[i]
-    x = [None] * n
-    for i in reversed(range(n)):
-        v = y[i]
-        for p in range(i + 1, n):
-            v = v - low[p][i] * x[p]
-        x[i] = v * inv_diag[i]
-    return x
+def newton_factor(params: WhipParams, q, diag, trig=None) -> _AbaFactor:
+    """Factor ``S = M_q(q) + diag(diag)`` in O(N) by the articulated-body recursion.
 
-
-def _newton_matrix_factor(params: WhipParams, q, h, k, b, trig=None):
+    ``S x = r`` is the joint-space equation of the chain at rest, with no gravity and a fixed
+    handle, driven by joint torques ``r``, with an extra rotor inertia ``diag_j`` on each
+    joint; the articulated-body algorithm solves it in O(N) (:func:`newton_solve`). Spatial
+    quantities are 3-vectors (rotation, x, z) in world axes at the joint points; with zero
+    velocities, moving a motion vector along ``r`` adds ``alpha x r``.
+    """
+    lengths, masses, inertias, _ = _consts(params)
     n = params.n_links
-    mq = mass_matrix(params, q, trig)
-    gh = GAMMA * h
-    for j in range(n):
-        mq[j][j] = mq[j][j] + gh * b[j] + gh * gh * k[j]
-    low = _cholesky(mq)
-    inv_diag = [1.0 / low[i][i] for i in range(n)]
-    return low, inv_diag
+    s, c = _abs_trig(q, n) if trig is None else trig
+    u_col = [None] * n
+    inv_d = [None] * n
+    arm = [(lengths[i] * c[i], lengths[i] * s[i]) for i in range(n)]
+    child = None  # articulated inertia of the child, reduced by its joint: (p, q1, q2, s11, s12, s22)
+    for i in reversed(range(n)):
+        m, half = masses[i], 0.5 * lengths[i]
+        # the link's own spatial inertia at its joint (COM at half * e_i)
+        p = inertias[i] + m * half * half
+        q1 = m * half * c[i]
+        q2 = m * half * s[i]
+        s11 = m
+        s12 = 0.0
+        s22 = m
+        if child is not None:
+            cp, cq1, cq2, cs11, cs12, cs22 = child
+            a, bb = arm[i]
+            p = p + cp + 2 * a * cq1 + 2 * bb * cq2 + a * a * cs11 + 2 * a * bb * cs12 \
+                + bb * bb * cs22
+            q1 = q1 + cq1 + a * cs11 + bb * cs12
+            q2 = q2 + cq2 + a * cs12 + bb * cs22
+            s11 = s11 + cs11
+            s12 = s12 + cs12
+            s22 = s22 + cs22
+        inv = 1.0 / (p + diag[i])
+        u_col[i] = (p, q1, q2)
+        inv_d[i] = inv
+        # reduce by joint i: Ia = IA - U U^T / D
+        child = (p - p * p * inv, q1 - p * q1 * inv, q2 - p * q2 * inv, s11 - q1 * q1 * inv,
+                 s12 - q1 * q2 * inv, s22 - q2 * q2 * inv)
+    return _AbaFactor(tuple(u_col), tuple(inv_d), tuple(arm))
+
+
+def newton_solve(factor: _AbaFactor, rhs) -> list:
+    """Solve ``S x = rhs`` with a :func:`newton_factor` factorization (O(N))."""
+    n = len(factor.inv_d)
+    u = [None] * n
+    pa = None  # bias force of the child, reduced by its joint, at the child's joint
+    for i in reversed(range(n)):
+        if pa is None:
+            pn = px = pz = 0
+        else:
+            a, bb = factor.arm[i]
+            cn, cx, cz = pa
+            pn, px, pz = cn + a * cx + bb * cz, cx, cz
+        ui = rhs[i] - pn
+        u[i] = ui
+        U = factor.u_col[i]
+        g = ui * factor.inv_d[i]
+        pa = (pn + U[0] * g, px + U[1] * g, pz + U[2] * g)
+    x = [None] * n
+    al = ax = az = 0  # spatial acceleration of the parent link at the current joint
+    for i in range(n):
+        if i > 0:
+            a, bb = factor.arm[i - 1]
+            ax = ax + a * al
+            az = az + bb * al
+        U = factor.u_col[i]
+        xi = (u[i] - (U[0] * al + U[1] * ax + U[2] * az)) * factor.inv_d[i]
+        x[i] = xi
+        al = al + xi
+    return x
 
 
 def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Function:
@@ -271,7 +313,8 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
     k = ca.SX.sym("k", n)
     b = ca.SX.sym("b", n)
     q, v, a_prev = x[:n], x[n:2 * n], x[2 * n:3 * n]
-    low, inv_diag = _newton_matrix_factor(params, q, h, k, b)
+    gh = GAMMA * h
+    factor = newton_factor(params, q, [gh * b[j] + gh * gh * k[j] for j in range(n)])
 
     vel_stages: list = []  # stage velocities (= stage derivatives of q)
     acc_stages: list = []  # stage accelerations (= stage derivatives of v)
@@ -290,7 +333,7 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
             vs = v_known + (GAMMA * h) * kv
             qs = q_known + (GAMMA * h) * vs
             r, _lam = residual(params, qs, vs, kv, acc_st, k, b)
-            delta = _chol_solve(low, inv_diag, [r[i] for i in range(n)])
+            delta = newton_solve(factor, [r[i] for i in range(n)])
             kv = kv - ca.vertcat(*delta)
         vs = v_known + (GAMMA * h) * kv
         qs = q_known + (GAMMA * h) * vs
@@ -303,7 +346,7 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
     trig = _abs_trig(qs, n)
     r, lam = residual(params, qs, vs, kv, acc[4:6], k, b, trig)
     # velocity change (rad/s) one more Newton iteration would make: the convergence defect
-    defect = ca.vertcat(*_chol_solve(low, inv_diag, [r[i] for i in range(n)]))
+    defect = ca.vertcat(*newton_solve(factor, [r[i] for i in range(n)]))
     res = (GAMMA * h) * ca.mmax(ca.fabs(defect))
     jerk = (kv - acc_stages[1]) / ((1.0 - STAGE_C[1]) * h)
     x_next = ca.vertcat(qs, vs, kv, jerk)
@@ -359,9 +402,9 @@ def accel_function(params: WhipParams) -> ca.Function:
     acc = ca.SX.sym("acc", 2)
     k = ca.SX.sym("k", n)
     b = ca.SX.sym("b", n)
-    low, inv_diag = _newton_matrix_factor(params, q, 0.0, k, b)
+    factor = newton_factor(params, q, [0.0] * n)
     r0, _ = residual(params, q, dq, ca.SX.zeros(n), acc, k, b)
-    ddq = -ca.vertcat(*_chol_solve(low, inv_diag, [r0[i] for i in range(n)]))
+    ddq = -ca.vertcat(*newton_solve(factor, [r0[i] for i in range(n)]))
     _, lam = residual(params, q, dq, ddq, acc, k, b)
     return ca.Function("whip_accel", [q, dq, acc, k, b], [ddq, lam],
                        ["q", "dq", "acc", "k", "b"], ["ddq", "lam"])

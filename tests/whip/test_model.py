@@ -60,3 +60,24 @@ def test_rollout_gradient_matches_finite_differences() -> None:
     assert np.all(np.isfinite(g))
     assert np.max(np.abs(fd)) > 1e-3  # the cost really depends on k and b
     assert np.allclose(g, fd, rtol=1e-4, atol=1e-7 * np.max(np.abs(fd)))
+
+
+def test_articulated_body_solve_matches_the_mass_matrix(rng) -> None:
+    n = 6
+    p = WhipParams(n_links=n, link_mass=rng.uniform(0.005, 0.02, n),
+                   link_length=rng.uniform(0.03, 0.08, n))
+    from mocapwhip.whip.model import mass_matrix, newton_factor, newton_solve
+
+    q = ca.SX.sym("q", n)
+    d = ca.SX.sym("d", n)
+    r = ca.SX.sym("r", n)
+    x = newton_solve(newton_factor(p, q, [d[i] for i in range(n)]), [r[i] for i in range(n)])
+    solve = ca.Function("solve", [q, d, r], [ca.vertcat(*x)])
+    mass = ca.Function("mass", [q], [ca.vertcat(*[ca.horzcat(*row) for row in mass_matrix(p, q)])])
+    for _ in range(3):
+        qv, dv, rv = rng.normal(size=n), rng.uniform(0.0, 1e-4, n), rng.normal(size=n)
+        m = np.asarray(mass(qv))
+        assert np.allclose(m, m.T, atol=1e-15)
+        assert np.all(np.linalg.eigvalsh(m) > 0)
+        xv = np.asarray(solve(qv, dv, rv)).ravel()
+        assert np.allclose((m + np.diag(dv)) @ xv, rv, rtol=0, atol=1e-12)
