@@ -11,7 +11,7 @@ A session is a few trials of one person hitting targets with the 20-link whip, r
    handle, the whip link markers (link ``j``'s marker at its far end; the last one is the tip)
    and a static ``target`` marker in a lab frame that is *not* the whip's plane frame (the plane
    is turned about the vertical by ``yaw_deg`` and shifted by ``origin_m``);
-4. adds isotropic Gaussian marker noise (``noise_mm``, 1.2 mm by default) and occlusions: fast
+4. adds isotropic Gaussian marker noise (``noise_mm``, 1.0 mm by default) and occlusions: fast
    links near the tip drop out in short runs (more often the faster they move), the other
    markers rarely.
 
@@ -146,7 +146,7 @@ class SessionSpec:
     frame: LabFrame = field(default_factory=LabFrame)
     arm: ArmGeometry = field(default_factory=ArmGeometry)
     frequency_hz: float = 100.0
-    noise_mm: float = 1.2
+    noise_mm: float = 1.0
     seed: int = 20260312
     link_prefix: str = "W"
     tune_targets: bool = True
