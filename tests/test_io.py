@@ -1,0 +1,45 @@
+import json
+import os
+import stat
+
+import numpy as np
+import pytest
+
+from mocapwhip._io import atomic_path, read_json, write_json
+from mocapwhip.errors import InputError
+
+
+def test_atomic_write_leaves_old_file_when_writer_fails(tmp_path):
+    target = tmp_path / "out.txt"
+    target.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("boom")
+    assert target.read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+
+
+def test_atomic_write_uses_umask_mode(tmp_path):
+    old = os.umask(0o022)
+    try:
+        with atomic_path(tmp_path / "a.txt") as tmp:
+            tmp.write_text("x")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o644
+
+
+def test_write_json_converts_numpy_and_nan(tmp_path):
+    path = write_json(tmp_path / "a.json", {"a": np.float64(1.5), "b": np.array([1, 2]),
+                                            "c": float("nan"), "d": np.bool_(True)})
+    assert json.loads(path.read_text()) == {"a": 1.5, "b": [1, 2], "c": None, "d": True}
+
+
+def test_read_json_errors_name_file_and_line(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{\n  "a": 1,\n  oops\n}')
+    with pytest.raises(InputError, match=r"bad\.json: line 3: not valid JSON"):
+        read_json(bad)
+    with pytest.raises(InputError, match="file not found"):
+        read_json(tmp_path / "missing.json")
