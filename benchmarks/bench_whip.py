@@ -60,21 +60,25 @@ def main(argv: list[str] | None = None) -> int:
     print(f"first call (generate + compile + run): {build_s:.2f} s; "
           f"first call with the disk cache: {cached_s * 1e3:.1f} ms; compiled={sim.compiled}")
 
-    times = []
+    times, cpu = [], []
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sim = simulate(params, path, t_out)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     warm = statistics.median(times)
-    print(f"warm simulate: median {warm * 1e3:.1f} ms, min {min(times) * 1e3:.1f} ms over "
-          f"{args.repeats} runs ({sim.n_steps} steps, refined chunks {sim.refined_chunks})")
+    print(f"warm simulate: wall median {warm * 1e3:.1f} ms, min {min(times) * 1e3:.1f} ms; "
+          f"CPU time median {statistics.median(cpu) * 1e3:.1f} ms (what an idle machine would "
+          f"take) over {args.repeats} runs ({sim.n_steps} steps, refined chunks "
+          f"{sim.refined_chunks})")
 
     acc = lambda s: path.acceleration([s])[0]  # noqa: E731
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     base = reference_simulate(params, path.position, acc, t_out, rtol=1e-6, atol=1e-8)
-    base_s = time.perf_counter() - t0
-    print(f"straightforward solve_ivp (Radau, rtol 1e-6): {base_s:.2f} s -> ratio "
-          f"{base_s / warm:.0f}x")
+    base_s, base_cpu = time.perf_counter() - t0, time.process_time() - c0
+    print(f"straightforward solve_ivp (Radau, rtol 1e-6): wall {base_s:.2f} s, CPU "
+          f"{base_cpu:.2f} s -> ratio {base_s / warm:.0f}x (wall), "
+          f"{base_cpu / statistics.median(cpu):.0f}x (CPU)")
 
     if not args.no_reference:
         t0 = time.perf_counter()

@@ -252,3 +252,11 @@ def test_compiled_geometry_and_energy_match_numpy(whip20: WhipParams) -> None:
     assert np.allclose(sim.energy, energy, rtol=0, atol=1e-12)
     # and the energy really changes along this motion (the handle does work)
     assert np.ptp(sim.energy) > 1e-3
+
+
+def test_time_shift_invariance(whip20: WhipParams) -> None:
+    t = np.linspace(0.0, 2.0, 2001)
+    a = simulate(whip20, prepare_strike_path(**MOTION), t)
+    b = simulate(whip20, prepare_strike_path(**MOTION, t0=12.5), t + 12.5)
+    assert np.allclose(b.tip, a.tip, atol=1e-9, rtol=0)
+    assert np.allclose(b.lam, a.lam, atol=1e-8, rtol=0)
