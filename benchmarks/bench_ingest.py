@@ -10,13 +10,16 @@ A synthetic QTM TSV export (100 Hz, ``--markers`` markers, 5 % of frames missing
 
 * ``ingest_file`` (parse + noise estimation + Kalman/RTS smoothing of every marker + roles +
   plane + metadata), median of ``--repeat`` runs;
+* ``kalman_rts`` alone (the vectorised smoother, same data and noise levels), median;
+* ``read_qtm_tsv`` alone (parsing), median;
 * the baseline: a straightforward loop over every coordinate series and segment with filterpy's
   ``KalmanFilter.batch_filter`` + ``rts_smoother`` on the same settings. It is slow, so it is
   run on ``--baseline-series`` series and extrapolated linearly to all ``3 * markers`` series
-  (its cost is linear in the number of series); the parsing time of ``ingest_file`` is not
-  added to the baseline, which favours the baseline.
+  (its cost is linear in the number of series).
 
-The baseline's outputs are compared with the ingest's (max abs difference in position, m).
+Ratios printed: smoothing (baseline / ``kalman_rts``) and whole ingest ((parse + baseline) /
+``ingest_file``; the baseline gets no noise estimation, which favours it). The baseline's outputs
+are compared with the ingest's (max abs difference in position, m).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from ingest_synth import smooth_paths, tsv_text  # noqa: E402
 
 from mocapwhip.ingest import smoothing as sm  # noqa: E402
 from mocapwhip.ingest.pipeline import ingest_file  # noqa: E402
+from mocapwhip.ingest.qtm_tsv import read_qtm_tsv  # noqa: E402
 
 FREQ = 100.0
 
@@ -99,6 +103,23 @@ def main() -> None:
               f"{args.repeat} runs ({', '.join(f'{t:.3f}' for t in times)})")
         per = trial.metadata["smoothing"]["per_marker"]
         mgf = trial.metadata["smoothing"]["max_gap_frames"]
+        r = np.array([per[mk]["measurement_std_m"] for mk in trial.markers])
+        jj = np.array([per[mk]["jerk_std_m_s3"] for mk in trial.markers])
+
+        def median_time(fn) -> float:
+            ts = []
+            for _ in range(args.repeat):
+                t0 = time.perf_counter()
+                fn()
+                ts.append(time.perf_counter() - t0)
+            return statistics.median(ts)
+
+        t_smooth = median_time(lambda: sm.kalman_rts(np.asarray(trial.raw), 1.0 / FREQ,
+                                                     measurement_std=r, jerk_std=jj,
+                                                     max_gap_frames=mgf))
+        t_parse = median_time(lambda: read_qtm_tsv(path))
+        print(f"kalman_rts alone: median {t_smooth:.3f} s; read_qtm_tsv alone: median "
+              f"{t_parse:.3f} s")
         k = args.baseline_series
         picks = [(jj % m, jj % 3) for jj in range(0, 3 * m, max(1, 3 * m // k))][:k]
         t0 = time.perf_counter()
@@ -114,7 +135,9 @@ def main() -> None:
         t_base = t_base_k * (3 * m) / k
         print(f"filterpy per-series loop: {t_base_k:.2f} s for {k} series -> "
               f"{t_base:.1f} s extrapolated to {3 * m} series")
-        print(f"speed-up (baseline / ingest_file): {t_base / t_ours:.0f}x")
+        print(f"speed-up, smoothing (baseline / kalman_rts): {t_base / t_smooth:.0f}x")
+        print(f"speed-up, whole ingest ((parse + baseline) / ingest_file): "
+              f"{(t_parse + t_base) / t_ours:.0f}x")
         print(f"max |position difference| vs filterpy: {max(diffs):.2e} m")
 
 

@@ -199,7 +199,7 @@ def noise_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray
     Returns
     -------
     (G, K) array: the Gaussian log-likelihood of the Kalman filter's innovations
-    ``-1/2 sum(log(2 pi S_t) + nu_t^2 / S_t)`` over every sample after a segment's first.
+    ``-1/2 sum(log(2 pi S_t) + nu_t^2 / S_t)`` over every sample of a segment but its first 3.
     All ``G * K`` filters run together.
     """
     n, G, C = z.shape
@@ -213,7 +213,12 @@ def noise_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray
     pred0[1:] = u[:-1, ..., 0] + F[0, 1] * u[:-1, ..., 1] + F[0, 2] * u[:-1, ..., 2]
     nu = f["innov"] - pred0
     S = f["Pp_all"][..., 0] + f["R"]
-    use = (f["upd"] & ~f["start"])[:, :, None]
+    # The first samples of a segment mostly measure the prior's mismatch (the state starts at
+    # rest): leave out the innovations of the first 3 samples (the state dimension).
+    upd = f["upd"]
+    cs = np.cumsum(upd, axis=0)
+    base = np.maximum.accumulate(np.where(f["start"], cs, 0), axis=0)
+    use = (upd & (cs - base >= 3))[:, :, None]
     ll = np.where(use, -0.5 * (np.log(2 * np.pi * S)[:, :, None] + nu * nu / S[:, :, None]), 0.0)
     return ll.sum(axis=(0, 2)).reshape(G, K)
 

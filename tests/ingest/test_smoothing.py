@@ -150,15 +150,26 @@ def test_model_is_filterpy_design(dt: float) -> None:
     assert H.tolist() == [[1.0, 0.0, 0.0]]
 
 
-def test_jerk_noise_recovered_by_likelihood(rng: np.random.Generator) -> None:
-    # Paths drawn from the model itself: acceleration is a random walk with steps of std
-    # jerk*dt; the maximum-likelihood level must land near the true one.
-    n, G = 2000, 3
-    jerk = np.array([20.0, 300.0, 5000.0])
-    a = np.cumsum(rng.normal(0, 1, (n, G, 3)) * (jerk * DT)[None, :, None], axis=0)
-    v = np.cumsum(a, axis=0) * DT
-    p = np.cumsum(v, axis=0) * DT
-    z = p + rng.normal(0, 0.001, p.shape)
+def test_estimated_noise_is_near_optimal(rng: np.random.Generator) -> None:
+    # Smooth paths, one with a brief fast stroke (peak speed ~4 m/s): the smoothing obtained with
+    # the estimated noise must be close to the best over a wide range of jerk levels (the truth
+    # is known here, not to the estimator).
+    n, G = 1500, 3
+    t = np.arange(n) * DT
+    truth = smooth_paths(n, G, FREQ, rng)
+    truth[:, 2, 0] += 0.4 * np.tanh((t - 7.0) / 0.05)  # the stroke
+    z = truth + rng.normal(0, 0.0015, truth.shape)
     r, j = estimate_noise(z, DT)
-    np.testing.assert_allclose(r, 0.001, rtol=0.25)
-    np.testing.assert_allclose(np.log(j), np.log(jerk), atol=np.log(2.0))
+    np.testing.assert_allclose(r, 0.0015, rtol=0.25)
+
+    def rmse(jerk: np.ndarray) -> np.ndarray:
+        res = kalman_rts(z, DT, measurement_std=0.0015, jerk_std=jerk, max_gap_frames=20)
+        return np.sqrt(np.mean((res.position - truth) ** 2, axis=(0, 2)))
+
+    grid = np.logspace(0, 5, 16)
+    best = np.min([rmse(np.full(G, q)) for q in grid], axis=0)
+    ours = rmse(j)
+    # Maximum likelihood matches the jerk of the motion itself; for deterministic smooth paths
+    # the RMSE-optimal level is a few times lower, so "close" is within 50 %.
+    assert np.all(ours <= 1.5 * best)
+    assert j[2] > 1.5 * max(j[0], j[1])  # the fast marker gets more process noise
