@@ -376,9 +376,10 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
                n_steps: int, x0: NDArray[np.float64], lam0: NDArray[np.float64]):
     """Run the compiled chunks over ``n_steps`` steps of ``h`` with local step refinement.
 
-    A chunk whose steps leave a Newton defect above :data:`MAX_DEFECT`, rotate a joint by more
-    than :data:`MAX_ROTATION_PER_STEP`, or go non-finite is redone with the step halved (down to
-    ``h / 2**MAX_REFINE``); the next chunk tries the coarser step again.
+    Where a step leaves a Newton defect above :data:`MAX_DEFECT`, turns a link by more than
+    :data:`MAX_ROTATION_PER_STEP` or goes non-finite, the steps before it are kept and the
+    integration goes on from there with the step halved (down to ``h / 2**MAX_REFINE``); after
+    each accepted chunk the step is doubled again, back up to ``h``.
 
     Returns states (n_steps + 1, 4N) as (q, dq, ddq, jerk estimate), handle forces
     (n_steps + 1, 2), the step function's ``aux`` output (n_steps + 1, 2N + 3; row 0 is NaN),
@@ -420,23 +421,29 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
             ok = (np.all(np.isfinite(sub_x), axis=1) & np.isfinite(buf_res[:n_sub])
                   & (buf_res[:n_sub] <= MAX_DEFECT) & (rot <= MAX_ROTATION_PER_STEP)
                   & (np.max(np.abs(sub_x[:, n:2 * n]), axis=1) < 1e5))
+        next_level = max(level - 1, 0)
         if not np.all(ok):
-            if level < MAX_REFINE:
-                level += 1
-                refined += 1
-                continue
             bad = int(np.flatnonzero(~ok)[0])
-            raise SimulationError(
-                f"the whip simulation diverged at t = {t_i + (bad + 1) * hs:.4f} s even with "
-                f"steps of {hs:.3g} s; check the stiffness, damping and handle path (a very "
-                "violent handle motion or a whip without damping may need max_step smaller)")
+            n_good = bad // m  # original steps completed before the first bad sub-step
+            if n_good == 0 and level >= MAX_REFINE:
+                raise SimulationError(
+                    f"the whip simulation diverged at t = {t_i + (bad + 1) * hs:.4f} s even "
+                    f"with steps of {hs:.3g} s; check the stiffness, damping and handle path "
+                    "(a very violent handle motion or a whip without damping may need a "
+                    "smaller max_step)")
+            refined += 1
+            next_level = min(level + 1, MAX_REFINE)
+            if n_good == 0:
+                level = next_level
+                continue
+            n_orig, n_sub = n_good, n_good * m  # keep the good part, refine from there
+            sub_x = sub_x[:n_sub]
         sel = slice(m - 1, n_sub, m)
         states[i + 1:i + 1 + n_orig] = sub_x[sel]
         lams[i + 1:i + 1 + n_orig] = buf_lam[:n_sub][sel]
         aux[i + 1:i + 1 + n_orig] = buf_aux[:n_sub][sel]
         defect[i:i + n_orig] = buf_res[:n_sub].reshape(n_orig, m).max(axis=1)
-        x = sub_x[-1].copy()
+        x = sub_x[n_sub - 1].copy()
         i += n_orig
-        if level > 0:
-            level -= 1
+        level = next_level
     return states, lams, aux, defect, refined
