@@ -825,7 +825,13 @@ def analyze(input_dir: str | Path | None, out_dir: str | Path, *, hitmap: Hitmap
             if ledger.fresh(key, inputs):
                 stages.append(StageOutcome("hitmap", "reused", str(hm), 0.0, 0, 1))
             else:
-                _hitmap(out / "hitmap", mode=hitmap, whip_json=whip_json, resume=resume)
+                # continue an interrupted sweep only if it was started with the same inputs
+                prev = ledger.previous.get(key, {})
+                same = isinstance(prev, Mapping) and prev.get("pending") == inputs
+                ledger.current[key] = {"pending": inputs}
+                checkpoint()
+                _hitmap(out / "hitmap", mode=hitmap, whip_json=whip_json,
+                        resume=resume and same)
                 ledger.record(key, inputs, [hm])
                 stages.append(StageOutcome("hitmap", "done", str(hm),
                                            time.perf_counter() - t0, 1, 0))

@@ -238,3 +238,41 @@ def test_end_to_end_recovers_the_truth(tmp_path: Path) -> None:
     # resuming redoes nothing
     again = P.analyze(src, out, resume=True, log=None)
     assert all(st.computed == 0 for st in again.stages)
+
+
+def test_hitmap_modes_are_passed_on_and_resumed(tmp_path: Path, quick, monkeypatch) -> None:
+    import mocapwhip.planning.hitmap as hm
+
+    calls = []
+
+    def fake_run_hitmap(out_dir, **kw):
+        calls.append(kw)
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        pd.DataFrame({"target_x": [0.4], "target_z": [-0.8], "strategy": ["strike"],
+                      "hit": [True]}).to_parquet(out_dir / "hitmap.parquet")
+
+    monkeypatch.setattr(hm, "run_hitmap", fake_run_hitmap)
+    src = _copy(tmp_path, ["trial01"])
+    s = P.analyze(src, tmp_path / "out", hitmap="coarse", log=None)
+    assert s.stage("hitmap").status == "done" and s.hitmap == "coarse"
+    assert calls[0]["step"] == P.COARSE_HITMAP_STEP_M and calls[0]["resume"] is False
+    assert calls[0]["whip"].stiffness == 0.05                 # the identified whip
+    s = P.analyze(src, tmp_path / "out", hitmap="coarse", resume=True, log=None)
+    assert s.stage("hitmap").status == "reused" and len(calls) == 1
+    # another grid: a new sweep, not a continuation of the coarse one
+    s = P.analyze(src, tmp_path / "out", hitmap="full", resume=True, log=None)
+    assert s.stage("hitmap").status == "done" and "step" not in calls[1]
+    assert calls[1]["resume"] is False
+
+    # an interrupted sweep is continued by --resume with the same settings
+    def interrupted(out_dir, **kw):
+        calls.append(kw)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(hm, "run_hitmap", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        P.analyze(src, tmp_path / "out", hitmap="coarse", log=None)
+    monkeypatch.setattr(hm, "run_hitmap", fake_run_hitmap)
+    s = P.analyze(src, tmp_path / "out", hitmap="coarse", resume=True, log=None)
+    assert calls[-1]["resume"] is True and s.stage("hitmap").status == "done"
