@@ -1,4 +1,4 @@
-"""``mocapwhip simulate --handle HANDLE.csv --whip WHIP.json --out SIM.csv [--dt 0.001] [--t-end T]``.
+"""``mocapwhip simulate --handle HANDLE.csv --whip WHIP.json --out SIM.csv [--dt DT] [--t-end T]``.
 
 Simulates the whip of WHIP.json with its handle moving along HANDLE.csv and writes SIM.csv
 (:func:`mocapwhip.whip.files.simulate_files`); prints a one-line summary on stdout.

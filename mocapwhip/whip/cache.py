@@ -15,6 +15,7 @@ If compilation fails (no compiler, ...), the same functions run in CasADi's virt
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -24,8 +25,6 @@ import threading
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-
-import ctypes
 
 import casadi as ca
 import numpy as np
@@ -125,7 +124,7 @@ class Integrator:
                   lam: NDArray[np.float64], res: NDArray[np.float64],
                   aux: NDArray[np.float64]) -> None:
         """One chunk in place: ``acc`` (chunk_steps, 6) -> ``states`` (chunk_steps, 4N),
-        ``lam`` (chunk_steps, 2), ``res`` (chunk_steps,), ``aux`` (chunk_steps, 2N + 3)
+        ``lam`` (chunk_steps, 2), ``res`` (chunk_steps, 2), ``aux`` (chunk_steps, 2N + 3)
         (C-ordered, time on axis 0)."""
         if self.chunk_c is not None:
             self.chunk_c([np.ascontiguousarray(x0, dtype=float),
@@ -136,7 +135,7 @@ class Integrator:
         xs, ls, rs, au = self.chunk(x0, acc.T, h, k, b)
         states[...] = np.asarray(xs).T
         lam[...] = np.asarray(ls).T
-        res[...] = np.asarray(rs).ravel()
+        res[...] = np.asarray(rs).T
         aux[...] = np.asarray(au).T
 
 

@@ -40,8 +40,8 @@ step is stable for any ``k``, ``b``; accuracy is set by ``h`` (see ``docs/whip.m
 
 State layout: ``x = (q, q', q'', jerk)`` (4N,); the acceleration and a jerk estimate are
 carried along to predict the next step's first stage (later stages extrapolate linearly from
-the earlier ones), so one Newton iteration per stage suffices. The handle acceleration is needed at the three stage times
-``t_n + c_s h`` of every step (:func:`stage_times`).
+the earlier ones), so one Newton iteration per stage suffices. The handle acceleration is
+needed at the three stage times ``t_n + c_s h`` of every step (:func:`stage_times`).
 
 Differentiable rollout
 ----------------------
@@ -93,7 +93,7 @@ N_NEWTON = 1
 #: The integrator state is (q, dq, ddq, jerk estimate): 4 blocks of N.
 STATE_BLOCKS = 4
 #: Version of the generated equations (part of the compiled-code cache key).
-MODEL_VERSION = "sdirk3-aba-v6"
+MODEL_VERSION = "sdirk3-aba-v7"
 
 
 def _consts(params: WhipParams) -> tuple[list[float], list[float], list[float], float]:
@@ -233,7 +233,8 @@ def newton_factor(params: WhipParams, q, diag, trig=None) -> _AbaFactor:
     u_col = [None] * n
     inv_d = [None] * n
     arm = [(lengths[i] * c[i], lengths[i] * s[i]) for i in range(n)]
-    child = None  # articulated inertia of the child, reduced by its joint: (p, q1, q2, s11, s12, s22)
+    # articulated inertia of the child, reduced by its joint: (p, q1, q2, s11, s12, s22)
+    child = None
     for i in reversed(range(n)):
         m, half = masses[i], 0.5 * lengths[i]
         # the link's own spatial inertia at its joint (COM at half * e_i)
@@ -301,10 +302,11 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
     stage; start it at zero),
     ``acc`` (6,) the handle accelerations (m/s^2) at the three stage times stacked
     ``(ax1, az1, ax2, az2, ax3, az3)``, ``h`` the step (s), ``k``, ``b`` (N,). Outputs: the state
-    at ``t_n + h``, the handle force ``lam`` (2,) (N) there, ``res`` (1,), the Newton
-    defect: the largest joint-rate change (rad/s) that one more Newton iteration on the last
-    stage would make (``gamma h |S^-1 R|``), and ``aux`` (2N + 3,): link end points relative
-    to the handle and the energy parts of ``_relative_geometry``.
+    at ``t_n + h``, the handle force ``lam`` (2,) (N) there, ``res`` (2,): the Newton
+    defect, the largest joint-rate change (rad/s) that one more Newton iteration on the last
+    stage would make (``gamma h |S^-1 R|``), and the largest link rotation (rad) in the step;
+    ``aux`` (2N + 3,): link end points relative to the handle and the energy parts of
+    ``_relative_geometry``.
     """
     n = params.n_links
     x = ca.SX.sym("x", STATE_BLOCKS * n)
@@ -347,7 +349,8 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
     r, lam = residual(params, qs, vs, kv, acc[4:6], k, b, trig)
     # velocity change (rad/s) one more Newton iteration would make: the convergence defect
     defect = ca.vertcat(*newton_solve(factor, [r[i] for i in range(n)]))
-    res = (GAMMA * h) * ca.mmax(ca.fabs(defect))
+    rotation = ca.mmax(ca.fabs(ca.cumsum(qs - q)))  # largest link rotation in the step (rad)
+    res = ca.vertcat((GAMMA * h) * ca.mmax(ca.fabs(defect)), rotation)
     jerk = (kv - acc_stages[1]) / ((1.0 - STAGE_C[1]) * h)
     x_next = ca.vertcat(qs, vs, kv, jerk)
     aux = _relative_geometry(params, qs, vs, k, trig)
@@ -415,7 +418,7 @@ def chunk_function(params: WhipParams, n_steps: int, *,
     """``n_steps`` steps rolled with ``mapaccum``: ``(x0, acc, h, k, b) -> (X, lam, res, aux)``.
 
     ``x0`` (4N,), ``acc`` (6, n_steps), ``h`` scalar (s), ``k``, ``b`` (N,); outputs ``X``
-    (4N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (1, n_steps),
+    (4N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (2, n_steps),
     ``aux`` (2N + 3, n_steps) (see ``_relative_geometry``).
     """
     n = params.n_links
@@ -477,7 +480,8 @@ def rollout_function(params: WhipParams, n_steps: int, dt: float, *,
     k = ca.MX.sym("k", n)
     b = ca.MX.sym("b", n)
     ddq0, _ = accel(x0[:n], x0[n:], acc0, k, b)
-    xs, lam, _res, _aux = roll(ca.vertcat(x0, ddq0, ca.DM.zeros(n)), acc, ca.repmat(float(dt), 1, n_steps),
+    xs, lam, _res, _aux = roll(ca.vertcat(x0, ddq0, ca.DM.zeros(n)), acc,
+                               ca.repmat(float(dt), 1, n_steps),
                          ca.repmat(k, 1, n_steps), ca.repmat(b, 1, n_steps))
     qs = xs[:n, :]
     th = ca.cumsum(qs, 0)

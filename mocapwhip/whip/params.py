@@ -55,7 +55,8 @@ def _normalize(name: str, value: Any, n: int, *, positive: bool) -> FloatOrArray
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number or a list of {n} numbers, got {value!r}") from None
+        raise InputError(f"{name} must be a number or a list of {n} numbers, "
+                         f"got {value!r}") from None
     if arr.ndim > 1 or (arr.ndim == 1 and arr.size != n):
         raise InputError(f"{name} must be a number or a list of n_links={n} numbers, "
                          f"got shape {arr.shape}")
@@ -200,7 +201,8 @@ class WhipParams:
         d = {name: getattr(self, name) for name in _KEYS}
         unknown = sorted(set(changes) - set(_KEYS))
         if unknown:
-            raise InputError(f"unknown whip parameter {unknown[0]!r}; expected one of {list(_KEYS)}")
+            raise InputError(f"unknown whip parameter {unknown[0]!r}; "
+                             f"expected one of {list(_KEYS)}")
         d.update(changes)
         return WhipParams(**d)
 

@@ -396,7 +396,7 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
     aux[0] = np.nan  # filled by the caller from the initial state
     buf_x = np.empty((cs, model.STATE_BLOCKS * n))
     buf_lam = np.empty((cs, 2))
-    buf_res = np.empty(cs)
+    buf_res = np.empty((cs, 2))
     buf_aux = np.empty((cs, 2 * n + model.AUX_ENERGY))
     acc = np.empty((cs, 6))
     k, b = params.k, params.b
@@ -416,11 +416,8 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
         with np.errstate(all="ignore"):
             integ.run_chunk(x, acc, hs, k, b, buf_x, buf_lam, buf_res, buf_aux)
             sub_x = buf_x[:n_sub]
-            prev = np.concatenate([x[None, :n], sub_x[:-1, :n]])
-            rot = np.max(np.abs(np.cumsum(sub_x[:, :n] - prev, axis=1)), axis=1)
-            ok = (np.all(np.isfinite(sub_x), axis=1) & np.isfinite(buf_res[:n_sub])
-                  & (buf_res[:n_sub] <= MAX_DEFECT) & (rot <= MAX_ROTATION_PER_STEP)
-                  & (np.max(np.abs(sub_x[:, n:2 * n]), axis=1) < 1e5))
+            ok = (np.isfinite(sub_x.sum(axis=1)) & (buf_res[:n_sub, 0] <= MAX_DEFECT)
+                  & (buf_res[:n_sub, 1] <= MAX_ROTATION_PER_STEP))
         next_level = max(level - 1, 0)
         if not np.all(ok):
             bad = int(np.flatnonzero(~ok)[0])
@@ -442,7 +439,7 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
         states[i + 1:i + 1 + n_orig] = sub_x[sel]
         lams[i + 1:i + 1 + n_orig] = buf_lam[:n_sub][sel]
         aux[i + 1:i + 1 + n_orig] = buf_aux[:n_sub][sel]
-        defect[i:i + n_orig] = buf_res[:n_sub].reshape(n_orig, m).max(axis=1)
+        defect[i:i + n_orig] = buf_res[:n_sub, 0].reshape(n_orig, m).max(axis=1)
         x = sub_x[n_sub - 1].copy()
         i += n_orig
         level = next_level
