@@ -52,8 +52,9 @@ class Inspection:
                 lines.append(f"  {key:16s} {md[key]}")
         ev = md.get("events") or []
         lines.append(f"  {'events':16s} {len(ev)}" +
-                     ("".join(f"\n    {e.get('name')} frame {e.get('frame')} "
-                              f"t={e.get('time_s')}" for e in ev[:20])))
+                     "".join(f"\n    {e.get('name')} frame {e.get('frame')}" +
+                             (f" t={e['time_s']:.4f} s" if e.get('time_s') is not None else "")
+                             for e in ev[:20]))
         lines.append(f"markers ({len(self.markers)}):")
         width = max((len(n) for n, _ in self.markers), default=6)
         lines.append(f"  {'name':{width}s}  {'role':10s} {'missing':>8s} {'gaps':>5s} "
