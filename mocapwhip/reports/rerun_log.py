@@ -16,7 +16,7 @@ frame numbers) and, for the robot, ``robot_time`` (s from the start of ROBOT.csv
 
 Everything is sent with rerun's columnar API (``send_columns``) and written to a temporary file
 that is renamed onto the output when complete. A default blueprint lays out a 3-D view beside the
-time series (one tab per trial in a session recording).
+time series (one tab per trial in a session recording) and selects the ``time`` timeline.
 """
 
 from __future__ import annotations
@@ -97,12 +97,14 @@ def _blueprint(prefixes: list[str], *, robot: list[bool]):
                   rrb.TimeSeriesView(origin=f"{prefix}plots/lambda", name="handle force (N)")]
         if has_robot:
             series.append(rrb.TimeSeriesView(origin=f"{prefix}plots/robot",
-                                             name="FR3 joints (rad, rad/s)"))
+                                             name="FR3 joints (rad, rad/s), timeline robot_time"))
         name = prefix.rstrip("/").rsplit("/", 1)[-1] or "trial"
         tabs.append(rrb.Horizontal(rrb.Spatial3DView(origin=f"{prefix}world", name="whip (m)"),
                                    rrb.Vertical(*series), column_shares=[3, 2], name=name))
     root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs)
-    return rrb.Blueprint(root, collapse_panels=True)
+    return rrb.Blueprint(root, rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(timeline="time", state="expanded"))
 
 
 def _plane_to_lab(trial: Trial, xz: NDArray[np.float64], offset_m: float) -> NDArray[np.float64]:
@@ -195,9 +197,9 @@ def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
     """One recording of every ingested trial of a results folder (with sims and robot exports).
 
     Each trial's entities live under ``trials/<name>/`` (the same layout as
-    :func:`write_recording` below that prefix) and on its own timelines ``<name>/time``,
-    ``<name>/frame`` and ``<name>/robot_time``: choosing a trial's timeline in the viewer shows
-    that trial. ``n_frames`` of the result is the total over trials.
+    :func:`write_recording` below that prefix), each on its own clock on the shared timelines
+    ``time``, ``frame`` and ``robot_time``; the default blueprint has one tab per trial whose
+    views show only that trial. ``n_frames`` of the result is the total over trials.
     """
     import rerun as rr
 
@@ -223,7 +225,7 @@ def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
                     lengths = None  # the simulation used another whip: infer from SIM.csv
                 _log_trial(rec, rr, tr.trial, sim=tr.sim, robot=tr.robot, link_lengths=lengths,
                            offset=sim_offset_m, prefix=f"trials/{tr.name}/",
-                           timeline_prefix=f"{tr.name}/", entities=entities)
+                           timeline_prefix="", entities=entities)
             rec.flush()
         finally:
             rec.disconnect()

@@ -87,6 +87,6 @@ def test_session_recording_holds_every_trial(results_dir, tmp_path):
     for name in ("strike01", "prep01"):
         assert rows[f"/trials/{name}/world/markers"] == N_FRAMES
         assert rows[f"/trials/{name}/world/whip/simulated"] == 301
-        assert timelines[f"/trials/{name}/world/markers"] == {f"{name}/time", f"{name}/frame"}
+        assert timelines[f"/trials/{name}/world/markers"] == {"time", "frame"}
     assert rows["/trials/strike01/plots/robot/q4"] == 4001
     assert not any(k.startswith("/trials/prep01/plots/robot") for k in rows)
