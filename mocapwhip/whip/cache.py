@@ -178,6 +178,28 @@ def _build(functions: list[ca.Function], target: Path, name: str) -> None:
         shutil.rmtree(tmpdir, ignore_errors=True)
 
 
+def _load(lib: Path) -> Integrator:
+    chunk = ca.external(f"whip_chunk{CHUNK_STEPS}", str(lib))
+    accel = ca.external("whip_accel", str(lib))
+    sizes_in = [chunk.nnz_in(i) for i in range(chunk.n_in())]
+    sizes_out = [chunk.nnz_out(i) for i in range(chunk.n_out())]
+    return Integrator(chunk=chunk, accel=accel, chunk_steps=CHUNK_STEPS, compiled=True,
+                      library=lib, chunk_c=CFunction(lib, chunk.name(), sizes_in, sizes_out))
+
+
+def _load_or_build(params: WhipParams, key: str) -> Integrator:
+    """Load the cached library; build it if missing, and rebuild it once if it fails to load."""
+    name = f"whip_{key}"
+    lib = cache_dir() / f"{name}.so"
+    if lib.exists():
+        try:
+            return _load(lib)
+        except Exception:  # noqa: BLE001 - a damaged cache file: build it again
+            lib.unlink(missing_ok=True)
+    _build([model.chunk_function(params, CHUNK_STEPS), model.accel_function(params)], lib, name)
+    return _load(lib)
+
+
 def get_integrator(params: WhipParams, *, compile: bool = True) -> Integrator:
     """The integrator functions for ``params``' structure (built and cached on first use).
 
@@ -194,19 +216,8 @@ def get_integrator(params: WhipParams, *, compile: bool = True) -> Integrator:
         if found is not None:
             return found
         if compile:
-            name = f"whip_{key}"
-            lib = cache_dir() / f"{name}.so"
             try:
-                if not lib.exists():
-                    _build([model.chunk_function(params, CHUNK_STEPS),
-                            model.accel_function(params)], lib, name)
-                chunk = ca.external(f"whip_chunk{CHUNK_STEPS}", str(lib))
-                accel = ca.external("whip_accel", str(lib))
-                sizes_in = [chunk.nnz_in(i) for i in range(chunk.n_in())]
-                sizes_out = [chunk.nnz_out(i) for i in range(chunk.n_out())]
-                integ = Integrator(chunk=chunk, accel=accel, chunk_steps=CHUNK_STEPS,
-                                   compiled=True, library=lib,
-                                   chunk_c=CFunction(lib, chunk.name(), sizes_in, sizes_out))
+                integ = _load_or_build(params, key)
                 _memory[key] = integ
                 return integ
             except Exception as exc:  # noqa: BLE001 - any build problem falls back to the VM

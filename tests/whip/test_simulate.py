@@ -260,3 +260,15 @@ def test_time_shift_invariance(whip20: WhipParams) -> None:
     b = simulate(whip20, prepare_strike_path(**MOTION, t0=12.5), t + 12.5)
     assert np.allclose(b.tip, a.tip, atol=1e-9, rtol=0)
     assert np.allclose(b.lam, a.lam, atol=1e-8, rtol=0)
+
+
+def test_a_damaged_cache_file_is_rebuilt(monkeypatch, tmp_path) -> None:
+    from mocapwhip.whip import cache
+
+    monkeypatch.setenv("MOCAPWHIP_CACHE_DIR", str(tmp_path))
+    damaged = cache.cache_dir() / "whip_testkey.so"
+    damaged.parent.mkdir(parents=True)
+    damaged.write_bytes(b"not a shared library")
+    integ = cache._load_or_build(WhipParams(n_links=1, link_mass=0.0321), "testkey")
+    assert integ.compiled and integ.library == damaged
+    assert damaged.stat().st_size > 1000
