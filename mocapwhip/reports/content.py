@@ -287,6 +287,11 @@ def _trial_section(tr: TrialResults, summary: TrialSummary, limits: Fr3Limits) -
         if series is None:
             missing.append("no tip marker in the trial: simulated tip not compared")
         else:
+            if series[1].size == 0:
+                missing.append(
+                    f"the simulation ({tr.sim.t[0]:.3f}-{tr.sim.t[-1]:.3f} s) has no recorded tip "
+                    f"sample in its span (trial {tr.trial.time[0]:.3f}-{tr.trial.time[-1]:.3f} s):"
+                    " tip error not computed")
             _draw(figs, missing, f"{slug}-tip", "Recorded vs simulated tip",
                   "Left: recorded tip samples and the simulated tip of the identified whip driven "
                   "like this trial. Right: distance between them over time (recorded samples "

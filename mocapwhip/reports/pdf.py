@@ -84,6 +84,8 @@ class _Flow:
     def heading(self, text: str, size: float = 13.0) -> None:
         h = 1.9 * size / 72.0
         self.need(h + 3 * _LINE_H)
+        if self.y > _TOP + 0.2:  # a little air above headings, except at the top of a page
+            self.y += 0.12 if size >= 12 else 0.05
         self.pages[-1].ops.append(_Op("text", _MARGIN, self.y, text, size, "bold"))
         self.y += h
 
