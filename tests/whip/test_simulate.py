@@ -104,14 +104,17 @@ def test_two_link_small_oscillation_frequencies(mode: int) -> None:
     assert np.allclose(th2[big] / th1[big], theta0[1] / theta0[0], rtol=2e-3)
 
 
-def test_agrees_with_independent_absolute_angle_formulation() -> None:
-    p = WhipParams(n_links=8, link_length=0.125, link_mass=0.025,
-                   stiffness=np.linspace(0.05, 0.01, 8), damping=0.01)
+@pytest.mark.parametrize("p", [
+    WhipParams(n_links=20, stiffness=0.02, damping=0.005),
+    WhipParams(n_links=8, link_length=0.125, link_mass=0.025,
+               stiffness=np.linspace(0.05, 0.01, 8), damping=0.01),  # tapered stiffness
+], ids=["printed-whip", "tapered-8-links"])
+def test_agrees_with_independent_absolute_angle_formulation(p: WhipParams) -> None:
     path = prepare_strike_path(**MOTION)
     t = np.linspace(0.0, 2.0, 2001)
     sim = simulate(p, path, t)
     ref = reference_simulate(p, path.position, lambda s: path.acceleration([s])[0], t,
-                             rtol=1e-9, atol=1e-11)
+                             rtol=1e-8, atol=1e-10)
     assert np.max(np.linalg.norm(sim.tip - ref.tip, axis=1)) < 0.5e-3
     lam_rms = np.sqrt(np.mean(np.sum(ref.lam**2, axis=1)))
     err_rms = np.sqrt(np.mean(np.sum((sim.lam - ref.lam) ** 2, axis=1)))
