@@ -364,7 +364,8 @@ def _solve_spd3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.fl
 RICCATI_BLOCK = 256
 #: Up to this many frames the covariance recursion runs as a single block.
 RICCATI_SINGLE_BLOCK = 1500
-_RICCATI_MAX_PASSES = 8
+#: Steps of the fully sampled recursion giving the steady-state guess.
+RICCATI_WARMUP = 400
 _RICCATI_RTOL = 1e-13
 
 
@@ -375,12 +376,13 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
     """Predicted covariances ``(n, G, 9)`` and gains ``(n, G, 3)`` of the Kalman filter.
 
     The recursion runs on all blocks of ``B`` frames at once, each block starting from a guess
-    of its initial covariance (the end of the previous block in the previous pass; ``P0`` in
-    the first). Outside segments the covariance is reset to ``P0``, so a block's result depends
-    on its start only through segments crossing the boundary, and the Riccati recursion forgets
-    its start geometrically with every sample. Passes repeat until every block's start equals the
-    previous block's end to ``1e-13`` (relative to ``sqrt(P_ii P_jj)``); block ``k`` is exact after pass ``k + 1`` in any
-    case, and after a few passes the remaining blocks are finished sequentially.
+    of its initial covariance: ``P0`` for the first block, the steady state of the fully sampled
+    recursion for the others. Outside segments the covariance is reset to ``P0``, so a block's
+    result depends on its start only through segments crossing the boundary, and the Riccati
+    recursion forgets its start geometrically with every sample. Then every block whose start
+    differs from its predecessor's end by more than ``1e-13`` (relative to ``sqrt(P_ii P_jj)``)
+    is run again from that end, and so on until all agree (usually one or two small passes);
+    after pass ``k`` blocks ``0..k`` are exact in any case.
     """
     n, G = upd.shape
     # Short series: one block, i.e. the plain sequential recursion (one pass, exact).
@@ -400,7 +402,7 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
     Pp_all = np.empty((B, nb, G, 9))
     K_all = np.empty((B, nb, G, 3))
 
-    def run(P: NDArray[np.float64], blocks: slice) -> NDArray[np.float64]:
+    def run(P: NDArray[np.float64], blocks: slice | NDArray[np.int64]) -> NDArray[np.float64]:
         for j in range(B):
             Pp = P @ MT
             Pp += Qf
@@ -416,25 +418,32 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
             K_all[j, blocks] = K
         return P
 
-    init = np.broadcast_to(P0, (nb, G, 9)).copy()
-    done = 0  # blocks [0, done) are final
-    for _ in range(_RICCATI_MAX_PASSES):
-        end = run(init[done:], slice(done, nb))
-        new_init = init.copy()
-        new_init[done + 1:] = end[:-1]
-        sd = np.sqrt(np.abs(new_init[..., [0, 4, 8]])) + 1e-300
-        scale = (sd[..., :, None] * sd[..., None, :]).reshape(new_init.shape)
-        change = np.max(np.abs(new_init - init) / scale, axis=(1, 2))
-        bad = np.flatnonzero(change > _RICCATI_RTOL)
-        init = new_init
-        if bad.size == 0:
+    # Guess of every block's start: the steady state of the fully sampled recursion.
+    Pss = P0.copy()
+    for _ in range(RICCATI_WARMUP):
+        Pp = Pss @ MT + Qf
+        row = Pp[:, 0:3]
+        Kss = row / (row[:, 0] + R)[:, None]
+        Pss = Pp - (Kss[:, :, None] * row[:, None, :]).reshape(G, 9)
+    init = np.broadcast_to(Pss, (nb, G, 9)).copy()
+    init[0] = P0
+    todo: NDArray[np.int64] | slice = slice(None)
+    todo_idx = np.arange(nb)
+    for _ in range(nb + 1):
+        end = run(init[todo], todo)
+        nxt = todo_idx + 1
+        keep = nxt < nb
+        cand, nxt = end[keep], nxt[keep]
+        sd = np.sqrt(np.abs(cand[..., [0, 4, 8]])) + 1e-300
+        scale = (sd[..., :, None] * sd[..., None, :]).reshape(cand.shape)
+        change = np.max(np.abs(cand - init[nxt]) / scale, axis=(1, 2)) if nxt.size else \
+            np.zeros(0)
+        moved = change > _RICCATI_RTOL
+        if not moved.any():
             break
-        done = max(done + 1, int(bad[0]))
-    else:
-        # Slow convergence (e.g. samples too sparse to forget the start): finish block by block.
-        P = init[done]
-        for k in range(done, nb):
-            P = run(P[None], slice(k, k + 1))[0]
+        todo_idx = nxt[moved]
+        init[todo_idx] = cand[moved]
+        todo = todo_idx
     Pp_all = Pp_all.swapaxes(0, 1).reshape(N, G, 9)[:n]
     K_all = K_all.swapaxes(0, 1).reshape(N, G, 3)[:n]
     return Pp_all, K_all

@@ -40,7 +40,12 @@ def _filterpy_segment(z: np.ndarray, r: float, j: float) -> np.ndarray:
     return xs[:, :, 0]
 
 
-def test_equals_filterpy(rng: np.random.Generator) -> None:
+@pytest.mark.parametrize("blocked", [False, True])
+def test_equals_filterpy(rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch,
+                         blocked: bool) -> None:
+    if blocked:  # the covariance recursion in 12 parallel blocks of 128 frames
+        monkeypatch.setattr(sm, "RICCATI_SINGLE_BLOCK", 100)
+        monkeypatch.setattr(sm, "RICCATI_BLOCK", 128)
     n, m = 1500, 3
     truth = smooth_paths(n, m, FREQ, rng)
     z = _with_gaps(truth, rng, 0.0015, 12, 30)  # some gaps > 20 frames split segments
