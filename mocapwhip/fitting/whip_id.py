@@ -36,6 +36,7 @@ from scipy.optimize import least_squares
 from ..errors import InputError
 from ..ingest.trial import Trial
 from ..whip.params import WhipParams
+from ._blas import single_threaded_blas
 from .whip_data import WhipTrialData, prepare_trial
 from .whip_errors import PASS_THRESHOLD_M, TrialErrors, pooled_errors, trial_errors
 from .whip_rollout import GAMMA, WhipStructure, rollout
@@ -590,8 +591,10 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
     successes, messages, nfev, cost = [], [], 0, 0.0
     thetas = []
     for group in groups:
-        theta, coefs, sol, jac = _solve(group, shared, start_grid=start_grid, k0=k0, b0=b0,
-                                        max_nfev=max_nfev)
+        # Small dense matrices: threaded OpenBLAS only waits on a busy machine.
+        with single_threaded_blas():
+            theta, coefs, sol, jac = _solve(group, shared, start_grid=start_grid, k0=k0,
+                                            b0=b0, max_nfev=max_nfev)
         thetas.append(theta)
         k, b, _, _ = shared.kb(theta)
         se = _stderr(sol, jac, shared, theta)

@@ -53,7 +53,7 @@ __all__ = ["WhipStructure", "RolloutResult", "rollout", "GAMMA"]
 #: SDIRK2 coefficient.
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 _NEWTON_ITERS = 3
-_MODEL_VERSION = "sdirk2-chord-v1"
+_MODEL_VERSION = "sdirk2-simplified-v2"
 
 
 @dataclass(frozen=True)
@@ -133,10 +133,13 @@ def _functions(s: WhipStructure) -> dict[str, ca.Function]:
     k = ca.SX.sym("k", n)
     b = ca.SX.sym("b", n)
     phi = cc[:n] + hg * om
-    dphi = ca.repmat(phi, 1, n) - ca.repmat(phi.T, n, 1)
-    mass = ca.DM(amat) * ca.cos(dphi)
-    cor = ca.mtimes(ca.DM(amat) * ca.sin(dphi), om**2)
-    ext = ca.DM(ls) * (ca.cos(phi) * acc[0] + ca.sin(phi) * (acc[1] + s.gravity))
+    # cos/sin of angle differences from n sines and cosines (no n^2 trigonometric calls)
+    cph, sph = ca.cos(phi), ca.sin(phi)
+    cosd = ca.mtimes(cph, cph.T) + ca.mtimes(sph, sph.T)  # cos(phi_a - phi_b)
+    sind = ca.mtimes(sph, cph.T) - ca.mtimes(cph, sph.T)  # sin(phi_a - phi_b)
+    mass = ca.DM(amat) * cosd
+    cor = ca.mtimes(ca.DM(amat) * sind, om**2)
+    ext = ca.DM(ls) * (cph * acc[0] + sph * (acc[1] + s.gravity))
     diff = np.eye(n) - np.eye(n, k=-1)  # q = T phi
     tmat = ca.DM(diff)
     q = ca.mtimes(tmat, phi)
@@ -146,10 +149,17 @@ def _functions(s: WhipStructure) -> dict[str, ca.Function]:
     force = qjoint - cor - ext
     res = ca.mtimes(mass, om - cc[n:]) - hg * force
     jac_om = ca.jacobian(res, om)
-    # Chord Newton solve of one stage from the stage's explicit part: the Jacobian is
-    # evaluated and LU-factored once, at the predictor, then reused.
+    # Simplified Newton solve of one stage from the stage's explicit part, with the matrix
+    # W = M(phi_p) + hg T^T B T + hg^2 (T^T K T + diag(gravity/handle stiffness)) at the
+    # predictor: the stiff linear joint forces exactly, Coriolis and dM/dphi terms (small over a
+    # step) neglected; LU-factored once and reused.
     om_k = cc[n:]
-    lu = _lu_factor(ca.substitute(jac_om, om, om_k), n)
+    phi_p = cc[:n] + hg * om_k
+    cpp, spp = ca.cos(phi_p), ca.sin(phi_p)
+    geo = ca.DM(ls) * (-spp * acc[0] + cpp * (acc[1] + s.gravity))
+    wmat = (ca.DM(amat) * (ca.mtimes(cpp, cpp.T) + ca.mtimes(spp, spp.T)) + hg * ca.mtimes([tmat.T, ca.diag(b), tmat])
+            + hg**2 * (ca.mtimes([tmat.T, ca.diag(k), tmat]) + ca.diag(geo)))
+    lu = _lu_factor(wmat, n)
     for _ in range(_NEWTON_ITERS):
         r_k = ca.substitute(res, om, om_k)
         om_k = om_k - _lu_solve(lu, r_k, n)
@@ -385,21 +395,26 @@ def rollout(structure: WhipStructure, phi0: NDArray[np.float64], omega0: NDArray
     inv = np.linalg.inv(r_om)  # (2 n_steps, n, n)
     gmat = inv @ r_c  # (2 n_steps, n, 2n)
     da = dacc.reshape(2 * n_steps, 2, p)
-    gvec = inv @ (r_a @ da + r_k @ dk + r_b @ db)  # (2 n_steps, n, p)
+    rhs = r_a @ da  # (2 n_steps, n, p)
+    kb_cols = np.flatnonzero(np.any(dk != 0, axis=0) | np.any(db != 0, axis=0))
+    if kb_cols.size:  # only the directions that move k or b (the shared parameters)
+        rhs[:, :, kb_cols] += r_k @ dk[:, kb_cols] + r_b @ db[:, kb_cols]
+    gvec = inv @ rhs  # (2 n_steps, n, p)
     sens = np.zeros((2 * n, p))
     dphi = np.empty((n_steps + 1, n, p))
     dphi[0] = 0.0
     dy1 = np.empty((2 * n, p))
-    dy = np.empty((2 * n, p))
     for i in range(n_steps):
         j = 2 * i
-        dom = -(gmat[j] @ sens + gvec[j])
-        dy1[:n] = sens[:n] + hg * dom
-        dy1[n:] = dom
+        dom = gmat[j] @ sens
+        dom += gvec[j]
+        dy1[:n] = sens[:n] - hg * dom
+        dy1[n:] = -dom
         dc = sens + ratio * (dy1 - sens)
-        dom = -(gmat[j + 1] @ dc + gvec[j + 1])
-        dy[:n] = dc[:n] + hg * dom
-        dy[n:] = dom
-        sens = dy.copy()
+        dom = gmat[j + 1] @ dc
+        dom += gvec[j + 1]
+        sens = np.empty((2 * n, p))
+        sens[:n] = dc[:n] - hg * dom
+        sens[n:] = -dom
         dphi[i + 1] = sens[:n]
     return RolloutResult(phi=phi, omega=omega, dphi=dphi)

@@ -21,8 +21,10 @@ from mocapwhip.fitting.whip_data import link_angles, longest_gap_s, prepare_tria
 from mocapwhip.fitting.whip_id import MASS_DEGENERACY, assess_whip, identify_whip
 from mocapwhip.fitting.whip_rollout import GAMMA, WhipStructure, rollout
 from mocapwhip.fitting.whip_spline import make_handle_spline
+from mocapwhip.ingest.pipeline import ingest_file
 from mocapwhip.ingest.trial import PlaneMapping, Trial, write_trial
 from mocapwhip.minjerk import prepare_strike_path, strike_path
+from mocapwhip.synth.writers import write_qtm_tsv
 from mocapwhip.whip import WhipParams, load_whip, simulate
 
 FS_HZ = 100.0
@@ -315,7 +317,13 @@ def test_cli_writes_a_whip_file_simulate_can_read(tmp_path, rng: np.random.Gener
                                                   capsys) -> None:
     p = WhipParams(n_links=4, link_length=0.1, link_mass=0.02, stiffness=0.08, damping=0.008)
     t, h, links = simulated_points(p, handle_path(), duration_s=1.4)
-    pq, _ = write_trial(marker_trial("cli", t, h, links, rng), tmp_path)
+    # through a QTM TSV export (mm, NaN for missing samples) and the ingest pipeline
+    tr = marker_trial("cli", t, h, links, rng)
+    tsv = write_qtm_tsv(tmp_path / "cli.tsv", tr.markers, tr.raw, frequency_hz=FS_HZ,
+                        missing="nan")
+    ingested = ingest_file(tsv)
+    assert ingested.link_markers() == ["W01", "W02", "W03", "W04"]
+    pq, _ = write_trial(ingested, tmp_path)
     start = tmp_path / "start.json"
     start.write_text(json.dumps({"n_links": 4, "link_length": 0.1, "link_mass": 0.02,
                                  "stiffness": 0.2, "damping": 0.02}))
@@ -325,6 +333,7 @@ def test_cli_writes_a_whip_file_simulate_can_read(tmp_path, rng: np.random.Gener
     ident = data["identification"]
     assert set(ident) >= {"tip_error_mean_m", "tip_error_rms_m", "passes_5cm", "trials", "stderr"}
     assert ident["trials"][0]["trial"] == "cli"
+    assert ident["trials"][0]["n_tip_missing"] == 14  # the two occlusions, not filled in
     assert ident["passes_5cm"] is True and ident["tip_error_mean_m"] < 0.005
     whip = load_whip(out)
     assert whip.n_links == 4
