@@ -1,0 +1,48 @@
+"""The planning layer on the real whip engine (short, small simulations)."""
+
+import numpy as np
+import pytest
+
+from mocapwhip.minjerk import strike_path
+from mocapwhip.planning.cost import CostSettings, strike_cost
+from mocapwhip.planning.optimize import optimize_both, DefaultMethodSettings
+from mocapwhip.planning.problem import EngineSimulator, StrikeProblem
+
+whip_mod = pytest.importorskip("mocapwhip.whip")
+WHIP = whip_mod.WhipParams(n_links=5, link_length=0.2, link_mass=0.04, stiffness=0.05,
+                           damping=0.005)
+
+
+def test_exact_tip_velocity_matches_finite_differences():
+    sim = EngineSimulator(WHIP)(strike_path(x_i=-0.2, z_i=0.0, x_f=0.2, z_f=0.1, t_f=1.0),
+                                np.arange(0, 1.2, 1e-3))
+    fd = (sim.tip[2:] - sim.tip[:-2]) / 2e-3
+    scale = np.max(np.abs(sim.tip_velocity))
+    assert scale > 0.5
+    np.testing.assert_allclose(sim.tip_velocity[1:-1], fd, atol=2e-3 * scale)
+
+
+def test_whip_held_still_costs_gravity_only():
+    # A motionless handle: lambda = (0, M g) throughout, the tip stays at (0, -1).
+    problem = StrikeProblem("strike", EngineSimulator(WHIP),
+                            settings=CostSettings(t_after_s=0.2))
+    cost = problem.cost([0.0, 0.0, 0.0, 0.0, 1.0], [0.3, -1.0])
+    n = 1201
+    mg = WHIP.total_mass * WHIP.gravity
+    assert cost.J_effort == pytest.approx(n * mg**2, rel=1e-9)
+    assert cost.min_distance_m == pytest.approx(0.3, abs=1e-9)
+    assert not cost.hit
+
+
+def test_prepare_strike_never_worse_on_the_engine():
+    settings = CostSettings(t_after_s=0.2)
+    default = DefaultMethodSettings(n_library=24, evaluations_per_start=15)
+    for target in ([0.35, -0.9], [0.55, -0.75]):
+        strike, prep = optimize_both(target, simulator=EngineSimulator(WHIP), settings=settings,
+                                     default=default)
+        assert prep.J <= strike.J * (1 + 1e-12)
+        assert prep.hit or not strike.hit
+        # the reported cost is the cost of the reported parameters
+        again = StrikeProblem("prepare_strike", EngineSimulator(WHIP), settings=settings).cost(
+            prep.x, target)
+        assert again.J == pytest.approx(prep.J, rel=1e-12)
