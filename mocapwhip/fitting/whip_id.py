@@ -3,8 +3,8 @@
 The model (:mod:`mocapwhip.whip`) is driven by a smooth handle path estimated from the raw
 handle samples jointly with k and b (a quintic B-spline, :mod:`.whip_spline`), starting from the
 state the data show at the first frame (at rest when the whip hangs still). The parameters
-minimise, by Gauss--Newton / trust-region least squares (:func:`scipy.optimize.least_squares`)
-with the exact derivatives of the discrete model (CasADi AD, :mod:`.whip_rollout`), the
+minimise, by Levenberg--Marquardt (Gauss--Newton with damping; the trials' drive blocks
+eliminated by a Schur complement, so pooling many trials stays cheap) with the exact derivatives of the discrete model (CasADi AD, :mod:`.whip_rollout`), the
 squared distances between the model and the **raw** recorded samples:
 
 * the handle drive against the recorded handle marker,
@@ -31,7 +31,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
 
 from ..errors import InputError
 from ..ingest.trial import Trial
@@ -419,88 +418,153 @@ def _check_same_whip(data: Sequence[WhipTrialData], *, length_tol: float) -> Non
                              "pool only trials of one whip or use --per-trial")
 
 
+@dataclass(frozen=True)
+class _SolverResult:
+    theta: NDArray[np.float64]
+    coefs: list[NDArray[np.float64]]
+    cost: float
+    nfev: int
+    success: bool
+    message: str
+    stderr: dict[str, float]
+
+
+def _sanitize(r: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.where(np.isfinite(r), r, 1e3)
+
+
 def _solve(problems: list[_TrialProblem], shared: _Shared, *, start_grid: bool,
-           k0: float, b0: float, max_nfev: int) -> tuple[NDArray[np.float64],
-                                                         list[NDArray[np.float64]], Any,
-                                                         NDArray[np.float64]]:
+           k0: float, b0: float, max_nfev: int, ftol: float = 1e-10,
+           xtol: float = 1e-10) -> _SolverResult:
+    """Levenberg--Marquardt over the shared parameters and every trial's drive coefficients.
+
+    The normal equations have an arrow structure (trials couple only through the shared k, b):
+    each trial's coefficient block is eliminated by a Schur complement, so a step costs a few
+    small factorisations per trial however many trials are pooled.
+    """
     ns = shared.size
-    sizes = [2 * p.nb for p in problems]
-    offsets = np.concatenate([[ns], ns + np.cumsum(sizes)]).astype(int)
-    n_res = [p.n_residuals for p in problems]
-    r_off = np.concatenate([[0], np.cumsum(n_res)]).astype(int)
 
-    def unpack(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
-        coefs = [x[offsets[i]:offsets[i + 1]].reshape(2, -1).T for i in range(len(problems))]
-        return x[:ns], coefs
-
-    def pack(theta: NDArray[np.float64], coefs: list[NDArray[np.float64]]) -> NDArray[np.float64]:
-        return np.concatenate([theta] + [c.T.ravel() for c in coefs])
-
-    cache: dict[str, Any] = {}
-
-    def both(x: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        key = x.tobytes()
-        if cache.get("key") == key:
-            return cache["r"], cache["J"]
-        theta, coefs = unpack(x)
+    def full(theta: NDArray[np.float64], coefs: list[NDArray[np.float64]]) -> list[tuple[
+            NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]:
         k, b, dk, db = shared.kb(theta)
-        jac = np.zeros((r_off[-1], x.size))
-        res = np.empty(r_off[-1])
-        for i, (pr, c) in enumerate(zip(problems, coefs)):
+        out = []
+        for pr, c in zip(problems, coefs):
             r, j, _, _ = pr.evaluate(k, b, c, dk=dk, db=db, jacobian=True)
-            res[r_off[i]:r_off[i + 1]] = r
             assert j is not None
-            jac[r_off[i]:r_off[i + 1], :ns] = j[:, :ns]
-            jac[r_off[i]:r_off[i + 1], offsets[i]:offsets[i + 1]] = j[:, ns:]
-        if not np.all(np.isfinite(res)):
-            res = np.where(np.isfinite(res), res, 1e3)
-            jac = np.nan_to_num(jac)
-        cache.update(key=key, r=res, J=jac)
-        return res, jac
+            ok = np.isfinite(r)
+            j = np.where(ok[:, None], np.nan_to_num(j), 0.0)
+            out.append((_sanitize(r), j[:, :ns], j[:, ns:]))
+        return out
 
-    coefs0 = [p.coef0 for p in problems]
-    theta0 = shared.theta0(k0, b0)
+    def residuals(theta: NDArray[np.float64],
+                  coefs: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
+        k, b, _, _ = shared.kb(theta)
+        return [_sanitize(pr.evaluate(k, b, c)[0]) for pr, c in zip(problems, coefs)]
+
+    def cost_of(rs: list[NDArray[np.float64]]) -> float:
+        return 0.5 * float(sum(r @ r for r in rs))
+
+    coefs = [p.coef0.copy() for p in problems]
+    theta = shared.theta0(k0, b0)
     if start_grid and ns:
         # Coarse grid of k and b with the handle drive fitted to the handle alone.
-        best = (math.inf, theta0)
+        best = (math.inf, theta)
         sub = problems[:3]
         for kg in (0.02, 0.07, 0.25):
             for bg in (0.002, 0.007, 0.025):
                 th = shared.theta0(kg if "stiffness" in shared.free else k0,
                                    bg if "damping" in shared.free else b0)
-                k, b, _, _ = shared.kb(th)
-                cost = 0.0
-                for pr in sub:
-                    r, _, _, _ = pr.evaluate(k, b, pr.coef0)
-                    cost += float(np.sum(np.where(np.isfinite(r), r, 1e3) ** 2))
-                if cost < best[0]:
-                    best = (cost, th)
-        theta0 = best[1]
-    x0 = pack(theta0, coefs0)
-    x0[:ns] = np.clip(x0[:ns], _LOG_LO, _LOG_HI)
-    # Levenberg-Marquardt (MINPACK): QR of the Jacobian, no bounds needed in log-space.
-    sol = least_squares(lambda x: both(x)[0], x0, jac=lambda x: both(x)[1], method="lm",
-                        x_scale="jac", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10, gtol=1e-10)
-    theta, coefs = unpack(sol.x)
-    _, jac = both(sol.x)
-    return theta, coefs, sol, jac
+                c = cost_of(residuals(th, coefs)[:len(sub)])
+                if c < best[0]:
+                    best = (c, th)
+        theta = best[1]
+    theta = np.clip(theta, _LOG_LO, _LOG_HI)
 
+    def normal(blocks: list[tuple[NDArray[np.float64], NDArray[np.float64],
+                                  NDArray[np.float64]]]) -> tuple[Any, ...]:
+        hss = np.zeros((ns, ns))
+        gs = np.zeros(ns)
+        per = []
+        for r, a, bm in blocks:
+            hss += a.T @ a
+            gs += a.T @ r
+            per.append((a.T @ bm, bm.T @ bm, bm.T @ r))
+        return hss, gs, per
 
-def _stderr(sol: Any, jac: NDArray[np.float64], shared: _Shared,
-            theta: NDArray[np.float64]) -> dict[str, float]:
-    m, p = jac.shape
-    dof = max(1, m - p)
-    s2 = 2.0 * float(sol.cost) / dof
-    jtj = jac.T @ jac
-    try:
-        cov = np.linalg.pinv(jtj) * s2
-    except np.linalg.LinAlgError:  # pragma: no cover - pinv rarely fails
-        return {name: float("nan") for name in shared.names}
-    out = {}
-    for i, name in enumerate(shared.names):
-        var = cov[i, i]
-        out[name] = float(math.exp(theta[i]) * math.sqrt(var)) if var >= 0 else float("nan")
-    return out
+    def step(hss: NDArray[np.float64], gs: NDArray[np.float64], per: list[Any],
+             lam: float) -> tuple[NDArray[np.float64], list[NDArray[np.float64]]]:
+        s_mat = hss + lam * np.diag(np.maximum(np.diag(hss), 1e-30)) if ns else hss
+        rhs = -gs.copy()
+        sol_i = []
+        for hsi, hii, gi in per:
+            d = np.maximum(np.diag(hii), 1e-30)
+            hd = hii + lam * np.diag(d) + 1e-14 * np.trace(hii) * np.eye(hii.shape[0])
+            xi = np.linalg.solve(hd, np.column_stack([hsi.T, gi])) if ns else \
+                np.linalg.solve(hd, gi)[:, None]
+            yi = xi[:, -1]
+            xs = xi[:, :-1]
+            if ns:
+                s_mat = s_mat - hsi @ xs
+                rhs = rhs + hsi @ yi
+            sol_i.append((xs, yi))
+        ds = np.linalg.solve(s_mat, rhs) if ns else np.zeros(0)
+        di = [-(yi + xs @ ds) for xs, yi in sol_i]
+        return ds, di
+
+    blocks = full(theta, coefs)
+    f = cost_of([bl[0] for bl in blocks])
+    nfev = 1
+    lam = 1e-3
+    success, message = False, "maximum number of evaluations reached"
+    while nfev < max_nfev:
+        hss, gs, per = normal(blocks)
+        accepted = False
+        while nfev < max_nfev:
+            ds, di = step(hss, gs, per, lam)
+            th_new = np.clip(theta + ds, _LOG_LO, _LOG_HI)
+            c_new = [c + d.reshape(2, -1).T for c, d in zip(coefs, di)]
+            f_new = cost_of(residuals(th_new, c_new))
+            nfev += 1
+            if f_new < f:
+                accepted = True
+                break
+            lam *= 10.0
+            if lam > 1e10:
+                break
+        if not accepted:
+            success, message = True, "no further decrease of the cost"
+            break
+        x_norm = math.sqrt(float(theta @ theta) + sum(float(np.sum(c * c)) for c in coefs))
+        d_norm = math.sqrt(float(ds @ ds) + sum(float(d @ d) for d in di))
+        rel = (f - f_new) / max(f, 1e-300)
+        theta, coefs, f = th_new, c_new, f_new
+        lam = max(lam / 3.0, 1e-12)
+        blocks = full(theta, coefs)
+        nfev += 1
+        f = cost_of([bl[0] for bl in blocks])
+        if rel <= ftol:
+            success, message = True, "relative cost decrease below ftol"
+            break
+        if d_norm <= xtol * (x_norm + xtol):
+            success, message = True, "step below xtol"
+            break
+
+    # Standard errors of the shared parameters: Schur complement of J^T J at the optimum.
+    stderr: dict[str, float] = {}
+    if ns:
+        hss, gs, per = normal(blocks)
+        m = sum(bl[0].size for bl in blocks)
+        p = ns + sum(bl[2].shape[1] for bl in blocks)
+        s2 = 2.0 * f / max(1, m - p)
+        s_mat = hss.copy()
+        for hsi, hii, _ in per:
+            s_mat -= hsi @ np.linalg.pinv(hii) @ hsi.T
+        cov = np.linalg.pinv(s_mat) * s2
+        for i, name in enumerate(shared.names):
+            var = float(cov[i, i])
+            stderr[name] = math.exp(theta[i]) * math.sqrt(var) if var >= 0 else float("nan")
+    return _SolverResult(theta=theta, coefs=coefs, cost=f, nfev=nfev, success=success,
+                         message=message, stderr=stderr)
 
 
 def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipParams | None = None,
@@ -593,15 +657,15 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
     for group in groups:
         # Small dense matrices: threaded OpenBLAS only waits on a busy machine.
         with single_threaded_blas():
-            theta, coefs, sol, jac = _solve(group, shared, start_grid=start_grid, k0=k0,
-                                            b0=b0, max_nfev=max_nfev)
+            sol = _solve(group, shared, start_grid=start_grid, k0=k0, b0=b0,
+                         max_nfev=max_nfev)
+        theta, coefs = sol.theta, sol.coefs
         thetas.append(theta)
         k, b, _, _ = shared.kb(theta)
-        se = _stderr(sol, jac, shared, theta)
         vals = shared.values(theta)
         prefix = f"{group[0].data.name}/" if per_trial else ""
         estimates.update({prefix + key: v for key, v in vals.items()})
-        stderr.update({prefix + key: v for key, v in se.items()})
+        stderr.update({prefix + key: v for key, v in sol.stderr.items()})
         successes.append(bool(sol.success))
         messages.append(str(sol.message))
         nfev += int(sol.nfev)
