@@ -12,12 +12,13 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = ["build_report", "ReportOutput", "load_results", "SessionResults", "TrialResults",
-           "write_recording", "RecordingInfo"]
+           "write_recording", "write_session_recording", "RecordingInfo"]
 
 _LAZY = {
     "build_report": ".report", "ReportOutput": ".report",
     "load_results": ".results", "SessionResults": ".results", "TrialResults": ".results",
-    "write_recording": ".rerun_log", "RecordingInfo": ".rerun_log",
+    "write_recording": ".rerun_log", "write_session_recording": ".rerun_log",
+    "RecordingInfo": ".rerun_log",
 }
 
 

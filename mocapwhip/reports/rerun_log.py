@@ -29,6 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -78,7 +79,11 @@ def simulated_points(sim: SimRecord, *, link_lengths: NDArray[np.float64] | None
             length = float(np.sum(dsum * rel) / denom) if denom > 0 else 0.05
             lengths = np.full(nq, length)
         else:
-            lengths = np.broadcast_to(np.asarray(link_lengths, float), (nq,))
+            given = np.asarray(link_lengths, float).reshape(-1)
+            if given.size not in (1, nq):
+                raise InputError(f"the whip has {given.size} links but the simulation has {nq} "
+                                 "joint angles (q1..qN); pass the WHIP.json it was run with")
+            lengths = np.broadcast_to(given, (nq,))
         pts = sim.handle[:, None, :] + np.cumsum(d * lengths[None, :, None], axis=1)
         resid = float(np.nanmean(np.sum((pts[:, -1] - sim.tip) ** 2, axis=1)))
         if best is None or resid < best[0]:
@@ -87,7 +92,7 @@ def simulated_points(sim: SimRecord, *, link_lengths: NDArray[np.float64] | None
     return np.concatenate([sim.handle[:, None, :], best[1]], axis=1)
 
 
-def _blueprint(prefixes: list[str], *, robot: list[bool]):
+def _blueprint(prefixes: list[str], *, robot: list[bool]) -> Any:
     """The default layout: per trial a 3-D view beside its time series (tabs per trial)."""
     import rerun.blueprint as rrb
 
@@ -234,7 +239,7 @@ def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
                          entities=MappingProxyType(entities), viewer=viewer)
 
 
-def _log_trial(rec, rr, trial: Trial, *, sim: SimRecord | None, robot: RobotRecord | None,
+def _log_trial(rec: Any, rr: Any, trial: Trial, *, sim: SimRecord | None, robot: RobotRecord | None,
                link_lengths: NDArray[np.float64] | None, offset: float, prefix: str,
                timeline_prefix: str, entities: dict[str, int]) -> None:
     """Send one trial's entities (names under ``prefix``, timelines named
@@ -308,7 +313,8 @@ def _log_trial(rec, rr, trial: Trial, *, sim: SimRecord | None, robot: RobotReco
             entities[f"{prefix}plots/robot/dq{i + 1}"] = robot.t.size
 
 
-def _log_sim(rec, rr, trial: Trial, sim: SimRecord, link_lengths, offset: float,
+def _log_sim(rec: Any, rr: Any, trial: Trial, sim: SimRecord,
+             link_lengths: NDArray[np.float64] | None, offset: float,
              entities: dict[str, int], *, prefix: str = "", timeline_prefix: str = "") -> None:
     # Keep at most about one simulated sample per trial frame (the viewer scrubs by frame).
     dt_trial = float(np.median(np.diff(trial.time))) if trial.n_frames > 1 else 0.01

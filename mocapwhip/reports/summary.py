@@ -23,8 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .results import (HIT_THRESHOLD_M, TIP_ERROR_LIMIT_M, RobotRecord, SimRecord, TrialResults,
-                      WhipRecord)
+from .results import HIT_THRESHOLD_M, TIP_ERROR_LIMIT_M, RobotRecord, TrialResults, WhipRecord
 
 __all__ = ["Fr3Limits", "fr3_limits", "TrialSummary", "summarize_trial", "tip_error_series",
            "robot_utilisation", "position_dependent_velocity_limits"]

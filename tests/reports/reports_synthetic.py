@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pytest
 
 from mocapwhip._io import write_json
 from mocapwhip.ingest.trial import PlaneMapping, Trial, write_trial

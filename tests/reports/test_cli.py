@@ -37,13 +37,14 @@ def test_report_cli_paths_and_bad_folder(tmp_path, rng, capsys):
 
 def test_view_cli(tmp_path, rng, capsys, monkeypatch):
     root = tmp_path / "r"
-    build_results(root, rng, parts=("ingest", "sims", "robot"))
+    build_results(root, rng, parts=("ingest", "sims", "robot", "whip"))
+    whip = root / "whip.json"
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     rrd = tmp_path / "o" / "t.rrd"
     rc = main(["view", str(root / "ingest" / "strike01.parquet"), "--sim",
                str(root / "sims" / "strike01.csv"), "--robot", str(root / "robot" / "strike01.csv"),
-               "--rrd", str(rrd), "--spawn"])
+               "--rrd", str(rrd), "--spawn", "--whip", str(whip), "--sim-offset", "0"])
     assert rc == 0 and rrd.stat().st_size > 10000
     out = capsys.readouterr().out
     assert "301 frames" in out
@@ -60,4 +61,14 @@ def test_view_cli_bad_input(tmp_path, rng, capsys):
     assert rc == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.csv" in err[0] and "missing columns" in err[0]
+    assert not (tmp_path / "t.rrd").exists()
+    build_results(root, rng, parts=("sims",))
+    whip = tmp_path / "whip20.json"
+    whip.write_text('{"n_links": 20, "link_length": 0.05}')
+    rc = main(["view", str(root / "ingest" / "strike01.parquet"), "--sim",
+               str(root / "sims" / "strike01.csv"), "--whip", str(whip),
+               "--rrd", str(tmp_path / "t.rrd")])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "20 links" in err[0] and "5 joint angles" in err[0]
     assert not (tmp_path / "t.rrd").exists()
