@@ -136,6 +136,9 @@ def test_cli_ingest_and_inspect(tmp_path: Path, rng: np.random.Generator,
     assert main(["inspect", str(good)]) == 0
     text = capsys.readouterr().out
     assert "frequency_hz     100.0" in text and "W02" in text and "handle" in text
+    assert main(["inspect", str(tmp_path / "o2" / "good.parquet")]) == 0
+    text = capsys.readouterr().out
+    assert "W02" in text and "link_2" in text and "100.0" in text
     assert main(["inspect", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and "line 21" in err[0]
