@@ -391,8 +391,11 @@ def _hitmap_section(res: SessionResults) -> Section:
         a, b = f"{eff_key}_prepare_strike", f"{eff_key}_strike"
         if both.any() and a in wide and b in wide:
             less = int((wide.loc[both, a] < wide.loc[both, b]).sum())
+            ratio = float(np.median(wide.loc[both, a].to_numpy(float)
+                                    / wide.loc[both, b].to_numpy(float)))
             text.append(f"Targets hit by both strategies: {int(both.sum())}; preparing and "
-                        f"striking needs less effort ({eff_key}) on {less} of them.")
+                        f"striking needs less effort ({eff_key}) on {less} of them; median "
+                        f"effort ratio (preparing and striking / striking only) {ratio:.4f}.")
         else:
             text.append("No target is hit by both strategies: effort cannot be compared.")
     return Section(id="hitmap", title="Hit map and effort maps", text=tuple(text),

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import base64
+
+import numpy as np
 from html.parser import HTMLParser
 
 class _Collect(HTMLParser):
@@ -90,3 +92,7 @@ def test_hitmap_figures_with_and_without_the_planning_module(results_dir, monkey
     assert rows["strike"][1:5] == ("20", "12", "0.500", "-0.600")
     assert rows["prepare_strike"][1:5] == ("20", "16", "0.600", "-0.600")
     assert "12 of them" in sec.text[0]
+    # synthetic efforts: (15 + 10 x - 5 z) / (20 + 10 x - 5 z) as lambda_rms = sqrt(J / 2000)
+    x, z = np.meshgrid([0.3, 0.4, 0.5], [-0.9, -0.8, -0.7, -0.6])
+    ratio = np.median(np.sqrt((15 + 10 * x - 5 * z) / (20 + 10 * x - 5 * z)))
+    assert f"ratio (preparing and striking / striking only) {ratio:.4f}" in sec.text[0]
