@@ -140,9 +140,13 @@ def smooth_recording(rec: Recording, *, max_gap_s: float = DEFAULT_MAX_GAP_S,
     dt = 1.0 / rec.frequency_hz
     max_gap_frames = int(np.floor(max_gap_s * rec.frequency_hz + 1e-9))
     z = np.asarray(rec.positions)
-    r_est, j_est = estimate_noise(z, dt)
-    r = np.full_like(r_est, measurement_std_m) if measurement_std_m is not None else r_est
-    j = np.full_like(j_est, jerk_std_m_s3) if jerk_std_m_s3 is not None else j_est
+    G = z.shape[1]
+    if jerk_std_m_s3 is not None:
+        j = np.full(G, float(jerk_std_m_s3))
+        r = np.full(G, float(measurement_std_m)) if measurement_std_m is not None else \
+            estimate_noise(z, dt)[0]
+    else:
+        r, j = estimate_noise(z, dt, measurement_std=measurement_std_m)
     res = kalman_rts(z, dt, measurement_std=r, jerk_std=j, max_gap_frames=max_gap_frames)
     settings = {
         "method": "Kalman filter + Rauch-Tung-Striebel smoother per coordinate",

@@ -116,7 +116,9 @@ def _third_difference(z: NDArray[np.float64], step: int) -> NDArray[np.float64]:
             - z[:n - 3 * step])
 
 
-def estimate_noise(z: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def estimate_noise(z: NDArray[np.float64], dt: float, *,
+                   measurement_std: NDArray[np.float64] | float | None = None
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Estimate measurement and jerk noise per group from the recorded samples.
 
     Parameters
@@ -125,6 +127,9 @@ def estimate_noise(z: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float6
         (n, G, C) samples (m), NaN where missing.
     dt
         Sampling interval (s).
+    measurement_std
+        (G,) or scalar measurement noise (m) to use instead of estimating it (the jerk noise is
+        then estimated for it).
 
     Returns
     -------
@@ -161,16 +166,22 @@ def estimate_noise(z: NDArray[np.float64], dt: float) -> tuple[NDArray[np.float6
         r[g] = max(float(s), MIN_MEASUREMENT_STD)
         ok[g] = True
     j = np.full(G, DEFAULT_JERK_STD)
+    if measurement_std is not None:
+        r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
     if ok.any():
         zw = _most_active_window(z[:, ok], ML_WINDOW_FRAMES)
-        r_ok = r[ok]
-        j_ok = estimate_jerk_ml(zw, dt, r_ok)
-        # Fast motion inflates the third differences: refine the measurement noise by
-        # likelihood too (over 0.25..1.6 times the MAD value), then the jerk once more.
-        rg = r_ok[:, None] * MEASUREMENT_FACTORS[None, :]
-        ll = noise_likelihood(zw, dt, rg, np.broadcast_to(j_ok[:, None], rg.shape))
-        r_ok = np.maximum(_argmax_log(ll, rg), MIN_MEASUREMENT_STD)
-        r[ok] = r_ok
+        if measurement_std is not None:
+            r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
+            r_ok = r[ok]
+        else:
+            r_ok = r[ok]
+            j_ok = estimate_jerk_ml(zw, dt, r_ok)
+            # Fast motion inflates the third differences: refine the measurement noise by
+            # likelihood too (over 0.25..1.6 times the MAD value), then the jerk once more.
+            rg = r_ok[:, None] * MEASUREMENT_FACTORS[None, :]
+            ll = noise_likelihood(zw, dt, rg, np.broadcast_to(j_ok[:, None], rg.shape))
+            r_ok = np.maximum(_argmax_log(ll, rg), MIN_MEASUREMENT_STD)
+            r[ok] = r_ok
         j[ok] = np.maximum(estimate_jerk_ml(zw, dt, r_ok), MIN_JERK_STD)
     return r, j
 

@@ -171,3 +171,15 @@ def test_bad_options(tmp_path: Path, rng: np.random.Generator) -> None:
         ingest_file(p, max_gap_s=-1.0)
     with pytest.raises(InputError, match="measurement noise"):
         ingest_file(p, measurement_std_m=0.0)
+
+
+def test_noise_overrides(tmp_path: Path, rng: np.random.Generator) -> None:
+    p, _ = _session_tsv(tmp_path, rng, n=300)
+    tr = ingest_file(p, measurement_std_m=0.002, jerk_std_m_s3=50.0)
+    pm = tr.metadata["smoothing"]["per_marker"]
+    assert all(v == {"measurement_std_m": 0.002, "jerk_std_m_s3": 50.0} for v in pm.values())
+    assert tr.metadata["smoothing"]["jerk_std_source"] == "given"
+    tr2 = ingest_file(p, measurement_std_m=0.002)
+    pm2 = tr2.metadata["smoothing"]["per_marker"]
+    assert all(v["measurement_std_m"] == 0.002 and v["jerk_std_m_s3"] >= 1.0
+               for v in pm2.values())
