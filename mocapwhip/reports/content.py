@@ -395,7 +395,7 @@ def _hitmap_section(res: SessionResults) -> Section:
                                     / wide.loc[both, b].to_numpy(float)))
             text.append(f"Targets hit by both strategies: {int(both.sum())}; preparing and "
                         f"striking needs less effort ({eff_key}) on {less} of them; median "
-                        f"effort ratio (preparing and striking / striking only) {ratio:.4f}.")
+                        f"effort ratio (preparing and striking / striking only) {ratio:.5g}.")
         else:
             text.append("No target is hit by both strategies: effort cannot be compared.")
     return Section(id="hitmap", title="Hit map and effort maps", text=tuple(text),

@@ -95,4 +95,4 @@ def test_hitmap_figures_with_and_without_the_planning_module(results_dir, monkey
     # synthetic efforts: (15 + 10 x - 5 z) / (20 + 10 x - 5 z) as lambda_rms = sqrt(J / 2000)
     x, z = np.meshgrid([0.3, 0.4, 0.5], [-0.9, -0.8, -0.7, -0.6])
     ratio = np.median(np.sqrt((15 + 10 * x - 5 * z) / (20 + 10 * x - 5 * z)))
-    assert f"ratio (preparing and striking / striking only) {ratio:.4f}" in sec.text[0]
+    assert f"ratio (preparing and striking / striking only) {ratio:.5g}" in sec.text[0]
