@@ -19,9 +19,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                     "summary per trial, identified whip, hit map, per-trial figures. Parts "
                     "missing from the folder are listed in the report instead of failing.")
     parser.add_argument("results", type=Path, metavar="RESULTS_DIR", help="results folder")
-    parser.add_argument("--html", type=Path, default=None,
+    parser.add_argument("--html", type=Path, default=None, metavar="FILE.html",
                         help="HTML file to write (default: RESULTS_DIR/report.html)")
-    parser.add_argument("--pdf", type=Path, default=None,
+    parser.add_argument("--pdf", type=Path, default=None, metavar="FILE.pdf",
                         help="PDF file to write (default: RESULTS_DIR/report.pdf)")
     parser.add_argument("--no-html", action="store_true", help="do not write the HTML report")
     parser.add_argument("--no-pdf", action="store_true", help="do not write the PDF report")

@@ -18,17 +18,17 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "view", help="rerun recording (.rrd) of a trial, its simulation and robot trajectory",
         description="Write a rerun recording of an ingested trial; optionally with the simulated "
                     "whip (SIM.csv) and the FR3 joint trajectory (ROBOT.csv).")
-    parser.add_argument("trial", type=Path, help="ingested trial (TRIAL.parquet)")
-    parser.add_argument("--sim", type=Path, default=None, help="SIM.csv of the trial")
-    parser.add_argument("--robot", type=Path, default=None,
+    parser.add_argument("trial", type=Path, metavar="TRIAL.parquet", help="ingested trial (TRIAL.parquet)")
+    parser.add_argument("--sim", type=Path, default=None, metavar="SIM.csv", help="SIM.csv of the trial")
+    parser.add_argument("--robot", type=Path, default=None, metavar="ROBOT.csv",
                         help="ROBOT.csv of the trial (ROBOT.json beside it is read too)")
-    parser.add_argument("--whip", type=Path, default=None,
+    parser.add_argument("--whip", type=Path, default=None, metavar="WHIP.json",
                         help="WHIP.json for the simulated whip's link lengths "
                              "(default: inferred from SIM.csv)")
     parser.add_argument("--sim-offset", type=float, default=0.3, metavar="M",
                         help="draw the simulated whip this far (m) beside the recorded one "
                              "along the motion plane's normal (default 0.3; 0 overlays)")
-    parser.add_argument("--rrd", type=Path, required=True, help="recording file to write")
+    parser.add_argument("--rrd", type=Path, required=True, metavar="OUT.rrd", help="recording file to write")
     parser.add_argument("--spawn", action="store_true",
                         help="open the rerun viewer on the recording when available")
     parser.set_defaults(func=run)
