@@ -218,7 +218,7 @@ def noise_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray
     q = np.asarray(jerk_std, dtype=float)
     K = r.shape[1]
     zz = np.repeat(z, K, axis=1)
-    f = _filter(zz, dt, r.reshape(-1), q.reshape(-1), max_gap_frames, 8192)
+    f = _filter(zz, dt, r.reshape(-1), q.reshape(-1), max_gap_frames, 2048)
     u, F = f["u"], f["F"]
     pred0 = np.zeros_like(f["innov"])
     pred0[1:] = u[:-1, ..., 0] + F[0, 1] * u[:-1, ..., 1] + F[0, 2] * u[:-1, ..., 2]
@@ -518,7 +518,7 @@ def _filter(z: NDArray[np.float64], dt: float, r: NDArray[np.float64], q: NDArra
 
 def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np.float64] | float,
                jerk_std: NDArray[np.float64] | float, max_gap_frames: int,
-               chunk: int = 8192) -> SmoothedSeries:
+               chunk: int = 2048) -> SmoothedSeries:
     """Kalman filter + RTS smoother of all series at once.
 
     Parameters
