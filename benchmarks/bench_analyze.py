@@ -54,6 +54,10 @@ def main(argv: list[str] | None = None) -> int:
           f"{'within' if total <= BUDGET_S else 'OVER'})")
     print(f"  resumed   median {base:8.2f} s  (baseline: every stage reused)")
     print(f"  ratio fresh / resumed: {total / base:.1f}x")
+    w = s.whip
+    if w.get("source") == "identified":
+        print(f"  identified k = {w['stiffness']:.5g} N m/rad, b = {w['damping']:.5g} N m s/rad; "
+              f"strategies: {', '.join(f'{t.name}={t.strategy}' for t in s.trials)}")
     return 0
 
 
