@@ -38,7 +38,7 @@ from .cost import CostSettings
 from .library import Library, load_library, sample_box, save_library, score_samples
 from .optimize import DefaultMethodSettings, METHODS, RESULT_FIELDS, StrikeResult, optimize_both
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem
-from .sweep import parallel_map, read_table, run_sweep
+from .sweep import SweepOutcome, parallel_map, read_table, run_sweep
 
 __all__ = [
     "DEFAULT_X_RANGE",
@@ -166,6 +166,36 @@ def _starts(libraries: Mapping[str, Library], j: int, n_starts: int,
     return {"strike": sx, "prepare_strike": px}, {"strike": sj, "prepare_strike": pj}
 
 
+def _with_neighbours(starts: tuple[dict[str, NDArray[np.float64]], dict[str, NDArray[np.float64]]],
+                     table: pd.DataFrame, ix: NDArray[np.intp], iz: NDArray[np.intp], j: int,
+                     xs_axis: NDArray[np.float64], zs_axis: NDArray[np.float64]
+                     ) -> tuple[dict[str, NDArray[np.float64]], dict[str, NDArray[np.float64]]]:
+    """Add the finished 4-neighbours' optima (J unknown for this target: NaN) to the starts."""
+    x_starts, j_starts = dict(starts[0]), dict(starts[1])
+    near = []
+    for dx, dz in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        a, b = ix[j] + dx, iz[j] + dz
+        if 0 <= a < xs_axis.size and 0 <= b < zs_axis.size:
+            near.append((xs_axis[a], zs_axis[b]))
+    if not near:
+        return starts
+    tx = table["target_x"].to_numpy(dtype=float)
+    tz = table["target_z"].to_numpy(dtype=float)
+    mask = np.zeros(len(table), dtype=bool)
+    for x, z in near:
+        mask |= np.isclose(tx, x, atol=1e-9) & np.isclose(tz, z, atol=1e-9)
+    rows = table[mask & table["hit"].astype(bool).to_numpy()]
+    for s in STRATEGIES:
+        sub = rows[rows["strategy"] == s]
+        if not len(sub):
+            continue
+        cols = [f"p_{n}" for n in PARAM_NAMES[s]]
+        extra = sub[cols].to_numpy(dtype=float)
+        x_starts[s] = np.vstack([x_starts[s], extra])
+        j_starts[s] = np.concatenate([j_starts[s], np.full(extra.shape[0], np.nan)])
+    return x_starts, j_starts
+
+
 @dataclass(frozen=True)
 class HitmapOutcome:
     """What :func:`run_hitmap` produced.
@@ -266,7 +296,6 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
                          "output folder", path=table_path)
     write_json(config_path, config)
 
-    starts_per_target: list[Any] = [None] * len(targets)
     done_keys: set[tuple[float, float]] = set()
     if resume and table_path.exists():
         old_table = read_table(table_path)
@@ -274,6 +303,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
             done_keys = {(round(float(a), 9), round(float(b), 9))
                          for a, b in zip(old_table["target_x"], old_table["target_z"])}
     remaining = [tuple(t) not in done_keys for t in np.round(targets, 9)]
+    libraries: dict[str, Library] = {}
     if method == "default" and any(remaining):
         libraries = {
             s: _library(out, StrikeProblem(s, simulator, bounds, settings), targets,
@@ -281,14 +311,42 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
                         workers=workers, scheduler=scheduler)
             for s in STRATEGIES
         }
-        starts_per_target = [_starts(libraries, j, default.n_starts, settings) if remaining[j]
-                             else None for j in range(len(targets))]
-    items = [((float(t[0]), float(t[1])), simulator, method, bounds, settings, default,
-              starts_per_target[j]) for j, t in enumerate(targets)]
+    # Two waves over a checkerboard: the second wave's targets also start from the optima that
+    # the first wave found for their four neighbours (warm starts; deterministic, so a resumed
+    # sweep gives the same table).
+    xs_axis = np.unique(targets[:, 0])
+    zs_axis = np.unique(targets[:, 1])
+    ix = np.searchsorted(xs_axis, targets[:, 0])
+    iz = np.searchsorted(zs_axis, targets[:, 1])
     keys = [(float(t[0]), float(t[1])) for t in targets]
-    outcome = run_sweep(_solve_target, items, keys=keys, key_columns=KEY_COLUMNS,
-                        out_path=table_path, workers=workers, scheduler=scheduler,
-                        resume=resume, stop_after=stop_after, desc="hit map")
+    computed = skipped = 0
+    outcome = None
+    for wave in (0, 1):
+        members = [j for j in range(len(targets)) if (ix[j] + iz[j]) % 2 == wave]
+        table = read_table(table_path) if table_path.exists() else None
+        items = []
+        for j in members:
+            starts = None
+            if libraries and remaining[j]:
+                starts = _starts(libraries, j, default.n_starts, settings)
+                if wave == 1 and table is not None and len(table):
+                    starts = _with_neighbours(starts, table, ix, iz, j, xs_axis, zs_axis)
+            items.append((keys[j], simulator, method, bounds, settings, default, starts))
+        left = None if stop_after is None else stop_after - computed
+        outcome = run_sweep(_solve_target, items, keys=[keys[j] for j in members],
+                            key_columns=KEY_COLUMNS, out_path=table_path, workers=workers,
+                            scheduler=scheduler, resume=resume or wave == 1, stop_after=left,
+                            desc=f"hit map ({wave + 1}/2)")
+        computed += outcome.computed
+        skipped += outcome.skipped
+        if not outcome.complete:
+            break
+    assert outcome is not None
+    final = read_table(table_path)
+    done = {(round(float(a), 9), round(float(b), 9))
+            for a, b in zip(final["target_x"], final["target_z"])} if len(final) else set()
+    complete = all((round(k[0], 9), round(k[1], 9)) in done for k in keys)
+    outcome = SweepOutcome(table=final, computed=computed, skipped=skipped, complete=complete)
     files: dict[str, Path] = {"table": table_path, "config": config_path}
     summary: dict[str, Any] = {}
     if outcome.complete:
@@ -330,7 +388,9 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, A
     Returns a JSON-ready dict: targets; per strategy the number of hits, the farthest hit (largest
     ``target_x``, and largest distance from the handle's rest position) and the highest hit
     (largest ``target_z``); the four categories' counts; on the common hits, on how many
-    preparing and striking needs less effort (``J_effort``) and the median effort ratio.
+    preparing and striking needs less effort (``J_effort``; also counted only when at least 1 %
+    less, since preparing and striking starts from the striking-only optimum and is at most
+    equal by construction) and the median and smallest effort ratio prepare/strike.
     """
     cats = categories(table)
     out: dict[str, Any] = {"targets": int(len(cats)), "hit_radius_m": hit_radius_m,
@@ -340,10 +400,10 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, A
         hits = sub[sub["hit"].astype(bool)]
         entry: dict[str, Any] = {"hits": int(len(hits))}
         if len(hits):
-            far = hits.loc[hits["target_x"].idxmax()]
+            far = hits.sort_values(["target_x", "target_z"]).iloc[-1]   # ties: the highest
             dist = np.hypot(hits["target_x"], hits["target_z"])
             farthest = hits.loc[dist.idxmax()]
-            high = hits.loc[hits["target_z"].idxmax()]
+            high = hits.sort_values(["target_z", "target_x"]).iloc[-1]  # ties: the farthest
             entry.update({
                 "farthest_x_hit": [float(far["target_x"]), float(far["target_z"])],
                 "farthest_from_handle_hit": [float(farthest["target_x"]),
@@ -362,10 +422,14 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, A
     if common.any():
         ratio = (ep[common] / es[common]).to_numpy(dtype=float)
         out["common_prepare_less_effort"] = int(np.sum(ratio < 1.0))
+        out["common_prepare_less_effort_by_1pct"] = int(np.sum(ratio < 0.99))
         out["common_effort_ratio_median"] = float(np.median(ratio))
+        out["common_effort_ratio_min"] = float(np.min(ratio))
     else:
         out["common_prepare_less_effort"] = 0
+        out["common_prepare_less_effort_by_1pct"] = 0
         out["common_effort_ratio_median"] = None
+        out["common_effort_ratio_min"] = None
     return out
 
 
@@ -383,8 +447,10 @@ def format_summary(summary: Mapping[str, Any]) -> str:
     lines.append("categories: " + ", ".join(f"{k} {v}" for k, v in summary["categories"].items()))
     if summary["common_hits"]:
         lines.append(f"common hits: {summary['common_hits']}; prepare_strike needs less effort "
-                     f"on {summary['common_prepare_less_effort']} (median effort ratio "
-                     f"{summary['common_effort_ratio_median']:.3f})")
+                     f"on {summary['common_prepare_less_effort']} (at least 1 % less on "
+                     f"{summary['common_prepare_less_effort_by_1pct']}; effort ratio "
+                     f"prepare/strike median {summary['common_effort_ratio_median']:.4f}, "
+                     f"smallest {summary['common_effort_ratio_min']:.4f})")
     else:
         lines.append("common hits: 0")
     return "\n".join(lines)

@@ -79,7 +79,7 @@ class DefaultMethodSettings:
         Seed of the Sobol sample.
     """
 
-    n_library: int = 256
+    n_library: int = 64
     n_starts: int = 1
     initial_mesh: float = 1.0 / 256.0
     mesh_tolerance: float = 1.0 / 4096.0
@@ -249,7 +249,8 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         Default method: start points, shape (k, N) (e.g. from a shared library); when omitted a
         library of ``default.n_library`` samples is simulated for this target alone.
     starts_J
-        ``J`` of each start point against this target if known (saves re-simulating it).
+        ``J`` of each start point against this target, NaN where unknown (then it is simulated
+        once). The ``default.n_starts`` best start points are refined.
     x0
         Pattern search: the start point, shape (N,) (default the centre of the box).
     default
@@ -293,17 +294,23 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
             raise InputError(f"starts must have shape (k, {lo.size}) for {problem.strategy}, "
                              f"got {candidates.shape}")
         known = None if starts_J is None else np.asarray(starts_J, dtype=float).reshape(-1)
+    if known is None:
+        known = np.full(candidates.shape[0], np.nan)
+    known = np.array(known, dtype=float).reshape(-1)
+    if known.shape != (candidates.shape[0],):
+        raise InputError(f"starts_J must have {candidates.shape[0]} values, got {known.size}")
+    units = np.clip((np.clip(candidates, lo, hi) - lo) / span, 0.0, 1.0)
+    for i in range(candidates.shape[0]):
+        if not np.isfinite(known[i]):          # unknown (e.g. a neighbour's optimum): simulate
+            known[i] = obj(units[i])
+        elif not np.allclose(obj.to_params(units[i]), candidates[i], rtol=0, atol=1e-12):
+            known[i] = obj(units[i])           # clipped into the box: its J is not the given one
+        elif obj.pending is None or known[i] < obj.pending[1]:
+            obj.pending = (np.array(candidates[i], dtype=float), float(known[i]))
     converged = False
-    for i, cand in enumerate(candidates):
-        u0 = np.clip((np.clip(cand, lo, hi) - lo) / span, 0.0, 1.0)
-        f0 = None
-        if known is not None and np.isfinite(known[i]) and np.allclose(obj.to_params(u0), cand,
-                                                                        rtol=0, atol=1e-12):
-            f0 = float(known[i])
-            if obj.best is None or f0 < obj.best.J:
-                obj.pending = (np.array(cand, dtype=float), f0)
-        res = pattern_search(obj, u0, lower=np.zeros(lo.size), upper=np.ones(lo.size), f0=f0,
-                             initial_mesh=default.initial_mesh,
+    for i in np.argsort(known, kind="stable")[:max(default.n_starts, 1)]:
+        res = pattern_search(obj, units[i], lower=np.zeros(lo.size), upper=np.ones(lo.size),
+                             f0=float(known[i]), initial_mesh=default.initial_mesh,
                              mesh_tolerance=default.mesh_tolerance,
                              max_evaluations=default.evaluations_per_start,
                              max_iterations=10**6, poll_order="success")
@@ -370,14 +377,13 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
                                          hit_radius_m=settings.hit_radius_m, return_costs=True)
             extra = default.n_library
         own = np.atleast_2d(np.asarray(own, dtype=float)).reshape(-1, 9)
-        own_j = np.full(own.shape[0], np.inf) if own_j is None else \
+        own_j = np.full(own.shape[0], np.nan) if own_j is None else \
             np.asarray(own_j, dtype=float).reshape(-1)
         cands = np.vstack([embedded[None, :], own])
         cands_j = np.concatenate([[strike.J], own_j])
-        order = np.argsort(cands_j, kind="stable")[:max(default.n_starts, 1)]
         prep = optimize_target(target, strategy="prepare_strike", simulator=sim,
                                method=method, bounds=bounds, settings=settings,
-                               starts=cands[order], starts_J=cands_j[order], default=default)
+                               starts=cands, starts_J=cands_j, default=default)
         if extra:
             prep = replace(prep, evaluations=prep.evaluations + int(extra))
     return strike, prep

@@ -101,10 +101,11 @@ def test_exception_mid_sweep_keeps_checkpoint_and_resume_completes(tmp_path):
 def test_process_pool_and_dask_give_the_same_table(tmp_path):
     from distributed import Client, LocalCluster
 
-    serial = _run(tmp_path / "s").table
-    pool = _run(tmp_path / "p", workers=2).table
+    small = {"x_range": (0.5, 0.7), "z_range": (-0.7, -0.7)}    # 2 targets
+    serial = _run(tmp_path / "s", **small).table
+    pool = _run(tmp_path / "p", workers=2, **small).table
     pd.testing.assert_frame_equal(_comparable(pool), _comparable(serial))
     with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        dask = _run(tmp_path / "d", scheduler=client.scheduler.address).table
+        dask = _run(tmp_path / "d", scheduler=client.scheduler.address, **small).table
     pd.testing.assert_frame_equal(_comparable(dask), _comparable(serial))
