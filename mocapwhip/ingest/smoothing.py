@@ -38,6 +38,8 @@ the most motion.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -371,6 +373,9 @@ def _solve_spd3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.fl
     return np.stack([x0, x1, x2], axis=-2)
 
 
+#: Size (frames x groups) from which kalman_rts shares the groups between threads.
+PARALLEL_MIN_GROUP_FRAMES = 200_000
+
 #: Frames per block of the covariance recursion (at least; grows as sqrt(n)).
 RICCATI_BLOCK = 256
 #: Up to this many frames the covariance recursion runs as a single block.
@@ -518,7 +523,7 @@ def _filter(z: NDArray[np.float64], dt: float, r: NDArray[np.float64], q: NDArra
 
 def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np.float64] | float,
                jerk_std: NDArray[np.float64] | float, max_gap_frames: int,
-               chunk: int = 2048) -> SmoothedSeries:
+               chunk: int = 2048, workers: int | None = None) -> SmoothedSeries:
     """Kalman filter + RTS smoother of all series at once.
 
     Parameters
@@ -536,6 +541,10 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
         Longest run of missing frames that is filled; longer gaps split segments and stay NaN.
     chunk
         Frames per block of the mean recursions (memory bound only; results do not depend on it).
+    workers
+        Threads sharing the groups (numpy releases the GIL in its array loops); default: up to
+        2, one per CPU, when the problem is large enough to gain from it. Results do not depend
+        on it (the groups are independent).
 
     Returns
     -------
@@ -551,8 +560,25 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
     q = np.broadcast_to(np.asarray(jerk_std, dtype=float), (G,)).copy()
     if np.any(~(r > 0)) or np.any(~(q > 0)):
         raise ValueError("measurement_std and jerk_std must be positive")
+    if workers is None:
+        workers = min(2, os.cpu_count() or 1) if z.shape[0] * G >= PARALLEL_MIN_GROUP_FRAMES else 1
+    workers = max(1, min(int(workers), G))
+    if workers > 1:
+        parts = np.array_split(np.arange(G), workers)
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            outs = list(pool.map(lambda ix: _kalman_rts(z[:, ix], dt, r[ix], q[ix],
+                                                        int(max_gap_frames), chunk), parts))
+        cat = {name: np.concatenate([getattr(o, name) for o in outs], axis=1)
+               for name in ("position", "velocity", "acceleration", "filled", "unfilled")}
+        return SmoothedSeries(**cat, measurement_std=r, jerk_std=q)
+    return _kalman_rts(z, dt, r, q, int(max_gap_frames), chunk)
+
+
+def _kalman_rts(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
+                q: NDArray[np.float64], max_gap_frames: int, chunk: int) -> SmoothedSeries:
+    """:func:`kalman_rts` on one set of groups (validated arguments)."""
     f = _filter(z, dt, r, q, int(max_gap_frames), chunk)
-    n, C, F = f["n"], f["C"], f["F"]
+    n, G, C, F = f["n"], f["G"], f["C"], f["F"]
     obs, active, start, end = f["obs"], f["active"], f["start"], f["end"]
     u, zref, Pp_all, K_all, chunk = f["u"], f["zref"], f["Pp_all"], f["K_all"], f["chunk"]
     # --- RTS smoother on deviations w_t = x_s[t] - x_f[t]:  w_t = C_t (w_{t+1} + e_t), with

@@ -178,3 +178,14 @@ def test_estimated_noise_is_near_optimal(rng: np.random.Generator) -> None:
     # the RMSE-optimal level is a few times lower, so "close" is within 50 %.
     assert np.all(ours <= 1.5 * best)
     assert j[2] > 1.5 * max(j[0], j[1])  # the fast marker gets more process noise
+
+
+def test_threads_do_not_change_results(rng: np.random.Generator) -> None:
+    truth = smooth_paths(800, 5, FREQ, rng)
+    z = _with_gaps(truth, rng, 0.001, 6, 25)
+    kw = dict(measurement_std=np.linspace(0.001, 0.002, 5), jerk_std=np.linspace(20, 900, 5),
+              max_gap_frames=20)
+    one = kalman_rts(z, DT, workers=1, **kw)
+    two = kalman_rts(z, DT, workers=2, **kw)
+    for name in ("position", "velocity", "acceleration", "filled", "unfilled"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
