@@ -49,14 +49,14 @@ from typing import Any, Literal
 import numpy as np
 
 from . import __version__
-from ._io import atomic_path, read_json, write_json
+from ._io import read_json, write_json
 from .errors import InputError, MocapwhipError, RobotLimitError
 from .progress import progress
 
 __all__ = [
     "HitmapMode", "StageOutcome", "TrialOutcome", "SessionSummary", "analyze",
-    "default_session_dir", "find_session_files", "STAGES", "HIT_THRESHOLD_M",
-    "TIP_ERROR_LIMIT_M",
+    "default_session_dir", "find_session_files", "closest_approach", "StageUnavailable",
+    "STAGES", "HIT_THRESHOLD_M", "TIP_ERROR_LIMIT_M",
 ]
 
 HitmapMode = Literal["none", "coarse", "full"]
@@ -400,11 +400,7 @@ def _simulate(params: Any, path: Any, t: np.ndarray) -> Any:
 
 
 def _write_sim(path: Path, sim: Any) -> Path:
-    try:
-        from .whip.files import write_sim_csv as writer
-    except ImportError:
-        writer = write_sim_csv
-    return writer(path, sim)
+    return _import("mocapwhip.whip.files", "the whip model").write_sim_csv(path, sim)
 
 
 def _retarget(fit_json: Path, out_csv: Path, *, target_rel: tuple[float, float] | None,
@@ -501,18 +497,6 @@ def closest_approach(t: np.ndarray, tip: np.ndarray, target: Sequence[float]
     d = np.linalg.norm(a + s[:, None] * ab - c, axis=1)
     i = int(np.argmin(d))
     return float(d[i]), float(t[i] + s[i] * (t[i + 1] - t[i]))
-
-
-def write_sim_csv(path: Path, sim: Any) -> Path:
-    """Write a simulation as SIM.csv: ``t, handle_x, handle_z, tip_x, tip_z, lambda_x,
-    lambda_z, q1..qN`` (s, m, N, rad), full precision."""
-    q = np.asarray(sim.q)
-    cols = np.column_stack([sim.t, sim.handle, sim.tip, sim.lam, q])
-    head = ",".join(["t", "handle_x", "handle_z", "tip_x", "tip_z", "lambda_x", "lambda_z"]
-                    + [f"q{j}" for j in range(1, q.shape[1] + 1)])
-    with atomic_path(path) as tmp:
-        np.savetxt(tmp, cols, delimiter=",", header=head, comments="", fmt="%.10g")
-    return path
 
 
 def _stderr_log(msg: str) -> None:
@@ -672,7 +656,7 @@ def analyze(input_dir: str | Path | None, out_dir: str | Path, *, hitmap: Hitmap
     t0 = time.perf_counter()
     whip_json: Path | None = None
     whip_info: dict[str, Any] = {}
-    say(f"[3/7] identify: whip stiffness and damping against the recorded tips")
+    say("[3/7] identify: whip stiffness and damping against the recorded tips")
     status, msg, n_new, n_old = "done", "", 0, 0
     if not loaded:
         status, msg = "skipped", "no ingested trials"
@@ -697,8 +681,9 @@ def analyze(input_dir: str | Path | None, out_dir: str | Path, *, hitmap: Hitmap
                     rows[nm]["tip_error_mean_m"] = _finite(entry.get("tip_error_mean_m"))
                     pf = entry.get("passes_5cm")
                     rows[nm]["passes_5cm"] = None if pf is None else bool(pf)
-            msg = (f"k = {whip_info.get('stiffness')} N m/rad, b = {whip_info.get('damping')} "
-                   f"N m s/rad")
+            msg = (f"k = {_fmt_value(whip_info.get('stiffness'))} N m/rad, "
+                   f"b = {_fmt_value(whip_info.get('damping'))} N m s/rad, mean tip error "
+                   f"{_fmt_value(whip_info.get('tip_error_mean_m'), 1000.0)} mm")
             status = "reused" if n_new == 0 else "done"
         except StageUnavailable as exc:
             status, msg = "unavailable", str(exc) + "; the whip model's defaults are used"
@@ -895,6 +880,14 @@ def analyze(input_dir: str | Path | None, out_dir: str | Path, *, hitmap: Hitmap
                        time.perf_counter() - t_start, hitmap)
     _write_session(out, summary, ledger)
     return summary
+
+
+def _fmt_value(v: Any, scale: float = 1.0) -> str:
+    """A scalar with 4 significant digits, a per-joint list as its range, else ``n/a``."""
+    if isinstance(v, (list, tuple)) and v:
+        return f"{min(v) * scale:.4g}..{max(v) * scale:.4g}"
+    f = _finite(v)
+    return "n/a" if f is None else f"{f * scale:.4g}"
 
 
 def _scalar(v: Any) -> Any:

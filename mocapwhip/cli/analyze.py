@@ -41,6 +41,12 @@ def _fmt_m(v: float | None, unit: str = "cm", scale: float = 100.0) -> str:
     return "n/a" if v is None else f"{v * scale:.1f} {unit}"
 
 
+def _fmt_num(v: Any) -> str:
+    if isinstance(v, (list, tuple)) and v:           # tapered: per-joint values
+        return f"{min(v):.4g}..{max(v):.4g}"
+    return "n/a" if v is None else f"{float(v):.4g}"
+
+
 def render(summary: Any) -> str:
     """The end-of-run summary: where the report is, the strategy per trial, the 5 cm check."""
     lines = [f"session: {summary.input_dir}", f"results: {summary.out_dir}"]
@@ -48,7 +54,8 @@ def render(summary: Any) -> str:
     if w.get("source") == "identified":
         check = w.get("passes_5cm")
         lines.append(
-            f"whip: k = {w.get('stiffness'):.4g} N m/rad, b = {w.get('damping'):.4g} N m s/rad "
+            f"whip: k = {_fmt_num(w.get('stiffness'))} N m/rad, "
+            f"b = {_fmt_num(w.get('damping'))} N m s/rad "
             f"(identified); mean tip error {_fmt_m(w.get('tip_error_mean_m'))}: "
             f"{'passes' if check else 'FAILS'} the 5 cm check")
     else:

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._io import write_json
-from ..minjerk import PARAM_NAMES, MinJerkPath, path_from_params
+from ..minjerk import MinJerkPath, path_from_params
 from .arm import ArmGeometry, arm_points
 from .writers import write_c3d, write_qtm_tsv
 
@@ -490,7 +490,3 @@ def generate_sample_session(out_dir: str | Path, *, session: SessionSpec | None 
     trials = make_session(session, simulate=simulate, progress=progress)
     return write_session(out_dir, trials, session)
 
-
-def trial_param_names(strategy: str) -> tuple[str, ...]:
-    """The parameter names of a strategy (re-exported for the truth file's readers)."""
-    return PARAM_NAMES[strategy]
