@@ -55,7 +55,7 @@ __all__ = [
 ]
 
 #: Default grid (m): see docs/planning.md for how it was chosen.
-DEFAULT_X_RANGE = (0.3, 0.7)
+DEFAULT_X_RANGE = (0.3, 0.8)
 DEFAULT_Z_RANGE = (-0.9, -0.6)
 DEFAULT_STEP = 0.05
 

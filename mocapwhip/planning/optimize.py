@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +36,7 @@ from .._io import read_json, write_json
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES
 from .cost import CostSettings, StrikeCost
-from .library import sample_box, score_samples, Library
+from .library import Library, sample_box, score_samples
 from .patternsearch import pattern_search
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem, canonical_strategy, \
     embed_strike

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mocapwhip.minjerk import strike_path
-from mocapwhip.planning.cost import CostSettings, strike_cost
+from mocapwhip.planning.cost import CostSettings
 from mocapwhip.planning.optimize import optimize_both, DefaultMethodSettings
 from mocapwhip.planning.problem import EngineSimulator, StrikeProblem
 
