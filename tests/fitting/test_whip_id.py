@@ -270,6 +270,29 @@ def test_extreme_parameters_recovered_per_trial(rng: np.random.Generator) -> Non
     assert res.per_trial and len(res.trials) == 2
 
 
+def test_corners_of_the_ranges_on_the_default_whip(rng: np.random.Generator) -> None:
+    """20-link default whip at (k, b) = (0.01, 0.001) and (0.5, 0.05), each trial on its own,
+    with every link marker's error in the objective (from the tip alone, k = 0.01 has a
+    standard error of about 9 % on a 1.6 s trial)."""
+    cases = {"low": (0.01, 0.001), "high": (0.5, 0.05)}
+    trials = []
+    for name, (k, b) in cases.items():
+        t, h, links = simulated_points(WhipParams(stiffness=k, damping=b), handle_path())
+        trials.append(marker_trial(name, t, h, links, rng))
+    res = identify_whip(trials, params=WhipParams(), per_trial=True, link_weight=1.0)
+    for name, (k, b) in cases.items():
+        assert res.estimates[f"{name}/stiffness"] == pytest.approx(k, rel=0.10)
+        assert res.estimates[f"{name}/damping"] == pytest.approx(b, rel=0.10)
+        assert 0 < res.stderr[f"{name}/stiffness"] < 0.05 * k
+    assert res.tip_error_mean_m < 0.005
+    data = res.to_dict()
+    assert [tr["stiffness"] for tr in data["trials"]] == pytest.approx(
+        [res.estimates["low/stiffness"], res.estimates["high/stiffness"]])
+    # the whip written for simulate is the geometric mean of the per-trial values
+    assert res.params.k[0] == pytest.approx(np.sqrt(res.estimates["low/stiffness"]
+                                                    * res.estimates["high/stiffness"]))
+
+
 def test_structurally_different_whip_reports_its_real_error(rng: np.random.Generator) -> None:
     """Strongly tapered masses and stiffness, fitted with the uniform 20-link defaults: the error
     reported is the real one (re-simulated independently) and larger than the noise floor."""
