@@ -16,8 +16,12 @@ joint torques ``tau = -k q - b q'`` mapped by the difference matrix ``T`` (``q =
 
 Integrator: the two-stage, L-stable, stiffly accurate SDIRK method of order 2
 (``gamma = 1 - 1/sqrt(2)``) with a fixed step ``h``. Each stage is solved for the stage velocity by
-a fixed number of full Newton iterations (Jacobian by CasADi AD). Damping up to 0.05 N m s/rad on
-10 g links makes the joint modes very stiff; the L-stable scheme damps them instead of ringing.
+three simplified Newton iterations with the matrix
+``W = M(phi_p) + gamma h T^T B T + (gamma h)^2 (T^T K T + diag(gravity and handle terms))`` at the
+predictor, LU-factored once per stage: the stiff linear joint forces are treated exactly, the
+Coriolis and ``dM/dphi`` terms (small over one step) are left to the iterations. Damping up to
+0.05 N m s/rad on 10 g links makes the joint modes very stiff; the L-stable scheme damps them
+instead of ringing.
 
 Derivatives: the converged stage equations ``R(Omega; C, a, k, b) = 0`` are differentiated by
 CasADi (exact AD of the residual) and chained through the steps by the implicit function theorem
@@ -25,7 +29,8 @@ CasADi (exact AD of the residual) and chained through the steps by the implicit 
 to the initial state, the handle accelerations at the stage times, k and b.
 
 The CasADi functions are built once per whip structure (N, lengths, masses, inertias, g, h) and
-cached in memory; building takes well under a second.
+cached in memory (well under a second); with ``compile=True`` the step and the stage derivatives
+are generated to C, compiled once per structure and cached on disk (see :func:`rollout`).
 """
 
 from __future__ import annotations
