@@ -550,6 +550,7 @@ def analyze(input_dir: str | Path | None, out_dir: str | Path, *, hitmap: Hitmap
             raise InputError(f"no such trial(s) in the session: {', '.join(unknown)}",
                              path=src_dir)
         files = {k: v for k, v in files.items() if k in set(trials)}
+        notes = [n for n in notes if n.split(".", 1)[0] in files]
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
