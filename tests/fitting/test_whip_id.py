@@ -293,6 +293,25 @@ def test_corners_of_the_ranges_on_the_default_whip(rng: np.random.Generator) -> 
                                                     * res.estimates["high/stiffness"]))
 
 
+def test_linear_taper_recovered(rng: np.random.Generator) -> None:
+    """k tapering 0.3 -> 0.05 and b 0.02 -> 0.005 along the 20 joints: ``taper`` recovers the
+    four end values within 10 %; the uniform model on the same trial shows a larger error."""
+    true = WhipParams(stiffness=list(np.linspace(0.3, 0.05, 20)),
+                      damping=list(np.linspace(0.02, 0.005, 20)))
+    t, h, links = simulated_points(true, handle_path())
+    tr = marker_trial("tapered_kb", t, h, links, rng)
+    res = identify_whip([tr], free=("stiffness", "damping", "taper"), link_weight=1.0)
+    expect = {"stiffness_base": 0.3, "stiffness_tip": 0.05, "damping_base": 0.02,
+              "damping_tip": 0.005}
+    for key, value in expect.items():
+        assert res.estimates[key] == pytest.approx(value, rel=0.10)
+        assert res.stderr[key] > 0
+    np.testing.assert_allclose(res.params.k, np.linspace(res.estimates["stiffness_base"],
+                                                         res.estimates["stiffness_tip"], 20))
+    uniform = identify_whip([tr], link_weight=1.0)
+    assert uniform.tip_error_mean_m > res.tip_error_mean_m + 0.001
+
+
 def test_structurally_different_whip_reports_its_real_error(rng: np.random.Generator) -> None:
     """Strongly tapered masses and stiffness, fitted with the uniform 20-link defaults: the error
     reported is the real one (re-simulated independently) and larger than the noise floor."""
