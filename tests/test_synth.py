@@ -259,7 +259,11 @@ def test_sample_session_matches_its_truth() -> None:
     assert {t["strategy"] for t in truth["trials"]} == {"strike", "prepare_strike"}
     assert len({tuple(t["target_xz_m"]) for t in truth["trials"]}) >= 3
     for tt in truth["trials"]:
-        header, names, frames, mm, _ = read_tsv(SAMPLE / f"{tt['name']}.tsv")
+        header, names, frames, mm, raw = read_tsv(SAMPLE / f"{tt['name']}.tsv")
+        # the missing-data style of the truth file, and only that one
+        zero, nan = b"\t0.000\t0.000\t0.000", b"\tnan\tnan\tnan"
+        used, other = (zero, nan) if tt["missing_style"] == "zero" else (nan, zero)
+        assert raw.count(used) > 0 and raw.count(other) == 0
         assert header["FREQUENCY"] == ["100"] and len(frames) == tt["n_frames"]
         t = (frames - 1) / 100.0
         path = path_from_params(tt["strategy"], tt["params"], t0=tt["t0_s"])
