@@ -16,13 +16,15 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "fit", help="fit minimum-jerk handle paths (striking only / preparing and striking)",
         description="Fit the striking-only and the preparing-and-striking minimum-jerk models to "
                     "a trial's handle path in the motion plane, choose one by BIC, write FIT.json.")
-    parser.add_argument("trial", type=Path, help="ingested trial (TRIAL.parquet, TRIAL.json beside it)")
-    parser.add_argument("--marker", default="handle",
+    parser.add_argument("trial", type=Path, metavar="TRIAL.parquet",
+                        help="ingested trial (TRIAL.parquet, TRIAL.json beside it)")
+    parser.add_argument("--marker", default="handle", metavar="M",
                         help="role or marker name of the handle (default: handle)")
-    parser.add_argument("--out", type=Path, required=True, help="FIT.json to write")
-    parser.add_argument("--noise-m", type=float, default=None,
+    parser.add_argument("--out", type=Path, required=True, metavar="FIT.json",
+                        help="FIT.json to write")
+    parser.add_argument("--noise-m", type=float, default=None, metavar="M",
                         help="marker noise (m) for the BIC; estimated from the raw samples if omitted")
-    parser.add_argument("--bic-threshold", type=float, default=10.0,
+    parser.add_argument("--bic-threshold", type=float, default=10.0, metavar="DELTA",
                         help="BIC difference needed to choose prepare_strike (default: 10)")
     parser.set_defaults(func=run)
     return parser
@@ -32,7 +34,10 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..fitting.minjerk_fit import fit_handle, write_fit
     from ..ingest.trial import read_trial
+    from ..whip.paths import check_input_file, check_output_path
 
+    check_input_file(args.trial)
+    check_output_path(args.out, inputs=(args.trial, args.trial.with_suffix(".json")))
     trial = read_trial(args.trial)
     options: dict[str, Any] = {"bic_threshold": args.bic_threshold}
     if args.noise_m is not None:

@@ -57,8 +57,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..robot.export import retarget_file
+    from ..robot.export import check_robot_outputs, retarget_file
 
+    check_robot_outputs(args.out, inputs=(args.input, args.whip))
     whip = None
     if args.whip is not None:
         from ..whip import load_whip

@@ -17,12 +17,15 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         description="Simulate an N-link planar whip whose handle follows HANDLE.csv (t,x,z) and "
                     "write SIM.csv: t, handle_x, handle_z, tip_x, tip_z, lambda_x, lambda_z, "
                     "q1..qN (s, m, N, rad).")
-    parser.add_argument("--handle", type=Path, required=True, help="HANDLE.csv with columns t,x,z")
-    parser.add_argument("--whip", type=Path, required=True, help="WHIP.json whip model")
-    parser.add_argument("--out", type=Path, required=True, help="SIM.csv to write")
-    parser.add_argument("--dt", type=float, default=0.001,
+    parser.add_argument("--handle", type=Path, required=True, metavar="HANDLE.csv",
+                        help="handle path: CSV with columns t,x,z (s, m)")
+    parser.add_argument("--whip", type=Path, required=True, metavar="WHIP.json",
+                        help="whip model (see docs/whip.md)")
+    parser.add_argument("--out", type=Path, required=True, metavar="SIM.csv",
+                        help="SIM.csv to write")
+    parser.add_argument("--dt", type=float, default=0.001, metavar="S",
                         help="output spacing in s (default: 0.001)")
-    parser.add_argument("--t-end", type=float, default=None,
+    parser.add_argument("--t-end", type=float, default=None, metavar="T",
                         help="last output time in s (default: the last handle sample)")
     parser.set_defaults(func=run)
     return parser

@@ -65,7 +65,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 from scipy.signal import find_peaks, savgol_coeffs
 
-from .._io import read_json, write_json
+from .._io import write_json
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES, MinJerkPath, Strategy, path_from_params
 from ._blas import single_threaded_blas
@@ -770,6 +770,8 @@ def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = N
     InputError
         Too few recorded samples, no movement, or shapes that do not match.
     """
+    if not math.isfinite(bic_threshold):
+        raise InputError(f"bic_threshold must be a finite number, got {bic_threshold}")
     t, raw = _check_path_arrays(t, xz_raw, "xz_raw")
     keep = np.ones(t.size, dtype=bool)
     if window_s is not None:
@@ -969,8 +971,18 @@ def _replace_t0(f: ModelFit, t0: float) -> ModelFit:
 
 
 def write_fit(path: str | Path, fit: HandleFit) -> Path:
-    """Write ``fit`` as FIT.json (atomically); return the path."""
-    return write_json(path, fit_to_dict(fit))
+    """Write ``fit`` as FIT.json (atomically); return the path.
+
+    Raises
+    ------
+    InputError
+        When ``path`` is a folder or cannot be written (nothing is left behind).
+    """
+    from ..whip.paths import check_output_path, output_errors
+
+    check_output_path(path)
+    with output_errors(path):
+        return write_json(path, fit_to_dict(fit))
 
 
 def read_fit(path: str | Path) -> HandleFit:
@@ -979,7 +991,9 @@ def read_fit(path: str | Path) -> HandleFit:
     ``read_fit(p).path`` is the chosen :class:`~mocapwhip.minjerk.MinJerkPath` (absolute times),
     ``read_fit(p).t0`` its onset (s), ``read_fit(p).model`` the chosen strategy.
     """
-    data = read_json(path)
+    from ..whip.paths import read_json_input
+
+    data = read_json_input(path, what="FIT.json")
     if not isinstance(data, Mapping):
         raise InputError("not a valid FIT.json: expected a JSON object", path=path)
     return fit_from_dict(data, path=path)

@@ -30,9 +30,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._io import read_json, write_json, write_text
+from .._io import atomic_path, to_jsonable, write_text
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, path_from_params
+from ..whip.paths import check_input_file, check_output_path, output_errors, read_json_input
 from . import fr3
 from .retarget import (
     DEFAULT_ANCHOR,
@@ -58,10 +59,15 @@ def json_path_for(csv_path: str | Path) -> Path:
 
 def write_robot_csv(traj: RobotTrajectory, path: str | Path) -> Path:
     """Write ROBOT.csv (``t, q1..q7, dq1..dq7``, full precision) atomically."""
+    with output_errors(path):
+        return write_text(path, _robot_csv_text(traj))
+
+
+def _robot_csv_text(traj: RobotTrajectory) -> str:
     data = np.column_stack([traj.t, traj.q, traj.dq]).tolist()
     lines = [",".join(CSV_COLUMNS)]
     lines.extend(",".join(map(repr, row)) for row in data)
-    return write_text(path, "\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def read_robot_csv(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.float64],
@@ -161,10 +167,33 @@ def export_trajectory(traj: RobotTrajectory, csv_path: str | Path, *,
                         "the FR3 will abort this motion")
     csv_path = Path(csv_path)
     json_path = json_path_for(csv_path)
-    write_robot_csv(traj, csv_path)
-    write_json(json_path, robot_json(traj, source=source,
-                                     exported_with_violations=violation is not None))
+    check_robot_outputs(csv_path)
+    doc = robot_json(traj, source=source, exported_with_violations=violation is not None)
+    json_text = json.dumps(to_jsonable(doc), indent=2, allow_nan=False) + "\n"
+    # Both files or neither: the CSV is renamed into place only after the JSON was.
+    with output_errors(csv_path), atomic_path(csv_path) as tmp_csv:
+        tmp_csv.write_text(_robot_csv_text(traj), encoding="utf-8")
+        with output_errors(json_path), atomic_path(json_path) as tmp_json:
+            tmp_json.write_text(json_text, encoding="utf-8")
     return ExportResult(csv_path, json_path, traj, tuple(warnings))
+
+
+def check_robot_outputs(csv_path: str | Path, *,
+                        inputs: tuple[str | Path | None, ...] = ()) -> None:
+    """Check that ROBOT.csv and the ROBOT.json beside it can be written.
+
+    Raises
+    ------
+    InputError
+        When ``csv_path`` ends in ``.json`` (the two files would be one), either file is a
+        folder or one of ``inputs``, or the folder cannot hold files.
+    """
+    csv_path = Path(csv_path)
+    if csv_path.suffix.lower() == ".json":
+        raise InputError("ROBOT.csv must not end in .json: ROBOT.json is written beside it "
+                         "with the same stem", path=csv_path)
+    check_output_path(csv_path, inputs=inputs)
+    check_output_path(json_path_for(csv_path), inputs=inputs)
 
 
 @dataclass(frozen=True)
@@ -217,14 +246,17 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
         The marker's smoothed path in the trial's motion plane, as a :class:`SampledHandlePath`;
         the rest position is its first sample.
     """
-    path = Path(path)
-    if not path.exists():
-        raise InputError("file not found", path=path)
+    path = check_input_file(path)
     if path.suffix.lower() == ".parquet":
         from ..ingest.trial import read_trial
 
         trial = read_trial(path)
-        j = trial.marker_index(marker)
+        try:
+            j = trial.marker_index(marker)
+        except InputError as exc:
+            if exc.path is not None:
+                raise
+            raise InputError(exc.problem, path=path) from None
         pos = trial.plane.to_plane(trial.positions[:, j, :])
         vel = trial.plane.vectors_to_plane(trial.velocities[:, j, :])
         acc = trial.plane.vectors_to_plane(trial.accelerations[:, j, :])
@@ -235,7 +267,7 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
         rest = (float(pos[0, 0]), float(pos[0, 1]))
         return LoadedHandle(hp, rest, None, {"file": str(path), "kind": "trial",
                                              "trial": trial.name, "marker": marker})
-    doc = read_json(path)
+    doc = read_json_input(path, what="FIT.json or RESULT.json")
     if not isinstance(doc, dict):
         raise InputError("expected a JSON object", path=path)
     if "model" in doc:
@@ -312,6 +344,7 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
     if Path(input_path).resolve() in (out_csv.resolve(), json_path_for(out_csv).resolve()):
         raise InputError(f"--out {out_csv} would overwrite the input (ROBOT.json goes beside "
                          "the CSV with the same stem); choose another name", path=input_path)
+    check_robot_outputs(out_csv, inputs=(input_path,))
     loaded = load_handle(input_path, marker=marker)
     try:
         traj = retarget_within_limits(loaded.path, slow_down=slow_down_to_limits,

@@ -403,6 +403,7 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
     for name, val, ok in (("scale", scale, scale > 0), ("tool_offset", tool_offset,
                           tool_offset >= 0), ("rest_s", rest_s, rest_s >= 0),
                           ("hold_s", hold_s, hold_s >= 0),
+                          ("tool_pitch", tool_pitch, abs(tool_pitch) <= math.pi),
                           ("time_scale", time_scale, time_scale >= 1.0)):
         if not (np.isfinite(val) and ok):
             raise InputError(f"{name} out of range: {val!r}")

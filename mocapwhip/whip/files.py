@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from .._io import atomic_path
 from ..errors import InputError
 from .params import load_whip
+from .paths import check_input_file, check_output_path, output_errors
 from .simulate import WhipSimulation, simulate
 
 __all__ = ["HandleSamples", "read_handle_csv", "write_sim_csv", "sim_columns", "simulate_files"]
@@ -47,13 +48,19 @@ def read_handle_csv(path: str | os.PathLike[str]) -> HandleSamples:
         Missing file or columns, non-numeric or non-finite values, or time not strictly
         increasing (with the file and line).
     """
+    check_input_file(path)
     try:
         df = pd.read_csv(path, skipinitialspace=True)
-    except FileNotFoundError:
-        raise InputError("file not found", path=path) from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError:
+        raise InputError("not a HANDLE.csv: binary or non-UTF-8 content", path=path) from None
+    except pd.errors.EmptyDataError:
+        raise InputError("empty file; expected a HANDLE.csv with columns t,x,z",
+                         path=path) from None
+    except pd.errors.ParserError as exc:
         raise InputError(f"not a readable CSV file ({str(exc).strip().splitlines()[0]})",
                          path=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in ("t", "x", "z") if c not in df.columns]
     if missing:
@@ -64,7 +71,9 @@ def read_handle_csv(path: str | os.PathLike[str]) -> HandleSamples:
         values = pd.to_numeric(df[name], errors="coerce").to_numpy(dtype=float)
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
-            raise InputError(f"column {name}: {df[name].iloc[bad[0]]!r} is not a finite number",
+            raw = df[name].iloc[bad[0]]
+            shown = f"{float(raw):g}" if isinstance(raw, (int, float, np.number)) else repr(raw)
+            raise InputError(f"column {name}: {shown} is not a finite number",
                              path=path, line=int(bad[0]) + 2)
         cols[name] = values
     t = cols["t"]
@@ -73,8 +82,8 @@ def read_handle_csv(path: str | os.PathLike[str]) -> HandleSamples:
     d = np.diff(t)
     if np.any(d <= 0):
         i = int(np.flatnonzero(d <= 0)[0]) + 1
-        raise InputError(f"time must be strictly increasing: t = {t[i]!r} follows {t[i - 1]!r}",
-                         path=path, line=i + 2)
+        raise InputError(f"time must be strictly increasing: t = {t[i]:g} s follows "
+                         f"{t[i - 1]:g} s", path=path, line=i + 2)
     return HandleSamples(t=t, x=cols["x"], z=cols["z"])
 
 
@@ -88,7 +97,7 @@ def write_sim_csv(path: str | os.PathLike[str], sim: WhipSimulation) -> Path:
     """Write SIM.csv atomically and return its path."""
     data = np.column_stack([sim.t, sim.handle, sim.tip, sim.lam, sim.q])
     df = pd.DataFrame(data, columns=sim_columns(sim.q.shape[1]))
-    with atomic_path(path) as tmp:
+    with output_errors(path), atomic_path(path) as tmp:
         df.to_csv(tmp, index=False, float_format="%.9g")
     return Path(path)
 
@@ -107,6 +116,7 @@ def simulate_files(handle_csv: str | os.PathLike[str], whip_json: str | os.PathL
     """
     if not (math.isfinite(dt) and dt > 0):
         raise InputError(f"--dt must be a positive number of seconds, got {dt!r}")
+    check_output_path(out_csv, inputs=(handle_csv, whip_json))
     params = load_whip(whip_json)
     samples = read_handle_csv(handle_csv)
     t0, t_last = float(samples.t[0]), float(samples.t[-1])

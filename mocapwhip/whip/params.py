@@ -34,8 +34,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._io import read_json, write_json
+from .._io import write_json
 from ..errors import InputError
+from .paths import output_errors, read_json_input
 
 __all__ = ["WhipParams", "WhipFile", "load_whip", "read_whip_file", "save_whip", "SPHERE_RADIUS_M"]
 
@@ -263,7 +264,7 @@ def read_whip_file(path: str | os.PathLike[str]) -> WhipFile:
     InputError
         For a missing or malformed file, an unknown key or an invalid value (with the path).
     """
-    data = read_json(path)
+    data = read_json_input(path, what="WHIP.json")
     try:
         params = WhipParams.from_dict(data)
     except InputError as exc:
@@ -291,4 +292,5 @@ def save_whip(path: str | os.PathLike[str], params: WhipParams, *,
     data = params.to_dict()
     if identification is not None:
         data["identification"] = dict(identification)
-    write_json(path, data)
+    with output_errors(path):
+        write_json(path, data)
