@@ -73,7 +73,7 @@ def _robot_csv_text(traj: RobotTrajectory) -> str:
 def read_robot_csv(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.float64],
                                                 NDArray[np.float64]]:
     """Read ROBOT.csv; returns ``t`` (n,) s, ``q`` (n, 7) rad, ``dq`` (n, 7) rad/s."""
-    path = Path(path)
+    path = check_input_file(path)
     try:
         with open(path, encoding="utf-8") as fh:
             header = fh.readline().strip().split(",")
@@ -83,8 +83,14 @@ def read_robot_csv(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.fl
             data = np.loadtxt(fh, delimiter=",", ndmin=2)
     except FileNotFoundError:
         raise InputError("file not found", path=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a ROBOT.csv: binary or non-UTF-8 content", path=path) from None
+    except InputError:
+        raise
     except ValueError as exc:
         raise InputError(f"not a ROBOT.csv ({exc})", path=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
     if data.shape[1] != 15:
         raise InputError(f"expected 15 columns, found {data.shape[1]}", path=path)
     return data[:, 0], data[:, 1:8], data[:, 8:15]

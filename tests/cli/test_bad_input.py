@@ -241,3 +241,21 @@ def test_retarget_limit_violation_exits_3_and_writes_nothing(inputs, tmp_path, c
     err = _run(["retarget", "fast.json", "--out", "robot.csv"], tmp_path, capsys, status=3)
     assert err.startswith("error: robot limit: "), err
     assert "--slow-down-to-limits" in err
+
+
+# -- library readers behind the commands ----------------------------------------------------
+
+@pytest.mark.parametrize("name, match", [
+    ("nope.csv", "nope.csv: file not found"),
+    ("folder", "folder: is a folder"),
+    ("image.png", "image.png: not a ROBOT.csv: binary"),
+    ("handle.csv", r"handle.csv: line 1: expected the columns t,q1"),
+    ("empty.csv", r"empty.csv: line 1: expected the columns t,q1"),
+])
+def test_read_robot_csv_bad_files(name, match, inputs, tmp_path) -> None:
+    from mocapwhip.errors import InputError
+    from mocapwhip.robot.export import read_robot_csv
+
+    with pytest.raises(InputError, match=match) as info:
+        read_robot_csv(tmp_path / name)
+    assert str(info.value).count(str(tmp_path / name)) == 1  # named once, not nested
