@@ -71,8 +71,9 @@ def main() -> None:
     for j, target in enumerate(targets):
         kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m,
               "return_costs": True}
-        sx, sj = libs["strike"].best_starts(j, default.n_starts, **kw)
-        px, pj = combined.best_starts(j, default.n_starts, **kw)
+        k = default.n_starts + default.n_retries
+        sx, sj = libs["strike"].best_starts(j, k, **kw)
+        px, pj = combined.best_starts(j, k, **kw)
         t0 = time.perf_counter()
         d_strike, d_prep = optimize_both(target, simulator=sim, settings=settings,
                                          default=default,

@@ -328,7 +328,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         for j in members:
             starts = None
             if libraries and remaining[j]:
-                starts = _starts(libraries, j, default.n_starts, settings)
+                starts = _starts(libraries, j, default.n_starts + default.n_retries, settings)
                 if wave == 1 and table is not None and len(table):
                     starts = _with_neighbours(starts, table, ix, iz, j, xs_axis, zs_axis)
             items.append((keys[j], simulator, method, bounds, settings, default, starts))

@@ -71,6 +71,9 @@ class DefaultMethodSettings:
         Library samples per strategy when no start points are given (one target alone).
     n_starts
         Distinct start points refined per target (each with its own budget).
+    n_retries
+        Further start points (the next best) refined, one after the other, while the target is
+        still missed: the budget goes where a hit is at stake.
     initial_mesh, mesh_tolerance
         Mesh of the local pattern search, as fractions of each parameter's range.
     evaluations_per_start
@@ -81,6 +84,7 @@ class DefaultMethodSettings:
 
     n_library: int = 64
     n_starts: int = 1
+    n_retries: int = 2
     initial_mesh: float = 1.0 / 256.0
     mesh_tolerance: float = 1.0 / 4096.0
     evaluations_per_start: int = 150
@@ -285,7 +289,8 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         effort, distance = score_samples(problem, xs, tg[None, :])
         obj.evaluations += xs.shape[0]
         lib = Library(problem.strategy, xs, effort, distance, tg[None, :])
-        candidates, known = lib.best_starts(0, default.n_starts, alpha=settings.alpha,
+        candidates, known = lib.best_starts(0, default.n_starts + default.n_retries,
+                                            alpha=settings.alpha,
                                             hit_radius_m=settings.hit_radius_m,
                                             return_costs=True)
     else:
@@ -308,7 +313,10 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         elif obj.pending is None or known[i] < obj.pending[1]:
             obj.pending = (np.array(candidates[i], dtype=float), float(known[i]))
     converged = False
-    for i in np.argsort(known, kind="stable")[:max(default.n_starts, 1)]:
+    order = np.argsort(known, kind="stable")
+    for rank, i in enumerate(order[:max(default.n_starts, 1) + max(default.n_retries, 0)]):
+        if rank >= max(default.n_starts, 1) and obj.best is not None and obj.best.hit:
+            break
         res = pattern_search(obj, units[i], lower=np.zeros(lo.size), upper=np.ones(lo.size),
                              f0=float(known[i]), initial_mesh=default.initial_mesh,
                              mesh_tolerance=default.mesh_tolerance,
@@ -373,7 +381,8 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
             tg = _check_target(target)
             effort, distance = score_samples(problem, xs, tg[None, :])
             lib = Library("prepare_strike", xs, effort, distance, tg[None, :])
-            own, own_j = lib.best_starts(0, default.n_starts, alpha=settings.alpha,
+            own, own_j = lib.best_starts(0, default.n_starts + default.n_retries,
+                                         alpha=settings.alpha,
                                          hit_radius_m=settings.hit_radius_m, return_costs=True)
             extra = default.n_library
         own = np.atleast_2d(np.asarray(own, dtype=float)).reshape(-1, 9)
