@@ -138,7 +138,7 @@ def link_angles(handle: NDArray[np.float64], links: NDArray[np.float64]) -> NDAr
 
 
 def prepare_trial(trial: Trial, /, *, max_handle_gap_s: float = 0.15,
-                  min_tip_fraction: float = 0.3, still_window_s: float = 0.1,
+                  min_tip_fraction: float = 0.3, still_window_s: float = 0.15,
                   still_speed_m_s: float = 0.05) -> WhipTrialData:
     """Extract the raw handle and link samples of ``trial`` in its motion plane and check them.
 
@@ -155,8 +155,8 @@ def prepare_trial(trial: Trial, /, *, max_handle_gap_s: float = 0.15,
     still_window_s
         Length of the initial window (s) inspected to decide whether the whip hangs still.
     still_speed_m_s
-        The whip hangs still when every link marker's smoothed speed stays below this over the
-        window (m/s).
+        The whip hangs still when no marker moves faster than this over the window (m/s),
+        judged by a straight-line fit to each marker's raw samples per axis.
 
     Raises
     ------
@@ -199,13 +199,20 @@ def prepare_trial(trial: Trial, /, *, max_handle_gap_s: float = 0.15,
         raise InputError(f"trial {trial.name!r}: some link markers are never recorded")
     arclen = np.cumsum(seg_len)
 
-    # Still at the start? Smoothed speeds of all link markers over the first window.
-    n_win = max(2, int(np.searchsorted(time, time[0] + still_window_s)))
+    # Still at the start? The speed of every marker over the first window, from a straight-line
+    # fit to its raw samples (smoothed velocities carry the smoother's edge effects).
+    n_win = max(3, int(np.searchsorted(time, time[0] + still_window_s)))
     jl = [trial.marker_index(mk) for mk in links] + [trial.marker_index("handle")]
     vel = trial.plane.vectors_to_plane(trial.velocities[:n_win, jl, :])
-    speed = np.linalg.norm(vel, axis=-1)
-    still = bool(np.all(np.isfinite(speed)) and np.nanmax(speed) < still_speed_m_s)
-
+    win = np.concatenate([link_raw[:n_win], handle[:n_win, None, :]], axis=1)  # (w, L+1, 2)
+    ok = np.isfinite(win)
+    tt = np.where(ok, time[:n_win, None, None], np.nan)
+    tt = tt - np.nanmean(tt, axis=0)
+    yy = win - np.nanmean(win, axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = np.nansum(tt * yy, axis=0) / np.nansum(tt * tt, axis=0)
+    enough = ok.sum(axis=0) >= 3
+    still = bool(np.all(enough) and np.nanmax(np.abs(slope)) < still_speed_m_s)
     # Initial absolute angles: mean over the still window, else the first frame (smoothed).
     if still:
         raw_win = np.concatenate([handle[:n_win, None, :], link_raw[:n_win]], axis=1)
