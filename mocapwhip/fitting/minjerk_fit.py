@@ -870,7 +870,11 @@ def fit_handle(trial: Any, /, *, marker: str = "handle", noise_m: float | None =
     InputError
         No such marker, too few samples, handle missing throughout, or no movement.
     """
-    j = trial.marker_index(marker)
+    try:
+        j = trial.marker_index(marker)
+    except InputError as exc:
+        raise InputError(f"{exc.problem}; choose the handle marker with --marker",
+                         path=exc.path) from None
     name = trial.markers[j]
     if trial.n_frames < _MIN_SAMPLES:
         raise InputError(f"trial {trial.name!r} is too short: {trial.n_frames} frames, at least "

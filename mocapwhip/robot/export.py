@@ -260,9 +260,8 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
         try:
             j = trial.marker_index(marker)
         except InputError as exc:
-            if exc.path is not None:
-                raise
-            raise InputError(exc.problem, path=path) from None
+            raise InputError(f"{exc.problem}; choose the handle marker with --marker",
+                             path=exc.path or path) from None
         pos = trial.plane.to_plane(trial.positions[:, j, :])
         vel = trial.plane.vectors_to_plane(trial.velocities[:, j, :])
         acc = trial.plane.vectors_to_plane(trial.accelerations[:, j, :])

@@ -64,8 +64,11 @@ def read_handle_csv(path: str | os.PathLike[str]) -> HandleSamples:
     df.columns = [str(c).strip() for c in df.columns]
     missing = [c for c in ("t", "x", "z") if c not in df.columns]
     if missing:
+        hint = ""
+        if len(df.columns) == 1 and any(sep in df.columns[0] for sep in (";", "\t", " ")):
+            hint = " (columns must be separated by commas)"
         raise InputError(f"missing column(s) {', '.join(missing)}; expected columns t,x,z, "
-                         f"found {','.join(df.columns)}", path=path)
+                         f"found {','.join(df.columns)}{hint}", path=path)
     cols = {}
     for name in ("t", "x", "z"):
         values = pd.to_numeric(df[name], errors="coerce").to_numpy(dtype=float)

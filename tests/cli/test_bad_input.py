@@ -64,6 +64,7 @@ def inputs(tmp_path: Path, rng: np.random.Generator) -> dict[str, Path]:
     put("handle.csv", "t,x,z\n" + rows + "\n")
     put("handle_nan.csv", "t,x,z\n0,0,0\n0.01,nan,0\n0.02,0,0\n0.03,0,0\n0.04,0,0\n")
     put("handle_cols.csv", "a,b,c\n0,0,0\n0.01,0,0\n0.02,0,0\n0.03,0,0\n")
+    put("handle_semicolon.csv", "t;x;z\n0;0;0\n0.01;0;0\n0.02;0;0\n0.03;0;0\n")
     put("handle_back.csv", "t,x,z\n0,0,0\n0.02,0,0\n0.01,0,0\n0.03,0,0\n")
     put("whip.json", json.dumps({"n_links": 3}))
     put("whip_keys.json", json.dumps({"n_links": 3, "lenght": 0.05}))
@@ -116,6 +117,8 @@ SIMULATE_CASES = {
     "handle is folder": ("folder", "whip.json", "sim.csv", "folder", "folder"),
     "handle nan": ("handle_nan.csv", "whip.json", "sim.csv", "handle_nan.csv", "finite"),
     "handle columns": ("handle_cols.csv", "whip.json", "sim.csv", "handle_cols.csv", "column"),
+    "handle semicolons": ("handle_semicolon.csv", "whip.json", "sim.csv", "handle_semicolon.csv",
+                          "commas"),
     "handle time backwards": ("handle_back.csv", "whip.json", "sim.csv", "handle_back.csv",
                               "increasing"),
     "whip missing": ("handle.csv", "nope.json", "sim.csv", "nope.json", "not found"),
