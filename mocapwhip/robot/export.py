@@ -23,6 +23,7 @@ Both files are written atomically. An export that violates a limit is refused wi
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -283,6 +284,8 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
         params = _params_of(doc.get(model), model, path)
         try:
             t0 = float(doc.get("t0", 0.0))
+            if not math.isfinite(t0):
+                raise ValueError(f"t0 must be a finite number of seconds, got {t0}")
             hp = path_from_params(model, params, t0=t0)
         except (TypeError, ValueError) as exc:
             raise InputError(f"bad {model} parameters: {exc}", path=path) from None
@@ -302,8 +305,16 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
             raise InputError(f"bad {model} parameters: {exc}", path=path) from None
         target = None
         tg = doc.get("target")
-        if isinstance(tg, (list, tuple)) and len(tg) == 2:
-            target = (float(tg[0]), float(tg[1]))
+        if tg is not None:
+            try:
+                if not isinstance(tg, (list, tuple)) or len(tg) != 2:
+                    raise TypeError
+                target = (float(tg[0]), float(tg[1]))
+            except (TypeError, ValueError):
+                target = None
+            if target is None or not all(math.isfinite(v) for v in target):
+                raise InputError(f"target must be [x, z] in m (two finite numbers), got {tg!r}",
+                                 path=path)
         return LoadedHandle(hp, (0.0, 0.0), target, {"file": str(path), "kind": "result",
                                                      "strategy": model, "params": params})
     raise InputError("neither a FIT.json ('model', 'strike', 'prepare_strike') nor a RESULT.json "

@@ -82,6 +82,12 @@ def inputs(tmp_path: Path, rng: np.random.Generator) -> dict[str, Path]:
         "x_i": 0.0, "z_i": 0.0, "x_f": float("nan"), "z_f": 0.0, "t_f": 0.5}}}))
     put("fit.json", json.dumps({"model": "strike", "t0": 0.0, "strike": {"params": {
         "x_i": 0.0, "z_i": 0.0, "x_f": 0.05, "z_f": 0.0, "t_f": 0.8}}}))
+    put("fit_t0_nan.json", '{"model": "strike", "t0": NaN, "strike": {"params": {"x_i": 0, '
+        '"z_i": 0, "x_f": 0.05, "z_f": 0, "t_f": 0.8}}}')
+    put("result_target_nan.json", '{"strategy": "strike", "target": [NaN, -0.5], "params": '
+        '{"x_i": 0, "z_i": 0, "x_f": 0.05, "z_f": 0, "t_f": 0.8}}')
+    put("result_target_text.json", '{"strategy": "strike", "target": "there", "params": '
+        '{"x_i": 0, "z_i": 0, "x_f": 0.05, "z_f": 0, "t_f": 0.8}}')
     put("fast.json", json.dumps({"strategy": "strike", "params": {
         "x_i": -0.1, "z_i": 0.0, "x_f": 0.15, "z_f": 0.0, "t_f": 0.15}}))
     put("file.txt", "not a folder")
@@ -205,6 +211,11 @@ RETARGET_CASES = {
     "a whip": (["whip.json", "--out", "robot.csv"], "whip.json", "FIT.json"),
     "bad model": (["bad_model.json", "--out", "robot.csv"], "bad_model.json", "banana"),
     "nan parameter": (["fit_nan.json", "--out", "robot.csv"], "fit_nan.json", "x_f"),
+    "nan t0": (["fit_t0_nan.json", "--out", "robot.csv"], "fit_t0_nan.json", "t0"),
+    "nan stored target": (["result_target_nan.json", "--out", "robot.csv"],
+                          "result_target_nan.json", "target"),
+    "text stored target": (["result_target_text.json", "--out", "robot.csv"],
+                           "result_target_text.json", "target"),
     "folder": (["folder", "--out", "robot.csv"], "folder", "folder"),
     "out is folder": (["fit.json", "--out", "folder"], "folder", "folder"),
     "out ends in json": (["fit.json", "--out", "robot.json"], "robot.json", ".json"),
