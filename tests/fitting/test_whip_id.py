@@ -328,6 +328,24 @@ def test_structurally_different_whip_reports_its_real_error(rng: np.random.Gener
     assert res.trials[0].errors.tip_error_max_m >= res.tip_error_mean_m
 
 
+def test_bundled_sample_trial_recovers_its_truth() -> None:
+    """The first preparing-and-striking trial of the bundled sample session (QTM TSV, 1 mm
+    noise, occlusions), ingested: k and b within 10 % of truth.json, tip error near the noise."""
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[2] / "sample_data"
+    truth = json.loads((folder / "truth.json").read_text())
+    entry = next(t for t in truth["trials"] if t["strategy"] == "prepare_strike")
+    tsv = next(f for f in entry["files"] if f.endswith(".tsv"))
+    trial = ingest_file(folder / tsv)
+    res = identify_whip([trial], params=WhipParams(**{k: truth["whip"][k] for k in (
+        "n_links", "link_length", "link_mass", "link_radius", "gravity")}))
+    assert res.estimates["stiffness"] == pytest.approx(truth["whip"]["stiffness"], rel=0.10)
+    assert res.estimates["damping"] == pytest.approx(truth["whip"]["damping"], rel=0.10)
+    assert res.tip_error_mean_m < 2.0 * truth["noise_mm"] * 1e-3 * np.sqrt(np.pi / 2)
+    assert res.trials[0].initial_state == "rest"
+
+
 # -- bad input -----------------------------------------------------------------------------------
 def test_freeing_masses_is_refused(trial_20: Trial) -> None:
     with pytest.raises(InputError, match="scaling every mass"):
