@@ -38,7 +38,8 @@ from .._io import write_json
 from ..errors import InputError
 from .paths import output_errors, read_json_input
 
-__all__ = ["WhipParams", "WhipFile", "load_whip", "read_whip_file", "save_whip", "SPHERE_RADIUS_M"]
+__all__ = ["WhipParams", "WhipFile", "load_whip", "read_whip_file", "save_whip", "SPHERE_RADIUS_M",
+           "MAX_LINKS"]
 
 #: Radius (m) of the 50 mm spherical links of the 3D-printed whip.
 SPHERE_RADIUS_M = 0.025
@@ -70,6 +71,11 @@ def _normalize(name: str, value: Any, n: int, *, positive: bool) -> FloatOrArray
     if arr.ndim == 0:
         return float(arr)
     return tuple(float(v) for v in arr)
+
+
+#: Largest link count accepted (the printed whip has 20): a typo such as 20000 would otherwise
+#: start a model build that does not finish in any useful time.
+MAX_LINKS = 200
 
 
 @dataclass(frozen=True)
@@ -116,6 +122,8 @@ class WhipParams:
                 n = int(n)
             else:
                 raise InputError(f"n_links must be a positive integer, got {self.n_links!r}")
+        if n > MAX_LINKS:
+            raise InputError(f"n_links must be at most {MAX_LINKS}, got {self.n_links!r}")
         object.__setattr__(self, "n_links", int(n))
         for name, positive in (("link_length", True), ("link_mass", True), ("link_radius", True),
                                ("stiffness", False), ("damping", False)):

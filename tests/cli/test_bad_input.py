@@ -68,6 +68,7 @@ def inputs(tmp_path: Path, rng: np.random.Generator) -> dict[str, Path]:
     put("handle_back.csv", "t,x,z\n0,0,0\n0.02,0,0\n0.01,0,0\n0.03,0,0\n")
     put("whip.json", json.dumps({"n_links": 3}))
     put("whip_keys.json", json.dumps({"n_links": 3, "lenght": 0.05}))
+    put("whip_huge.json", json.dumps({"n_links": 100000}))
     put("whip_nan.json", '{"n_links": 3, "stiffness": NaN}')
     put("empty.csv", "")
     put("empty.json", "")
@@ -133,6 +134,8 @@ SIMULATE_CASES = {
     "whip list": ("handle.csv", "list.json", "sim.csv", "list.json", "object"),
     "whip unknown key": ("handle.csv", "whip_keys.json", "sim.csv", "whip_keys.json", "lenght"),
     "whip nan": ("handle.csv", "whip_nan.json", "sim.csv", "whip_nan.json", "finite"),
+    "whip with 100000 links": ("handle.csv", "whip_huge.json", "sim.csv", "whip_huge.json",
+                               "at most"),
     "whip is folder": ("handle.csv", "folder", "sim.csv", "folder", "folder"),
     "whip is a fit": ("handle.csv", "fit.json", "sim.csv", "fit.json", "unknown key"),
     "out is folder": ("handle.csv", "whip.json", "folder", "folder", "folder"),
