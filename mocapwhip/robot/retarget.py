@@ -129,8 +129,13 @@ class SampledHandlePath:
 
         t = _readonly(self.t)
         n = t.shape[0]
-        if t.ndim != 1 or n < 4:
-            raise InputError(f"a sampled handle path needs at least 4 samples, got {t.shape}")
+        if t.ndim != 1:
+            raise InputError(f"handle sample times: expected shape (n,), got {t.shape}")
+        if n < 4:
+            raise InputError(f"a sampled handle path needs at least 4 samples, got {n}")
+        if not np.all(np.isfinite(t)):
+            bad = int(np.flatnonzero(~np.isfinite(t))[0])
+            raise InputError(f"handle sample time {bad} is not finite")
         if np.any(np.diff(t) <= 0):
             raise InputError("handle sample times must be strictly increasing")
         arrs = []

@@ -31,14 +31,17 @@ def _snapshot(root: Path) -> dict[str, str]:
     return out
 
 
-def _small_trial(rng: np.random.Generator, n: int = 60) -> Trial:
-    """A 0.6 s, 100 Hz trial with a resting handle and a two-link whip (metres, lab frame)."""
+def _small_trial(rng: np.random.Generator, n: int = 60, *, name: str = "tiny",
+                 nan_time_at: int | None = None) -> Trial:
+    """A 100 Hz trial with a resting handle and a two-link whip (metres, lab frame)."""
     t = np.arange(n) / 100.0
+    if nan_time_at is not None:
+        t[nan_time_at] = np.nan
     markers = ("handle", "W01", "W02")
     base = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.95], [0.0, 0.0, 0.90]])
     raw = base[None, :, :] + 1e-3 * rng.standard_normal((n, 3, 3))
     zeros = np.zeros((n, 3, 3))
-    return Trial(name="tiny", frame=np.arange(1, n + 1), time=t, markers=markers,
+    return Trial(name=name, frame=np.arange(1, n + 1), time=t, markers=markers,
                  positions=np.repeat(base[None], n, axis=0), velocities=zeros,
                  accelerations=zeros, raw=raw, filled=np.zeros((n, 3), bool),
                  roles={"handle": "handle", "link_1": "W01", "link_2": "W02"},
@@ -96,6 +99,9 @@ def inputs(tmp_path: Path, rng: np.random.Generator) -> dict[str, Path]:
     files["folder"] = d / "folder"
     pq, js = write_trial(_small_trial(rng), d)
     files["tiny.parquet"], files["tiny.json"] = pq, js
+    files["short.parquet"] = write_trial(_small_trial(rng, 3, name="short"), d)[0]
+    files["nan_time.parquet"] = write_trial(_small_trial(rng, name="nan_time", nan_time_at=10),
+                                            d)[0]
     return files
 
 
@@ -186,6 +192,10 @@ FIT_CASES = {
                   "tiny.parquet", "noise_m"),
     "nan bic threshold": (["tiny.parquet", "--bic-threshold", "nan", "--out", "fit_out.json"],
                           "tiny.parquet", "bic_threshold"),
+    "trial of 3 frames": (["short.parquet", "--out", "fit_out.json"], "short.parquet",
+                          "too short"),
+    "trial with a nan time": (["nan_time.parquet", "--out", "fit_out.json"], "nan_time.parquet",
+                              "finite"),
     "no movement": (["tiny.parquet", "--out", "fit_out.json"], "tiny.parquet", "movement"),
 }
 
@@ -237,6 +247,9 @@ RETARGET_CASES = {
     "zero scale": (["fit.json", "--out", "robot.csv", "--scale", "0"], "fit.json", "scale"),
     "nan anchor": (["fit.json", "--out", "robot.csv", "--anchor", "nan", "0", "0"], "fit.json",
                    "anchor"),
+    "trial of 3 frames": (["short.parquet", "--out", "robot.csv"], "short.parquet", "4 samples"),
+    "trial with a nan time": (["nan_time.parquet", "--out", "robot.csv"], "nan_time.parquet",
+                              "not finite"),
     "trial without the marker": (["tiny.parquet", "--out", "robot.csv", "--marker", "nosuch"],
                                  "tiny.parquet", "nosuch"),
 }
