@@ -7,6 +7,7 @@ Simulates the whip of WHIP.json with its handle moving along HANDLE.csv and writ
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -35,8 +36,32 @@ def run(args: argparse.Namespace) -> int:
     from ..whip.files import simulate_files
 
     sim = simulate_files(args.handle, args.whip, args.out, dt=args.dt, t_end=args.t_end)
+    for note in _unit_warnings(sim.t, sim.handle):
+        print(f"warning: {args.handle}: {note}", file=sys.stderr)
     peak = float(abs(sim.lam).max()) if sim.lam.size else 0.0
     print(f"{args.handle}: {sim.t.size} samples, {sim.q.shape[1]} links, "
           f"tip ends at ({sim.tip[-1, 0]:.3f}, {sim.tip[-1, 1]:.3f}) m, peak |lambda| "
           f"component {peak:.3f} N -> {args.out}")
     return 0
+
+
+#: A hand moves a whip handle within about a metre; a larger span suggests millimetres.
+_MAX_PLAUSIBLE_SPAN_M = 5.0
+#: A single crack lasts seconds; a much longer record suggests milliseconds.
+_MAX_PLAUSIBLE_DURATION_S = 120.0
+
+
+def _unit_warnings(t: Any, handle: Any) -> list[str]:
+    """Hints for HANDLE.csv files that look like millimetres or milliseconds (not errors)."""
+    import numpy as np
+
+    notes = []
+    span = float(np.max(np.ptp(np.asarray(handle), axis=0))) if len(t) else 0.0
+    if span > _MAX_PLAUSIBLE_SPAN_M:
+        notes.append(f"the handle moves over {span:.3g} m; HANDLE.csv is in metres "
+                     "(millimetres would need dividing by 1000)")
+    duration = float(t[-1] - t[0]) if len(t) else 0.0
+    if duration > _MAX_PLAUSIBLE_DURATION_S:
+        notes.append(f"the handle path lasts {duration:.4g} s; HANDLE.csv times are in seconds "
+                     "(milliseconds would need dividing by 1000)")
+    return notes

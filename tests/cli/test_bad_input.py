@@ -289,3 +289,15 @@ def test_read_robot_csv_bad_files(name, match, inputs, tmp_path) -> None:
     with pytest.raises(InputError, match=match) as info:
         read_robot_csv(tmp_path / name)
     assert str(info.value).count(str(tmp_path / name)) == 1  # named once, not nested
+
+
+def test_simulate_warns_about_millimetres_and_milliseconds() -> None:
+    from mocapwhip.cli.simulate import _unit_warnings
+
+    t = np.linspace(0.0, 1.0, 11)
+    metres = np.column_stack([0.2 * t, 0.05 * t])
+    assert _unit_warnings(t, metres) == []
+    (mm,) = _unit_warnings(t, 1000.0 * metres)
+    assert "200 m" in mm and "metres" in mm
+    (ms,) = _unit_warnings(1000.0 * t, metres)
+    assert "1000 s" in ms and "seconds" in ms
