@@ -23,7 +23,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, required=True, metavar="FIT.json",
                         help="FIT.json to write")
     parser.add_argument("--noise-m", type=float, default=None, metavar="M",
-                        help="marker noise (m) for the BIC; estimated from the raw samples if omitted")
+                        help="marker noise (m) for the BIC; estimated from the raw samples if "
+                             "omitted")
     parser.add_argument("--bic-threshold", type=float, default=10.0, metavar="DELTA",
                         help="BIC difference needed to choose prepare_strike (default: 10)")
     parser.set_defaults(func=run)
