@@ -7,6 +7,7 @@ Fits both minimum-jerk strategies to the trial's handle path and writes FIT.json
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,8 @@ def run(args: argparse.Namespace) -> int:
     check_input_file(args.trial)
     check_output_path(args.out, inputs=(args.trial, args.trial.with_suffix(".json")))
     trial = read_trial(args.trial)
+    sidecar = args.trial.with_suffix(".json")
+    no_plane = not sidecar.exists()
     options: dict[str, Any] = {"bic_threshold": args.bic_threshold}
     if args.noise_m is not None:
         options["noise_m"] = args.noise_m
@@ -50,6 +53,9 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(exc.problem, path=args.trial) from None
         raise
     write_fit(args.out, fit)
+    if no_plane:
+        print(f"warning: {args.trial}: no {sidecar.name} beside it: the motion plane is unknown "
+              "and the lab x-z plane was used", file=sys.stderr)
     c = fit.chosen
     print(f"{fit.trial}: {fit.model} (delta BIC {fit.delta_bic:.1f}), t0 {fit.t0:.3f} s, "
           f"RMSE {c.rmse_m * 1000:.2f} mm, noise {fit.noise_m * 1000:.2f} mm -> {args.out}")

@@ -73,6 +73,9 @@ def run(args: argparse.Namespace) -> int:
     for w in res.warnings:
         print(f"warning: {w}", file=sys.stderr)
     traj = res.trajectory
+    if args.whip is not None and traj.predicted_min_tip_distance_m is None:
+        print(f"warning: {args.whip}: not used: the whip is only re-simulated for a target "
+              "(--target, or the target of a RESULT.json)", file=sys.stderr)
     print(f"{args.input}: {traj.n_samples} samples at 1 kHz ({traj.duration_s:.3f} s), strategy "
           f"from {traj.strategy_start_s:.3f} s, time scale {traj.time_scale:.4g} "
           f"-> {res.csv_path}, {res.json_path}")

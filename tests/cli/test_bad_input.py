@@ -301,3 +301,39 @@ def test_simulate_warns_about_millimetres_and_milliseconds() -> None:
     assert "200 m" in mm and "metres" in mm
     (ms,) = _unit_warnings(1000.0 * t, metres)
     assert "1000 s" in ms and "seconds" in ms
+
+
+# -- warnings that do not stop a command ----------------------------------------------------
+
+def test_fit_warns_when_the_plane_is_unknown(tmp_path, rng, capsys, monkeypatch) -> None:
+    from mocapwhip.minjerk import strike_path
+
+    t = np.arange(150) / 100.0
+    path = strike_path(x_i=0.0, z_i=1.0, x_f=0.2, z_f=1.05, t_f=0.6, t0=0.4)
+    clipped = np.clip(t, path.t0, path.t_end)
+    xz = path.position(clipped)
+    lab = np.column_stack([xz[:, 0], np.zeros_like(t), xz[:, 1]])[:, None, :]
+    zeros = np.zeros_like(lab)
+    trial = Trial(name="moving", frame=np.arange(t.size), time=t, markers=("handle",),
+                  positions=lab, velocities=zeros, accelerations=zeros,
+                  raw=lab + 5e-4 * rng.standard_normal(lab.shape),
+                  filled=np.zeros((t.size, 1), bool), roles={"handle": "handle"})
+    pq, js = write_trial(trial, tmp_path)
+    js.unlink()
+    monkeypatch.chdir(tmp_path)
+    assert main(["fit", pq.name, "--out", "fit.json"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err.strip() == ("warning: moving.parquet: no moving.json beside it: the "
+                                    "motion plane is unknown and the lab x-z plane was used")
+    assert "strike" in captured.out and (tmp_path / "fit.json").is_file()
+
+
+def test_retarget_warns_when_the_whip_is_not_used(inputs, tmp_path, capsys,
+                                                  monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["retarget", "fit.json", "--out", "robot.csv", "--whip", "whip.json"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err.strip().splitlines() == [
+        "warning: whip.json: not used: the whip is only re-simulated for a target (--target, "
+        "or the target of a RESULT.json)"]
+    assert (tmp_path / "robot.csv").is_file() and (tmp_path / "robot.json").is_file()
