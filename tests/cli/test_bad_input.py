@@ -3,8 +3,9 @@
 Covers ``simulate``, ``fit`` and ``retarget``: missing, empty, binary and wrong-kind files, JSON
 with wrong keys or NaN, a folder where a file is expected, an output that is a folder, lies
 below a regular file or would replace an input; and the robot-limit exit status 3. Every case
-also checks that no file appeared and that the inputs are byte-for-byte unchanged. All inputs
-are tiny and made in ``tmp_path``; no case runs a fit or an identification to the end.
+also checks that no file appeared and that the inputs are byte-for-byte unchanged. Then the
+readers behind them, and the warnings (stderr, exit 0) for likely unit or usage mistakes. All
+inputs are tiny and made in ``tmp_path``; one small fit runs to the end, no identification.
 """
 
 from __future__ import annotations
