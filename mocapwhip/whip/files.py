@@ -61,7 +61,7 @@ def read_handle_csv(path: str | os.PathLike[str]) -> HandleSamples:
                          path=path) from None
     except OSError as exc:
         raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
-    df.columns = [str(c).strip() for c in df.columns]
+    df.columns = [str(c).strip().lower() for c in df.columns]  # "T,X,Z" is accepted too
     missing = [c for c in ("t", "x", "z") if c not in df.columns]
     if missing:
         hint = ""

@@ -338,3 +338,13 @@ def test_retarget_warns_when_the_whip_is_not_used(inputs, tmp_path, capsys,
         "warning: whip.json: not used: the whip is only re-simulated for a target (--target, "
         "or the target of a RESULT.json)"]
     assert (tmp_path / "robot.csv").is_file() and (tmp_path / "robot.json").is_file()
+
+
+def test_handle_csv_column_names_ignore_case_and_spaces(tmp_path) -> None:
+    from mocapwhip.whip.files import read_handle_csv
+
+    p = tmp_path / "upper.csv"
+    p.write_text(" T, X ,Z\n0,0.0,1\n0.01,0.1,1\n0.02,0.2,1\n0.03,0.3,1\n")
+    h = read_handle_csv(p)
+    assert np.array_equal(h.t, [0.0, 0.01, 0.02, 0.03])
+    assert np.array_equal(h.x, [0.0, 0.1, 0.2, 0.3]) and np.array_equal(h.z, [1.0] * 4)
