@@ -36,9 +36,10 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..fitting.minjerk_fit import fit_handle, write_fit
     from ..ingest.trial import read_trial
-    from ..whip.paths import check_input_file, check_output_path
+    from ..whip.paths import check_input_file, check_not_qtm_export, check_output_path
 
     check_input_file(args.trial)
+    check_not_qtm_export(args.trial)
     check_output_path(args.out, inputs=(args.trial, args.trial.with_suffix(".json")))
     trial = read_trial(args.trial)
     sidecar = args.trial.with_suffix(".json")

@@ -34,7 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 from .._io import atomic_path, to_jsonable, write_text
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, path_from_params
-from ..whip.paths import check_input_file, check_output_path, output_errors, read_json_input
+from ..whip.paths import (check_input_file, check_not_qtm_export, check_output_path,
+                          output_errors, read_json_input)
 from . import fr3
 from .retarget import (
     DEFAULT_ANCHOR,
@@ -254,6 +255,7 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
         the rest position is its first sample.
     """
     path = check_input_file(path)
+    check_not_qtm_export(path)
     if path.suffix.lower() == ".parquet":
         from ..ingest.trial import read_trial
 

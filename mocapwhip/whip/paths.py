@@ -19,7 +19,8 @@ from typing import Any
 from .._io import read_json
 from ..errors import InputError
 
-__all__ = ["check_input_file", "read_json_input", "check_output_path", "output_errors"]
+__all__ = ["check_input_file", "check_not_qtm_export", "read_json_input", "check_output_path",
+           "output_errors"]
 
 _PathLike = str | os.PathLike[str]
 
@@ -38,6 +39,19 @@ def check_input_file(path: _PathLike) -> Path:
     if not p.exists():
         raise InputError("file not found", path=path)
     return p
+
+
+def check_not_qtm_export(path: _PathLike) -> None:
+    """Refuse a raw QTM export (``.tsv`` / ``.c3d``) where an ingested trial is expected.
+
+    Raises
+    ------
+    InputError
+        Saying to run ``mocapwhip ingest`` first.
+    """
+    if Path(path).suffix.lower() in (".tsv", ".c3d"):
+        raise InputError("a QTM export, not an ingested trial: run `mocapwhip ingest` on it "
+                         "first and give the TRIAL.parquet it writes", path=path)
 
 
 def read_json_input(path: _PathLike, *, what: str = "JSON file") -> Any:

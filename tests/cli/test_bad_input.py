@@ -96,6 +96,7 @@ def inputs(tmp_path: Path, rng: np.random.Generator) -> dict[str, Path]:
     put("fast.json", json.dumps({"strategy": "strike", "params": {
         "x_i": -0.1, "z_i": 0.0, "x_f": 0.15, "z_f": 0.0, "t_f": 0.15}}))
     put("file.txt", "not a folder")
+    put("export.tsv", "NO_OF_FRAMES\t2\n")
     (d / "folder").mkdir()
     files["folder"] = d / "folder"
     pq, js = write_trial(_small_trial(rng), d)
@@ -182,6 +183,7 @@ FIT_CASES = {
     "csv": (["handle.csv", "--out", "fit_out.json"], "handle.csv", "Parquet"),
     "trial json": (["tiny.json", "--out", "fit_out.json"], "tiny.json", "Parquet"),
     "folder": (["folder", "--out", "fit_out.json"], "folder", "folder"),
+    "qtm export": (["export.tsv", "--out", "fit_out.json"], "export.tsv", "mocapwhip ingest"),
     "out is folder": (["tiny.parquet", "--out", "folder"], "folder", "folder"),
     "out below a file": (["tiny.parquet", "--out", "file.txt/fit.json"], "file.txt/fit.json",
                          "not a folder"),
@@ -231,6 +233,7 @@ RETARGET_CASES = {
     "text stored target": (["result_target_text.json", "--out", "robot.csv"],
                            "result_target_text.json", "target"),
     "folder": (["folder", "--out", "robot.csv"], "folder", "folder"),
+    "qtm export": (["export.tsv", "--out", "robot.csv"], "export.tsv", "mocapwhip ingest"),
     "out is folder": (["fit.json", "--out", "folder"], "folder", "folder"),
     "out ends in json": (["fit.json", "--out", "robot.json"], "robot.json", ".json"),
     "out below a file": (["fit.json", "--out", "file.txt/robot.csv"], "file.txt/robot.csv",
