@@ -49,7 +49,8 @@ from .retarget import (
 )
 
 __all__ = ["CSV_COLUMNS", "LoadedHandle", "ExportResult", "write_robot_csv", "read_robot_csv",
-           "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for"]
+           "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for",
+           "check_robot_outputs"]
 
 CSV_COLUMNS = ("t",) + tuple(f"q{i}" for i in range(1, 8)) + tuple(f"dq{i}" for i in range(1, 8))
 
