@@ -113,7 +113,8 @@ def trial_errors(name: str, time: NDArray[np.float64], model_points: NDArray[np.
         n_tip_samples=int(ok.sum()), n_tip_missing=int((~ok).sum()))
 
 
-def pooled_errors(errors: list[TrialErrors] | tuple[TrialErrors, ...]) -> tuple[float, float, float]:
+def pooled_errors(errors: list[TrialErrors] | tuple[TrialErrors, ...],
+                  ) -> tuple[float, float, float]:
     """Mean, RMS and max tip error (m) over every recorded tip sample of all trials."""
     allv = np.concatenate([e.tip_error_m[np.isfinite(e.tip_error_m)] for e in errors])
     return float(allv.mean()), float(np.sqrt(np.mean(allv**2))), float(allv.max())

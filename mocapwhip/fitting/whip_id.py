@@ -4,8 +4,9 @@ The model (:mod:`mocapwhip.whip`) is driven by a smooth handle path estimated fr
 handle samples jointly with k and b (a quintic B-spline, :mod:`.whip_spline`), starting from the
 state the data show at the first frame (at rest when the whip hangs still). The parameters
 minimise, by Levenberg--Marquardt (Gauss--Newton with damping; the trials' drive blocks
-eliminated by a Schur complement, so pooling many trials stays cheap) with the exact derivatives of the discrete model (CasADi AD, :mod:`.whip_rollout`), the
-squared distances between the model and the **raw** recorded samples:
+eliminated by a Schur complement, so pooling many trials stays cheap) with the exact
+derivatives of the discrete model (CasADi AD, :mod:`.whip_rollout`), the squared distances
+between the model and the **raw** recorded samples:
 
 * the handle drive against the recorded handle marker,
 * the model tip against the recorded tip marker (the last link marker),
@@ -41,7 +42,8 @@ from .whip_errors import PASS_THRESHOLD_M, TrialErrors, pooled_errors, trial_err
 from .whip_rollout import GAMMA, WhipStructure, rollout
 from .whip_spline import HandleSpline, SplineHandlePath, make_handle_spline
 
-__all__ = ["Identification", "TrialFit", "identify_whip", "assess_whip", "FREE_CHOICES", "MASS_DEGENERACY"]
+__all__ = ["Identification", "TrialFit", "identify_whip", "assess_whip", "FREE_CHOICES",
+           "MASS_DEGENERACY"]
 
 #: Parameters that can be freed.
 FREE_CHOICES = ("stiffness", "damping", "taper")
@@ -274,7 +276,7 @@ class _TrialProblem:
 
     def __init__(self, data: WhipTrialData, params: WhipParams, *, max_step_s: float,
                  knot_spacing_s: float, link_weight: float, handle_weight: float,
-                 compile: bool = True) -> None:
+                 compile: bool = True, max_duration_s: float = 8.0) -> None:
         self.data = data
         self.params = params
         n = params.n_links
@@ -287,8 +289,15 @@ class _TrialProblem:
         off = np.abs(self.t0 + self.idx * self.h - t)
         if off.max() > 0.25 * self.h:
             raise InputError(f"trial {data.name!r}: frames are not evenly spaced in time "
-                             f"(a frame is {off.max() * 1e3:.2f} ms off the {dt * 1e3:.2f} ms grid)")
+                             f"(a frame is {off.max() * 1e3:.2f} ms off the "
+                             f"{dt * 1e3:.2f} ms grid)")
         self.n_steps = int(self.idx[-1])
+        duration = float(t[-1] - t[0])
+        if duration > max_duration_s:
+            raise InputError(f"trial {data.name!r} is {duration:.1f} s long; identification "
+                             f"takes trials of at most {max_duration_s:.1f} s (its memory "
+                             "grows with the square of the duration): crop the trial to the "
+                             "movement")
         self.structure = WhipStructure.from_params(params, self.h)
         self.spline = make_handle_spline(self.t0, self.t0 + self.n_steps * self.h,
                                          knot_spacing_s=knot_spacing_s)
@@ -573,7 +582,7 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
                   knot_spacing_s: float = 0.075, max_step_s: float = 2e-3,
                   start_grid: bool = True,
                   max_handle_gap_s: float = 0.15, length_tol: float = 0.15,
-                  max_nfev: int = 40, compile: bool = True,
+                  max_nfev: int = 40, compile: bool = True, max_duration_s: float = 8.0,
                   _allow_fixed: bool = False) -> Identification:
     """Identify k and b (uniform or tapered) from recorded trials.
 
@@ -613,12 +622,16 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
     compile
         Run the model as compiled C code (built on first use for a whip structure, about
         half a minute, and cached on disk; CasADi's virtual machine when no C compiler works).
+    max_duration_s
+        Longest accepted trial (s): the derivative arrays grow with the square of the duration
+        (about 0.6 GB at peak for 8 s at 100 Hz on 20 links); crop longer recordings to the
+        movement.
 
     Raises
     ------
     InputError
-        No trials, a trial without a handle or tip marker, a long handle gap, pooled trials of
-        different whips, or a request to free masses.
+        No trials, a trial without a handle or tip marker, a long handle gap, a trial longer
+        than ``max_duration_s``, pooled trials of different whips, or a request to free masses.
     """
     free_t = _check_free(free, allow_none=_allow_fixed)
     if not trials:
@@ -643,7 +656,7 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
                          f"model {model_len:.3f} m")
     problems = [_TrialProblem(d, params, max_step_s=max_step_s, knot_spacing_s=knot_spacing_s,
                               link_weight=link_weight, handle_weight=handle_weight,
-                              compile=compile)
+                              compile=compile, max_duration_s=max_duration_s)
                 for d in data]
     shared = _Shared(n=n, free=free_t, k_fixed=np.array(params.k), b_fixed=np.array(params.b))
     k0 = float(np.mean(params.k)) or 0.1
@@ -674,7 +687,8 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
             fits.append(TrialFit(errors=pr.errors(k, b, c), stiffness=k, damping=b,
                                  initial_state=pr.initial_state, handle_spline=pr.spline,
                                  handle_coefficients=c))
-    theta_all = np.mean(np.array(thetas), axis=0) if shared.size else np.zeros(0)  # geometric mean in log-space
+    # per trial: the geometric mean (mean in log-space)
+    theta_all = np.mean(np.array(thetas), axis=0) if shared.size else np.zeros(0)
     k, b, _, _ = shared.kb(theta_all)
     out_params = params.replace(stiffness=_compact(k), damping=_compact(b))
     mean, rms, mx = pooled_errors([f.errors for f in fits])

@@ -162,7 +162,8 @@ def _functions(s: WhipStructure) -> dict[str, ca.Function]:
     phi_p = cc[:n] + hg * om_k
     cpp, spp = ca.cos(phi_p), ca.sin(phi_p)
     geo = ca.DM(ls) * (-spp * acc[0] + cpp * (acc[1] + s.gravity))
-    wmat = (ca.DM(amat) * (ca.mtimes(cpp, cpp.T) + ca.mtimes(spp, spp.T)) + hg * ca.mtimes([tmat.T, ca.diag(b), tmat])
+    wmat = (ca.DM(amat) * (ca.mtimes(cpp, cpp.T) + ca.mtimes(spp, spp.T))
+            + hg * ca.mtimes([tmat.T, ca.diag(b), tmat])
             + hg**2 * (ca.mtimes([tmat.T, ca.diag(k), tmat]) + ca.diag(geo)))
     lu = _lu_factor(wmat, n)
     for _ in range(_NEWTON_ITERS):
@@ -394,7 +395,8 @@ def rollout(structure: WhipStructure, phi0: NDArray[np.float64], omega0: NDArray
         allj = np.asarray(der(om_all, c_all, a_all, kk, bb))  # (n, (5n + 2) * 2 n_steps)
         allj = allj.reshape(n, 5 * n + 2, 2 * n_steps, order="F").transpose(2, 0, 1)
     r_om, r_c = allj[:, :, :n], allj[:, :, n:3 * n]
-    r_a, r_k, r_b = allj[:, :, 3 * n:3 * n + 2], allj[:, :, 3 * n + 2:4 * n + 2], allj[:, :, 4 * n + 2:]
+    r_a = allj[:, :, 3 * n:3 * n + 2]
+    r_k, r_b = allj[:, :, 3 * n + 2:4 * n + 2], allj[:, :, 4 * n + 2:]
     # Batched precomputation: dOmega_j = -(G_j dC_j + g_j) with G = R_om^-1 R_c and
     # g = R_om^-1 (R_a dacc + R_k dk + R_b db).
     inv = np.linalg.inv(r_om)  # (2 n_steps, n, n)

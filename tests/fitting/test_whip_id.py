@@ -356,7 +356,8 @@ def test_freeing_masses_is_refused(trial_20: Trial) -> None:
 
 
 def test_bad_trials_are_refused(trial_20: Trial, rng: np.random.Generator) -> None:
-    no_links = Trial(name="nolinks", frame=trial_20.frame, time=trial_20.time, markers=trial_20.markers,
+    no_links = Trial(name="nolinks", frame=trial_20.frame, time=trial_20.time,
+                     markers=trial_20.markers,
                      positions=trial_20.positions, velocities=trial_20.velocities,
                      accelerations=trial_20.accelerations, raw=trial_20.raw,
                      filled=trial_20.filled, roles={"handle": "Handle"}, plane=trial_20.plane)
@@ -370,6 +371,8 @@ def test_bad_trials_are_refused(trial_20: Trial, rng: np.random.Generator) -> No
     other = marker_trial("three", t, h, links, rng)
     with pytest.raises(InputError, match="different whips"):
         identify_whip([trial_20, other])
+    with pytest.raises(InputError, match="crop the trial"):
+        identify_whip([other], params=p, max_duration_s=0.5)
 
 
 # -- command line --------------------------------------------------------------------------------
