@@ -351,3 +351,11 @@ def test_handle_csv_column_names_ignore_case_and_spaces(tmp_path) -> None:
     h = read_handle_csv(p)
     assert np.array_equal(h.t, [0.0, 0.01, 0.02, 0.03])
     assert np.array_equal(h.x, [0.0, 0.1, 0.2, 0.3]) and np.array_equal(h.z, [1.0] * 4)
+
+
+def test_an_output_linked_to_an_input_is_refused(inputs, tmp_path, capsys, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "link.csv").symlink_to(tmp_path / "handle.csv")
+    err = _run(["simulate", "--handle", "handle.csv", "--whip", "whip.json", "--out", "link.csv"],
+               tmp_path, capsys)
+    assert err.startswith("error: link.csv: is an input"), err
