@@ -25,18 +25,32 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
 
     The caller writes the complete file to the yielded path (any writer that takes a path:
     pandas, pyarrow, matplotlib, ...). If the block raises, the temporary file is removed and
-    ``path`` is left untouched.
+    ``path`` is left untouched. A ``path`` that is a folder, or whose folder cannot be created
+    or written, raises :class:`~mocapwhip.errors.InputError` naming ``path`` (not the
+    temporary file).
     """
+    from .errors import InputError
+
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    if target.is_dir():
+        raise InputError("is a folder; give an output file name", path=target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    except OSError as exc:
+        raise InputError(f"cannot write ({exc.strerror or type(exc).__name__})",
+                         path=target) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
         yield tmp_path
         if tmp_path.exists():  # mkstemp makes 0600 files; give the usual umask-based mode
             os.chmod(tmp_path, 0o666 & ~_umask())
-        os.replace(tmp_path, target)
+        try:
+            os.replace(tmp_path, target)
+        except OSError as exc:
+            raise InputError(f"cannot write ({exc.strerror or type(exc).__name__})",
+                             path=target) from None
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -97,5 +111,11 @@ def read_json(path: str | os.PathLike[str]) -> Any:
             return json.load(fh)
     except FileNotFoundError:
         raise InputError("file not found", path=path) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, not a file", path=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a JSON file: binary or non-UTF-8 content", path=path) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON ({exc.msg})", path=path, line=exc.lineno) from None
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None

@@ -43,3 +43,26 @@ def test_read_json_errors_name_file_and_line(tmp_path):
         read_json(bad)
     with pytest.raises(InputError, match="file not found"):
         read_json(tmp_path / "missing.json")
+
+
+def test_atomic_path_errors_name_the_target_not_the_temp_file(tmp_path):
+    folder = tmp_path / "adir"
+    folder.mkdir()
+    with pytest.raises(InputError, match=r"adir: is a folder; give an output file name"):
+        with atomic_path(folder):
+            pass
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(InputError, match=r"file/x\.csv: cannot write") as info:
+        with atomic_path(blocker / "x.csv"):
+            pass
+    assert ".tmp" not in str(info.value)
+
+
+def test_read_json_refuses_folders_and_binary(tmp_path):
+    with pytest.raises(InputError, match="is a folder, not a file"):
+        read_json(tmp_path)
+    png = tmp_path / "image.json"
+    png.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64) + b"\xff\xfe")
+    with pytest.raises(InputError, match="binary or non-UTF-8"):
+        read_json(png)

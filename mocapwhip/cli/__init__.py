@@ -56,6 +56,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mocapwhip`` console script; returns the exit status."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--debug" in argv[1:]:  # accept --debug after the subcommand too
+        argv.remove("--debug")
+        argv.insert(0, "--debug")
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
@@ -72,6 +76,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"error: robot limit: {exc}", file=sys.stderr)
         return EXIT_ROBOT_LIMIT
+    except OSError as exc:  # an unreadable or unwritable file that no reader caught
+        if args.debug:
+            raise
+        where = exc.filename2 or exc.filename
+        prefix = f"{where}: " if where is not None else ""
+        print(f"error: {prefix}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,34 @@
+"""The CLI edge: one-line errors, exit codes, --debug anywhere."""
+
+import errno
+
+import pytest
+
+from mocapwhip import __version__
+from mocapwhip.cli import main
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"mocapwhip {__version__}"
+
+
+def test_no_command_prints_help_and_exits_2(capsys):
+    assert main([]) == 2
+    assert "usage: mocapwhip" in capsys.readouterr().err
+
+
+def test_stray_os_error_becomes_one_line(monkeypatch, capsys, tmp_path):
+    import mocapwhip.cli.inspect as inspect_cli
+
+    def boom(args):
+        raise PermissionError(errno.EACCES, "Permission denied", str(tmp_path / "locked.tsv"))
+
+    monkeypatch.setattr(inspect_cli, "run", boom)
+    assert main(["inspect", str(tmp_path / "locked.tsv")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {tmp_path / 'locked.tsv'}: Permission denied\n"
+    with pytest.raises(PermissionError):  # --debug after the subcommand shows the traceback
+        main(["inspect", str(tmp_path / "locked.tsv"), "--debug"])
