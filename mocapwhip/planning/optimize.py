@@ -206,6 +206,17 @@ class _Counted:
         return self.cost(self.to_params(u)).J
 
 
+def _hit_found(obj: _Counted, settings: CostSettings) -> bool:
+    """Whether a hit is known: a simulated hit, or a given start cost below alpha r^2.
+
+    A miss costs at least ``alpha * r_hit^2`` (plus a non-negative effort), so a smaller J can
+    only be a hit.
+    """
+    if obj.best is not None and obj.best.hit:
+        return True
+    return obj.pending is not None and obj.pending[1] < settings.alpha * settings.hit_radius_m**2
+
+
 def _result(problem: StrikeProblem, target: NDArray[np.float64], x: NDArray[np.float64],
             cost: StrikeCost, *, evaluations: int, wall_s: float, method: str,
             converged: bool) -> StrikeResult:
@@ -315,7 +326,7 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
     converged = False
     order = np.argsort(known, kind="stable")
     for rank, i in enumerate(order[:max(default.n_starts, 1) + max(default.n_retries, 0)]):
-        if rank >= max(default.n_starts, 1) and obj.best is not None and obj.best.hit:
+        if rank >= max(default.n_starts, 1) and _hit_found(obj, settings):
             break
         res = pattern_search(obj, units[i], lower=np.zeros(lo.size), upper=np.ones(lo.size),
                              f0=float(known[i]), initial_mesh=default.initial_mesh,

@@ -71,3 +71,25 @@ def test_bad_inputs():
         optimize_target([0.5], strategy="strike", simulator=ToySimulator())
     with pytest.raises(InputError, match="unknown parameters"):
         Bounds(overrides={"x9": (0, 1)})
+
+
+def test_retries_only_while_missed():
+    sim = ToySimulator()
+    settings = FAST
+    target = [0.45, -0.85]
+    hit = optimize_target(target, strategy="strike", simulator=sim, settings=settings,
+                          default=SMALL)
+    assert hit.hit
+    problem = StrikeProblem("strike", sim, settings=settings)
+    far = np.array([[0.0, 0.0, 0.0, 0.0, 1.5], [-0.2, -0.2, -0.2, -0.2, 2.0]])  # handle still
+    far_j = [problem.cost(x, target).J for x in far]
+    budget = DefaultMethodSettings(n_starts=1, n_retries=2, evaluations_per_start=10)
+    # The best start is a hit: no retries, at most one budget (+1 to record the start).
+    res = optimize_target(target, strategy="strike", simulator=sim, settings=settings,
+                          starts=np.vstack([hit.x, far]), starts_J=[hit.J, *far_j],
+                          default=budget)
+    assert res.hit and res.J <= hit.J and res.evaluations <= 11
+    # Only misses: every retry is used.
+    res = optimize_target(target, strategy="strike", simulator=sim, settings=settings,
+                          starts=far, starts_J=far_j, default=budget)
+    assert res.evaluations == 20 or res.hit
