@@ -234,7 +234,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
                default: DefaultMethodSettings = DefaultMethodSettings(),
                n_library: int = 1024, simulator: Simulator | None = None,
                stop_after: int | None = None, figure_formats: Sequence[str] = ("png",),
-               ) -> HitmapOutcome:
+               overwrite: bool = False) -> HitmapOutcome:
     """Hit map and effort maps of both strategies over a grid of targets.
 
     Parameters
@@ -262,6 +262,10 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         Stop after this many targets (as if interrupted; resume later).
     figure_formats
         Figure formats among ``png``, ``svg``, ``pdf``.
+    overwrite
+        Start afresh in an ``out_dir`` that holds a previous sweep (its table, libraries and
+        summary are removed first). Without it (and without ``resume``) an existing table is an
+        error.
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -285,6 +289,11 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     }
     config_path = out / "hitmap.json"
     table_path = out / "hitmap.parquet"
+    if overwrite and not resume:
+        for stale in (table_path, config_path, out / "summary.json",
+                      *(out / f"library_{s}.npz" for s in STRATEGIES)):
+            if stale.exists():
+                stale.unlink()
     if resume and config_path.exists():
         old = read_json(config_path)
         if old != _jsonish(config):

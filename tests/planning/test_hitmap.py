@@ -109,3 +109,9 @@ def test_process_pool_and_dask_give_the_same_table(tmp_path):
                       dashboard_address=None) as cluster, Client(cluster) as client:
         dask = _run(tmp_path / "d", scheduler=client.scheduler.address, **small).table
     pd.testing.assert_frame_equal(_comparable(dask), _comparable(serial))
+
+
+def test_overwrite_starts_afresh(tmp_path):
+    _run(tmp_path / "o", stop_after=1)
+    out = _run(tmp_path / "o", overwrite=True, x_range=(0.5, 0.7), z_range=(-0.7, -0.7))
+    assert out.complete and out.computed == 2 and len(out.table) == 4
