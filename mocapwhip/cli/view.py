@@ -36,18 +36,26 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..errors import InputError
+    from ..reports.outputs import check_outputs
+    from ..whip.paths import check_input_file, check_not_qtm_export
+
+    check_input_file(args.trial)
+    check_not_qtm_export(args.trial)
+    for extra in (args.sim, args.robot, args.whip):
+        if extra is not None:
+            check_input_file(extra)
+    robot_json = args.robot.with_suffix(".json") if args.robot is not None else None
+    # before anything is read or drawn: the recording must not replace any input
+    check_outputs([args.rrd], inputs=[args.trial, args.trial.with_suffix(".json"), args.sim,
+                                      args.robot, robot_json, args.whip])
+
     from ..ingest.trial import read_trial
     from ..reports.rerun_log import write_recording
     from ..reports.results import load_robot, load_sim, load_whip_record
 
     trial = read_trial(args.trial)
     sim = load_sim(args.sim) if args.sim is not None else None
-    robot = None
-    if args.robot is not None:
-        if not args.robot.exists():
-            raise InputError("file not found", path=args.robot)
-        robot = load_robot(args.robot, args.robot.with_suffix(".json"))
+    robot = load_robot(args.robot, robot_json) if args.robot is not None else None
     lengths = load_whip_record(args.whip).link_length_m if args.whip is not None else None
     info = write_recording(trial, out=args.rrd, sim=sim, robot=robot, link_lengths=lengths,
                            sim_offset_m=args.sim_offset, spawn=args.spawn)

@@ -7,8 +7,9 @@ from pathlib import Path
 
 from .content import all_missing, assemble
 from .html import write_html
+from .outputs import check_results_outputs
 from .pdf import write_pdf
-from .results import load_results
+from .results import check_results_folder, load_results
 from .summary import TrialSummary
 
 __all__ = ["ReportOutput", "build_report"]
@@ -65,12 +66,17 @@ def build_report(results_dir: str | Path, /, *, html: str | Path | bool | None =
     Raises
     ------
     InputError
-        The folder does not exist or holds no results at all.
+        The folder does not exist or holds no results at all; an output is a folder, cannot
+        be written, is one of the files the report reads or lies inside the folder's stage
+        subfolders (``ingest/``, ``fits/``, ``sims/``, ``robot/``, ``hitmap/``), or both
+        outputs are the same file. The outputs are checked before anything is loaded or drawn.
     """
     root = Path(results_dir)
-    res = load_results(root)
+    check_results_folder(root)
     html_path = _resolve(html, root / "report.html")
     pdf_path = _resolve(pdf, root / "report.pdf")
+    check_results_outputs(root, [html_path, pdf_path])
+    res = load_results(root)
     content = assemble(res)
     try:
         if html_path is not None:

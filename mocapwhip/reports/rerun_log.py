@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from .._io import atomic_path
 from ..errors import InputError
 from ..ingest.trial import Trial
+from .outputs import check_writable
 from .results import RobotRecord, SimRecord
 
 __all__ = ["RecordingInfo", "write_recording", "write_session_recording", "simulated_points",
@@ -180,7 +181,7 @@ def write_recording(trial: Trial, /, *, out: str | Path, sim: SimRecord | None =
 
     if trial.n_frames == 0:
         raise InputError(f"trial {trial.name!r} has no frames to record")
-    out = Path(out)
+    out = check_writable(out)
     entities: dict[str, int] = {}
     with atomic_path(out) as tmp:
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{trial.name}")
@@ -208,8 +209,11 @@ def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
     """
     import rerun as rr
 
-    from .results import load_results
+    from .outputs import check_results_outputs
+    from .results import check_results_folder, load_results
 
+    check_results_folder(results_dir)
+    check_results_outputs(results_dir, [out])
     res = load_results(results_dir)
     link_lengths = res.whip.link_length_m if res.whip is not None else None
     trials = [tr for tr in res.trials if tr.trial is not None and tr.trial.n_frames]

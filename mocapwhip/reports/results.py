@@ -33,6 +33,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from .._io import read_json
+from ..whip.paths import check_input_file, read_json_input
 from ..errors import InputError
 from ..ingest.trial import Trial, read_trial
 
@@ -47,6 +48,7 @@ __all__ = [
     "TrialResults",
     "SessionResults",
     "load_results",
+    "check_results_folder",
     "load_fit",
     "load_sim",
     "load_robot",
@@ -147,11 +149,11 @@ class SimRecord:
 def load_sim(path: str | Path) -> SimRecord:
     """Read a SIM.csv (issue 3 format: ``t, handle_x, handle_z, tip_x, tip_z, lambda_x,
     lambda_z, q1..qN``)."""
-    path = Path(path)
+    path = check_input_file(path)
     try:
         df = pd.read_csv(path)
-    except FileNotFoundError:
-        raise InputError("file not found", path=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a SIM.csv: binary or non-UTF-8 content", path=path) from None
     except Exception as exc:  # pandas raises several parser errors
         raise InputError(f"not a readable CSV ({exc.__class__.__name__})", path=path) from None
     df.columns = [c.strip() for c in df.columns]
@@ -228,7 +230,7 @@ def load_robot(csv_path: str | Path | None, json_path: str | Path | None) -> Rob
     """Read ROBOT.csv (``t, q1..q7, dq1..dq7``) and/or the ROBOT.json beside it."""
     meta: dict[str, Any] = {}
     if json_path is not None and Path(json_path).exists():
-        d = read_json(json_path)
+        d = read_json_input(json_path, what="ROBOT.json")
         if not isinstance(d, Mapping):
             raise InputError("ROBOT.json must hold a JSON object", path=json_path)
         meta = dict(d)
@@ -236,8 +238,12 @@ def load_robot(csv_path: str | Path | None, json_path: str | Path | None) -> Rob
     q = np.zeros((0, 7))
     dq = np.zeros((0, 7))
     if csv_path is not None and Path(csv_path).exists():
+        check_input_file(csv_path)
         try:
             df = pd.read_csv(csv_path)
+        except UnicodeDecodeError:
+            raise InputError("not a ROBOT.csv: binary or non-UTF-8 content",
+                             path=csv_path) from None
         except Exception as exc:
             raise InputError(f"not a readable CSV ({exc.__class__.__name__})",
                              path=csv_path) from None
@@ -285,7 +291,7 @@ class WhipRecord:
 
 def load_whip_record(path: str | Path) -> WhipRecord:
     """Read a WHIP.json (issue 3 keys plus issue 5's ``identification`` block)."""
-    d = read_json(path)
+    d = read_json_input(path, what="WHIP.json")
     if not isinstance(d, Mapping):
         raise InputError("WHIP.json must hold a JSON object", path=path)
     ident = d.get("identification") or {}
@@ -394,6 +400,24 @@ def _stems(folder: Path, suffixes: tuple[str, ...]) -> set[str]:
             if p.is_file() and p.suffix in suffixes and not p.name.startswith(".")}
 
 
+def check_results_folder(results_dir: str | Path) -> Path:
+    """Return ``results_dir`` as a path if it is an existing folder.
+
+    Raises
+    ------
+    InputError
+        ``is a file, not a results folder`` or ``results folder not found``.
+    """
+    root = Path(results_dir)
+    if root.exists() and not root.is_dir():
+        raise InputError("is a file, not a results folder (give the folder written by "
+                         "`mocapwhip analyze --out DIR`)", path=root)
+    if not root.is_dir():
+        raise InputError("results folder not found (run `mocapwhip analyze --out DIR` first)",
+                         path=root)
+    return root
+
+
 def load_results(results_dir: str | Path) -> SessionResults:
     """Load a results folder; see the module docstring for the layout.
 
@@ -402,10 +426,7 @@ def load_results(results_dir: str | Path) -> SessionResults:
     InputError
         The folder does not exist or holds none of the known parts.
     """
-    root = Path(results_dir)
-    if not root.is_dir():
-        raise InputError("results folder not found (run `mocapwhip analyze --out DIR` first)",
-                         path=root)
+    root = check_results_folder(results_dir)
     problems: list[str] = []
 
     session: Mapping[str, Any] = {}
