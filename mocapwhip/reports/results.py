@@ -68,6 +68,18 @@ def _ro(a: Any) -> NDArray[np.float64]:
     return arr
 
 
+def _read_json_file(path: str | Path, what: str) -> Any:
+    """Read a JSON input, naming ``what`` (``"WHIP.json"``) when the content is not text."""
+    check_input_file(path)
+    try:
+        Path(path).read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"not a {what}: binary or non-UTF-8 content", path=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
+    return read_json_input(path, what=what)
+
+
 def _float_or_nan(v: Any) -> float:
     try:
         return float(v) if v is not None else math.nan
@@ -230,7 +242,7 @@ def load_robot(csv_path: str | Path | None, json_path: str | Path | None) -> Rob
     """Read ROBOT.csv (``t, q1..q7, dq1..dq7``) and/or the ROBOT.json beside it."""
     meta: dict[str, Any] = {}
     if json_path is not None and Path(json_path).exists():
-        d = read_json_input(json_path, what="ROBOT.json")
+        d = _read_json_file(json_path, "ROBOT.json")
         if not isinstance(d, Mapping):
             raise InputError("ROBOT.json must hold a JSON object", path=json_path)
         meta = dict(d)
@@ -291,7 +303,7 @@ class WhipRecord:
 
 def load_whip_record(path: str | Path) -> WhipRecord:
     """Read a WHIP.json (issue 3 keys plus issue 5's ``identification`` block)."""
-    d = read_json_input(path, what="WHIP.json")
+    d = _read_json_file(path, "WHIP.json")
     if not isinstance(d, Mapping):
         raise InputError("WHIP.json must hold a JSON object", path=path)
     ident = d.get("identification") or {}
