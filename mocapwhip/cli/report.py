@@ -2,7 +2,8 @@
 
 Builds the session report of a results folder (:func:`mocapwhip.reports.build_report`): one
 self-contained HTML file and a PDF with numbered pages, by default inside RESULTS_DIR. Prints
-where they are and what the folder lacked.
+where they are and what the folder lacked. Both outputs are checked (a folder, unwritable, an
+input of the report, inside a stage subfolder) before anything is loaded or drawn.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
         "report", help="HTML and PDF report of a results folder",
         description="Write the session report of a results folder (mocapwhip analyze --out DIR): "
                     "summary per trial, identified whip, hit map, per-trial figures. Parts "
-                    "missing from the folder are listed in the report instead of failing.")
+                    "missing from the folder are listed in the report instead of failing. "
+                    "The outputs may not be inside the folder's ingest/, fits/, sims/, robot/ "
+                    "or hitmap/, nor be any file the report reads.")
     parser.add_argument("results", type=Path, metavar="RESULTS_DIR", help="results folder")
     parser.add_argument("--html", type=Path, default=None, metavar="FILE.html",
                         help="HTML file to write (default: RESULTS_DIR/report.html)")

@@ -3,7 +3,9 @@
 Writes a rerun recording of a trial (:func:`mocapwhip.reports.rerun_log.write_recording`):
 markers, the whip and the handle path in 3-D on the trial's timeline, the simulated whip beside
 the recorded one, handle force and speeds as time series; ``--spawn`` opens the viewer when one
-can run here.
+can run here. The recording may not replace any input (the trial, its TRIAL.json sidecar,
+``--sim``, ``--robot`` and the ROBOT.json beside it, ``--whip``); it is checked before anything
+is read.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--sim-offset", type=float, default=0.3, metavar="M",
                         help="draw the simulated whip this far (m) beside the recorded one "
                              "along the motion plane's normal (default 0.3; 0 overlays)")
-    parser.add_argument("--rrd", type=Path, required=True, metavar="OUT.rrd", help="recording file to write")
+    parser.add_argument("--rrd", type=Path, required=True, metavar="OUT.rrd", help="recording file to write (not one of the inputs)")
     parser.add_argument("--spawn", action="store_true",
                         help="open the rerun viewer on the recording when available")
     parser.set_defaults(func=run)
