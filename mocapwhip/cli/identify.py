@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -30,27 +33,69 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--whip", type=Path, metavar="WHIP.json",
                         help="whip to start from (links, lengths, masses; k and b as the start "
                              "or fixed values); default: the 20-link default whip")
-    parser.add_argument("--link-weight", type=float, default=0.0,
+    parser.add_argument("--link-weight", type=float, default=0.0, metavar="W",
                         help="weight of the other link markers' errors relative to the tip's "
                              "(default 0: tip only)")
     parser.set_defaults(func=run)
     return parser
 
 
+#: Units of the identified quantities (by name before any ``_base`` / ``_tip``).
+_UNITS = {"stiffness": "N·m/rad", "damping": "N·m·s/rad"}
+
+
+def _unit(key: str) -> str:
+    """The unit of an estimate (``stiffness``, ``t1/damping_tip``, ...) as stdout can print it."""
+    name = key.rsplit("/", 1)[-1]
+    unit = next((u for q, u in _UNITS.items() if name.startswith(q)), "")
+    try:
+        unit.encode(sys.stdout.encoding or "ascii")
+    except (UnicodeEncodeError, LookupError):
+        unit = unit.replace("·", " ")
+    return unit
+
+
+def _check_writable(out: Path) -> None:
+    """Check that a file can be created beside ``out`` (creating nothing that stays)."""
+    from ..errors import InputError
+
+    folder = next((q for q in (out.absolute().parent, *out.absolute().parents) if q.exists()),
+                  None)
+    if folder is None:  # pragma: no cover - the root always exists
+        return
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".mocapwhip-write-check.", dir=folder)
+    except OSError as exc:
+        raise InputError(f"cannot write ({exc.strerror or type(exc).__name__})",
+                         path=out) from None
+    os.close(fd)
+    os.unlink(probe)
+
+
 def run(args: argparse.Namespace) -> int:
-    from ..fitting.whip_id import identify_whip
+    from ..fitting.whip_id import check_identify_options, identify_whip
     from ..ingest.trial import read_trial
     from ..whip import load_whip, save_whip
+    from ..whip.paths import check_input_file, check_not_qtm_export, check_output_path
 
+    # every check before any work: options, input files, the output
     free = [f for f in str(args.free).split(",") if f.strip()]
+    link_weight = float(args.link_weight)
+    check_identify_options(free=free, link_weight=link_weight)
+    for p in args.trials:
+        check_input_file(p)
+        check_not_qtm_export(p)
+    sidecars = [p.with_suffix(".json") for p in args.trials]
+    check_output_path(args.out, inputs=[*args.trials, *sidecars, args.whip])
+    _check_writable(args.out)
     params = load_whip(args.whip) if args.whip is not None else None
     trials = [read_trial(p) for p in args.trials]
     result = identify_whip(trials, params=params, free=free, per_trial=bool(args.per_trial),
-                           link_weight=float(args.link_weight))
+                           link_weight=link_weight)
     save_whip(args.out, result.params, identification=result.to_dict())
     verdict = "passes" if result.passes_5cm else "FAILS"
-    est = ", ".join(f"{k} = {v:.4g} +- {result.stderr.get(k, float('nan')):.2g}"
-                    for k, v in result.estimates.items())
+    est = ", ".join(f"{k} = {v:.4g} +- {result.stderr.get(k, float('nan')):.2g} {_unit(k)}"
+                    .rstrip() for k, v in result.estimates.items())
     print(f"{args.out}: {est}")
     for tf in result.trials:
         e = tf.errors

@@ -16,8 +16,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
         description="Read QTM marker exports (TSV or C3D, or folders of them), smooth every "
                     "marker with a Kalman filter + RTS smoother, fill gaps up to --max-gap, and "
                     "write DIR/<trial>.parquet and DIR/<trial>.json per file. A file that fails "
-                    "is reported and skipped; the others are still written (exit status 2 if "
-                    "any failed).")
+                    "is reported on stderr (one 'error:' line per file) and skipped; the others "
+                    "are still written (exit status 2 if any failed). The closing summary "
+                    "('ingested N file(s), M failed') goes to stdout with the 'wrote' lines.")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="export files or session folders")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--roles", metavar="ROLES.toml", help="marker roles overriding the defaults")
@@ -48,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
     for _src, msg in summary.failed:
         print(f"error: {msg}", file=sys.stderr)
     n_ok, n_bad = len(summary.written), len(summary.failed)
+    # stdout: stderr carries exactly one line per problem, so a single failing file gives a
+    # single error line
     print(f"ingested {n_ok} file(s), {n_bad} failed" +
-          (": " + ", ".join(s.name for s, _ in summary.failed) if n_bad else ""),
-          file=sys.stderr if n_bad else sys.stdout)
+          (": " + ", ".join(s.name for s, _ in summary.failed) if n_bad else ""))
     return 2 if n_bad else 0

@@ -42,8 +42,8 @@ from .whip_errors import PASS_THRESHOLD_M, TrialErrors, pooled_errors, trial_err
 from .whip_rollout import GAMMA, WhipStructure, rollout
 from .whip_spline import HandleSpline, SplineHandlePath, make_handle_spline
 
-__all__ = ["Identification", "TrialFit", "identify_whip", "assess_whip", "FREE_CHOICES",
-           "MASS_DEGENERACY"]
+__all__ = ["Identification", "TrialFit", "identify_whip", "assess_whip", "check_identify_options",
+           "FREE_CHOICES", "MASS_DEGENERACY"]
 
 #: Parameters that can be freed.
 FREE_CHOICES = ("stiffness", "damping", "taper")
@@ -576,6 +576,51 @@ def _solve(problems: list[_TrialProblem], shared: _Shared, *, start_grid: bool,
                          message=message, stderr=stderr)
 
 
+def check_identify_options(*, free: Iterable[str] = ("stiffness", "damping"),
+                           link_weight: float = 0.0, handle_weight: float = 3.0,
+                           knot_spacing_s: float = 0.075, max_step_s: float = 2e-3,
+                           max_handle_gap_s: float = 0.15, length_tol: float = 0.15,
+                           max_nfev: int = 40, max_duration_s: float = 8.0,
+                           allow_no_free: bool = False) -> tuple[str, ...]:
+    """Check the options of :func:`identify_whip` without doing any work.
+
+    The command line calls this before reading trials, so that a mistyped option costs no
+    time. Parameters as in :func:`identify_whip`.
+
+    Returns
+    -------
+    tuple of str
+        The freed parameters in canonical order.
+
+    Raises
+    ------
+    InputError
+        A weight that is not a finite number >= 0, a step, spacing, gap, tolerance or duration
+        that is not a finite positive number, ``max_nfev < 1``, or a bad ``free`` list.
+    """
+    free_t = _check_free(free, allow_none=allow_no_free)
+    for label, v in (("--link-weight", link_weight), ("handle weight", handle_weight)):
+        if not (isinstance(v, _REAL) and math.isfinite(v) and v >= 0):
+            raise InputError(f"{label} must be a finite number >= 0, got {_num(v)}")
+    for label, v, unit in (("knot spacing", knot_spacing_s, " s"),
+                           ("max step", max_step_s, " s"),
+                           ("max handle gap", max_handle_gap_s, " s"),
+                           ("length tolerance", length_tol, ""),
+                           ("max duration", max_duration_s, " s")):
+        if not (isinstance(v, _REAL) and math.isfinite(v) and v > 0):
+            raise InputError(f"{label} must be a finite number > 0, got {_num(v)}{unit}")
+    if not (isinstance(max_nfev, (int, np.integer)) and max_nfev >= 1):
+        raise InputError(f"max_nfev must be a whole number >= 1, got {max_nfev!r}")
+    return free_t
+
+
+_REAL = (int, float, np.integer, np.floating)
+
+
+def _num(v: object) -> str:
+    return f"{float(v):g}" if isinstance(v, _REAL) else repr(v)
+
+
 def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipParams | None = None,
                   free: Iterable[str] = ("stiffness", "damping"), per_trial: bool = False,
                   link_weight: float = 0.0, handle_weight: float = 3.0,
@@ -633,7 +678,11 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
         No trials, a trial without a handle or tip marker, a long handle gap, a trial longer
         than ``max_duration_s``, pooled trials of different whips, or a request to free masses.
     """
-    free_t = _check_free(free, allow_none=_allow_fixed)
+    free_t = check_identify_options(free=free, link_weight=link_weight,
+                                    handle_weight=handle_weight, knot_spacing_s=knot_spacing_s,
+                                    max_step_s=max_step_s, max_handle_gap_s=max_handle_gap_s,
+                                    length_tol=length_tol, max_nfev=max_nfev,
+                                    max_duration_s=max_duration_s, allow_no_free=_allow_fixed)
     if not trials:
         raise InputError("no trials given")
     if params is None:

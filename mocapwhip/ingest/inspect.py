@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from .pipeline import DEFAULT_MAX_GAP_S, _resolve_roles, gap_statistics, read_recording
 from .roles import RoleSpec, assign_roles
 from .smoothing import segments
@@ -77,8 +78,21 @@ def inspect_file(path: str | PathLike[str], *,
 
     ``frames_filled`` in the gap statistics counts the missing frames that ingest would fill
     with the given ``max_gap_s``.
+
+    Raises
+    ------
+    InputError
+        For unreadable files; a ``.json`` file (e.g. a trial's metadata sidecar) is refused with
+        a hint to give the QTM export or the trial's ``.parquet``.
     """
+    if not (np.isfinite(max_gap_s) and max_gap_s >= 0):
+        raise InputError(f"--max-gap {max_gap_s!r} s must be a number >= 0")
     path = Path(path)
+    if path.suffix.lower() == ".json" and not path.is_dir():
+        beside = path.with_suffix(".parquet")
+        give = f"give {beside.name} (the ingested trial) or" if beside.exists() else "give"
+        raise InputError("a JSON file, not a QTM export: inspect reads QTM exports (.tsv, .c3d) "
+                         f"and ingested trials (.parquet); {give} the QTM export", path=path)
     if path.suffix.lower() == ".parquet":
         from .trial import read_trial
 

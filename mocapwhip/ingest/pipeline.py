@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+import os
+import tempfile
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -324,14 +326,87 @@ def ingest_paths(paths: Sequence[PathLikeT], out_dir: PathLikeT, *,
     Raises
     ------
     InputError
-        Only for problems of the whole call (a roles file that cannot be read, bad options).
+        Only for problems of the whole call, raised before any input is read: a roles file
+        that cannot be read, bad options, an ``out_dir`` that is a file or cannot be created
+        or written. Output folders this call created are removed again when no trial was
+        written.
     """
-    from ..progress import progress
-
     spec = _resolve_roles(roles)
     if not (np.isfinite(max_gap_s) and max_gap_s >= 0):
         raise InputError(f"--max-gap {max_gap_s!r} s must be a number >= 0")
+    for name, v in (("measurement noise", measurement_std_m), ("jerk noise", jerk_std_m_s3)):
+        if v is not None and not (np.isfinite(v) and v > 0):
+            raise InputError(f"{name} {v!r} must be a positive number")
     out = Path(out_dir)
+    created = prepare_output_folder(out)
+    try:
+        summary = _ingest_into(paths, out, spec=spec, max_gap_s=max_gap_s,
+                               missing_token=missing_token, measurement_std_m=measurement_std_m,
+                               jerk_std_m_s3=jerk_std_m_s3, overwrite=overwrite,
+                               show_progress=show_progress)
+    except BaseException:
+        _remove_empty(created)
+        raise
+    if not summary.written:
+        _remove_empty(created)
+    return summary
+
+
+def prepare_output_folder(out: Path) -> list[Path]:
+    """Create the output folder ``out`` (and its parents) and check that files can be made in it.
+
+    Done before any input is read, so that a wrong ``--out`` costs no smoothing time.
+
+    Returns
+    -------
+    list of Path
+        The folders created, innermost first (removed again by the caller when nothing is
+        written).
+
+    Raises
+    ------
+    InputError
+        When ``out`` is an existing file, lies below a file, or cannot be created or written
+        (naming ``out``).
+    """
+    if out.exists() and not out.is_dir():
+        raise InputError("--out must be a folder (it is an existing file)", path=out)
+    missing = [q for q in (out, *out.absolute().parents) if not q.exists()]
+    below = out.absolute().parents[len(missing) - 1] if missing else None
+    if below is not None and not below.is_dir():
+        raise InputError(f"cannot create the folder: {below} is not a folder", path=out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create the folder ({exc.strerror or type(exc).__name__})",
+                         path=out) from None
+    created = [Path(q) for q in missing]
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".mocapwhip-write-check.", dir=out)
+    except OSError as exc:
+        _remove_empty(created)
+        raise InputError(f"cannot write into the folder ({exc.strerror or type(exc).__name__})",
+                         path=out) from None
+    os.close(fd)
+    os.unlink(probe)
+    return created
+
+
+def _remove_empty(folders: Sequence[Path]) -> None:
+    """Remove folders made by :func:`prepare_output_folder` (innermost first) if still empty."""
+    for q in folders:
+        try:
+            q.rmdir()
+        except OSError:
+            return
+
+
+def _ingest_into(paths: Sequence[PathLikeT], out: Path, *, spec: RoleSpec | None,
+                 max_gap_s: float, missing_token: str | None, measurement_std_m: float | None,
+                 jerk_std_m_s3: float | None, overwrite: bool,
+                 show_progress: bool) -> IngestSummary:
+    from ..progress import progress
+
     files, problems, notes = find_inputs(paths)
     failed: list[tuple[Path, str]] = list(problems)
     written: list[tuple[Path, Path, Path]] = []

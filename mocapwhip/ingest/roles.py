@@ -94,6 +94,13 @@ def load_roles(path: str | PathLike[str]) -> RoleSpec:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise InputError("roles file not found", path=path) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, not a file (a roles TOML file is expected)",
+                         path=path) from None
+    except UnicodeDecodeError:
+        raise InputError("not a TOML roles file: binary or non-UTF-8 content", path=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror or type(exc).__name__})", path=path) from None
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
         raise InputError(f"not valid TOML ({str(exc).split(' (at')[0]})", path=path,

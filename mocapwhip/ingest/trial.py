@@ -9,6 +9,7 @@ missing). Array convention: time on axis 0, markers ``(n_frames, n_markers, 3)``
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -227,6 +228,9 @@ def read_trial(path: str | Path) -> Trial:
     """Read a trial written by :func:`write_trial` (give the ``.parquet``; the ``.json`` beside it
     is read when present)."""
     path = Path(path)
+    if path.is_dir():
+        raise InputError("is a folder, not a file: give a TRIAL.parquet written by "
+                         "`mocapwhip ingest`", path=path)
     if not path.exists():
         raise InputError("file not found", path=path)
     try:
@@ -260,11 +264,73 @@ def read_trial(path: str | Path) -> Trial:
     meta: dict[str, Any] = {}
     js = path.with_suffix(".json")
     if js.exists():
-        meta = dict(read_json(js))
-    roles = {str(k): str(v) for k, v in meta.pop("roles", {}).items() if v in markers}
-    plane = PlaneMapping.from_dict(meta.pop("plane")) if "plane" in meta else PlaneMapping.identity()
+        meta = _read_sidecar(js)
+    roles = {str(k): v for k, v in meta.pop("roles", {}).items() if v in markers}
+    plane = _plane_from_sidecar(meta.pop("plane"), js) if "plane" in meta \
+        else PlaneMapping.identity()
     meta.pop("markers", None)
-    name = str(meta.pop("name", path.stem))
+    name = meta.pop("name", path.stem)
     return Trial(name=name, frame=df["frame"].to_numpy(np.int64), time=df["time"].to_numpy(float),
                  markers=tuple(markers), positions=pos, velocities=vel, accelerations=acc,
                  raw=raw, filled=filled, roles=roles, plane=plane, metadata=meta)
+
+
+_NOT_METADATA = "not a trial metadata file"
+
+
+def _read_sidecar(js: Path) -> dict[str, Any]:
+    """Read and check the ``TRIAL.json`` beside a trial parquet (every problem names ``js``)."""
+    if js.is_dir():
+        raise InputError(f"is a folder, not a file (the trial's metadata file is expected "
+                         "here)", path=js)
+    try:
+        data = read_json(js)
+    except InputError as exc:
+        if "binary" in exc.problem:
+            raise InputError(f"{_NOT_METADATA}: binary or non-UTF-8 content", path=js) from None
+        raise
+    if not isinstance(data, dict):
+        raise InputError(f"{_NOT_METADATA}: expected a JSON object, got "
+                         f"{_json_kind(data)}", path=js)
+    roles = data.get("roles", {})
+    if not isinstance(roles, dict) or not all(isinstance(v, str) for v in roles.values()):
+        raise InputError(f"{_NOT_METADATA}: 'roles' must be an object of role: \"marker name\"",
+                         path=js)
+    if "name" in data and not isinstance(data["name"], str):
+        raise InputError(f"{_NOT_METADATA}: 'name' must be a string, got "
+                         f"{_json_kind(data['name'])}", path=js)
+    return data
+
+
+def _json_kind(value: Any) -> str:
+    kinds = {dict: "an object", list: "an array", str: "a string", bool: "true/false",
+             int: "a number", float: "a number", type(None): "null"}
+    return kinds.get(type(value), type(value).__name__)
+
+
+def _plane_from_sidecar(d: Any, js: Path) -> PlaneMapping:
+    """The ``plane`` entry of a sidecar as a :class:`PlaneMapping`; problems name ``js``."""
+    if not isinstance(d, dict):
+        raise InputError(f"{_NOT_METADATA}: 'plane' must be an object with origin_m, x_axis "
+                         f"and z_axis, got {_json_kind(d)}", path=js)
+    vecs: dict[str, NDArray[np.float64]] = {}
+    for key in ("origin_m", "x_axis", "z_axis"):
+        if key not in d:
+            raise InputError(f"{_NOT_METADATA}: 'plane' lacks {key!r}", path=js)
+        v = d[key]
+        ok = isinstance(v, list) and len(v) == 3 and all(
+            isinstance(c, (int, float)) and not isinstance(c, bool) for c in v)
+        if not ok or not np.all(np.isfinite(np.asarray(v, dtype=float))):
+            raise InputError(f"{_NOT_METADATA}: plane {key!r} must be 3 finite numbers, got "
+                             f"{json.dumps(v)[:60]}", path=js)
+        vecs[key] = np.asarray(v, dtype=float)
+    for key in ("x_axis", "z_axis"):
+        if not np.linalg.norm(vecs[key]) > 0.0:
+            raise InputError(f"{_NOT_METADATA}: plane {key!r} is a zero vector", path=js)
+    rms = d.get("out_of_plane_rms_m", 0.0)
+    if rms is None:  # NaN is written as null
+        rms = float("nan")
+    if not isinstance(rms, (int, float)) or isinstance(rms, bool):
+        raise InputError(f"{_NOT_METADATA}: plane 'out_of_plane_rms_m' must be a number, got "
+                         f"{_json_kind(rms)}", path=js)
+    return PlaneMapping(vecs["origin_m"], vecs["x_axis"], vecs["z_axis"], float(rms))

@@ -401,7 +401,10 @@ def test_cli_writes_a_whip_file_simulate_can_read(tmp_path, rng: np.random.Gener
     whip = load_whip(out)
     assert whip.n_links == 4
     assert whip.k[0] == pytest.approx(0.08, rel=0.1)
-    assert "5 cm" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "5 cm" in printed
+    # the summary line carries the units of both estimates
+    assert "N·m/rad" in printed.splitlines()[0] and "N·m·s/rad" in printed.splitlines()[0]
     # bad input: exit 2 and one line
     assert main(["identify", str(pq), "--out", str(out), "--free", "stiffness,masses"]) == 2
     err = capsys.readouterr().err.strip()

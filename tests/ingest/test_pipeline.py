@@ -122,12 +122,14 @@ def test_cli_ingest_and_inspect(tmp_path: Path, rng: np.random.Generator,
     bad.write_text("\n".join(lines) + "\n")
     out = tmp_path / "out"
     rc = main(["ingest", str(good), str(bad), "--out", str(out)])
-    err = capsys.readouterr().err
+    cap = capsys.readouterr()
+    err = cap.err
     assert rc == 2
     assert (out / "good.parquet").exists() and not (out / "bad.parquet").exists()
     errs = [ln for ln in err.splitlines() if ln.startswith("error:")]
     assert len(errs) == 1 and "bad.tsv: line 21: non-numeric value" in errs[0]
-    assert "1 failed: bad.tsv" in err
+    assert "ingested" not in err  # the summary is on stdout, not stderr
+    assert "ingested 1 file(s), 1 failed: bad.tsv" in cap.out
     rc = main(["ingest", str(good), "--out", str(tmp_path / "o2"), "--max-gap", "0.5"])
     assert rc == 0
     md = json.loads((tmp_path / "o2" / "good.json").read_text())
@@ -183,3 +185,20 @@ def test_noise_overrides(tmp_path: Path, rng: np.random.Generator) -> None:
     pm2 = tr2.metadata["smoothing"]["per_marker"]
     assert all(v["measurement_std_m"] == 0.002 and v["jerk_std_m_s3"] >= 1.0
                for v in pm2.values())
+
+
+def test_bad_out_folder_refused_before_reading(tmp_path: Path, rng: np.random.Generator) -> None:
+    p, _ = _session_tsv(tmp_path, rng, n=200)
+    afile = tmp_path / "taken.csv"
+    afile.write_text("x\n")
+    with pytest.raises(InputError, match="--out must be a folder") as ei:
+        ingest_paths([p], afile)
+    assert ei.value.path == str(afile) and afile.read_text() == "x\n"
+    with pytest.raises(InputError, match="is not a folder"):
+        ingest_paths([p], afile / "sub")
+    with pytest.raises(InputError, match="must be a positive number"):
+        ingest_paths([p], tmp_path / "o", jerk_std_m_s3=float("nan"))
+    assert not (tmp_path / "o").exists()
+    # nothing ingested: the output folders made for the call are removed again
+    s = ingest_paths([tmp_path / "missing.tsv"], tmp_path / "a" / "b")
+    assert not s.ok and not (tmp_path / "a").exists()

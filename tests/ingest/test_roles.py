@@ -61,3 +61,11 @@ def test_bad_roles_files(tmp_path: Path) -> None:
     p.write_text('[roles]\nhandle = "a"\nwrist = "a"\n')
     with pytest.raises(InputError, match="two roles"):
         assign_roles(["a", "b"], load_roles(p))
+    # a folder or a binary file is refused by name (were IsADirectoryError / UnicodeDecodeError)
+    with pytest.raises(InputError, match="is a folder, not a file") as ei:
+        load_roles(tmp_path)
+    assert ei.value.path == str(tmp_path)
+    p.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(16))
+    with pytest.raises(InputError, match="not a TOML roles file: binary") as ei:
+        load_roles(p)
+    assert ei.value.path == str(p)
