@@ -56,7 +56,8 @@ def read_recording(path: PathLikeT, *, missing_token: str | None = None) -> Reco
     """Read a QTM TSV or C3D export (chosen by ending, else by content)."""
     path = Path(path)
     if path.is_dir():
-        raise InputError("is a folder; give the export files (or use ingest_paths)", path=path)
+        raise InputError("is a folder, not a file: give one export (.tsv or .c3d); "
+                         "`mocapwhip ingest` also takes folders", path=path)
     if not path.exists():
         raise InputError("file not found", path=path)
     if _is_c3d(path):

@@ -214,13 +214,17 @@ def _role_of(roles: Mapping[str, str], marker: str) -> str | None:
 
 
 def write_trial(trial: Trial, out_dir: str | Path) -> tuple[Path, Path]:
-    """Write ``<out_dir>/<name>.parquet`` and ``.json`` atomically; return both paths."""
+    """Write ``<out_dir>/<name>.parquet`` and ``.json`` atomically; return both paths.
+
+    The JSON is written first, inside the Parquet file's atomic write: when either cannot be
+    written, no new Parquet file appears.
+    """
     out_dir = Path(out_dir)
     pq_path = out_dir / f"{trial.name}.parquet"
     js_path = out_dir / f"{trial.name}.json"
     with atomic_path(pq_path) as tmp:
         trial.to_frame().to_parquet(tmp, index=False)
-    write_json(js_path, trial.json_dict())
+        write_json(js_path, trial.json_dict())
     return pq_path, js_path
 
 

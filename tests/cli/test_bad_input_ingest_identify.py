@@ -224,6 +224,8 @@ def test_inspect_trial_json_points_to_the_export(files: dict[str, Path], capsys)
     assert ".parquet (the ingested trial)" not in line
     assert main(["inspect", str(files["tsv"]), "--max-gap", "nan"]) == 2
     _one_error(capsys, "--max-gap nan")
+    assert main(["inspect", str(files["adir"])]) == 2
+    _one_error(capsys, f"error: {files['adir']}: is a folder, not a file: give one export")
 
 
 # -- identify ------------------------------------------------------------------------------------

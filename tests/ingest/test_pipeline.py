@@ -13,7 +13,7 @@ import pytest
 from mocapwhip.cli import main
 from mocapwhip.errors import InputError
 from mocapwhip.ingest.pipeline import MissingMarkerWarning, ingest_file, ingest_paths
-from mocapwhip.ingest.trial import read_trial
+from mocapwhip.ingest.trial import read_trial, write_trial
 
 from ingest_synth import smooth_paths, tsv_text
 
@@ -202,3 +202,13 @@ def test_bad_out_folder_refused_before_reading(tmp_path: Path, rng: np.random.Ge
     # nothing ingested: the output folders made for the call are removed again
     s = ingest_paths([tmp_path / "missing.tsv"], tmp_path / "a" / "b")
     assert not s.ok and not (tmp_path / "a").exists()
+
+
+def test_write_trial_both_or_neither(tmp_path: Path, rng: np.random.Generator) -> None:
+    p, _ = _session_tsv(tmp_path, rng, n=200)
+    tr = ingest_file(p)
+    out = tmp_path / "o"
+    (out / f"{tr.name}.json").mkdir(parents=True)  # the JSON cannot be written
+    with pytest.raises(InputError, match="is a folder"):
+        write_trial(tr, out)
+    assert sorted(q.name for q in out.iterdir()) == [f"{tr.name}.json"]  # no parquet, no temp
