@@ -17,6 +17,7 @@ import importlib
 import importlib.util
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from .. import __version__
 from ..errors import InputError, RobotLimitError
@@ -34,8 +35,15 @@ EXIT_INPUT = 2
 EXIT_ROBOT_LIMIT = 3
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line, like every other error (exit status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_INPUT, f"error: {message} (see `{self.prog} --help`)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="mocapwhip",
         description="Motion capture of whip cracking -> smoothed trials, minimum-jerk fits, "
                     "whip models, hit maps, FR3 trajectories and reports.",

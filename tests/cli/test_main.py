@@ -32,3 +32,16 @@ def test_stray_os_error_becomes_one_line(monkeypatch, capsys, tmp_path):
     assert err == f"error: {tmp_path / 'locked.tsv'}: Permission denied\n"
     with pytest.raises(PermissionError):  # --debug after the subcommand shows the traceback
         main(["inspect", str(tmp_path / "locked.tsv"), "--debug"])
+
+
+def test_usage_errors_are_one_line(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", "--dt", "abc"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: ")
+    assert "mocapwhip simulate --help" in err
+    with pytest.raises(SystemExit) as info:
+        main(["no-such-command"])
+    assert info.value.code == 2
+    assert capsys.readouterr().err.startswith("error: argument COMMAND: invalid choice")
