@@ -428,9 +428,18 @@ def optimize_to_file(out: str | Path, target: ArrayLike, /, *, strategy: str,
     """Optimize one target (:func:`optimize_target`) and write RESULT.json to ``out``.
 
     ``whip`` is a :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the
-    hit-map default whip (20 links, k = 0.05 N m/rad, b = 0.005 N m s/rad).
+    hit-map default whip (20 links, k = 0.05 N m/rad, b = 0.005 N m s/rad). With the default
+    method, preparing and striking first solves striking only and starts from its optimum too
+    (:func:`optimize_both`); ``evaluations`` and ``wall_s`` then count both.
     """
-    result = optimize_target(target, strategy=strategy, method=method,
-                             simulator=EngineSimulator(_whip_from(whip)), **options)
+    sim = EngineSimulator(_whip_from(whip))
+    if canonical_strategy(strategy) == "prepare_strike" and method == "default":
+        # Striking only first: its optimum is a start point, so the result is never worse.
+        strike, prep = optimize_both(target, simulator=sim, method=method, **options)
+        result = replace(prep, evaluations=strike.evaluations + prep.evaluations,
+                         wall_s=strike.wall_s + prep.wall_s)
+    else:
+        result = optimize_target(target, strategy=strategy, method=method, simulator=sim,
+                                 **options)
     write_result(out, result)
     return result
