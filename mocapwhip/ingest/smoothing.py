@@ -563,20 +563,33 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
     if workers is None:
         workers = min(2, os.cpu_count() or 1) if z.shape[0] * G >= PARALLEL_MIN_GROUP_FRAMES else 1
     workers = max(1, min(int(workers), G))
+    n = z.shape[0]
+    out = tuple(np.empty((n, G, z.shape[2])) for _ in range(3))
     if workers > 1:
-        parts = np.array_split(np.arange(G), workers)
+        bounds = np.linspace(0, G, workers + 1).round().astype(int)
+        parts = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            outs = list(pool.map(lambda ix: _kalman_rts(z[:, ix], dt, r[ix], q[ix],
-                                                        int(max_gap_frames), chunk), parts))
-        cat = {name: np.concatenate([getattr(o, name) for o in outs], axis=1)
-               for name in ("position", "velocity", "acceleration", "filled", "unfilled")}
-        return SmoothedSeries(**cat, measurement_std=r, jerk_std=q)
-    return _kalman_rts(z, dt, r, q, int(max_gap_frames), chunk)
+            masks = list(pool.map(lambda ix: _kalman_rts(z[:, ix], dt, r[ix], q[ix],
+                                                         int(max_gap_frames), chunk,
+                                                         tuple(o[:, ix] for o in out)),
+                                  parts))
+        filled = np.concatenate([mk[0] for mk in masks], axis=1)
+        unfilled = np.concatenate([mk[1] for mk in masks], axis=1)
+    else:
+        filled, unfilled = _kalman_rts(z, dt, r, q, int(max_gap_frames), chunk, out)
+    return SmoothedSeries(position=out[0], velocity=out[1], acceleration=out[2], filled=filled,
+                          unfilled=unfilled, measurement_std=r, jerk_std=q)
 
 
 def _kalman_rts(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
-                q: NDArray[np.float64], max_gap_frames: int, chunk: int) -> SmoothedSeries:
-    """:func:`kalman_rts` on one set of groups (validated arguments)."""
+                q: NDArray[np.float64], max_gap_frames: int, chunk: int,
+                out: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+                ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`kalman_rts` on one set of groups (validated arguments).
+
+    Writes the smoothed position, velocity and acceleration (n, G, C) into ``out`` and returns
+    the ``filled`` and ``unfilled`` masks (n, G).
+    """
     f = _filter(z, dt, r, q, int(max_gap_frames), chunk)
     n, G, C, F = f["n"], f["G"], f["C"], f["F"]
     obs, active, start, end = f["obs"], f["active"], f["start"], f["end"]
@@ -584,21 +597,28 @@ def _kalman_rts(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
     # --- RTS smoother on deviations w_t = x_s[t] - x_f[t]:  w_t = C_t (w_{t+1} + e_t), with
     # e_t = x_f[t+1] - F x_f[t] = u_{t+1} - F u_t + (zref_{t+1} - zref_t, 0, 0); C_t = 0 at a
     # segment's last frame. Scanned as q_t = w_t + e_{t-1} = C_t q_{t+1} + e_{t-1}.
+    # Everything is done chunk by chunk (from the end) so the temporaries stay small.
     h = 0.5 * dt * dt
-    e = np.zeros((n + 1, G, C, 3))  # e[t + 1] = e_t; e[0] = 0
-    e[1:n, ..., 0] = u[1:, ..., 0] - (u[:-1, ..., 0] + dt * u[:-1, ..., 1] + h * u[:-1, ..., 2])
-    e[1:n, ..., 1] = u[1:, ..., 1] - (u[:-1, ..., 1] + dt * u[:-1, ..., 2])
-    e[1:n, ..., 2] = u[1:, ..., 2] - u[:-1, ..., 2]
-    e[1:n, ..., 0] += zref[1:] - zref[:-1]
-    w = np.empty_like(u)
     qnext = np.zeros((G, C, 3))  # q_n = w_n + e_{n-1} with w_n = 0 and C_{n-1} = 0
     d = np.array([1.0, dt, dt * dt])
     dinv = 1.0 / d
     DD = d[:, None] * d[None, :]
     back = dinv[None, :] * d[:, None]  # C^T = diag(d) Cs^T diag(1/d)
+    pos, vel, acc = out
     for b_ in range(n, 0, -chunk):
         a = max(0, b_ - chunk)
         L = b_ - a
+        # e_loc[i] = e_{a+i-1} (the old e[a + i]); e_{-1} = 0.
+        lo = max(a, 1)
+        e = np.empty((L, G, C, 3))
+        if lo > a:
+            e[0] = 0.0
+        u1, u0 = u[lo:b_], u[lo - 1:b_ - 1]
+        k0 = lo - a
+        e[k0:, ..., 0] = u1[..., 0] - (u0[..., 0] + dt * u0[..., 1] + h * u0[..., 2])
+        e[k0:, ..., 0] += zref[lo:b_] - zref[lo - 1:b_ - 1]
+        e[k0:, ..., 1] = u1[..., 1] - (u0[..., 1] + dt * u0[..., 2])
+        e[k0:, ..., 2] = u1[..., 2] - u0[..., 2]
         Pp_t = Pp_all[a:b_].reshape(L, G, 3, 3)
         Kc = K_all[a:b_]
         Pf = (Pp_t - Kc[:, :, :, None] * Pp_t[:, :, 0:1, :]) * DD
@@ -616,14 +636,14 @@ def _kalman_rts(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
             CsT = _solve_spd3(Pp_all[nxt].reshape(m, G, 3, 3) * DD, FPf)
             CsT *= valid[:, :, None, None] * back
             CT[:m] = CsT
-        q = _affine_scan(CT[::-1], e[a:b_][::-1], qnext)[::-1]
-        w[a:b_] = q - e[a:b_]
-        qnext = q[0]
-    xs = u + w
-    xs[..., 0] += zref
-    nanmask = ~active
-    xs[nanmask] = np.nan
+        qs = _affine_scan(CT[::-1], e[::-1], qnext)[::-1]
+        qnext = qs[0]
+        xs = qs - e
+        xs += u[a:b_]
+        xs[..., 0] += zref[a:b_]
+        xs[~active[a:b_]] = np.nan
+        pos[a:b_] = xs[..., 0]
+        vel[a:b_] = xs[..., 1]
+        acc[a:b_] = xs[..., 2]
     missing = ~obs
-    return SmoothedSeries(position=xs[..., 0], velocity=xs[..., 1], acceleration=xs[..., 2],
-                          filled=missing & active, unfilled=missing & ~active,
-                          measurement_std=r, jerk_std=q)
+    return missing & active, missing & ~active
