@@ -158,9 +158,10 @@ def estimate_noise(z: NDArray[np.float64], dt: float, *,
     G = z.shape[1]
     r = np.full(G, DEFAULT_MEASUREMENT_STD)
     ok = np.zeros(G, bool)
-    d1 = _third_difference(z, 1)
+    # (G, n' C) contiguous rows: each group's third differences pooled over its series.
+    d1 = np.ascontiguousarray(np.moveaxis(_third_difference(z, 1), 1, 0)).reshape(G, -1)
     for g in range(G):
-        a = d1[:, g, :]
+        a = d1[g]
         a = a[np.isfinite(a)]
         if a.size < 3:
             continue
@@ -171,7 +172,7 @@ def estimate_noise(z: NDArray[np.float64], dt: float, *,
     if measurement_std is not None:
         r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
     if ok.any():
-        zw = _most_active_window(z[:, ok], ML_WINDOW_FRAMES)
+        zw = _most_active_window(z if ok.all() else z[:, ok], ML_WINDOW_FRAMES)
         if measurement_std is not None:
             r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
             r_ok = r[ok]
@@ -261,9 +262,16 @@ def _most_active_window(z: NDArray[np.float64], window: int) -> NDArray[np.float
     n, G, C = z.shape
     W = min(n, window)
     zw = np.empty((W, G, C))
-    d2 = np.abs(np.diff(z, n=2, axis=0)).sum(axis=2) if n > 2 else np.zeros((0, G))
-    d2 = np.where(np.isfinite(d2), d2, 0.0)
-    cs = np.concatenate([np.zeros((1, G)), np.cumsum(d2, axis=0)])
+    cs = np.zeros((max(n - 1, 1), G))
+    if n > 2:
+        d1 = np.subtract(z[1:], z[:-1])
+        d2 = np.subtract(d1[1:], d1[:-1])
+        del d1
+        np.abs(d2, out=d2)
+        act = d2[..., 0]
+        for c in range(1, C):
+            act = act + d2[..., c]
+        np.cumsum(np.where(np.isfinite(act), act, 0.0), axis=0, out=cs[1:])
     for g in range(G):
         a = 0
         if n > W and W > 2:
@@ -316,19 +324,33 @@ def _segment_masks(obs: NDArray[np.bool_], max_gap_frames: int
     return active, start, end
 
 
+#: From this many series (groups x series per group) per step, _affine_scan runs sequentially.
+SEQUENTIAL_SCAN_MIN_ROWS = 256
+
+
 def _affine_scan(AT: NDArray[np.float64], b: NDArray[np.float64], x0: NDArray[np.float64]
                  ) -> NDArray[np.float64]:
     """Solve ``x_t = A_t x_{t-1} + b_t`` for ``t = 0..L-1`` with ``x_{-1} = x0``.
 
     ``AT`` (L, G, 3, 3) holds the *transposed* transitions ``A_t^T``, ``b`` (L, G, C, 3),
     ``x0`` (G, C, 3); returns (L, G, C, 3). States are row vectors per series, so a step is
-    ``x @ A_t^T``. Blocked: all blocks of ``B ~ sqrt(L)`` steps run together from zero state
+    ``x @ A_t^T``. With at least :data:`SEQUENTIAL_SCAN_MIN_ROWS` series the steps run in
+    order; otherwise blocked: all blocks of ``B ~ sqrt(L)`` steps run together from zero state
     while accumulating the block's transition products, then the block-start states are chained
     and added back.
     """
     L = AT.shape[0]
     if L == 0:
         return np.empty_like(b)
+    if b[0].size >= 3 * SEQUENTIAL_SCAN_MIN_ROWS:
+        # Many series per step: the plain recursion is cheaper (numpy's per-call overhead is
+        # amortised over the series, and it does a third of the blocked scan's arithmetic).
+        x = np.empty_like(b)
+        prev = x0
+        for t in range(L):
+            prev = np.matmul(prev, AT[t], out=x[t])
+            prev += b[t]
+        return x
     B = max(1, int(np.ceil(np.sqrt(L))))
     nb = -(-L // B)
     pad = nb * B - L
@@ -436,7 +458,7 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
 
     # Guess of every block's start: the steady state of the fully sampled recursion.
     Pss = P0.copy()
-    for _ in range(RICCATI_WARMUP):
+    for _ in range(RICCATI_WARMUP if nb > 1 else 0):
         Pp = Pss @ MT + Qf
         row = Pp[:, 0:3]
         Kss = row / (row[:, 0] + R)[:, None]
