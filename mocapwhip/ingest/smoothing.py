@@ -221,7 +221,8 @@ def noise_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray
     q = np.asarray(jerk_std, dtype=float)
     K = r.shape[1]
     zz = np.repeat(z, K, axis=1)
-    f = _filter(zz, dt, r.reshape(-1), q.reshape(-1), max_gap_frames, 2048)
+    f = _filter(zz, dt, r.reshape(-1), q.reshape(-1), max_gap_frames, 2048,
+                keep_innovations=True)
     u, F = f["u"], f["F"]
     pred0 = np.zeros_like(f["innov"])
     pred0[1:] = u[:-1, ..., 0] + F[0, 1] * u[:-1, ..., 1] + F[0, 2] * u[:-1, ..., 2]
@@ -437,8 +438,9 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
     obs_f = updb.astype(float)
     start_any = startb.reshape(B, -1).any(axis=1)
     inact_any = (~actb).reshape(B, -1).any(axis=1)
-    Pp_all = np.empty((B, nb, G, 9))
-    K_all = np.empty((B, nb, G, 3))
+    # Frame-major layout (block, step): the (N, G, .) results are views, not copies.
+    Pp_all = np.empty((nb, B, G, 9))
+    K_all = np.empty((nb, B, G, 3))
 
     def run(P: NDArray[np.float64], blocks: slice | NDArray[np.int64]) -> NDArray[np.float64]:
         for j in range(B):
@@ -452,8 +454,8 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
             P = Pp - (K[..., :, None] * row[..., None, :]).reshape(Pp.shape)
             if inact_any[j]:
                 P = np.where(actb[j, blocks][..., None], P, P0)
-            Pp_all[j, blocks] = Pp
-            K_all[j, blocks] = K
+            Pp_all[blocks, j] = Pp
+            K_all[blocks, j] = K
         return P
 
     # Guess of every block's start: the steady state of the fully sampled recursion.
@@ -482,14 +484,15 @@ def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.flo
         todo_idx = nxt[moved]
         init[todo_idx] = cand[moved]
         todo = todo_idx
-    Pp_all = Pp_all.swapaxes(0, 1).reshape(N, G, 9)[:n]
-    K_all = K_all.swapaxes(0, 1).reshape(N, G, 3)[:n]
+    Pp_all = Pp_all.reshape(N, G, 9)[:n]
+    K_all = K_all.reshape(N, G, 3)[:n]
     return Pp_all, K_all
 
 
 def _filter(z: NDArray[np.float64], dt: float, r: NDArray[np.float64], q: NDArray[np.float64],
-            max_gap_frames: int, chunk: int) -> dict[str, Any]:
-    """Forward Kalman pass of :func:`kalman_rts` (arrays shared with the smoother pass)."""
+            max_gap_frames: int, chunk: int, *, keep_innovations: bool = False) -> dict[str, Any]:
+    """Forward Kalman pass of :func:`kalman_rts` (arrays shared with the smoother pass);
+    ``innov`` (the innovations against the last sample) only with ``keep_innovations``."""
     n, G, C = z.shape
     obs = np.all(np.isfinite(z), axis=2)
     active, start, end = _segment_masks(obs, int(max_gap_frames))
@@ -517,12 +520,11 @@ def _filter(z: NDArray[np.float64], dt: float, r: NDArray[np.float64], q: NDArra
     # A_t = F - K_t F[0] and b_t = (zref_{t-1} - zref_t, 0, 0) + K_t (z_t - zref_{t-1}): only small
     # differences enter, so rounding does not grow with the coordinates' magnitude.
     # At a segment start x_t = (z_t, 0, 0), i.e. u_t = 0 (A_t = 0, b_t = 0).
-    zz = np.where(obs[:, :, None], z, 0.0)
     last = np.maximum.accumulate(np.where(obs, np.arange(n)[:, None], 0), axis=0)
-    zref = np.take_along_axis(zz, last[:, :, None], axis=0)
-    zprev = np.concatenate([zref[:1], zref[:-1]])
-    innov = np.where(upd[:, :, None], zz - zprev, 0.0)
+    zref = np.take_along_axis(z, last[:, :, None], axis=0)
+    zref[~obs[last, np.arange(G)]] = 0.0  # before a group's first sample
     u = np.empty((n, G, C, 3))
+    innov = np.empty((n, G, C)) if keep_innovations else None
     uprev = np.zeros((G, C, 3))
     FT = np.ascontiguousarray(F.T)
     sq = max(1, int(np.sqrt(chunk)))
@@ -531,8 +533,14 @@ def _filter(z: NDArray[np.float64], dt: float, r: NDArray[np.float64], q: NDArra
         bnd = slice(a, min(n, a + chunk))
         Kc = K_all[bnd]
         ATc = FT[None, None] - F[0][None, None, :, None] * Kc[:, :, None, :]  # (F - K F0)^T
-        bc = Kc[:, :, None, :] * innov[bnd][:, :, :, None]
-        bc[..., 0] += zprev[bnd] - zref[bnd]
+        zprev = zref[max(a - 1, 0):bnd.stop - 1]
+        if a == 0:
+            zprev = np.concatenate([zref[:1], zprev])
+        inn = np.where(upd[bnd][:, :, None], z[bnd] - zprev, 0.0)
+        if innov is not None:
+            innov[bnd] = inn
+        bc = Kc[:, :, None, :] * inn[:, :, :, None]
+        bc[..., 0] += zprev - zref[bnd]
         st = start[bnd]
         if st.any():
             ATc[st] = 0.0
@@ -540,7 +548,7 @@ def _filter(z: NDArray[np.float64], dt: float, r: NDArray[np.float64], q: NDArra
         u[bnd] = _affine_scan(ATc, bc, uprev)
         uprev = u[bnd.stop - 1]
     return dict(n=n, G=G, C=C, F=F, R=R, obs=obs, active=active, start=start, end=end, upd=upd,
-                u=u, zref=zref, zprev=zprev, innov=innov, Pp_all=Pp_all, K_all=K_all, chunk=chunk)
+                u=u, zref=zref, innov=innov, Pp_all=Pp_all, K_all=K_all, chunk=chunk)
 
 
 def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np.float64] | float,
