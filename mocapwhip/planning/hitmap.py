@@ -274,6 +274,10 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     bad = [f for f in figure_formats if f not in ("png", "svg", "pdf")]
     if bad:
         raise InputError(f"unknown figure formats {bad}; use png, svg or pdf")
+    if workers is not None and int(workers) < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    if out.exists() and not out.is_dir():
+        raise InputError("--out must be a folder (it is an existing file)", path=out)
     targets = grid_targets(x_range, z_range, step)
     if simulator is None:
         from .optimize import _whip_from

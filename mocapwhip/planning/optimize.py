@@ -432,6 +432,10 @@ def optimize_to_file(out: str | Path, target: ArrayLike, /, *, strategy: str,
     method, preparing and striking first solves striking only and starts from its optimum too
     (:func:`optimize_both`); ``evaluations`` and ``wall_s`` then count both.
     """
+    from ..whip.paths import check_output_path
+
+    whip_path = whip if isinstance(whip, (str, Path)) else None
+    check_output_path(out, inputs=(whip_path,))  # before the work: never overwrite the whip
     sim = EngineSimulator(_whip_from(whip))
     if canonical_strategy(strategy) == "prepare_strike" and method == "default":
         # Striking only first: its optimum is a start point, so the result is never worse.
