@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
     from ..fitting.minjerk_fit import fit_handle, write_fit
     from ..ingest.trial import read_trial
-    from ..whip.paths import check_input_file, check_not_qtm_export, check_output_path
+    from ..paths import check_input_file, check_not_qtm_export, check_output_path
 
     check_input_file(args.trial)
     check_not_qtm_export(args.trial)

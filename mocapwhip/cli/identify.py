@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     from ..fitting.whip_id import check_identify_options, identify_whip
     from ..ingest.trial import read_trial
     from ..whip import load_whip, save_whip
-    from ..whip.paths import check_input_file, check_not_qtm_export, check_output_path
+    from ..paths import check_input_file, check_not_qtm_export, check_output_path
 
     # every check before any work: options, input files, the output
     free = [f for f in str(args.free).split(",") if f.strip()]

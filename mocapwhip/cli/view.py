@@ -39,7 +39,7 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     from ..reports.outputs import check_outputs
-    from ..whip.paths import check_input_file, check_not_qtm_export
+    from ..paths import check_input_file, check_not_qtm_export
 
     check_input_file(args.trial)
     check_not_qtm_export(args.trial)

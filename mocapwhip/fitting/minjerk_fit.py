@@ -982,7 +982,7 @@ def write_fit(path: str | Path, fit: HandleFit) -> Path:
     InputError
         When ``path`` is a folder or cannot be written (nothing is left behind).
     """
-    from ..whip.paths import check_output_path, output_errors
+    from ..paths import check_output_path, output_errors
 
     check_output_path(path)
     with output_errors(path):
@@ -995,7 +995,7 @@ def read_fit(path: str | Path) -> HandleFit:
     ``read_fit(p).path`` is the chosen :class:`~mocapwhip.minjerk.MinJerkPath` (absolute times),
     ``read_fit(p).t0`` its onset (s), ``read_fit(p).model`` the chosen strategy.
     """
-    from ..whip.paths import read_json_input
+    from ..paths import read_json_input
 
     data = read_json_input(path, what="FIT.json")
     if not isinstance(data, Mapping):

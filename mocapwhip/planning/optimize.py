@@ -432,7 +432,7 @@ def optimize_to_file(out: str | Path, target: ArrayLike, /, *, strategy: str,
     method, preparing and striking first solves striking only and starts from its optimum too
     (:func:`optimize_both`); ``evaluations`` and ``wall_s`` then count both.
     """
-    from ..whip.paths import check_output_path
+    from ..paths import check_output_path
 
     whip_path = whip if isinstance(whip, (str, Path)) else None
     check_output_path(out, inputs=(whip_path,))  # before the work: never overwrite the whip

@@ -13,7 +13,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 from ..errors import InputError
-from ..whip.paths import check_output_path
+from ..paths import check_output_path, same_file
 
 __all__ = ["STAGE_FOLDERS", "RESULT_FILES", "check_writable", "check_outputs",
            "results_inputs", "check_results_outputs"]
@@ -53,15 +53,6 @@ def check_writable(path: _PathLike) -> Path:
     return out
 
 
-def _same(a: Path, b: Path) -> bool:
-    try:
-        if a.exists() and b.exists():
-            return os.path.samefile(a, b)
-    except OSError:
-        pass
-    return a.resolve() == b.resolve()
-
-
 def check_outputs(outputs: Sequence[_PathLike | None], *,
                   inputs: Iterable[_PathLike | None] = ()) -> None:
     """Check every output file of a command before any work is done.
@@ -83,7 +74,7 @@ def check_outputs(outputs: Sequence[_PathLike | None], *,
     outs = [Path(o) for o in outputs if o is not None]
     for k, out in enumerate(outs):
         check_output_path(out, inputs=ins)
-        if any(_same(out, other) for other in outs[:k]):
+        if any(same_file(out, other) for other in outs[:k]):
             raise InputError("is named for two outputs; give each output its own file",
                              path=out)
         check_writable(out)

@@ -33,7 +33,7 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from .._io import read_json
-from ..whip.paths import check_input_file, read_json_input
+from ..paths import check_input_file, read_json_input
 from ..errors import InputError
 from ..ingest.trial import Trial, read_trial
 

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._io import atomic_path, to_jsonable, write_text
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, path_from_params
-from ..whip.paths import (check_input_file, check_not_qtm_export, check_output_path,
+from ..paths import (check_input_file, check_not_qtm_export, check_output_path,
                           output_errors, read_json_input)
 from . import fr3
 from .retarget import (

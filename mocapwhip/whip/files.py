@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from .._io import atomic_path
 from ..errors import InputError
 from .params import load_whip
-from .paths import check_input_file, check_output_path, output_errors
+from ..paths import check_input_file, check_output_path, output_errors
 from .simulate import WhipSimulation, simulate
 
 __all__ = ["HandleSamples", "read_handle_csv", "write_sim_csv", "sim_columns", "simulate_files"]

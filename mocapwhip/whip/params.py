@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from .._io import write_json
 from ..errors import InputError
-from .paths import output_errors, read_json_input
+from ..paths import output_errors, read_json_input
 
 __all__ = ["WhipParams", "WhipFile", "load_whip", "read_whip_file", "save_whip", "SPHERE_RADIUS_M",
            "MAX_LINKS"]

@@ -1,7 +1,6 @@
 """Checks on the files a command reads and writes, turning OS errors into :class:`InputError`.
 
-Used by the whip, fitting and robot file functions behind ``simulate``, ``fit`` and
-``retarget`` so that a folder given where a file is expected, an undecodable JSON file, an
+Used by the file functions behind every command (before any expensive work) so that a folder given where a file is expected, an undecodable JSON file, an
 unwritable output folder or an output that would replace an input all end as one
 ``error: <file>: <problem>`` line (exit status 2) and nothing is written.
 
@@ -16,11 +15,11 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-from .._io import read_json
-from ..errors import InputError
+from ._io import read_json
+from .errors import InputError
 
 __all__ = ["check_input_file", "check_not_qtm_export", "read_json_input", "check_output_path",
-           "output_errors"]
+           "same_file", "output_errors"]
 
 _PathLike = str | os.PathLike[str]
 
@@ -69,7 +68,8 @@ def read_json_input(path: _PathLike, *, what: str = "JSON file") -> Any:
         raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
 
 
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name the same file (links included; by resolved path if absent)."""
     try:
         if a.exists() and b.exists():
             return os.path.samefile(a, b)
@@ -99,7 +99,7 @@ def check_output_path(path: _PathLike, *, inputs: Iterable[_PathLike | None] = (
     if out.is_dir():
         raise InputError("is a folder; give an output file name", path=path)
     for inp in inputs:
-        if inp is not None and _same_file(out, Path(inp)):
+        if inp is not None and same_file(out, Path(inp)):
             raise InputError("is an input of this command; refusing to overwrite an input: "
                              "choose another output name", path=path)
     for parent in out.absolute().parents:
