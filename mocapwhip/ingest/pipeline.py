@@ -7,6 +7,7 @@ import os
 import tempfile
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from os import PathLike
 from pathlib import Path
@@ -131,15 +132,21 @@ class _Smoothed:
     settings: dict[str, Any]
 
 
-def smooth_recording(rec: Recording, *, max_gap_s: float = DEFAULT_MAX_GAP_S,
-                     measurement_std_m: float | None = None,
-                     jerk_std_m_s3: float | None = None) -> _Smoothed:
-    """Kalman/RTS-smooth every marker of ``rec`` (see :mod:`.smoothing`)."""
+def _check_smoothing_options(max_gap_s: float, measurement_std_m: float | None,
+                             jerk_std_m_s3: float | None) -> None:
+    """Raise :class:`InputError` for a bad max gap or noise override."""
     if not (np.isfinite(max_gap_s) and max_gap_s >= 0):
         raise InputError(f"max gap {max_gap_s!r} s must be a number >= 0")
     for name, v in (("measurement noise", measurement_std_m), ("jerk noise", jerk_std_m_s3)):
         if v is not None and not (np.isfinite(v) and v > 0):
             raise InputError(f"{name} {v!r} must be a positive number")
+
+
+def smooth_recording(rec: Recording, *, max_gap_s: float = DEFAULT_MAX_GAP_S,
+                     measurement_std_m: float | None = None,
+                     jerk_std_m_s3: float | None = None) -> _Smoothed:
+    """Kalman/RTS-smooth every marker of ``rec`` (see :mod:`.smoothing`)."""
+    _check_smoothing_options(max_gap_s, measurement_std_m, jerk_std_m_s3)
     dt = 1.0 / rec.frequency_hz
     max_gap_frames = int(np.floor(max_gap_s * rec.frequency_hz + 1e-9))
     z = np.asarray(rec.positions)
@@ -209,10 +216,18 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
     """
     spec = _resolve_roles(roles)
     rec = read_recording(path, missing_token=missing_token)
-    sm = smooth_recording(rec, max_gap_s=max_gap_s, measurement_std_m=measurement_std_m,
-                          jerk_std_m_s3=jerk_std_m_s3)
+    _check_smoothing_options(max_gap_s, measurement_std_m, jerk_std_m_s3)
     role_map, role_notes = assign_roles(rec.markers, spec, trial=rec.source.name)
-    plane, plane_info = estimate_plane(rec.positions, rec.markers, role_map)
+    src = rec.source
+    # The plane (from the raw samples) and the file's hash do not depend on the smoothing: they
+    # run in a second thread meanwhile (the noise estimation mostly keeps one core busy).
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        plane_job = pool.submit(estimate_plane, rec.positions, rec.markers, role_map)
+        sha_job = pool.submit(_sha256, src)
+        sm = smooth_recording(rec, max_gap_s=max_gap_s, measurement_std_m=measurement_std_m,
+                              jerk_std_m_s3=jerk_std_m_s3)
+        plane, plane_info = plane_job.result()
+        sha = sha_job.result()
     missing = rec.missing
     mgf = sm.settings["max_gap_frames"]
     gaps = {mk: gap_statistics(missing[:, k], sm.filled[:, k], rec.frequency_hz, mgf)
@@ -226,10 +241,9 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
     if long_gaps:
         notes.append("gaps longer than max_gap left missing: " +
                      ", ".join(f"{mk} ({k})" for mk, k in long_gaps.items()))
-    src = rec.source
     metadata = {
         "mocapwhip_version": __version__,
-        "source": {"path": str(src.resolve()), "sha256": _sha256(src), "format": rec.format,
+        "source": {"path": str(src.resolve()), "sha256": sha, "format": rec.format,
                    "size_bytes": src.stat().st_size},
         "qtm": dict(rec.header),
         "frequency_hz": rec.frequency_hz,
