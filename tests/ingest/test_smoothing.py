@@ -189,3 +189,30 @@ def test_threads_do_not_change_results(rng: np.random.Generator) -> None:
     two = kalman_rts(z, DT, workers=2, **kw)
     for name in ("position", "velocity", "acceleration", "filled", "unfilled"):
         np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
+    for res in (one, two):
+        np.testing.assert_array_equal(res.measurement_std, kw["measurement_std"])
+        np.testing.assert_array_equal(res.jerk_std, kw["jerk_std"])
+
+
+def test_blocked_scan_equals_plain_recursion(rng: np.random.Generator,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    # x_t = A_t x_{t-1} + b_t with contractive random A_t (spectral norm <= 0.9): the blocked
+    # scan must reproduce the step-by-step recursion to rounding (1e-12 relative).
+    L, G, C = 777, 4, 3
+    A = rng.normal(size=(L, G, 3, 3))
+    A *= 0.9 / np.linalg.norm(A, ord=2, axis=(2, 3))[..., None, None]
+    b = rng.normal(size=(L, G, C, 3))
+    x0 = rng.normal(size=(G, C, 3))
+    ref = np.empty_like(b)
+    x = x0
+    for t in range(L):
+        x = np.einsum("gcj,gij->gci", x, A[t]) + b[t]
+        ref[t] = x
+    AT = np.ascontiguousarray(A.swapaxes(-1, -2))
+    monkeypatch.setattr(sm, "SEQUENTIAL_SCAN_MIN_ROWS", 10**9)
+    blocked = sm._affine_scan(AT, b, x0)
+    monkeypatch.setattr(sm, "SEQUENTIAL_SCAN_MIN_ROWS", 1)
+    plain = sm._affine_scan(AT, b, x0)
+    scale = np.max(np.abs(ref))
+    assert np.max(np.abs(blocked - ref)) <= 1e-12 * scale
+    assert np.max(np.abs(plain - ref)) <= 1e-12 * scale
