@@ -2,7 +2,7 @@
 
 Run::
 
-    /work/venv/bin/python benchmarks/bench_fit.py [--repeats 15]
+    python benchmarks/bench_fit.py [--repeats 15]
 
 Prints the median wall time of :func:`mocapwhip.fitting.minjerk_fit.fit_path` on a 3 s, 100 Hz
 preparing-and-striking trial with 1 mm noise (target: <= 0.5 s), and, as the baseline measured in

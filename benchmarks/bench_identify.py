@@ -2,7 +2,7 @@
 
 Run::
 
-    /work/venv/bin/python benchmarks/bench_identify.py [--repeats 1] [--pooled 10]
+    python benchmarks/bench_identify.py [--repeats 1] [--pooled 10]
 
 Trials: the 20-link default whip (k = 0.15 N m/rad, b = 0.012 N m s/rad) simulated by the whip
 engine over 3 s at 100 Hz (0.2 s hanging still, a preparing-and-striking handle motion with a

@@ -3,9 +3,9 @@
 Run (the full benchmark of issue 6 takes long: pattern search needs hundreds of simulations per
 target)::
 
-    /work/venv/bin/python benchmarks/bench_planning.py --targets 20
-    /work/venv/bin/python benchmarks/bench_planning.py --targets 4          # a quick look
-    /work/venv/bin/python benchmarks/bench_planning.py --hitmap --workers 2 # time the default grid
+    python benchmarks/bench_planning.py --targets 20
+    python benchmarks/bench_planning.py --targets 4          # a quick look
+    python benchmarks/bench_planning.py --hitmap --workers 2 # time the default grid
 
 Targets are drawn uniformly (seeded) in the default hit-map region. The baseline is the seed's
 pattern search (200 iterations, mesh 1e-4, tolerance 1e-4) from the centre of the box, for each

@@ -2,7 +2,7 @@
 
 Run::
 
-    /work/venv/bin/python benchmarks/bench_robot.py [--repeats 7]
+    python benchmarks/bench_robot.py [--repeats 7]
 
 Measures, as medians over the repeats:
 

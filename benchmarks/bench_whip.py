@@ -2,7 +2,7 @@
 
 Command::
 
-    /work/venv/bin/python benchmarks/bench_whip.py [--repeats 20] [--batch 100] [--workers 2]
+    python benchmarks/bench_whip.py [--repeats 20] [--batch 100] [--workers 2]
 
 A 20-link whip (k = 0.02 N m/rad, b = 0.005 N m s/rad) follows a 2 s preparing-and-striking
 minimum-jerk path, output at 1 kHz. Printed: the first-call build time in a fresh cache
