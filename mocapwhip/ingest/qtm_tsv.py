@@ -24,10 +24,11 @@ import io
 import re
 from os import PathLike
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
 from ..errors import QtmFormatError
 from .recording import Recording
@@ -137,14 +138,16 @@ def read_qtm_tsv(path: str | PathLike[str], *, missing_token: str | None = None,
         raise _err(path, "file not found") from None
     except IsADirectoryError:
         raise _err(path, "is a folder, not a file") from None
-    if not raw.strip():
+    if not raw or raw.isspace():
         raise _err(path, "empty file: no header and no data")
     text = _decode(path, raw)
     crlf = "\r\n" in text[:10000]
     lines = text.split("\n")
     if lines and lines[-1] == "":
         lines.pop()
-    lines = [ln[:-1] if ln.endswith("\r") else ln for ln in lines]
+    has_cr = "\r" in text
+    if has_cr:
+        lines = [ln[:-1] if ln.endswith("\r") else ln for ln in lines]
     while lines and lines[-1].strip() == "":
         lines.pop()
 
@@ -221,21 +224,32 @@ def read_qtm_tsv(path: str | PathLike[str], *, missing_token: str | None = None,
         i += 1
 
     # -- data rows (EVENT lines may also appear here) ------------------------------------------
-    data_lines: list[str] = []
-    data_lineno: list[int] = []
-    for k in range(i, len(lines)):
-        ln = lines[k]
-        if ln.startswith("EVENT\t"):
-            events.append(_parse_event(path, ln.split("\t"), k + 1))
-            continue
-        data_lines.append(ln)
-        data_lineno.append(k + 1)
-    if not data_lines:
-        raise _err(path, "no data rows: no valid marker sample at all")
-
-    ends_tab = np.fromiter((ln.endswith("\t") for ln in data_lines), bool, len(data_lines))
-    counts = np.fromiter((ln.count("\t") + 1 for ln in data_lines), np.int64, len(data_lines))
-    eff = counts - ends_tab
+    # Fast path: the rows are one byte range of the file (ASCII, all LF or all CRLF line ends,
+    # no EVENT line among them) whose total tab count is that of every row having the first
+    # row's field count. The parser raises for any row with more fields than that, and a row
+    # with fewer would have to be balanced by one with more, so the counts are then exact. On
+    # a parser error the rows are counted one by one for the precise message.
+    data_bytes = _rows_range(raw, lines, i, has_cr)
+    data_lines: list[str]
+    data_lineno: Sequence[int]
+    if data_bytes is not None:
+        data_lines = lines[i:]
+        data_lineno = range(i + 1, len(lines) + 1)
+        ends_tab = np.zeros(len(data_lines), bool)
+        eff = np.full(len(data_lines), data_lines[0].count("\t") + 1, np.int64)
+    else:
+        data_lines = []
+        data_lineno = []
+        for k in range(i, len(lines)):
+            ln = lines[k]
+            if ln.startswith("EVENT\t"):
+                events.append(_parse_event(path, ln.split("\t"), k + 1))
+                continue
+            data_lines.append(ln)
+            data_lineno.append(k + 1)
+        if not data_lines:
+            raise _err(path, "no data rows: no valid marker sample at all")
+        ends_tab, eff = _row_counts(data_lines)
     if names is not None:
         m = len(names)
         if lead is None:
@@ -260,15 +274,7 @@ def read_qtm_tsv(path: str | PathLike[str], *, missing_token: str | None = None,
         names = [f"marker_{j + 1}" for j in range(m)]
     assert lead is not None and names is not None
     ncol = len(lead) + 3 * m
-    bad = np.flatnonzero(eff != ncol)
-    if bad.size:
-        b = int(bad[0])
-        found = int(eff[b])
-        if b == len(data_lines) - 1 and found < ncol:
-            raise _err(path, f"truncated file: the last row has {found} of {ncol} fields "
-                             "(the export was cut in the middle of a row)", data_lineno[b])
-        raise _err(path, f"inconsistent column count: expected {ncol} fields, found {found}",
-                   data_lineno[b])
+    _check_counts(path, eff, ncol, data_lineno)
 
     # -- header values -------------------------------------------------------------------------
     if len(set(names)) != len(names):
@@ -334,12 +340,20 @@ def read_qtm_tsv(path: str | PathLike[str], *, missing_token: str | None = None,
     colnames = list(lead) + [f"{n} {ax}" for n in names for ax in "XYZ"]
     width = ncol + (1 if ends_tab.any() else 0)
     try:
-        df = pd.read_csv(io.StringIO("\n".join(data_lines)), sep="\t", header=None,
-                         names=list(range(width)), usecols=list(range(ncol)), dtype=float,
-                         na_values=tokens, keep_default_na=False, engine="c",
-                         skip_blank_lines=False)
+        if data_bytes is not None:
+            df = pd.read_csv(io.BytesIO(data_bytes), sep="\t", header=None,
+                             names=list(range(ncol)), index_col=False, dtype=float,
+                             na_values=tokens, keep_default_na=False, engine="c",
+                             skip_blank_lines=False)
+        else:
+            df = pd.read_csv(io.StringIO("\n".join(data_lines)), sep="\t", header=None,
+                             names=list(range(width)), usecols=list(range(ncol)), dtype=float,
+                             na_values=tokens, keep_default_na=False, engine="c",
+                             skip_blank_lines=False)
         arr = df.to_numpy(dtype=float)
     except (ValueError, TypeError):
+        if data_bytes is not None:
+            _check_counts(path, _row_counts(data_lines)[1], ncol, data_lineno)
         _raise_non_numeric(path, data_lines, data_lineno, colnames, set(tokens), len(lead),
                            missing_token)
         raise  # pragma: no cover - _raise_non_numeric always raises
@@ -449,7 +463,49 @@ def read_qtm_tsv(path: str | PathLike[str], *, missing_token: str | None = None,
                      frequency_hz=freq, positions=xyz, header=header, notes=tuple(notes))
 
 
-def _raise_non_numeric(path: Path, lines: list[str], linenos: list[int], colnames: list[str],
+def _rows_range(raw: bytes, lines: list[str], i: int, crlf: bool) -> bytes | None:
+    """The bytes of the data rows ``lines[i:]`` (without the last line end) when they can be
+    parsed in one piece: ASCII, every line end LF (``crlf`` False) or every one CRLF, no EVENT
+    row and a total tab count of (fields of the first row - 1) per row; else None."""
+    if i >= len(lines) or not raw.isascii() or lines[i].endswith("\t"):
+        return None
+    off = 0
+    for _ in range(i):
+        off = raw.index(b"\n", off) + 1
+    rows = len(lines) - i
+    sep = 2 if crlf else 1
+    end = off + sum(map(len, lines[i:])) + sep * (rows - 1)
+    chunk = raw[off:end]
+    if crlf and not (chunk.count(b"\r\n") == rows - 1 == chunk.count(b"\r")):
+        return None
+    if chunk.startswith(b"EVENT\t") or b"\nEVENT\t" in chunk:
+        return None
+    if chunk.count(b"\t") != rows * lines[i].count("\t"):
+        return None
+    return chunk
+
+
+def _row_counts(lines: list[str]) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+    """Per row: whether it ends with a tab, and its field count not counting that tab."""
+    ends_tab = np.fromiter((ln.endswith("\t") for ln in lines), bool, len(lines))
+    counts = np.fromiter((ln.count("\t") + 1 for ln in lines), np.int64, len(lines))
+    return ends_tab, counts - ends_tab
+
+
+def _check_counts(path: Path, eff: NDArray[np.int64], ncol: int, linenos: Sequence[int]) -> None:
+    """Raise for the first row whose field count ``eff`` is not ``ncol``."""
+    bad = np.flatnonzero(eff != ncol)
+    if bad.size:
+        b = int(bad[0])
+        found = int(eff[b])
+        if b == len(eff) - 1 and found < ncol:
+            raise _err(path, f"truncated file: the last row has {found} of {ncol} fields "
+                             "(the export was cut in the middle of a row)", linenos[b])
+        raise _err(path, f"inconsistent column count: expected {ncol} fields, found {found}",
+                   linenos[b])
+
+
+def _raise_non_numeric(path: Path, lines: list[str], linenos: Sequence[int], colnames: list[str],
                        tokens: set[str], n_lead: int, missing_token: str | None) -> None:
     """Find the first field that is neither a number nor a missing token and raise for it."""
     for ln, no in zip(lines, linenos):

@@ -159,7 +159,10 @@ def estimate_noise(z: NDArray[np.float64], dt: float, *,
     r = np.full(G, DEFAULT_MEASUREMENT_STD)
     ok = np.zeros(G, bool)
     # (G, n' C) contiguous rows: each group's third differences pooled over its series.
-    d1 = np.ascontiguousarray(np.moveaxis(_third_difference(z, 1), 1, 0)).reshape(G, -1)
+    # (differencing the group-major copy of z gives them directly, without a second copy).
+    zg = np.ascontiguousarray(np.moveaxis(z, 1, 0))
+    d1 = _third_difference(zg.swapaxes(0, 1), 1).swapaxes(0, 1).reshape(G, -1)
+    del zg
     for g in range(G):
         a = d1[g]
         a = a[np.isfinite(a)]

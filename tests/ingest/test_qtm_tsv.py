@@ -223,6 +223,45 @@ def test_bad_column_count(tmp_path: Path, rng: np.random.Generator) -> None:
     assert ei.value.line == 17
 
 
+def test_bad_column_count_balanced(tmp_path: Path, rng: np.random.Generator) -> None:
+    # One row short and a later one long by the same amount: the total tab count is that of a
+    # well-formed file, so the one-piece parse must still report the short row.
+    lines = _good(rng)
+    lines[15] = "\t".join(lines[15].split("\t")[:-1])
+    lines[17] = lines[17] + "\t1.0"
+    for crlf in (False, True):
+        p = tmp_path / "bal.tsv"
+        p.write_bytes(("\r\n" if crlf else "\n").join(lines).encode() + b"\n")
+        with pytest.raises(InputError, match="inconsistent column count: expected 11 fields, "
+                                             "found 10") as ei:
+            read_qtm_tsv(p)
+        assert ei.value.line == 16
+
+
+def test_one_piece_and_row_by_row_agree(tmp_path: Path, rng: np.random.Generator) -> None:
+    # The same rows with uniform LF, uniform CRLF, mixed line ends and a non-ASCII description
+    # (the last two are read row by row) give identical recordings.
+    lines = _good(rng)
+    uni = tmp_path / "lf.tsv"
+    uni.write_bytes("\n".join(lines).encode() + b"\n")
+    ref = read_qtm_tsv(uni)
+    crlf = tmp_path / "crlf.tsv"
+    crlf.write_bytes("\r\n".join(lines).encode() + b"\r\n")
+    mixed = tmp_path / "mixed.tsv"
+    mixed.write_bytes("".join(ln + ("\r\n" if k % 3 else "\n")
+                              for k, ln in enumerate(lines)).encode())
+    desc = tmp_path / "desc.tsv"
+    desc.write_bytes("\n".join(ln.replace("DESCRIPTION\t--", "DESCRIPTION\tm\u00e4tning")
+                               for ln in lines).encode() + b"\n")
+    assert any(ln.startswith("DESCRIPTION") for ln in lines)
+    for p in (crlf, mixed, desc):
+        rec = read_qtm_tsv(p)
+        np.testing.assert_array_equal(rec.positions, ref.positions)
+        np.testing.assert_array_equal(rec.time, ref.time)
+        np.testing.assert_array_equal(rec.frame, ref.frame)
+        assert rec.markers == ref.markers and rec.header["events"] == ref.header["events"]
+
+
 def test_bad_non_numeric(tmp_path: Path, rng: np.random.Generator) -> None:
     lines = _good(rng)
     f = lines[18].split("\t")
