@@ -504,6 +504,15 @@ def _stderr_log(msg: str) -> None:
 
 
 # -- the orchestration -------------------------------------------------------------------------
+def _per_trial_outcome(name: str, status: str, msg: str, t0: float, n_new: int, n_old: int,
+                       have_trials: bool) -> StageOutcome:
+    """Outcome of a stage that works per fitted trial (simulate, retarget)."""
+    if status == "done":
+        status = "skipped" if not have_trials else ("reused" if n_new == 0 else "done")
+        msg = f"{n_new + n_old} trials" if have_trials else "no fitted trials"
+    return StageOutcome(name, status, msg, time.perf_counter() - t0, n_new, n_old)
+
+
 def analyze(input_dir: str | Path | None, out_dir: str | Path, *, hitmap: HitmapMode = "none",
             resume: bool = False, max_gap_s: float | None = None, trials: Sequence[str] = (),
             log: Log | None = _stderr_log) -> SessionSummary:
@@ -745,10 +754,7 @@ def analyze(input_dir: str | Path | None, out_dir: str | Path, *, hitmap: Hitmap
     except StageUnavailable as exc:
         status, msg = "unavailable", str(exc)
         say(f"  {msg}")
-    if status == "done":
-        status = "skipped" if not fits else ("reused" if n_new == 0 else "done")
-        msg = f"{n_new + n_old} trials" if fits else "no fitted trials"
-    stages.append(StageOutcome("simulate", status, msg, time.perf_counter() - t0, n_new, n_old))
+    stages.append(_per_trial_outcome("simulate", status, msg, t0, n_new, n_old, bool(fits)))
     checkpoint()
 
     # 5. retarget --------------------------------------------------------------------------
@@ -791,10 +797,7 @@ def analyze(input_dir: str | Path | None, out_dir: str | Path, *, hitmap: Hitmap
     except StageUnavailable as exc:
         status, msg = "unavailable", str(exc)
         say(f"  {msg}")
-    if status == "done":
-        status = "skipped" if not fits else ("reused" if n_new == 0 else "done")
-        msg = f"{n_new + n_old} trials" if fits else "no fitted trials"
-    stages.append(StageOutcome("retarget", status, msg, time.perf_counter() - t0, n_new, n_old))
+    stages.append(_per_trial_outcome("retarget", status, msg, t0, n_new, n_old, bool(fits)))
     checkpoint()
 
     # 6. hit map ---------------------------------------------------------------------------
