@@ -430,6 +430,19 @@ def check_results_folder(results_dir: str | Path) -> Path:
     return root
 
 
+def _load_part(path: Path, loader: Any, problems: list[str], *, unreadable: str,
+               missing: str) -> Any:
+    """``loader(path)``, or ``None`` with a line in ``problems`` when absent or unreadable."""
+    if not path.exists():
+        problems.append(missing)
+        return None
+    try:
+        return loader(path)
+    except (InputError, ValueError) as exc:
+        problems.append(f"{unreadable} unreadable: {exc}")
+        return None
+
+
 def load_results(results_dir: str | Path) -> SessionResults:
     """Load a results folder; see the module docstring for the layout.
 
@@ -480,31 +493,14 @@ def load_results(results_dir: str | Path) -> SessionResults:
     trials: list[TrialResults] = []
     for name in sorted(names):
         tp: list[str] = []
-        trial = fit = sim = robot = None
-        pq = root / "ingest" / f"{name}.parquet"
-        if pq.exists():
-            try:
-                trial = read_trial(pq)
-            except (InputError, ValueError) as exc:
-                tp.append(f"ingested trial unreadable: {exc}")
-        else:
-            tp.append("no ingested trial (ingest/*.parquet)")
-        fp = root / "fits" / f"{name}.json"
-        if fp.exists():
-            try:
-                fit = load_fit(fp)
-            except (InputError, ValueError) as exc:
-                tp.append(f"fit unreadable: {exc}")
-        else:
-            tp.append("no handle fit (fits/*.json)")
-        sp = root / "sims" / f"{name}.csv"
-        if sp.exists():
-            try:
-                sim = load_sim(sp)
-            except (InputError, ValueError) as exc:
-                tp.append(f"simulation unreadable: {exc}")
-        else:
-            tp.append("no simulation of the identified whip (sims/*.csv)")
+        robot = None
+        trial = _load_part(root / "ingest" / f"{name}.parquet", read_trial, tp,
+                           unreadable="ingested trial",
+                           missing="no ingested trial (ingest/*.parquet)")
+        fit = _load_part(root / "fits" / f"{name}.json", load_fit, tp, unreadable="fit",
+                         missing="no handle fit (fits/*.json)")
+        sim = _load_part(root / "sims" / f"{name}.csv", load_sim, tp, unreadable="simulation",
+                         missing="no simulation of the identified whip (sims/*.csv)")
         rc, rj = root / "robot" / f"{name}.csv", root / "robot" / f"{name}.json"
         if rc.exists() or rj.exists():
             try:
