@@ -14,8 +14,6 @@ detection, noise estimation and the data-driven multi-start.
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
@@ -23,13 +21,7 @@ from mocapwhip.fitting.minjerk_fit import fit_model, fit_path
 from mocapwhip.minjerk import prepare_strike_path
 
 
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from _timing import median_time  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def main() -> None:
@@ -51,8 +43,8 @@ def main() -> None:
         for s in ("strike", "prepare_strike"):
             fit_model(s, t, y, starts=starts[s], noise_m=0.001, window_s=w)
 
-    base = _median_time(baseline, args.repeats)
-    full = _median_time(lambda: fit_path(t, y), args.repeats)
+    base, _ = median_time(baseline, args.repeats)
+    full, _ = median_time(lambda: fit_path(t, y), args.repeats)
     print(f"trial: 3.0 s at 100 Hz, {t.size} samples; chosen {fit.model}, "
           f"delta BIC {fit.delta_bic:.0f}, starts {fit.strike.n_starts} + {fit.prepare_strike.n_starts}")
     print(f"baseline (both models, one start each): median {base * 1e3:.1f} ms")

@@ -17,8 +17,6 @@ identification costs (grid start + solver iterations).
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 
@@ -29,6 +27,9 @@ from mocapwhip.minjerk import prepare_strike_path
 from mocapwhip.whip import WhipParams, simulate
 
 TRUE = WhipParams(stiffness=0.15, damping=0.012)
+
+
+from _timing import median_time  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def _trial(i: int, rng: np.random.Generator) -> Trial:
@@ -53,15 +54,6 @@ def _trial(i: int, rng: np.random.Generator) -> Trial:
                  filled=filled, roles=roles, plane=PlaneMapping.identity())
 
 
-def _median(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=1)
@@ -76,17 +68,17 @@ def main() -> None:
     sh = _Shared(n=20, free=("stiffness", "damping"), k_fixed=np.zeros(20), b_fixed=np.zeros(20))
     k, b, dk, db = sh.kb(sh.theta0(0.1, 0.01))
     pr.evaluate(k, b, pr.coef0, dk=dk, db=db, jacobian=True)
-    t_eval, _ = _median(lambda: pr.evaluate(k, b, pr.coef0, dk=dk, db=db, jacobian=True), 3)
+    t_eval, _ = median_time(lambda: pr.evaluate(k, b, pr.coef0, dk=dk, db=db, jacobian=True), 3)
     print(f"baseline: one 3 s model evaluation + Jacobian: {t_eval:.2f} s")
 
-    t_one, res = _median(lambda: identify_whip(trials[:1]), args.repeats)
+    t_one, res = median_time(lambda: identify_whip(trials[:1]), args.repeats)
     print(f"identify 1 trial (3 s): median {t_one:.1f} s (target <= 30 s), "
           f"{res.n_evaluations} solver evaluations, ratio to baseline {t_one / t_eval:.1f}; "
           f"k = {res.estimates['stiffness']:.4f} (true 0.15), "
           f"b = {res.estimates['damping']:.5f} (true 0.012), "
           f"tip error {res.tip_error_mean_m * 1e3:.2f} mm")
     if args.pooled > 1:
-        t_pool, res = _median(lambda: identify_whip(trials), args.repeats)
+        t_pool, res = median_time(lambda: identify_whip(trials), args.repeats)
         print(f"identify {len(trials)} pooled trials: median {t_pool:.1f} s "
               f"(target for 10 <= 180 s), ratio to baseline {t_pool / t_eval:.1f}; "
               f"k = {res.estimates['stiffness']:.4f}, b = {res.estimates['damping']:.5f}, "

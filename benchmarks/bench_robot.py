@@ -23,10 +23,8 @@ Timings depend on the machine's load: compare the ratio, which is measured in th
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -41,13 +39,7 @@ from mocapwhip.robot.retarget import (  # noqa: E402
 )
 
 
-def _median(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+from _timing import median_time  # noqa: E402  (benchmarks/ is on sys.path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,21 +52,21 @@ def main(argv: list[str] | None = None) -> int:
     path = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=0.1, t1_f=2.5, x2_f=0.2,
                                z2_f=0.0, t2_f=2.5, overlap=0.0)
     opts: dict = {}
-    t_ret, traj = _median(lambda: retarget(path, **opts), args.repeats)
+    t_ret, traj = median_time(lambda: retarget(path, **opts), args.repeats)
     assert traj.strategy_end_s - traj.strategy_start_s == 5.0
-    t_chk, _ = _median(lambda: check_limits(traj.t, traj.q, traj.dq), args.repeats)
+    t_chk, _ = median_time(lambda: check_limits(traj.t, traj.q, traj.dq), args.repeats)
 
     fast = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=0.1, t1_f=0.5, x2_f=0.2,
                                z2_f=0.0, t2_f=0.5, overlap=20.0)
-    t_slow, slowed = _median(lambda: retarget_within_limits(fast, slow_down=True, **opts),
+    t_slow, slowed = median_time(lambda: retarget_within_limits(fast, slow_down=True, **opts),
                              max(1, args.repeats // 2))
 
     with tempfile.TemporaryDirectory() as tmp:
-        t_exp, _ = _median(lambda: export_trajectory(traj, Path(tmp) / "ROBOT.csv"),
+        t_exp, _ = median_time(lambda: export_trajectory(traj, Path(tmp) / "ROBOT.csv"),
                            args.repeats)
 
     off_plane = (DEFAULT_ANCHOR[0], 1e-6, DEFAULT_ANCHOR[2])
-    t_dls, dls = _median(lambda: retarget(path, anchor=off_plane, **opts), 1)
+    t_dls, dls = median_time(lambda: retarget(path, anchor=off_plane, **opts), 1)
 
     print(f"trajectory: {traj.n_samples} samples at 1 kHz ({traj.duration_s:.3f} s), "
           f"limits passed: {traj.limits.passed}")
