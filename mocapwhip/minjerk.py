@@ -50,6 +50,7 @@ __all__ = [
     "STRATEGIES",
     "PARAM_NAMES",
     "MinJerkPath",
+    "PathDerivatives",
     "strike_path",
     "prepare_strike_path",
     "path_from_params",
@@ -87,6 +88,32 @@ def shape(tau: ArrayLike, order: int = 0) -> NDArray[np.float64]:
     return np.where(inside, val, 0.0)
 
 
+class PathDerivatives:
+    """Named accessors for a handle path that defines ``derivative(t, order)`` -> (n, 2).
+
+    Any such path can drive :func:`mocapwhip.whip.simulate`.
+    """
+
+    def derivative(self, t: ArrayLike, order: int) -> NDArray[np.float64]:  # pragma: no cover
+        raise NotImplementedError
+
+    def position(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Handle position (m) at times ``t`` (s), shape (n, 2) as (x, z)."""
+        return self.derivative(t, 0)
+
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Handle velocity (m/s), shape (n, 2)."""
+        return self.derivative(t, 1)
+
+    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Handle acceleration (m/s^2), shape (n, 2)."""
+        return self.derivative(t, 2)
+
+    def jerk(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Handle jerk (m/s^3), shape (n, 2)."""
+        return self.derivative(t, 3)
+
+
 @dataclass(frozen=True)
 class _Segment:
     start_s: float          # absolute start time (s)
@@ -95,7 +122,7 @@ class _Segment:
 
 
 @dataclass(frozen=True)
-class MinJerkPath:
+class MinJerkPath(PathDerivatives):
     """A minimum-jerk handle path in the x-z plane.
 
     Attributes
@@ -183,22 +210,6 @@ class MinJerkPath:
             factor = shape(tau, order) / seg.duration_s**order
             out += factor[:, None] * np.asarray(seg.displacement)[None, :]
         return out
-
-    def position(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Handle position (m) at times ``t`` (s), shape (n, 2) as (x, z)."""
-        return self.derivative(t, 0)
-
-    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Handle velocity (m/s), shape (n, 2)."""
-        return self.derivative(t, 1)
-
-    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Handle acceleration (m/s^2), shape (n, 2)."""
-        return self.derivative(t, 2)
-
-    def jerk(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Handle jerk (m/s^3), shape (n, 2)."""
-        return self.derivative(t, 3)
 
     def as_vector(self) -> NDArray[np.float64]:
         """The parameters in :data:`PARAM_NAMES` order."""

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, SimulationError
-from ..minjerk import shape
+from ..minjerk import PathDerivatives, shape
 from . import fr3, ik
 from .limits import DEFAULT_POSITION_MARGIN_RAD, LimitReport, check_limits
 
@@ -97,7 +97,7 @@ def _readonly(a: ArrayLike) -> NDArray[np.float64]:
 
 
 @dataclass(frozen=True)
-class SampledHandlePath:
+class SampledHandlePath(PathDerivatives):
     """A recorded handle path made smooth, starting and ending at rest.
 
     The samples (positions, velocities and accelerations, e.g. a trial's Kalman-smoothed handle
@@ -203,22 +203,6 @@ class SampledHandlePath:
             out[t < self.t[0]] = p0[0]
             out[t > self.t[-1]] = p1[0]
         return out
-
-    def position(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Handle position (m), shape (n, 2)."""
-        return self.derivative(t, 0)
-
-    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Handle velocity (m/s), shape (n, 2)."""
-        return self.derivative(t, 1)
-
-    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Handle acceleration (m/s^2), shape (n, 2)."""
-        return self.derivative(t, 2)
-
-    def jerk(self, t: ArrayLike) -> NDArray[np.float64]:
-        """Handle jerk (m/s^3), shape (n, 2)."""
-        return self.derivative(t, 3)
 
 
 @dataclass(frozen=True)
