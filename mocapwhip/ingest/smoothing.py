@@ -1,4 +1,4 @@
-"""Kalman filter + Rauch–Tung–Striebel smoother for marker paths, vectorised across series.
+"""Kalman filter + Rauch–Tung–Striebel smoother for marker paths, all series in one call.
 
 Motion model
 ------------
@@ -24,9 +24,12 @@ before the first / after the last sample of a marker stay NaN.
 
 Speed
 -----
-The covariance (Riccati) recursion runs on blocks of frames in parallel (see ``_riccati``); the mean
-recursions of the filter and of the smoother are affine recursions ``x_t = A_t x_{t-1} + b_t``,
-solved by a blocked two-level scan (``~2 sqrt(n)`` Python iterations per chunk instead of ``n``).
+The filter and smoother run in one compiled kernel (numba, ``nopython``; see
+``_kalman_groups``): per group, step by step in scalar code, the covariance recursion (shared by
+the group's series), the mean recursion of every series and the smoother pass. numba is imported
+and the kernel compiled on the first call, not at import; the machine code is cached on disk
+(next to this file, or in numba's user cache folder / ``NUMBA_CACHE_DIR`` when that is not
+writable), so later processes only load it. The kernel releases the GIL.
 
 Noise estimation (defaults)
 ---------------------------
@@ -38,8 +41,9 @@ the most motion.
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
+import functools
+import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -217,28 +221,15 @@ def noise_likelihood(z: NDArray[np.float64], dt: float, measurement_std: NDArray
     -------
     (G, K) array: the Gaussian log-likelihood of the Kalman filter's innovations
     ``-1/2 sum(log(2 pi S_t) + nu_t^2 / S_t)`` over every sample of a segment but its first 3.
-    All ``G * K`` filters run together.
+    The ``K`` filters of a group run on its samples one after the other (compiled kernel).
     """
-    n, G, C = z.shape
+    z = np.asarray(z, dtype=float)
     r = np.asarray(measurement_std, dtype=float)
     q = np.asarray(jerk_std, dtype=float)
-    K = r.shape[1]
-    zz = np.repeat(z, K, axis=1)
-    f = _filter(zz, dt, r.reshape(-1), q.reshape(-1), max_gap_frames, 2048,
-                keep_innovations=True)
-    u, F = f["u"], f["F"]
-    pred0 = np.zeros_like(f["innov"])
-    pred0[1:] = u[:-1, ..., 0] + F[0, 1] * u[:-1, ..., 1] + F[0, 2] * u[:-1, ..., 2]
-    nu = f["innov"] - pred0
-    S = f["Pp_all"][..., 0] + f["R"]
-    # The first samples of a segment mostly measure the prior's mismatch (the state starts at
-    # rest): leave out the innovations of the first 3 samples (the state dimension).
-    upd = f["upd"]
-    cs = np.cumsum(upd, axis=0)
-    base = np.maximum.accumulate(np.where(f["start"], cs, 0), axis=0)
-    use = (upd & (cs - base >= 3))[:, :, None]
-    ll = np.where(use, -0.5 * (np.log(2 * np.pi * S)[:, :, None] + nu * nu / S[:, :, None]), 0.0)
-    return ll.sum(axis=(0, 2)).reshape(G, K)
+    if z.ndim != 3 or r.shape != q.shape or r.ndim != 2 or r.shape[0] != z.shape[1]:
+        raise ValueError(f"z (n, G, C) and noise levels (G, K): got {z.shape}, {r.shape}, "
+                         f"{q.shape}")
+    return _run_kernel(z, dt, r, q, int(max_gap_frames), False)[-1]
 
 
 def _argmax_log(ll: NDArray[np.float64], values: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -313,251 +304,255 @@ def segments(observed: NDArray[np.bool_], max_gap_frames: int) -> list[tuple[int
     return [(int(a), int(b)) for a, b in zip(starts, stops)]
 
 
-def _segment_masks(obs: NDArray[np.bool_], max_gap_frames: int
-                   ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
-    """(n, G) masks: ``active`` (inside a segment), ``start`` (first frame), ``end`` (last)."""
-    n, G = obs.shape
-    active = np.zeros((n, G), bool)
-    start = np.zeros((n, G), bool)
-    end = np.zeros((n, G), bool)
-    for g in range(G):
-        for a, b in segments(obs[:, g], max_gap_frames):
-            active[a:b, g] = True
-            start[a, g] = True
-            end[b - 1, g] = True
-    return active, start, end
 
+def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc, active,
+                   ll):  # pragma: no cover - compiled by numba (the body runs in _kernel())
+    """The filter (and smoother) of every group, step by step in scalar code.
 
-#: From this many series (groups x series per group) per step, _affine_scan runs sequentially.
-SEQUENTIAL_SCAN_MIN_ROWS = 256
+    ``z`` (n, G, C) samples; ``r``, ``q`` (G, K) measurement and jerk noise levels; the ``K``
+    filters of a group share its samples. With ``smooth`` (``K == 1``) the smoothed state is
+    written to ``pos``, ``vel``, ``acc`` (n, G, C) and the segment mask to ``active`` (n, G);
+    otherwise the innovations' log-likelihood to ``ll`` (G, K) (see :func:`noise_likelihood`).
 
-
-def _affine_scan(AT: NDArray[np.float64], b: NDArray[np.float64], x0: NDArray[np.float64]
-                 ) -> NDArray[np.float64]:
-    """Solve ``x_t = A_t x_{t-1} + b_t`` for ``t = 0..L-1`` with ``x_{-1} = x0``.
-
-    ``AT`` (L, G, 3, 3) holds the *transposed* transitions ``A_t^T``, ``b`` (L, G, C, 3),
-    ``x0`` (G, C, 3); returns (L, G, C, 3). States are row vectors per series, so a step is
-    ``x @ A_t^T``. With at least :data:`SEQUENTIAL_SCAN_MIN_ROWS` series the steps run in
-    order; otherwise blocked: all blocks of ``B ~ sqrt(L)`` steps run together from zero state
-    while accumulating the block's transition products, then the block-start states are chained
-    and added back.
+    Per group: the frames are split into segments; every segment starts from the prior
+    ``x0 = (z, 0, 0)``, ``P0 = diag(R, prior_v^2, prior_a^2)`` and is filtered as filterpy's
+    ``batch_filter`` does (predict, then update when sampled). The covariance is kept as its six
+    distinct entries (so it stays exactly symmetric); the means as deviations ``u`` from the last
+    sample ``zref``, so only small differences enter. For the smoother the gains
+    ``C_t = Pf_t F^T Pp_{t+1}^-1`` (solved in scaled states ``(p, v dt, a dt^2)`` by a 3x3
+    LDL^T), the filtered deviations and the updates ``x_f[t] - F x_f[t-1] = K_t nu_t`` are
+    stored per frame; the backward pass is ``w_t = C_t (w_{t+1} + K_{t+1} nu_{t+1})`` with
+    ``w = 0`` at a segment's last frame, and ``x_s = zref + u + w``.
     """
-    L = AT.shape[0]
-    if L == 0:
-        return np.empty_like(b)
-    if b[0].size >= 3 * SEQUENTIAL_SCAN_MIN_ROWS:
-        # Many series per step: the plain recursion is cheaper (numpy's per-call overhead is
-        # amortised over the series, and it does a third of the blocked scan's arithmetic).
-        x = np.empty_like(b)
-        prev = x0
-        for t in range(L):
-            prev = np.matmul(prev, AT[t], out=x[t])
-            prev += b[t]
-        return x
-    B = max(1, int(np.ceil(np.sqrt(L))))
-    nb = -(-L // B)
-    pad = nb * B - L
-    if pad:
-        eye = np.broadcast_to(np.eye(3), (pad,) + AT.shape[1:])
-        AT = np.concatenate([AT, eye])
-        b = np.concatenate([b, np.zeros((pad,) + b.shape[1:])])
-    AT = AT.reshape((nb, B) + AT.shape[1:])
-    b = b.reshape((nb, B) + b.shape[1:])
-    y = np.empty_like(b)
-    PhiT = np.empty_like(AT)  # transposed cumulative products: x = y + s @ PhiT
-    y[:, 0] = b[:, 0]
-    PhiT[:, 0] = AT[:, 0]
-    for k in range(1, B):
-        np.matmul(y[:, k - 1], AT[:, k], out=y[:, k])
-        y[:, k] += b[:, k]
-        np.matmul(PhiT[:, k - 1], AT[:, k], out=PhiT[:, k])
-    s = np.empty((nb,) + x0.shape)
-    s[0] = x0
-    for i in range(1, nb):
-        s[i] = np.matmul(s[i - 1], PhiT[i - 1, B - 1]) + y[i - 1, B - 1]
-    x = np.matmul(s[:, None], PhiT)
-    x += y
-    return x.reshape((nb * B,) + x.shape[2:])[:L]
-
-
-def _solve_spd3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Solve ``a x = b`` for symmetric positive definite 3x3 ``a`` (..., 3, 3) and ``b``
-    (..., 3, k) by an LDL^T factorisation written out (vectorised over the leading axes)."""
-    d0 = a[..., 0, 0]
-    l10 = a[..., 1, 0] / d0
-    l20 = a[..., 2, 0] / d0
-    d1 = a[..., 1, 1] - l10 * l10 * d0
-    l21 = (a[..., 2, 1] - l20 * l10 * d0) / d1
-    d2 = a[..., 2, 2] - l20 * l20 * d0 - l21 * l21 * d1
-    b0, b1, b2 = b[..., 0, :], b[..., 1, :], b[..., 2, :]
-    y1 = b1 - l10[..., None] * b0
-    y2 = b2 - l20[..., None] * b0 - l21[..., None] * y1
-    x2 = y2 / d2[..., None]
-    x1 = y1 / d1[..., None] - l21[..., None] * x2
-    x0 = b0 / d0[..., None] - l10[..., None] * x1 - l20[..., None] * x2
-    return np.stack([x0, x1, x2], axis=-2)
-
-
-#: Size (frames x groups) from which kalman_rts shares the groups between threads.
-PARALLEL_MIN_GROUP_FRAMES = 200_000
-
-#: Frames per block of the covariance recursion (at least; grows as sqrt(n)).
-RICCATI_BLOCK = 256
-#: Up to this many frames the covariance recursion runs as a single block.
-RICCATI_SINGLE_BLOCK = 1500
-#: Steps of the fully sampled recursion giving the steady-state guess.
-RICCATI_WARMUP = 400
-_RICCATI_RTOL = 1e-13
-
-
-def _riccati(MT: NDArray[np.float64], Qf: NDArray[np.float64], R: NDArray[np.float64],
-             P0: NDArray[np.float64], P0p: NDArray[np.float64], upd: NDArray[np.bool_],
-             start: NDArray[np.bool_], active: NDArray[np.bool_]
-             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Predicted covariances ``(n, G, 9)`` and gains ``(n, G, 3)`` of the Kalman filter.
-
-    The recursion runs on all blocks of ``B`` frames at once, each block starting from a guess
-    of its initial covariance: ``P0`` for the first block, the steady state of the fully sampled
-    recursion for the others. Outside segments the covariance is reset to ``P0``, so a block's
-    result depends on its start only through segments crossing the boundary, and the Riccati
-    recursion forgets its start geometrically with every sample. Then every block whose start
-    differs from its predecessor's end by more than ``1e-13`` (relative to ``sqrt(P_ii P_jj)``)
-    is run again from that end, and so on until all agree (usually one or two small passes);
-    after pass ``k`` blocks ``0..k`` are exact in any case.
-    """
-    n, G = upd.shape
-    # Short series: one block, i.e. the plain sequential recursion (one pass, exact).
-    B = n if n <= RICCATI_SINGLE_BLOCK else max(RICCATI_BLOCK, int(np.ceil(np.sqrt(n))))
-    nb = max(1, -(-n // B))
-    N = nb * B
-
-    def pad(a: NDArray[np.bool_]) -> NDArray[np.bool_]:
-        out = np.zeros((N, G), bool)
-        out[:n] = a
-        return np.ascontiguousarray(out.reshape(nb, B, G).swapaxes(0, 1))  # (B, nb, G)
-
-    updb, startb, actb = pad(upd), pad(start), pad(active)
-    obs_f = updb.astype(float)
-    start_any = startb.reshape(B, -1).any(axis=1)
-    inact_any = (~actb).reshape(B, -1).any(axis=1)
-    # Frame-major layout (block, step): the (N, G, .) results are views, not copies.
-    Pp_all = np.empty((nb, B, G, 9))
-    K_all = np.empty((nb, B, G, 3))
-
-    def run(P: NDArray[np.float64], blocks: slice | NDArray[np.int64]) -> NDArray[np.float64]:
-        for j in range(B):
-            Pp = P @ MT
-            Pp += Qf
-            if start_any[j]:
-                st = startb[j, blocks]
-                Pp[st] = np.broadcast_to(P0p, Pp.shape)[st]
-            row = Pp[..., 0:3]
-            K = row * (obs_f[j, blocks] / (row[..., 0] + R))[..., None]
-            P = Pp - (K[..., :, None] * row[..., None, :]).reshape(Pp.shape)
-            if inact_any[j]:
-                P = np.where(actb[j, blocks][..., None], P, P0)
-            Pp_all[blocks, j] = Pp
-            K_all[blocks, j] = K
-        return P
-
-    # Guess of every block's start: the steady state of the fully sampled recursion.
-    Pss = P0.copy()
-    for _ in range(RICCATI_WARMUP if nb > 1 else 0):
-        Pp = Pss @ MT + Qf
-        row = Pp[:, 0:3]
-        Kss = row / (row[:, 0] + R)[:, None]
-        Pss = Pp - (Kss[:, :, None] * row[:, None, :]).reshape(G, 9)
-    init = np.broadcast_to(Pss, (nb, G, 9)).copy()
-    init[0] = P0
-    todo: NDArray[np.int64] | slice = slice(None)
-    todo_idx = np.arange(nb)
-    for _ in range(nb + 1):
-        end = run(init[todo], todo)
-        nxt = todo_idx + 1
-        keep = nxt < nb
-        cand, nxt = end[keep], nxt[keep]
-        sd = np.sqrt(np.abs(cand[..., [0, 4, 8]])) + 1e-300
-        scale = (sd[..., :, None] * sd[..., None, :]).reshape(cand.shape)
-        change = np.max(np.abs(cand - init[nxt]) / scale, axis=(1, 2)) if nxt.size else \
-            np.zeros(0)
-        moved = change > _RICCATI_RTOL
-        if not moved.any():
-            break
-        todo_idx = nxt[moved]
-        init[todo_idx] = cand[moved]
-        todo = todo_idx
-    Pp_all = Pp_all.reshape(N, G, 9)[:n]
-    K_all = K_all.reshape(N, G, 3)[:n]
-    return Pp_all, K_all
-
-
-def _filter(z: NDArray[np.float64], dt: float, r: NDArray[np.float64], q: NDArray[np.float64],
-            max_gap_frames: int, chunk: int, *, keep_innovations: bool = False) -> dict[str, Any]:
-    """Forward Kalman pass of :func:`kalman_rts` (arrays shared with the smoother pass);
-    ``innov`` (the innovations against the last sample) only with ``keep_innovations``."""
     n, G, C = z.shape
-    obs = np.all(np.isfinite(z), axis=2)
-    active, start, end = _segment_masks(obs, int(max_gap_frames))
-    F, _H, Q1 = motion_model(dt)
-    R = r * r
-    Qvar = (q * dt) ** 2
-    Qf = Qvar[:, None] * Q1.reshape(1, 9)
-    # vec(F P F^T) = M vec(P) (row-major vec), with M symmetrised in both index pairs: it sees
-    # only the symmetric part of P and returns an exactly symmetric result, so rounding cannot
-    # feed an unstable antisymmetric mode of the covariance recursion.
-    M4 = np.einsum("ik,jl->ijkl", F, F)
-    M4 = 0.5 * (M4 + M4.transpose(0, 1, 3, 2))
-    M4 = 0.5 * (M4 + M4.transpose(1, 0, 2, 3))
-    MT = M4.reshape(9, 9).T
-    P0 = np.zeros((G, 9))
-    P0[:, 0] = R
-    P0[:, 4] = PRIOR_VELOCITY_STD ** 2
-    P0[:, 8] = PRIOR_ACCELERATION_STD ** 2
-    P0p = P0 @ MT + Qf
-    # --- covariance recursion (blocked, see _riccati) -----------------------------------------
-    upd = obs & active
-    Pp_all, K_all = _riccati(MT, Qf, R, P0, P0p, upd, start, active)
-    # --- filter means, as deviations u_t = x_t - (zref_t, 0, 0) from the last sample zref -----
-    # x_t = F x_{t-1} + K_t (z_t - F[0] x_{t-1})  becomes  u_t = A_t u_{t-1} + b_t  with
-    # A_t = F - K_t F[0] and b_t = (zref_{t-1} - zref_t, 0, 0) + K_t (z_t - zref_{t-1}): only small
-    # differences enter, so rounding does not grow with the coordinates' magnitude.
-    # At a segment start x_t = (z_t, 0, 0), i.e. u_t = 0 (A_t = 0, b_t = 0).
-    last = np.maximum.accumulate(np.where(obs, np.arange(n)[:, None], 0), axis=0)
-    zref = np.take_along_axis(z, last[:, :, None], axis=0)
-    zref[~obs[last, np.arange(G)]] = 0.0  # before a group's first sample
-    u = np.empty((n, G, C, 3))
-    innov = np.empty((n, G, C)) if keep_innovations else None
-    uprev = np.zeros((G, C, 3))
-    FT = np.ascontiguousarray(F.T)
-    sq = max(1, int(np.sqrt(chunk)))
-    chunk = sq * sq  # whole blocks of the scan: no padding copies except in the last chunk
-    for a in range(0, n, chunk):
-        bnd = slice(a, min(n, a + chunk))
-        Kc = K_all[bnd]
-        ATc = FT[None, None] - F[0][None, None, :, None] * Kc[:, :, None, :]  # (F - K F0)^T
-        zprev = zref[max(a - 1, 0):bnd.stop - 1]
-        if a == 0:
-            zprev = np.concatenate([zref[:1], zprev])
-        inn = np.where(upd[bnd][:, :, None], z[bnd] - zprev, 0.0)
-        if innov is not None:
-            innov[bnd] = inn
-        bc = Kc[:, :, None, :] * inn[:, :, :, None]
-        bc[..., 0] += zprev - zref[bnd]
-        st = start[bnd]
-        if st.any():
-            ATc[st] = 0.0
-            bc[st] = 0.0
-        u[bnd] = _affine_scan(ATc, bc, uprev)
-        uprev = u[bnd.stop - 1]
-    return dict(n=n, G=G, C=C, F=F, R=R, obs=obs, active=active, start=start, end=end, upd=upd,
-                u=u, zref=zref, innov=innov, Pp_all=Pp_all, K_all=K_all, chunk=chunk)
+    K = r.shape[1]
+    h = 0.5 * dt * dt
+    d2 = dt * dt
+    d3 = d2 * dt
+    d4 = d2 * d2
+    nan = math.nan
+    obs = np.empty(n, np.bool_)
+    act = np.empty(n, np.bool_)
+    st = np.empty(n, np.bool_)
+    en = np.empty(n, np.bool_)
+    m = n if smooth else 0
+    gain = np.zeros((m, 9))
+    us = np.empty((m, C, 3))
+    kn = np.zeros((m, C, 3))
+    zr = np.empty((m, C))
+    u = np.zeros((C, 3))
+    zc = np.zeros(C)
+    w = np.zeros((C, 3))
+    mm = np.empty(9)
+    for g in range(G):
+        # --- samples and segments of the group ------------------------------------------------
+        for t in range(n):
+            o = True
+            for c in range(C):
+                if not np.isfinite(z[t, g, c]):
+                    o = False
+            obs[t] = o
+            act[t] = False
+            st[t] = False
+            en[t] = False
+        last = -1
+        for t in range(n):
+            if obs[t]:
+                if last < 0 or t - last - 1 > max_gap:
+                    if last >= 0:
+                        en[last] = True
+                    st[t] = True
+                else:
+                    for s in range(last + 1, t):
+                        act[s] = True
+                act[t] = True
+                last = t
+        if last >= 0:
+            en[last] = True
+        if smooth:
+            for t in range(n):
+                active[t, g] = act[t]
+        for k in range(K):
+            R = r[g, k] * r[g, k]
+            qv = (q[g, k] * dt) ** 2
+            q00 = qv * (h * h)
+            q01 = qv * (h * dt)
+            q02 = qv * h
+            q11 = qv * (dt * dt)
+            q12 = qv * dt
+            q22 = qv
+            p00 = p01 = p02 = p11 = p12 = p22 = 0.0
+            n_upd = 0
+            lk = 0.0
+            # --- forward pass ---------------------------------------------------------------
+            for t in range(n):
+                if not act[t]:
+                    continue
+                if st[t]:
+                    p00, p01, p02, p11, p12, p22 = R, 0.0, 0.0, prior_v * prior_v, 0.0, \
+                        prior_a * prior_a
+                    for c in range(C):
+                        u[c, 0] = 0.0
+                        u[c, 1] = 0.0
+                        u[c, 2] = 0.0
+                        zc[c] = z[t, g, c]
+                    n_upd = 0
+                # predict: Pp = F P F^T + Q (A = F P, upper triangle of A F^T)
+                a00 = p00 + dt * p01 + h * p02
+                a01 = p01 + dt * p11 + h * p12
+                a02 = p02 + dt * p12 + h * p22
+                a11 = p11 + dt * p12
+                a12 = p12 + dt * p22
+                s00 = a00 + dt * a01 + h * a02 + q00
+                s01 = a01 + dt * a02 + q01
+                s02 = a02 + q02
+                s11 = a11 + dt * a12 + q11
+                s12 = a12 + q12
+                s22 = p22 + q22
+                if smooth and not st[t]:
+                    # C_{t-1}^T = Pp_t^-1 F Pf_{t-1} in scaled states (scaled F = [[1, 1, 1/2],
+                    # [0, 1, 1], [0, 0, 1]]), by LDL^T of the scaled Pp_t.
+                    f00, f01, f02 = p00, p01 * dt, p02 * d2
+                    f11, f12, f22 = p11 * d2, p12 * d3, p22 * d4
+                    mm[0] = f00 + f01 + 0.5 * f02
+                    mm[1] = f01 + f11 + 0.5 * f12
+                    mm[2] = f02 + f12 + 0.5 * f22
+                    mm[3] = f01 + f02
+                    mm[4] = f11 + f12
+                    mm[5] = f12 + f22
+                    mm[6] = f02
+                    mm[7] = f12
+                    mm[8] = f22
+                    e0 = s00
+                    l10 = s01 * dt / e0
+                    l20 = s02 * d2 / e0
+                    e1 = s11 * d2 - l10 * l10 * e0
+                    l21 = (s12 * d3 - l20 * l10 * e0) / e1
+                    e2 = s22 * d4 - l20 * l20 * e0 - l21 * l21 * e1
+                    for j in range(3):
+                        y0 = mm[j]
+                        y1 = mm[3 + j] - l10 * y0
+                        y2 = mm[6 + j] - l20 * y0 - l21 * y1
+                        x2 = y2 / e2
+                        x1 = y1 / e1 - l21 * x2
+                        x0 = y0 / e0 - l10 * x1 - l20 * x2
+                        # x_i = (scaled C^T)_ij = scaled C_ji; unscaled C_ji = x_i d_i / d_j
+                        dj = 1.0 if j == 0 else (dt if j == 1 else d2)
+                        gain[t - 1, 3 * j + 0] = x0 / dj
+                        gain[t - 1, 3 * j + 1] = x1 * dt / dj
+                        gain[t - 1, 3 * j + 2] = x2 * d2 / dj
+                if obs[t]:
+                    S = s00 + R
+                    k0 = s00 / S
+                    k1 = s01 / S
+                    k2 = s02 / S
+                    rs = R / S  # 1 - k0
+                    p00 = s00 * rs
+                    p01 = s01 * rs
+                    p02 = s02 * rs
+                    p11 = s11 - k1 * s01
+                    p12 = s12 - k1 * s02
+                    p22 = s22 - k2 * s02
+                    use = not smooth and n_upd >= 3
+                    lg = math.log(2.0 * math.pi * S) if use else 0.0
+                    for c in range(C):
+                        up0 = u[c, 0] + dt * u[c, 1] + h * u[c, 2]
+                        up1 = u[c, 1] + dt * u[c, 2]
+                        zt = z[t, g, c]
+                        nu = (zt - zc[c]) - up0
+                        u[c, 0] = -rs * nu  # x_f - z_t = xp + K nu - z_t
+                        u[c, 1] = up1 + k1 * nu
+                        u[c, 2] = u[c, 2] + k2 * nu
+                        zc[c] = zt
+                        if smooth:
+                            kn[t, c, 0] = k0 * nu
+                            kn[t, c, 1] = k1 * nu
+                            kn[t, c, 2] = k2 * nu
+                        elif use:
+                            lk -= 0.5 * (lg + nu * nu / S)
+                    n_upd += 1
+                else:
+                    p00, p01, p02, p11, p12, p22 = s00, s01, s02, s11, s12, s22
+                    for c in range(C):
+                        u[c, 0] = u[c, 0] + dt * u[c, 1] + h * u[c, 2]
+                        u[c, 1] = u[c, 1] + dt * u[c, 2]
+                        if smooth:
+                            kn[t, c, 0] = 0.0
+                            kn[t, c, 1] = 0.0
+                            kn[t, c, 2] = 0.0
+                if smooth:
+                    for c in range(C):
+                        us[t, c, 0] = u[c, 0]
+                        us[t, c, 1] = u[c, 1]
+                        us[t, c, 2] = u[c, 2]
+                        zr[t, c] = zc[c]
+            if not smooth:
+                ll[g, k] = lk
+                continue
+            # --- backward (RTS) pass ----------------------------------------------------------
+            for t in range(n - 1, -1, -1):
+                if not act[t]:
+                    for c in range(C):
+                        pos[t, g, c] = nan
+                        vel[t, g, c] = nan
+                        acc[t, g, c] = nan
+                    continue
+                for c in range(C):
+                    if en[t]:
+                        w[c, 0] = 0.0
+                        w[c, 1] = 0.0
+                        w[c, 2] = 0.0
+                    else:
+                        y0 = w[c, 0] + kn[t + 1, c, 0]
+                        y1 = w[c, 1] + kn[t + 1, c, 1]
+                        y2 = w[c, 2] + kn[t + 1, c, 2]
+                        w[c, 0] = gain[t, 0] * y0 + gain[t, 1] * y1 + gain[t, 2] * y2
+                        w[c, 1] = gain[t, 3] * y0 + gain[t, 4] * y1 + gain[t, 5] * y2
+                        w[c, 2] = gain[t, 6] * y0 + gain[t, 7] * y1 + gain[t, 8] * y2
+                    pos[t, g, c] = zr[t, c] + (us[t, c, 0] + w[c, 0])
+                    vel[t, g, c] = us[t, c, 1] + w[c, 1]
+                    acc[t, g, c] = us[t, c, 2] + w[c, 2]
+
+
+@functools.cache
+def _kernel() -> Any:
+    """:func:`_kalman_groups` compiled by numba (on first use; the machine code is cached on
+    disk next to this file or, where that is not writable, in numba's user cache folder)."""
+    import numba
+
+    try:
+        return numba.njit(cache=True, nogil=True)(_kalman_groups)
+    except RuntimeError:  # no writable cache location at all: compile in every process
+        return numba.njit(cache=False, nogil=True)(_kalman_groups)
+
+
+def _run_kernel(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
+                q: NDArray[np.float64], max_gap_frames: int, smooth: bool
+                ) -> tuple[NDArray[np.float64], ...]:
+    """Call the compiled kernel with arrays of fixed types (one compiled specialisation)."""
+    n, G, C = z.shape
+    z = np.ascontiguousarray(z, dtype=np.float64)
+    r = np.ascontiguousarray(r, dtype=np.float64)
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    if not (z.flags.writeable and r.flags.writeable and q.flags.writeable):
+        z, r, q = (a if a.flags.writeable else a.copy() for a in (z, r, q))
+    if smooth:
+        out = tuple(np.empty((n, G, C)) for _ in range(3))
+        active = np.empty((n, G), np.bool_)
+        ll = np.empty((0, 0))
+    else:
+        out = tuple(np.empty((0, 0, 0)) for _ in range(3))
+        active = np.empty((0, 0), np.bool_)
+        ll = np.empty(r.shape)
+    _kernel()(z, r, q, float(dt), int(max_gap_frames), PRIOR_VELOCITY_STD,
+              PRIOR_ACCELERATION_STD, bool(smooth), out[0], out[1], out[2], active, ll)
+    return (*out, active, ll)
 
 
 def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np.float64] | float,
                jerk_std: NDArray[np.float64] | float, max_gap_frames: int,
-               chunk: int = 2048, workers: int | None = None) -> SmoothedSeries:
-    """Kalman filter + RTS smoother of all series at once.
+               chunk: int | None = None, workers: int | None = None) -> SmoothedSeries:
+    """Kalman filter + RTS smoother of all series.
 
     Parameters
     ----------
@@ -572,17 +567,18 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
         (G,) or scalar white-jerk process noise standard deviation (m/s^3).
     max_gap_frames
         Longest run of missing frames that is filled; longer gaps split segments and stay NaN.
-    chunk
-        Frames per block of the mean recursions (memory bound only; results do not depend on it).
-    workers
-        Threads sharing the groups (numpy releases the GIL in its array loops); default: up to
-        2, one per CPU, when the problem is large enough to gain from it. Results do not depend
-        on it (the groups are independent).
+    chunk, workers
+        Deprecated, without effect (they set the block size and threads of an earlier
+        implementation); passing them warns.
 
     Returns
     -------
     SmoothedSeries
     """
+    for name, v in (("chunk", chunk), ("workers", workers)):
+        if v is not None:
+            warnings.warn(f"kalman_rts: {name}= has no effect any more and will be removed",
+                          DeprecationWarning, stacklevel=2)
     z = np.asarray(z, dtype=float)
     if z.ndim != 3:
         raise ValueError(f"z: expected shape (n, G, C), got {z.shape}")
@@ -593,90 +589,8 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
     q = np.broadcast_to(np.asarray(jerk_std, dtype=float), (G,)).copy()
     if np.any(~(r > 0)) or np.any(~(q > 0)):
         raise ValueError("measurement_std and jerk_std must be positive")
-    if workers is None:
-        workers = min(2, os.cpu_count() or 1) if z.shape[0] * G >= PARALLEL_MIN_GROUP_FRAMES else 1
-    workers = max(1, min(int(workers), G))
-    n = z.shape[0]
-    out = tuple(np.empty((n, G, z.shape[2])) for _ in range(3))
-    if workers > 1:
-        bounds = np.linspace(0, G, workers + 1).round().astype(int)
-        parts = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            masks = list(pool.map(lambda ix: _kalman_rts(z[:, ix], dt, r[ix], q[ix],
-                                                         int(max_gap_frames), chunk,
-                                                         tuple(o[:, ix] for o in out)),
-                                  parts))
-        filled = np.concatenate([mk[0] for mk in masks], axis=1)
-        unfilled = np.concatenate([mk[1] for mk in masks], axis=1)
-    else:
-        filled, unfilled = _kalman_rts(z, dt, r, q, int(max_gap_frames), chunk, out)
-    return SmoothedSeries(position=out[0], velocity=out[1], acceleration=out[2], filled=filled,
-                          unfilled=unfilled, measurement_std=r, jerk_std=q)
-
-
-def _kalman_rts(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
-                q: NDArray[np.float64], max_gap_frames: int, chunk: int,
-                out: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
-                ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """:func:`kalman_rts` on one set of groups (validated arguments).
-
-    Writes the smoothed position, velocity and acceleration (n, G, C) into ``out`` and returns
-    the ``filled`` and ``unfilled`` masks (n, G).
-    """
-    f = _filter(z, dt, r, q, int(max_gap_frames), chunk)
-    n, G, C, F = f["n"], f["G"], f["C"], f["F"]
-    obs, active, start, end = f["obs"], f["active"], f["start"], f["end"]
-    u, zref, Pp_all, K_all, chunk = f["u"], f["zref"], f["Pp_all"], f["K_all"], f["chunk"]
-    # --- RTS smoother on deviations w_t = x_s[t] - x_f[t]:  w_t = C_t (w_{t+1} + e_t), with
-    # e_t = x_f[t+1] - F x_f[t] = u_{t+1} - F u_t + (zref_{t+1} - zref_t, 0, 0); C_t = 0 at a
-    # segment's last frame. Scanned as q_t = w_t + e_{t-1} = C_t q_{t+1} + e_{t-1}.
-    # Everything is done chunk by chunk (from the end) so the temporaries stay small.
-    h = 0.5 * dt * dt
-    qnext = np.zeros((G, C, 3))  # q_n = w_n + e_{n-1} with w_n = 0 and C_{n-1} = 0
-    d = np.array([1.0, dt, dt * dt])
-    dinv = 1.0 / d
-    DD = d[:, None] * d[None, :]
-    back = dinv[None, :] * d[:, None]  # C^T = diag(d) Cs^T diag(1/d)
-    pos, vel, acc = out
-    for b_ in range(n, 0, -chunk):
-        a = max(0, b_ - chunk)
-        L = b_ - a
-        # e_loc[i] = e_{a+i-1} (the old e[a + i]); e_{-1} = 0.
-        lo = max(a, 1)
-        e = np.empty((L, G, C, 3))
-        if lo > a:
-            e[0] = 0.0
-        u1, u0 = u[lo:b_], u[lo - 1:b_ - 1]
-        k0 = lo - a
-        e[k0:, ..., 0] = u1[..., 0] - (u0[..., 0] + dt * u0[..., 1] + h * u0[..., 2])
-        e[k0:, ..., 0] += zref[lo:b_] - zref[lo - 1:b_ - 1]
-        e[k0:, ..., 1] = u1[..., 1] - (u0[..., 1] + dt * u0[..., 2])
-        e[k0:, ..., 2] = u1[..., 2] - u0[..., 2]
-        Pp_t = Pp_all[a:b_].reshape(L, G, 3, 3)
-        Kc = K_all[a:b_]
-        Pf = (Pp_t - Kc[:, :, :, None] * Pp_t[:, :, 0:1, :]) * DD
-        m = min(b_ + 1, n) - (a + 1)  # frames of this chunk that have a next frame
-        CT = np.zeros((L, G, 3, 3))
-        if m:
-            nxt = slice(a + 1, a + 1 + m)
-            valid = active[a:a + m] & ~end[a:a + m] & active[nxt] & ~start[nxt]
-            # C^T = Pp^-1 F Pf, solved in scaled states (p, v dt, a dt^2) for conditioning
-            # (scaled F = [[1, 1, 1/2], [0, 1, 1], [0, 0, 1]]); Pp is positive definite at
-            # every frame (P is reset to P0 outside segments).
-            FPf = Pf[:m].copy()
-            FPf[..., 0, :] += Pf[:m, ..., 1, :] + 0.5 * Pf[:m, ..., 2, :]
-            FPf[..., 1, :] += Pf[:m, ..., 2, :]
-            CsT = _solve_spd3(Pp_all[nxt].reshape(m, G, 3, 3) * DD, FPf)
-            CsT *= valid[:, :, None, None] * back
-            CT[:m] = CsT
-        qs = _affine_scan(CT[::-1], e[::-1], qnext)[::-1]
-        qnext = qs[0]
-        xs = qs - e
-        xs += u[a:b_]
-        xs[..., 0] += zref[a:b_]
-        xs[~active[a:b_]] = np.nan
-        pos[a:b_] = xs[..., 0]
-        vel[a:b_] = xs[..., 1]
-        acc[a:b_] = xs[..., 2]
-    missing = ~obs
-    return missing & active, missing & ~active
+    pos, vel, acc, active, _ = _run_kernel(z, dt, r[:, None], q[:, None], int(max_gap_frames),
+                                           True)
+    missing = ~np.all(np.isfinite(z), axis=2)
+    return SmoothedSeries(position=pos, velocity=vel, acceleration=acc, filled=missing & active,
+                          unfilled=missing & ~active, measurement_std=r, jerk_std=q)

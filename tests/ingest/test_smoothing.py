@@ -40,19 +40,14 @@ def _filterpy_segment(z: np.ndarray, r: float, j: float) -> np.ndarray:
     return xs[:, :, 0]
 
 
-@pytest.mark.parametrize("blocked", [False, True])
-def test_equals_filterpy(rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch,
-                         blocked: bool) -> None:
-    if blocked:  # the covariance recursion in 12 parallel blocks of 128 frames
-        monkeypatch.setattr(sm, "RICCATI_SINGLE_BLOCK", 100)
-        monkeypatch.setattr(sm, "RICCATI_BLOCK", 128)
+def test_equals_filterpy(rng: np.random.Generator) -> None:
     n, m = 1500, 3
     truth = smooth_paths(n, m, FREQ, rng)
     z = _with_gaps(truth, rng, 0.0015, 12, 30)  # some gaps > 20 frames split segments
     z[:7, 1] = np.nan
     r, j = estimate_noise(z, DT)
     j[2] = 5.0  # a stiff, long-memory filter too (the hard case numerically)
-    res = kalman_rts(z, DT, measurement_std=r, jerk_std=j, max_gap_frames=20, chunk=400)
+    res = kalman_rts(z, DT, measurement_std=r, jerk_std=j, max_gap_frames=20)
     checked = 0
     for g in range(m):
         obs = np.all(np.isfinite(z[:, g]), axis=1)
@@ -72,13 +67,65 @@ def test_equals_filterpy(rng: np.random.Generator, monkeypatch: pytest.MonkeyPat
     assert checked > 0.9 * n * m * 3
 
 
-def test_chunking_does_not_change_results(rng: np.random.Generator) -> None:
-    truth = smooth_paths(3000, 2, FREQ, rng)
-    z = _with_gaps(truth, rng, 0.001, 10, 15)
+def test_groups_are_independent(rng: np.random.Generator) -> None:
+    # Each group is filtered on its own: smoothing a subset of the groups gives bit-identical
+    # results (the outputs of a batch do not depend on its other members or their order).
+    truth = smooth_paths(800, 5, FREQ, rng)
+    z = _with_gaps(truth, rng, 0.001, 6, 25)
+    r, q = np.linspace(0.001, 0.002, 5), np.linspace(20, 900, 5)
+    whole = kalman_rts(z, DT, measurement_std=r, jerk_std=q, max_gap_frames=20)
+    sub = [3, 0]
+    part = kalman_rts(z[:, sub], DT, measurement_std=r[sub], jerk_std=q[sub], max_gap_frames=20)
+    for name in ("position", "velocity", "acceleration", "filled", "unfilled"):
+        np.testing.assert_array_equal(getattr(part, name), getattr(whole, name)[:, sub])
+    np.testing.assert_array_equal(whole.measurement_std, r)
+    np.testing.assert_array_equal(whole.jerk_std, q)
+
+
+def test_chunk_and_workers_are_deprecated(rng: np.random.Generator) -> None:
+    truth = smooth_paths(300, 2, FREQ, rng)
+    z = _with_gaps(truth, rng, 0.001, 3, 10)
     kw = dict(measurement_std=0.001, jerk_std=50.0, max_gap_frames=20)
-    a = kalman_rts(z, DT, chunk=8192, **kw)
-    b = kalman_rts(z, DT, chunk=333, **kw)
-    np.testing.assert_allclose(a.position, b.position, rtol=0, atol=1e-12)
+    ref = kalman_rts(z, DT, **kw)
+    for extra in ({"chunk": 333}, {"workers": 2}):
+        with pytest.warns(DeprecationWarning, match="no effect"):
+            res = kalman_rts(z, DT, **extra, **kw)
+        np.testing.assert_array_equal(res.position, ref.position)
+
+
+def test_likelihood_equals_filterpy(rng: np.random.Generator) -> None:
+    # noise_likelihood against filterpy's own log-likelihood of each update (KalmanFilter
+    # .log_likelihood), summed over the series and over the samples of each segment but its
+    # first 3; two groups with gaps (one of 25 frames splits a segment), three noise levels each.
+    n, m = 400, 2
+    z = _with_gaps(smooth_paths(n, m, FREQ, rng), rng, 0.001, 4, 8)
+    z[200:225, 1] = np.nan
+    r = np.array([[0.0008, 0.001, 0.002], [0.001, 0.0015, 0.001]])
+    q = np.array([[30.0, 300.0, 3000.0], [10.0, 100.0, 1e4]])
+    ll = sm.noise_likelihood(z, DT, r, q, max_gap_frames=20)
+    F, H, Q1 = motion_model(DT)
+    for g in range(m):
+        segs = segments(np.all(np.isfinite(z[:, g]), axis=1), 20)
+        assert g == 0 or len(segs) == 2
+        for k in range(3):
+            ref = 0.0
+            for a, b in segs:
+                for c in range(3):
+                    kf = KalmanFilter(dim_x=3, dim_z=1)
+                    kf.F, kf.H, kf.Q = F, H, Q1 * (q[g, k] * DT) ** 2
+                    kf.R = np.array([[r[g, k] ** 2]])
+                    kf.x = np.array([[z[a, g, c]], [0.0], [0.0]])
+                    kf.P = np.diag([r[g, k] ** 2, sm.PRIOR_VELOCITY_STD ** 2,
+                                    sm.PRIOR_ACCELERATION_STD ** 2])
+                    used = 0
+                    for t in range(a, b):
+                        kf.predict()
+                        if np.isfinite(z[t, g, c]):
+                            kf.update(z[t, g, c])
+                            if used >= 3:
+                                ref += kf.log_likelihood
+                            used += 1
+            np.testing.assert_allclose(ll[g, k], ref, rtol=1e-9)
 
 
 @pytest.mark.parametrize("noise", [0.001, 0.002])
@@ -178,41 +225,3 @@ def test_estimated_noise_is_near_optimal(rng: np.random.Generator) -> None:
     # the RMSE-optimal level is a few times lower, so "close" is within 50 %.
     assert np.all(ours <= 1.5 * best)
     assert j[2] > 1.5 * max(j[0], j[1])  # the fast marker gets more process noise
-
-
-def test_threads_do_not_change_results(rng: np.random.Generator) -> None:
-    truth = smooth_paths(800, 5, FREQ, rng)
-    z = _with_gaps(truth, rng, 0.001, 6, 25)
-    kw = dict(measurement_std=np.linspace(0.001, 0.002, 5), jerk_std=np.linspace(20, 900, 5),
-              max_gap_frames=20)
-    one = kalman_rts(z, DT, workers=1, **kw)
-    two = kalman_rts(z, DT, workers=2, **kw)
-    for name in ("position", "velocity", "acceleration", "filled", "unfilled"):
-        np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
-    for res in (one, two):
-        np.testing.assert_array_equal(res.measurement_std, kw["measurement_std"])
-        np.testing.assert_array_equal(res.jerk_std, kw["jerk_std"])
-
-
-def test_blocked_scan_equals_plain_recursion(rng: np.random.Generator,
-                                             monkeypatch: pytest.MonkeyPatch) -> None:
-    # x_t = A_t x_{t-1} + b_t with contractive random A_t (spectral norm <= 0.9): the blocked
-    # scan must reproduce the step-by-step recursion to rounding (1e-12 relative).
-    L, G, C = 777, 4, 3
-    A = rng.normal(size=(L, G, 3, 3))
-    A *= 0.9 / np.linalg.norm(A, ord=2, axis=(2, 3))[..., None, None]
-    b = rng.normal(size=(L, G, C, 3))
-    x0 = rng.normal(size=(G, C, 3))
-    ref = np.empty_like(b)
-    x = x0
-    for t in range(L):
-        x = np.einsum("gcj,gij->gci", x, A[t]) + b[t]
-        ref[t] = x
-    AT = np.ascontiguousarray(A.swapaxes(-1, -2))
-    monkeypatch.setattr(sm, "SEQUENTIAL_SCAN_MIN_ROWS", 10**9)
-    blocked = sm._affine_scan(AT, b, x0)
-    monkeypatch.setattr(sm, "SEQUENTIAL_SCAN_MIN_ROWS", 1)
-    plain = sm._affine_scan(AT, b, x0)
-    scale = np.max(np.abs(ref))
-    assert np.max(np.abs(blocked - ref)) <= 1e-12 * scale
-    assert np.max(np.abs(plain - ref)) <= 1e-12 * scale
