@@ -304,15 +304,16 @@ def segments(observed: NDArray[np.bool_], max_gap_frames: int) -> list[tuple[int
     return [(int(a), int(b)) for a, b in zip(starts, stops)]
 
 
+def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc, filled,
+                   unfilled, ll):  # type: ignore[no-untyped-def]
+    """The filter (and smoother) of every group, step by step in scalar code (compiled by
+    :func:`_kernel`; group-major arrays, so every group reads and writes contiguous memory).
 
-def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc, active,
-                   ll):  # pragma: no cover - compiled by numba (the body runs in _kernel())
-    """The filter (and smoother) of every group, step by step in scalar code.
-
-    ``z`` (n, G, C) samples; ``r``, ``q`` (G, K) measurement and jerk noise levels; the ``K``
-    filters of a group share its samples. With ``smooth`` (``K == 1``) the smoothed state is
-    written to ``pos``, ``vel``, ``acc`` (n, G, C) and the segment mask to ``active`` (n, G);
-    otherwise the innovations' log-likelihood to ``ll`` (G, K) (see :func:`noise_likelihood`).
+    ``z`` (G, n, C) samples (NaN where missing); ``r``, ``q`` (G, K) measurement and jerk noise
+    levels; the ``K`` filters of a group share its samples. With ``smooth`` (``K == 1``) the
+    smoothed state is written to ``pos``, ``vel``, ``acc`` (G, n, C) and the masks of missing
+    frames to ``filled`` (inside a segment) and ``unfilled`` (outside) (G, n); otherwise the
+    innovations' log-likelihood to ``ll`` (G, K) (see :func:`noise_likelihood`).
 
     Per group: the frames are split into segments; every segment starts from the prior
     ``x0 = (z, 0, 0)``, ``P0 = diag(R, prior_v^2, prior_a^2)`` and is filtered as filterpy's
@@ -324,12 +325,14 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
     stored per frame; the backward pass is ``w_t = C_t (w_{t+1} + K_{t+1} nu_{t+1})`` with
     ``w = 0`` at a segment's last frame, and ``x_s = zref + u + w``.
     """
-    n, G, C = z.shape
+    G, n, C = z.shape
     K = r.shape[1]
     h = 0.5 * dt * dt
     d2 = dt * dt
     d3 = d2 * dt
     d4 = d2 * d2
+    idt = 1.0 / dt
+    idt2 = 1.0 / d2
     nan = math.nan
     obs = np.empty(n, np.bool_)
     act = np.empty(n, np.bool_)
@@ -349,7 +352,7 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
         for t in range(n):
             o = True
             for c in range(C):
-                if not np.isfinite(z[t, g, c]):
+                if not np.isfinite(z[g, t, c]):
                     o = False
             obs[t] = o
             act[t] = False
@@ -371,7 +374,8 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
             en[last] = True
         if smooth:
             for t in range(n):
-                active[t, g] = act[t]
+                filled[g, t] = act[t] and not obs[t]
+                unfilled[g, t] = not act[t]
         for k in range(K):
             R = r[g, k] * r[g, k]
             qv = (q[g, k] * dt) ** 2
@@ -395,7 +399,7 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
                         u[c, 0] = 0.0
                         u[c, 1] = 0.0
                         u[c, 2] = 0.0
-                        zc[c] = z[t, g, c]
+                        zc[c] = z[g, t, c]
                     n_upd = 0
                 # predict: Pp = F P F^T + Q (A = F P, upper triangle of A F^T)
                 a00 = p00 + dt * p01 + h * p02
@@ -423,30 +427,32 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
                     mm[6] = f02
                     mm[7] = f12
                     mm[8] = f22
-                    e0 = s00
-                    l10 = s01 * dt / e0
-                    l20 = s02 * d2 / e0
-                    e1 = s11 * d2 - l10 * l10 * e0
-                    l21 = (s12 * d3 - l20 * l10 * e0) / e1
-                    e2 = s22 * d4 - l20 * l20 * e0 - l21 * l21 * e1
+                    ie0 = 1.0 / s00
+                    l10 = s01 * dt * ie0
+                    l20 = s02 * d2 * ie0
+                    e1 = s11 * d2 - l10 * l10 * s00
+                    ie1 = 1.0 / e1
+                    l21 = (s12 * d3 - l20 * l10 * s00) * ie1
+                    ie2 = 1.0 / (s22 * d4 - l20 * l20 * s00 - l21 * l21 * e1)
                     for j in range(3):
                         y0 = mm[j]
                         y1 = mm[3 + j] - l10 * y0
                         y2 = mm[6 + j] - l20 * y0 - l21 * y1
-                        x2 = y2 / e2
-                        x1 = y1 / e1 - l21 * x2
-                        x0 = y0 / e0 - l10 * x1 - l20 * x2
+                        x2 = y2 * ie2
+                        x1 = y1 * ie1 - l21 * x2
+                        x0 = y0 * ie0 - l10 * x1 - l20 * x2
                         # x_i = (scaled C^T)_ij = scaled C_ji; unscaled C_ji = x_i d_i / d_j
-                        dj = 1.0 if j == 0 else (dt if j == 1 else d2)
-                        gain[t - 1, 3 * j + 0] = x0 / dj
-                        gain[t - 1, 3 * j + 1] = x1 * dt / dj
-                        gain[t - 1, 3 * j + 2] = x2 * d2 / dj
+                        idj = 1.0 if j == 0 else (idt if j == 1 else idt2)
+                        gain[t - 1, 3 * j + 0] = x0 * idj
+                        gain[t - 1, 3 * j + 1] = x1 * dt * idj
+                        gain[t - 1, 3 * j + 2] = x2 * d2 * idj
                 if obs[t]:
                     S = s00 + R
-                    k0 = s00 / S
-                    k1 = s01 / S
-                    k2 = s02 / S
-                    rs = R / S  # 1 - k0
+                    iS = 1.0 / S
+                    k0 = s00 * iS
+                    k1 = s01 * iS
+                    k2 = s02 * iS
+                    rs = R * iS  # 1 - k0
                     p00 = s00 * rs
                     p01 = s01 * rs
                     p02 = s02 * rs
@@ -458,7 +464,7 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
                     for c in range(C):
                         up0 = u[c, 0] + dt * u[c, 1] + h * u[c, 2]
                         up1 = u[c, 1] + dt * u[c, 2]
-                        zt = z[t, g, c]
+                        zt = z[g, t, c]
                         nu = (zt - zc[c]) - up0
                         u[c, 0] = -rs * nu  # x_f - z_t = xp + K nu - z_t
                         u[c, 1] = up1 + k1 * nu
@@ -469,7 +475,7 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
                             kn[t, c, 1] = k1 * nu
                             kn[t, c, 2] = k2 * nu
                         elif use:
-                            lk -= 0.5 * (lg + nu * nu / S)
+                            lk -= 0.5 * (lg + nu * nu * iS)
                     n_upd += 1
                 else:
                     p00, p01, p02, p11, p12, p22 = s00, s01, s02, s11, s12, s22
@@ -493,9 +499,9 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
             for t in range(n - 1, -1, -1):
                 if not act[t]:
                     for c in range(C):
-                        pos[t, g, c] = nan
-                        vel[t, g, c] = nan
-                        acc[t, g, c] = nan
+                        pos[g, t, c] = nan
+                        vel[g, t, c] = nan
+                        acc[g, t, c] = nan
                     continue
                 for c in range(C):
                     if en[t]:
@@ -509,9 +515,9 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
                         w[c, 0] = gain[t, 0] * y0 + gain[t, 1] * y1 + gain[t, 2] * y2
                         w[c, 1] = gain[t, 3] * y0 + gain[t, 4] * y1 + gain[t, 5] * y2
                         w[c, 2] = gain[t, 6] * y0 + gain[t, 7] * y1 + gain[t, 8] * y2
-                    pos[t, g, c] = zr[t, c] + (us[t, c, 0] + w[c, 0])
-                    vel[t, g, c] = us[t, c, 1] + w[c, 1]
-                    acc[t, g, c] = us[t, c, 2] + w[c, 2]
+                    pos[g, t, c] = zr[t, c] + (us[t, c, 0] + w[c, 0])
+                    vel[g, t, c] = us[t, c, 1] + w[c, 1]
+                    acc[g, t, c] = us[t, c, 2] + w[c, 2]
 
 
 @functools.cache
@@ -531,22 +537,25 @@ def _run_kernel(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
                 ) -> tuple[NDArray[np.float64], ...]:
     """Call the compiled kernel with arrays of fixed types (one compiled specialisation)."""
     n, G, C = z.shape
-    z = np.ascontiguousarray(z, dtype=np.float64)
+    z = np.ascontiguousarray(np.moveaxis(z, 1, 0), dtype=np.float64)
     r = np.ascontiguousarray(r, dtype=np.float64)
     q = np.ascontiguousarray(q, dtype=np.float64)
-    if not (z.flags.writeable and r.flags.writeable and q.flags.writeable):
-        z, r, q = (a if a.flags.writeable else a.copy() for a in (z, r, q))
+    # Read-only arrays have another numba type (a second compilation): copy them.
+    z, r, q = (a if a.flags.writeable else a.copy() for a in (z, r, q))
     if smooth:
-        out = tuple(np.empty((n, G, C)) for _ in range(3))
-        active = np.empty((n, G), np.bool_)
+        out = tuple(np.empty((G, n, C)) for _ in range(3))
+        masks = tuple(np.empty((G, n), np.bool_) for _ in range(2))
         ll = np.empty((0, 0))
     else:
         out = tuple(np.empty((0, 0, 0)) for _ in range(3))
-        active = np.empty((0, 0), np.bool_)
+        masks = tuple(np.empty((0, 0), np.bool_) for _ in range(2))
         ll = np.empty(r.shape)
     _kernel()(z, r, q, float(dt), int(max_gap_frames), PRIOR_VELOCITY_STD,
-              PRIOR_ACCELERATION_STD, bool(smooth), out[0], out[1], out[2], active, ll)
-    return (*out, active, ll)
+              PRIOR_ACCELERATION_STD, bool(smooth), *out, *masks, ll)
+    if smooth:
+        out = tuple(np.ascontiguousarray(np.moveaxis(o, 0, 1)) for o in out)
+        masks = tuple(np.ascontiguousarray(mk.T) for mk in masks)
+    return (*out, *masks, ll)
 
 
 def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np.float64] | float,
@@ -589,8 +598,7 @@ def kalman_rts(z: NDArray[np.float64], dt: float, *, measurement_std: NDArray[np
     q = np.broadcast_to(np.asarray(jerk_std, dtype=float), (G,)).copy()
     if np.any(~(r > 0)) or np.any(~(q > 0)):
         raise ValueError("measurement_std and jerk_std must be positive")
-    pos, vel, acc, active, _ = _run_kernel(z, dt, r[:, None], q[:, None], int(max_gap_frames),
-                                           True)
-    missing = ~np.all(np.isfinite(z), axis=2)
-    return SmoothedSeries(position=pos, velocity=vel, acceleration=acc, filled=missing & active,
-                          unfilled=missing & ~active, measurement_std=r, jerk_std=q)
+    pos, vel, acc, filled, unfilled, _ = _run_kernel(z, dt, r[:, None], q[:, None],
+                                                     int(max_gap_frames), True)
+    return SmoothedSeries(position=pos, velocity=vel, acceleration=acc, filled=filled,
+                          unfilled=unfilled, measurement_std=r, jerk_std=q)
