@@ -129,6 +129,7 @@ class _Smoothed:
     velocities: NDArray[np.float64]
     accelerations: NDArray[np.float64]
     filled: NDArray[np.bool_]
+    missing: NDArray[np.bool_]
     settings: dict[str, Any]
 
 
@@ -176,7 +177,8 @@ def smooth_recording(rec: Recording, *, max_gap_s: float = DEFAULT_MAX_GAP_S,
                        for k, mk in enumerate(rec.markers)},
     }
     return _Smoothed(positions=res.position, velocities=res.velocity,
-                     accelerations=res.acceleration, filled=res.filled, settings=settings)
+                     accelerations=res.acceleration, filled=res.filled,
+                     missing=res.filled | res.unfilled, settings=settings)
 
 
 def _resolve_roles(roles: RoleSpec | Mapping[str, Any] | PathLikeT | None) -> RoleSpec | None:
@@ -228,7 +230,7 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
                               jerk_std_m_s3=jerk_std_m_s3)
         plane, plane_info = plane_job.result()
         sha = sha_job.result()
-    missing = rec.missing
+    missing = sm.missing  # == rec.missing (every frame without a sample is filled or unfilled)
     mgf = sm.settings["max_gap_frames"]
     gaps = {mk: gap_statistics(missing[:, k], sm.filled[:, k], rec.frequency_hz, mgf)
             for k, mk in enumerate(rec.markers)}

@@ -122,6 +122,21 @@ def _third_difference(z: NDArray[np.float64], step: int) -> NDArray[np.float64]:
             - z[:n - 3 * step])
 
 
+def _median_inplace(a: NDArray[np.float64]) -> float:
+    """``np.median`` of a 1-D array without NaN (the same value), reordering ``a``.
+
+    One selection of the upper middle element; for an even size the lower middle one is the
+    largest element below it. (``np.median`` selects both and checks for NaN, several times
+    slower.)
+    """
+    n = a.size
+    h = n // 2
+    a.partition(h)
+    if n % 2:
+        return float(a[h])
+    return float((a[:h].max() + a[h]) / 2.0)
+
+
 def estimate_noise(z: NDArray[np.float64], dt: float, *,
                    measurement_std: NDArray[np.float64] | float | None = None
                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -172,7 +187,9 @@ def estimate_noise(z: NDArray[np.float64], dt: float, *,
         a = a[np.isfinite(a)]
         if a.size < 3:
             continue
-        s = _MAD_TO_STD * np.median(np.abs(a - np.median(a))) / np.sqrt(_C3)
+        med = _median_inplace(a)
+        np.abs(np.subtract(a, med, out=a), out=a)
+        s = _MAD_TO_STD * _median_inplace(a) / np.sqrt(_C3)
         r[g] = max(float(s), MIN_MEASUREMENT_STD)
         ok[g] = True
     j = np.full(G, DEFAULT_JERK_STD)

@@ -225,3 +225,28 @@ def test_estimated_noise_is_near_optimal(rng: np.random.Generator) -> None:
     # the RMSE-optimal level is a few times lower, so "close" is within 50 %.
     assert np.all(ours <= 1.5 * best)
     assert j[2] > 1.5 * max(j[0], j[1])  # the fast marker gets more process noise
+
+
+def test_median_is_numpy_median(rng: np.random.Generator) -> None:
+    # The MAD's median by one selection must give numpy's value exactly (odd and even sizes,
+    # ties), so the noise estimates do not depend on how the median is found.
+    for n in [1, 2, 3, 4, 5, 10, 11, 1000, 1001]:
+        for a in (rng.normal(size=n), rng.integers(0, 4, n).astype(float)):
+            assert sm._median_inplace(a.copy()) == np.median(a)
+
+
+def test_kernel_without_a_cache_location(rng: np.random.Generator,
+                                         monkeypatch: pytest.MonkeyPatch) -> None:
+    # Where numba finds no writable cache folder (read-only install, no user cache) the kernel
+    # is compiled in the process instead; the results are the same.
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")  # name varies
+    monkeypatch.setattr(impl, "_locator_classes", [])
+    kernel = sm._kernel.__wrapped__()
+    assert type(kernel._cache).__name__ == "NullCache"
+    z = _with_gaps(smooth_paths(200, 2, FREQ, rng), rng, 0.001, 2, 8)
+    ref = kalman_rts(z, DT, measurement_std=0.001, jerk_std=50.0, max_gap_frames=20)
+    monkeypatch.setattr(sm, "_kernel", lambda: kernel)
+    res = kalman_rts(z, DT, measurement_std=0.001, jerk_std=50.0, max_gap_frames=20)
+    np.testing.assert_array_equal(res.position, ref.position)
