@@ -113,15 +113,6 @@ def motion_model(dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64], N
     return F, H, Q1
 
 
-def _third_difference(z: NDArray[np.float64], step: int) -> NDArray[np.float64]:
-    """Third difference with spacing ``step`` along axis 0 (NaN where a sample is missing)."""
-    n = z.shape[0]
-    if n <= 3 * step:
-        return np.empty((0,) + z.shape[1:])
-    return (z[3 * step:] - 3.0 * z[2 * step:n - step] + 3.0 * z[step:n - 2 * step]
-            - z[:n - 3 * step])
-
-
 def _median_inplace(a: NDArray[np.float64]) -> float:
     """``np.median`` of a 1-D array without NaN (the same value), reordering ``a``.
 
@@ -177,14 +168,9 @@ def estimate_noise(z: NDArray[np.float64], dt: float, *,
     G = z.shape[1]
     r = np.full(G, DEFAULT_MEASUREMENT_STD)
     ok = np.zeros(G, bool)
-    # (G, n' C) contiguous rows: each group's third differences pooled over its series.
-    # (differencing the group-major copy of z gives them directly, without a second copy).
-    zg = np.ascontiguousarray(np.moveaxis(z, 1, 0))
-    d1 = _third_difference(zg.swapaxes(0, 1), 1).swapaxes(0, 1).reshape(G, -1)
-    del zg
+    d3, count, start = _difference_stats(z, ML_WINDOW_FRAMES, third=True)
     for g in range(G):
-        a = d1[g]
-        a = a[np.isfinite(a)]
+        a = d3[g, :count[g]]
         if a.size < 3:
             continue
         med = _median_inplace(a)
@@ -192,11 +178,12 @@ def estimate_noise(z: NDArray[np.float64], dt: float, *,
         s = _MAD_TO_STD * _median_inplace(a) / np.sqrt(_C3)
         r[g] = max(float(s), MIN_MEASUREMENT_STD)
         ok[g] = True
+    del d3
     j = np.full(G, DEFAULT_JERK_STD)
     if measurement_std is not None:
         r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
     if ok.any():
-        zw = _most_active_window(z if ok.all() else z[:, ok], ML_WINDOW_FRAMES)
+        zw = _window(z, start, ML_WINDOW_FRAMES, ok)
         if measurement_std is not None:
             r = np.broadcast_to(np.asarray(measurement_std, dtype=float), (G,)).copy()
             r_ok = r[ok]
@@ -268,28 +255,66 @@ def _argmax_log(ll: NDArray[np.float64], values: NDArray[np.float64]) -> NDArray
     return out
 
 
-def _most_active_window(z: NDArray[np.float64], window: int) -> NDArray[np.float64]:
-    """(W, G, C): per group the ``window`` consecutive frames with the largest sum of absolute
-    second differences."""
+def _difference_stats(z: NDArray[np.float64], window: int, *, third: bool
+                      ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.int64]]:
+    """Per group of ``z`` (n, G, C): the finite third differences of consecutive samples,
+    pooled over the group's series (``d3[g, :count[g]]``, only with ``third``), and the first
+    frame ``start[g]`` of the ``window`` consecutive frames with the largest sum of absolute
+    second differences (0 when the series is not longer than the window)."""
+    z = np.asarray(z, dtype=np.float64)
+    if not (z.flags.c_contiguous and z.flags.writeable):
+        z = np.array(z, order="C")
     n, G, C = z.shape
+    d3 = np.empty((G, max(n - 3, 0) * C if third else 0))
+    count = np.zeros(G, np.int64)
+    start = np.zeros(G, np.int64)
+    _compiled(_difference_kernel)(z, int(window), d3, count, start)
+    return d3, count, start
+
+
+def _difference_kernel(z, window, d3, count, start):  # type: ignore[no-untyped-def]
+    """Body of :func:`_difference_stats` (compiled): one pass over the frames, in the order of
+    ``z`` in memory. The arithmetic is numpy's for the same quantities (``z[t+3] - 3 z[t+2] +
+    3 z[t+1] - z[t]``; the cumulative sum of the absolute second differences summed over the
+    series, NaN counted as 0; the first window of largest sum)."""
+    n, G, C = z.shape
+    if d3.shape[1] > 0:
+        for t in range(n - 3):
+            for g in range(G):
+                for c in range(C):
+                    v = z[t + 3, g, c] - 3.0 * z[t + 2, g, c] + 3.0 * z[t + 1, g, c] - z[t, g, c]
+                    if np.isfinite(v):
+                        d3[g, count[g]] = v
+                        count[g] += 1
     W = min(n, window)
-    zw = np.empty((W, G, C))
-    cs = np.zeros((max(n - 1, 1), G))
-    if n > 2:
-        d1 = np.subtract(z[1:], z[:-1])
-        d2 = np.subtract(d1[1:], d1[:-1])
-        del d1
-        np.abs(d2, out=d2)
-        act = d2[..., 0]
-        for c in range(1, C):
-            act = act + d2[..., c]
-        np.cumsum(np.where(np.isfinite(act), act, 0.0), axis=0, out=cs[1:])
-    for g in range(G):
-        a = 0
-        if n > W and W > 2:
-            act = cs[W - 2:, g] - cs[: cs.shape[0] - W + 2, g]
-            a = int(np.argmax(act))
-        zw[:, g] = z[a:a + W, g]
+    if n > W and W > 2:
+        cs = np.zeros((G, n - 1))
+        for t in range(n - 2):
+            for g in range(G):
+                a = abs((z[t + 2, g, 0] - z[t + 1, g, 0]) - (z[t + 1, g, 0] - z[t, g, 0]))
+                for c in range(1, C):
+                    a = a + abs((z[t + 2, g, c] - z[t + 1, g, c]) - (z[t + 1, g, c] - z[t, g, c]))
+                if not np.isfinite(a):
+                    a = 0.0
+                cs[g, t + 1] = cs[g, t] + a
+        for g in range(G):
+            best = cs[g, W - 2] - cs[g, 0]
+            for i in range(1, n - W + 1):
+                v = cs[g, W - 2 + i] - cs[g, i]
+                if v > best:
+                    best = v
+                    start[g] = i
+
+
+def _window(z: NDArray[np.float64], start: NDArray[np.int64], window: int,
+            groups: NDArray[np.bool_] | None = None) -> NDArray[np.float64]:
+    """(W, G', C): ``W = min(n, window)`` frames of each group (of ``groups``) from ``start``."""
+    if groups is not None and not groups.all():
+        z, start = z[:, groups], start[groups]
+    W = min(z.shape[0], window)
+    zw = np.empty((W,) + z.shape[1:])
+    for g in range(z.shape[1]):
+        zw[:, g] = z[start[g]:start[g] + W, g]
     return zw
 
 
@@ -302,7 +327,8 @@ def estimate_jerk_ml(z: NDArray[np.float64], dt: float, measurement_std: NDArray
     frames of each group with the most motion (largest sum of absolute second differences);
     the maximum is refined by a parabola in ``log(jerk)``.
     """
-    zw = _most_active_window(np.asarray(z, dtype=float), window)
+    z = np.asarray(z, dtype=float)
+    zw = _window(z, _difference_stats(z, window, third=False)[2], window)
     G = zw.shape[1]
     r = np.broadcast_to(np.asarray(measurement_std, dtype=float)[:, None], (G, len(grid)))
     qg = np.broadcast_to(np.asarray(grid, dtype=float)[None, :], (G, len(grid)))
@@ -324,7 +350,7 @@ def segments(observed: NDArray[np.bool_], max_gap_frames: int) -> list[tuple[int
 def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc, filled,
                    unfilled, ll):  # type: ignore[no-untyped-def]
     """The filter (and smoother) of every group, step by step in scalar code (compiled by
-    :func:`_kernel`; group-major arrays, so every group reads and writes contiguous memory).
+    :func:`_compiled`; group-major arrays, so every group reads and writes contiguous memory).
 
     ``z`` (G, n, C) samples (NaN where missing); ``r``, ``q`` (G, K) measurement and jerk noise
     levels; the ``K`` filters of a group share its samples. With ``smooth`` (``K == 1``) the
@@ -538,15 +564,15 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
 
 
 @functools.cache
-def _kernel() -> Any:
-    """:func:`_kalman_groups` compiled by numba (on first use; the machine code is cached on
-    disk next to this file or, where that is not writable, in numba's user cache folder)."""
+def _compiled(fn: Any) -> Any:
+    """``fn`` compiled by numba (on first use; the machine code is cached on disk, see the module
+    docstring). Without any writable cache location it is compiled in every process."""
     import numba
 
     try:
-        return numba.njit(cache=True, nogil=True)(_kalman_groups)
-    except RuntimeError:  # no writable cache location at all: compile in every process
-        return numba.njit(cache=False, nogil=True)(_kalman_groups)
+        return numba.njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # numba found no writable cache location
+        return numba.njit(cache=False, nogil=True)(fn)
 
 
 def _run_kernel(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
@@ -567,7 +593,7 @@ def _run_kernel(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],
         out = tuple(np.empty((0, 0, 0)) for _ in range(3))
         masks = tuple(np.empty((0, 0), np.bool_) for _ in range(2))
         ll = np.empty(r.shape)
-    _kernel()(z, r, q, float(dt), int(max_gap_frames), PRIOR_VELOCITY_STD,
+    _compiled(_kalman_groups)(z, r, q, float(dt), int(max_gap_frames), PRIOR_VELOCITY_STD,
               PRIOR_ACCELERATION_STD, bool(smooth), *out, *masks, ll)
     if smooth:
         out = tuple(np.ascontiguousarray(np.moveaxis(o, 0, 1)) for o in out)

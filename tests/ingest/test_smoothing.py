@@ -243,10 +243,12 @@ def test_kernel_without_a_cache_location(rng: np.random.Generator,
 
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")  # name varies
     monkeypatch.setattr(impl, "_locator_classes", [])
-    kernel = sm._kernel.__wrapped__()
+    kernel = sm._compiled.__wrapped__(sm._kalman_groups)
     assert type(kernel._cache).__name__ == "NullCache"
     z = _with_gaps(smooth_paths(200, 2, FREQ, rng), rng, 0.001, 2, 8)
     ref = kalman_rts(z, DT, measurement_std=0.001, jerk_std=50.0, max_gap_frames=20)
-    monkeypatch.setattr(sm, "_kernel", lambda: kernel)
+    cached = sm._compiled
+    monkeypatch.setattr(sm, "_compiled", lambda fn: kernel if fn is sm._kalman_groups else
+                        cached(fn))
     res = kalman_rts(z, DT, measurement_std=0.001, jerk_std=50.0, max_gap_frames=20)
     np.testing.assert_array_equal(res.position, ref.position)
