@@ -9,9 +9,14 @@ A synthetic QTM TSV export (100 Hz, ``--markers`` markers, 5 % of frames missing
 1-10 frames) is written to a temporary folder. Timed:
 
 * ``ingest_file`` (parse + noise estimation + Kalman/RTS smoothing of every marker + roles +
-  plane + metadata), median of ``--repeat`` runs;
-* ``kalman_rts`` alone (the vectorised smoother, same data and noise levels), median;
+  plane + gap statistics + metadata), median of ``--repeat`` runs after one small warm-up call
+  of the smoother (the process's one-time numba import and kernel load, printed on its own);
+* ``kalman_rts`` alone (the compiled smoother, same data and noise levels), median;
 * ``read_qtm_tsv`` alone (parsing), median;
+* the first call in a fresh process (``python -c``: import, then ``estimate_noise`` +
+  ``kalman_rts`` on a small array), once with an empty numba cache folder (``NUMBA_CACHE_DIR``
+  set to a new temporary folder: the kernels are compiled) and once more with that folder (the
+  compiled kernels are loaded). Skipped with ``--no-cold``;
 * the baseline: a straightforward loop over every coordinate series and segment with filterpy's
   ``KalmanFilter.batch_filter`` + ``rts_smoother`` on the same settings. It is slow, so it is
   run on ``--baseline-series`` series and extrapolated linearly to all ``3 * markers`` series
@@ -25,7 +30,9 @@ are compared with the ingest's (max abs difference in position, m).
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -35,7 +42,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "ingest"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from _timing import median_time  # noqa: E402
 from ingest_synth import smooth_paths, tsv_text  # noqa: E402
 
 from mocapwhip.ingest import smoothing as sm  # noqa: E402
@@ -43,6 +52,27 @@ from mocapwhip.ingest.pipeline import ingest_file  # noqa: E402
 from mocapwhip.ingest.qtm_tsv import read_qtm_tsv  # noqa: E402
 
 FREQ = 100.0
+
+_FIRST_CALL = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from mocapwhip.ingest import smoothing as sm
+t1 = time.perf_counter()
+z = np.random.default_rng(0).normal(0.0, 1e-3, (300, 2, 3))
+r, j = sm.estimate_noise(z, 0.01)
+sm.kalman_rts(z, 0.01, measurement_std=r, jerk_std=j, max_gap_frames=20)
+t2 = time.perf_counter()
+print(f"{t1 - t0:.3f} {t2 - t1:.3f}")
+"""
+
+
+def first_call(cache_dir: str) -> tuple[float, float]:
+    """(import s, first estimate_noise + kalman_rts s) in a fresh process with that cache."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run([sys.executable, "-c", _FIRST_CALL], env=env, cwd=ROOT, check=True,
+                         capture_output=True, text=True).stdout.split()
+    return float(out[0]), float(out[1])
 
 
 def make_session(n: int, m: int, rng: np.random.Generator) -> np.ndarray:
@@ -82,6 +112,7 @@ def main() -> None:
     ap.add_argument("--markers", type=int, default=23)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--baseline-series", type=int, default=3)
+    ap.add_argument("--no-cold", action="store_true", help="skip the fresh-process first calls")
     args = ap.parse_args()
     rng = np.random.default_rng(2)
     n, m = args.frames, args.markers
@@ -93,6 +124,14 @@ def main() -> None:
         print(f"session: {n} frames x {m} markers at {FREQ:g} Hz, "
               f"{np.isnan(d[:, :, 0]).mean() * 100:.1f} % missing, "
               f"{path.stat().st_size / 1e6:.1f} MB TSV")
+        # One-time cost of the process (import of numba, loading or compiling the kernels),
+        # reported on its own so the medians are the steady state.
+        t0 = time.perf_counter()
+        zs = np.random.default_rng(0).normal(0.0, 1e-3, (300, 2, 3))
+        sm.kalman_rts(zs, 0.01, measurement_std=1e-3, jerk_std=10.0, max_gap_frames=20)
+        sm.estimate_noise(zs, 0.01)
+        print(f"numba import + kernel load (or compile) in this process: "
+              f"{time.perf_counter() - t0:.2f} s")
         times = []
         for _ in range(args.repeat):
             t0 = time.perf_counter()
@@ -106,18 +145,10 @@ def main() -> None:
         r = np.array([per[mk]["measurement_std_m"] for mk in trial.markers])
         jj = np.array([per[mk]["jerk_std_m_s3"] for mk in trial.markers])
 
-        def median_time(fn) -> float:
-            ts = []
-            for _ in range(args.repeat):
-                t0 = time.perf_counter()
-                fn()
-                ts.append(time.perf_counter() - t0)
-            return statistics.median(ts)
-
-        t_smooth = median_time(lambda: sm.kalman_rts(np.asarray(trial.raw), 1.0 / FREQ,
-                                                     measurement_std=r, jerk_std=jj,
-                                                     max_gap_frames=mgf))
-        t_parse = median_time(lambda: read_qtm_tsv(path))
+        t_smooth, _ = median_time(lambda: sm.kalman_rts(np.asarray(trial.raw), 1.0 / FREQ,
+                                                        measurement_std=r, jerk_std=jj,
+                                                        max_gap_frames=mgf), args.repeat)
+        t_parse, _ = median_time(lambda: read_qtm_tsv(path), args.repeat)
         print(f"kalman_rts alone: median {t_smooth:.3f} s; read_qtm_tsv alone: median "
               f"{t_parse:.3f} s")
         k = args.baseline_series
@@ -139,6 +170,12 @@ def main() -> None:
         print(f"speed-up, whole ingest ((parse + baseline) / ingest_file): "
               f"{(t_parse + t_base) / t_ours:.0f}x")
         print(f"max |position difference| vs filterpy: {max(diffs):.2e} m")
+        if not args.no_cold:
+            cache = Path(tmp) / "numba-cache"
+            (i0, c0), (i1, c1) = first_call(str(cache)), first_call(str(cache))
+            print(f"first call in a fresh process (import; estimate_noise + kalman_rts on "
+                  f"300 frames): no numba cache {i0:.2f} s + {c0:.2f} s (compiling), "
+                  f"cached {i1:.2f} s + {c1:.2f} s")
 
 
 if __name__ == "__main__":
