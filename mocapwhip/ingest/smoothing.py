@@ -26,16 +26,19 @@ Speed
 -----
 The filter and smoother run in one compiled kernel (numba, ``nopython``; see
 ``_kalman_groups``): per group, step by step in scalar code, the covariance recursion (shared by
-the group's series), the mean recursion of every series and the smoother pass. numba is imported
-and the kernel compiled on the first call, not at import; the machine code is cached on disk
-(next to this file, or in numba's user cache folder / ``NUMBA_CACHE_DIR`` when that is not
-writable), so later processes only load it. The kernel releases the GIL.
+the group's series), the mean recursion of every series and the smoother pass; the noise
+likelihood is the same kernel without the smoother pass, and the third differences and activity
+window of the noise estimation are a second small kernel. numba is imported and the kernels
+compiled on their first call, not at import. The machine code is cached on disk: in
+``NUMBA_CACHE_DIR`` when that is set (and writable), else in ``__pycache__`` next to this file,
+else (read-only install) in numba's user cache folder; with no writable location the kernels
+are compiled in every process. The kernels release the GIL.
 
 Noise estimation (defaults)
 ---------------------------
 See :func:`estimate_noise`: measurement noise from the robust spread of third differences of the
 recorded samples; jerk (process) noise by maximum likelihood of the filter's innovations over a
-grid of levels (all levels and markers filtered at once), on the 1000 frames of each marker with
+grid of levels (all levels and markers in one kernel call), on the 1000 frames of each marker with
 the most motion.
 """
 
