@@ -38,7 +38,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--targets", type=int, default=20)
     ap.add_argument("--library", type=int, default=512, help="library samples per strategy")
-    ap.add_argument("--budget", type=int, default=DefaultMethodSettings().evaluations_per_start)
+    ap.add_argument("--budget", type=int, default=None,
+                    help="simulations per local search (default: 24 per parameter)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hitmap", action="store_true", help="time the default hit-map grid")
     ap.add_argument("--workers", type=int, default=None)

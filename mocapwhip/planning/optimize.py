@@ -8,11 +8,16 @@ Methods
     start point, by default the centre of the parameter box.
 ``default``
     Start points ranked from a simulation library (:mod:`mocapwhip.planning.library`: one Sobol
-    sample of the box, each simulation scored against every target at once), then a local pattern
-    search in the box normalised to [0, 1]^N from the best few distinct start points: a coarse
-    initial mesh (1/8 of each range) that contracts to a fine tolerance (1/1024 of each range)
-    under a small evaluation budget per start. The seed's pattern search crawls out of its start
-    point with a 1e-4 mesh; the library puts the search next to a good basin from the start.
+    sample of the box, each simulation scored against every target at once), then a local
+    model-based search from the best few distinct start points (:func:`refine`). The search
+    solves the problem the cost describes, written as a constrained one: least effort subject to
+    the closest approach lying inside the hit radius (``J_error = 0``), with SciPy's COBYQA
+    (derivative-free trust-region SQP on quadratic models, in the box normalised to [0, 1]^N).
+    The cost itself is discontinuous at the hit radius (``J_error`` drops from ``alpha r^2`` to
+    0), which a direct search on ``J`` can only crawl along; the constraint's quadratic model
+    follows the hit boundary, where the least effort lies. Targets the search cannot hit are
+    then searched on ``J`` itself (a smooth function away from the boundary). The result is the
+    lowest-``J`` point simulated, scored by the seed's cost.
 
 Preparing and striking contains striking only (a motionless first segment fully overlapped: see
 :func:`mocapwhip.planning.problem.embed_strike`), so :func:`optimize_both` first solves striking
@@ -46,6 +51,7 @@ __all__ = [
     "DefaultMethodSettings",
     "StrikeResult",
     "optimize_target",
+    "refine",
     "optimize_both",
     "write_result",
     "read_result",
@@ -74,10 +80,24 @@ class DefaultMethodSettings:
     n_retries
         Further start points (the next best) refined, one after the other, while the target is
         still missed: the budget goes where a hit is at stake.
-    initial_mesh, mesh_tolerance
-        Mesh of the local pattern search, as fractions of each parameter's range.
+    reach_radius, initial_radius, final_radius
+        Initial trust-region radius of the search for a hit and of the search for less effort,
+        and the final radius of both, as fractions of each parameter's range.
     evaluations_per_start
-        Evaluation budget of each local search.
+        Evaluation budget (simulations) of each local search; ``None``:
+        ``evaluations_per_parameter`` times the number of parameters (120 for striking only,
+        216 for preparing and striking).
+    evaluations_per_parameter
+        See ``evaluations_per_start``.
+    effort_scale
+        The search minimises ``(J_effort - E0) / (effort_scale * E0)``, ``E0`` the effort at its
+        start point. Holding the whip against gravity makes up almost all of the effort, so the
+        efforts of strikes that hit differ by well under 1 %; unscaled, such differences would
+        weigh nothing against the hit constraint in the search's merit function and it would
+        stop far from the least effort.
+    hit_margin
+        The search aims at a closest approach of ``hit_margin * hit_radius_m`` (slightly inside
+        the hit radius, so that the model's last step does not land just outside it).
     seed
         Seed of the Sobol sample.
     """
@@ -85,9 +105,13 @@ class DefaultMethodSettings:
     n_library: int = 64
     n_starts: int = 1
     n_retries: int = 2
-    initial_mesh: float = 1.0 / 256.0
-    mesh_tolerance: float = 1.0 / 4096.0
-    evaluations_per_start: int = 150
+    reach_radius: float = 0.25
+    initial_radius: float = 0.05
+    final_radius: float = 1e-4
+    evaluations_per_start: int | None = None
+    evaluations_per_parameter: int = 24
+    effort_scale: float = 1.0 / 300.0
+    hit_margin: float = 0.995
     seed: int = 0
 
 
@@ -217,6 +241,78 @@ def _hit_found(obj: _Counted, settings: CostSettings) -> bool:
     return obj.pending is not None and obj.pending[1] < settings.alpha * settings.hit_radius_m**2
 
 
+def refine(obj: _Counted, u0: NDArray[np.float64], default: DefaultMethodSettings,
+           settings: CostSettings) -> bool:
+    """Local search of the default method from ``u0`` (normalised parameters, shape (N,)).
+
+    Two phases share a budget of ``evaluations_per_start`` simulations (COBYQA, trust region
+    from ``reach_radius`` or ``initial_radius`` down to ``final_radius``):
+
+    1. *Reach*, from a start that misses: minimise ``J`` itself (away from the hit radius it is
+       smooth, ``alpha d_min^2`` plus the effort), stopping at the first hit.
+    2. *Save effort*, from the best hit: minimise ``J_effort`` subject to
+       ``d_min <= hit_margin * r_hit``, the problem ``J`` describes among hits, with the
+       effort scaled by ``effort_scale`` (see :class:`DefaultMethodSettings`).
+
+    Every simulation goes through ``obj``, which keeps the lowest-``J`` point. Returns whether
+    the last phase run ended on its final trust-region radius.
+    """
+    from scipy.optimize import Bounds as Box, NonlinearConstraint, minimize
+
+    n = u0.size
+    seen: dict[bytes, StrikeCost] = {}
+
+    def cost(u: NDArray[np.float64]) -> StrikeCost:
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        key = u.tobytes()
+        if key not in seen:
+            seen[key] = obj.cost(obj.to_params(u))
+        return seen[key]
+
+    budget = int(default.evaluations_per_start if default.evaluations_per_start is not None
+                 else default.evaluations_per_parameter * n)
+    if budget < 1:
+        return False
+    box = Box(np.zeros(n), np.ones(n))
+    options = {"initial_tr_radius": float(default.initial_radius),
+               "final_tr_radius": float(default.final_radius)}
+    c0 = cost(u0)
+    converged = False
+    if not c0.hit:
+        j0 = c0.J if math.isfinite(c0.J) and c0.J > 0 else 1.0
+        hit_level = settings.alpha * settings.hit_radius_m**2 / j0
+        res = minimize(lambda u: min(cost(u).J / j0, 1e6), u0, method="COBYQA", bounds=box,
+                       options={**options, "maxfev": budget, "f_target": hit_level,
+                                "initial_tr_radius": float(default.reach_radius)})
+        converged = _on_final_radius(res)
+    left = budget - len(seen)
+    hits = [k for k, c in seen.items() if c.hit]
+    if not hits or left <= 2 * n + 1:
+        return converged
+    start = min(hits, key=lambda k: seen[k].J)
+    effort0 = seen[start].J_effort
+    scale = default.effort_scale * effort0
+    reach = default.hit_margin * settings.hit_radius_m
+
+    def gap(u: NDArray[np.float64]) -> float:
+        d = cost(u).min_distance_m
+        return (reach * reach - d * d) / (reach * reach) if math.isfinite(d) else -1e6
+
+    def effort(u: NDArray[np.float64]) -> float:
+        e = cost(u).J_effort
+        return (e - effort0) / scale if math.isfinite(e) else 1e6
+
+    res = minimize(effort, np.frombuffer(start, dtype=float).copy(), method="COBYQA",
+                   bounds=box, constraints=[NonlinearConstraint(gap, 0.0, np.inf)],
+                   options={**options, "maxfev": left})
+    return _on_final_radius(res)
+
+
+def _on_final_radius(res: Any) -> bool:
+    """Whether a COBYQA run stopped because its trust region reached the final radius."""
+    return int(getattr(res, "status", -1)) == 0
+
+
 def _result(problem: StrikeProblem, target: NDArray[np.float64], x: NDArray[np.float64],
             cost: StrikeCost, *, evaluations: int, wall_s: float, method: str,
             converged: bool) -> StrikeResult:
@@ -240,7 +336,7 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
                     whip: Any = None, method: str = "default", bounds: Bounds = Bounds(),
                     settings: CostSettings = CostSettings(),
                     starts: ArrayLike | None = None, starts_J: ArrayLike | None = None,
-                    x0: ArrayLike | None = None,
+                    x0: ArrayLike | None = None, pinned_starts: int = 0,
                     default: DefaultMethodSettings = DefaultMethodSettings(),
                     max_iterations: int = 200, initial_mesh: float = 1e-4,
                     mesh_tolerance: float = 1e-4) -> StrikeResult:
@@ -266,6 +362,10 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
     starts_J
         ``J`` of each start point against this target, NaN where unknown (then it is simulated
         once). The ``default.n_starts`` best start points are refined.
+    pinned_starts
+        Default method: the first ``pinned_starts`` rows of ``starts`` are refined whatever their
+        rank (e.g. the embedded striking-only optimum in :func:`optimize_both`), before the
+        ``default.n_starts`` best of the others.
     x0
         Pattern search: the start point, shape (N,) (default the centre of the box).
     default
@@ -324,16 +424,14 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         elif obj.pending is None or known[i] < obj.pending[1]:
             obj.pending = (np.array(candidates[i], dtype=float), float(known[i]))
     converged = False
-    order = np.argsort(known, kind="stable")
+    pinned = min(max(int(pinned_starts), 0), candidates.shape[0])
+    for i in range(pinned):
+        converged = refine(obj, units[i], default, settings) or converged
+    order = pinned + np.argsort(known[pinned:], kind="stable")
     for rank, i in enumerate(order[:max(default.n_starts, 1) + max(default.n_retries, 0)]):
         if rank >= max(default.n_starts, 1) and _hit_found(obj, settings):
             break
-        res = pattern_search(obj, units[i], lower=np.zeros(lo.size), upper=np.ones(lo.size),
-                             f0=float(known[i]), initial_mesh=default.initial_mesh,
-                             mesh_tolerance=default.mesh_tolerance,
-                             max_evaluations=default.evaluations_per_start,
-                             max_iterations=10**6, poll_order="success")
-        converged = converged or res.converged
+        converged = refine(obj, units[i], default, settings) or converged
     if obj.pending is not None and (obj.best is None or obj.pending[1] < obj.best.J):
         # The best point is a start whose J was given: simulate it once for the full record.
         obj.cost(obj.pending[0])
@@ -403,7 +501,8 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
         cands_j = np.concatenate([[strike.J], own_j])
         prep = optimize_target(target, strategy="prepare_strike", simulator=sim,
                                method=method, bounds=bounds, settings=settings,
-                               starts=cands, starts_J=cands_j, default=default)
+                               starts=cands, starts_J=cands_j, pinned_starts=1,
+                               default=default)
         if extra:
             prep = replace(prep, evaluations=prep.evaluations + int(extra))
     return strike, prep

@@ -93,3 +93,66 @@ def test_retries_only_while_missed():
     res = optimize_target(target, strategy="strike", simulator=sim, settings=settings,
                           starts=far, starts_J=far_j, default=budget)
     assert res.evaluations == 20 or res.hit
+
+
+class _Analytic:
+    """A stand-in objective for :func:`refine` with a known answer (normalised parameters).
+
+    The closest approach is 0.1 m per unit of distance from ``C``, so the hits form the disc of
+    radius 0.1 around ``C``; the effort grows quadratically away from ``A`` outside that disc.
+    The least-effort point aimed at lies on the disc of radius ``0.1 * hit_margin`` towards ``A``.
+    """
+
+    C = np.array([0.5, 0.5])
+    A = np.array([0.9, 0.8])
+
+    def __init__(self, settings: CostSettings):
+        self.settings = settings
+        self.evaluations = 0
+        self.best = None
+        self.best_x = None
+
+    def to_params(self, u):
+        return np.asarray(u, dtype=float)
+
+    def cost(self, x):
+        from mocapwhip.planning.cost import StrikeCost, error_term
+
+        self.evaluations += 1
+        d = 0.1 * float(np.linalg.norm(x - self.C))
+        effort = 1000.0 + 50.0 * float(np.sum((x - self.A) ** 2))
+        err = float(error_term(d, self.settings))
+        c = StrikeCost(J=self.settings.alpha * err + effort, J_error=err, J_effort=effort,
+                       min_distance_m=d, t_hit_s=0.0, hit=d < self.settings.hit_radius_m,
+                       lambda_rms_N=0.0)
+        if self.best is None or c.J < self.best.J:
+            self.best, self.best_x = c, np.array(x)
+        return c
+
+
+def test_refine_reaches_then_finds_the_least_effort_hit():
+    from mocapwhip.planning.optimize import refine
+
+    settings = CostSettings()
+    default = DefaultMethodSettings(evaluations_per_start=150)
+    obj = _Analytic(settings)
+    refine(obj, np.array([0.1, 0.2]), default, settings)   # starts 5 cm off: a miss
+    direction = (obj.A - obj.C) / np.linalg.norm(obj.A - obj.C)
+    expected = obj.C + 10.0 * default.hit_margin * settings.hit_radius_m * direction
+    assert obj.best.hit
+    assert obj.evaluations <= 150
+    np.testing.assert_allclose(obj.best_x, expected, atol=2e-3)
+    best_effort = 1000.0 + 50.0 * np.sum((expected - obj.A) ** 2)
+    assert obj.best.J_effort == pytest.approx(best_effort, rel=2e-5)
+
+
+def test_default_J_at_most_pattern_search_on_three_targets():
+    """The issue's comparison on the stand-in model (the whip engine: benchmarks/)."""
+    sim = ToySimulator()
+    for target in ([0.45, -0.85], [0.75, -0.6], [1.05, -0.5]):
+        for strategy in ("strike", "prepare_strike"):
+            d = optimize_target(target, strategy=strategy, simulator=sim, settings=FAST)
+            ps = optimize_target(target, strategy=strategy, simulator=sim, settings=FAST,
+                                 method="patternsearch")
+            assert d.J <= ps.J, (target, strategy, d.J, ps.J)
+            assert d.hit or not ps.hit
