@@ -127,32 +127,82 @@ def _score_chunk(problem: StrikeProblem, x: NDArray[np.float64], targets: NDArra
     return score_samples(problem, x, targets)
 
 
+#: The library build writes its partial results at least this often (s).
+LIBRARY_CHECKPOINT_S = 10.0
+
+
 def _library(out_dir: Path, problem: StrikeProblem, targets: NDArray[np.float64], *,
              n_samples: int, seed: int, resume: bool, workers: int | None, scheduler: Any,
              chunk: int = 16) -> Library:
+    """The strategy's library, built chunk by chunk and checkpointed.
+
+    Finished chunks are written to ``library_<strategy>.partial.npz`` (atomically, at most every
+    :data:`LIBRARY_CHECKPOINT_S` seconds and when the build stops for any reason), so a resumed
+    sweep simulates only the chunks that were not finished; the complete library is written to
+    ``library_<strategy>.npz`` and the partial file removed.
+    """
     path = out_dir / f"library_{problem.strategy}.npz"
+    partial = out_dir / f"library_{problem.strategy}.partial.npz"
     if resume and path.exists():
         lib = load_library(path)
         if lib.x.shape[0] == n_samples and np.allclose(lib.targets, targets):
             return lib
     lo, hi = problem.lower, problem.upper
     xs = sample_box(lo, hi, n_samples, seed=seed)
-    chunks = [xs[i:i + chunk] for i in range(0, xs.shape[0], chunk)]
+    starts = list(range(0, xs.shape[0], chunk))
     effort = np.empty(xs.shape[0])
     distance = np.empty((xs.shape[0], targets.shape[0]))
+    done = np.zeros(len(starts), dtype=bool)
+    if resume and partial.exists():
+        try:
+            with np.load(partial) as old:
+                if (old["x"].shape == xs.shape and np.array_equal(old["x"], xs)
+                        and np.array_equal(old["targets"], targets)
+                        and int(old["chunk"]) == chunk):
+                    done = old["done"].astype(bool)
+                    effort[:] = old["effort"]
+                    distance[:] = old["distance"]
+        except (OSError, KeyError, ValueError):
+            done[:] = False  # unreadable: build afresh
+    elif partial.exists():
+        partial.unlink()
+
+    def save_partial() -> None:
+        with atomic_path(partial) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, x=xs, targets=targets, chunk=np.array(chunk), done=done,
+                         effort=np.where(np.repeat(done, chunk)[:xs.shape[0]], effort, np.nan),
+                         distance=np.where(np.repeat(done, chunk)[:xs.shape[0], None],
+                                           distance, np.nan))
+
+    todo = [i for i in range(len(starts)) if not done[i]]
     from ..progress import progress_bar
 
-    bar = progress_bar(total=len(chunks), desc=f"library {problem.strategy}", unit="chunk")
+    bar = progress_bar(total=len(starts), desc=f"library {problem.strategy}", unit="chunk")
+    bar.update(len(starts) - len(todo))
+    last = time.monotonic()
+    unsaved = False
     try:
-        for i, (e, d) in parallel_map(_score_chunk, [(problem, c, targets) for c in chunks],
-                                      workers=workers, scheduler=scheduler):
-            effort[i * chunk:i * chunk + len(e)] = e
-            distance[i * chunk:i * chunk + len(e)] = d
+        jobs = [(problem, xs[starts[i]:starts[i] + chunk], targets) for i in todo]
+        for k, (e, d) in parallel_map(_score_chunk, jobs, workers=workers,
+                                      scheduler=scheduler):
+            i = todo[k]
+            effort[starts[i]:starts[i] + len(e)] = e
+            distance[starts[i]:starts[i] + len(e)] = d
+            done[i] = True
+            unsaved = True
             bar.update(1)
+            if time.monotonic() - last >= LIBRARY_CHECKPOINT_S:
+                save_partial()
+                last, unsaved = time.monotonic(), False
     finally:
         bar.close()
+        if unsaved and not done.all():
+            save_partial()
     lib = Library(problem.strategy, xs, effort, distance, targets)
     save_library(path, lib)
+    if partial.exists():
+        partial.unlink()
     return lib
 
 
@@ -295,7 +345,8 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     table_path = out / "hitmap.parquet"
     if overwrite and not resume:
         for stale in (table_path, config_path, out / "summary.json",
-                      *(out / f"library_{s}.npz" for s in STRATEGIES)):
+                      *(out / f"library_{s}.npz" for s in STRATEGIES),
+                      *(out / f"library_{s}.partial.npz" for s in STRATEGIES)):
             if stale.exists():
                 stale.unlink()
     if resume and config_path.exists():
@@ -304,9 +355,11 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
             diff = sorted(k for k in set(old) | set(config) if old.get(k) != _jsonish(config).get(k))
             raise InputError(f"cannot resume: the sweep was started with other settings "
                              f"({', '.join(diff)})", path=config_path)
-    elif table_path.exists() and not resume:
-        raise InputError("already exists; pass --resume to continue it, or choose another "
-                         "output folder", path=table_path)
+    elif not resume:
+        for existing in (table_path, *(out / f"library_{s}.partial.npz" for s in STRATEGIES)):
+            if existing.exists():
+                raise InputError("already exists; pass --resume to continue it, or choose "
+                                 "another output folder", path=existing)
     write_json(config_path, config)
 
     done_keys: set[tuple[float, float]] = set()

@@ -1,4 +1,5 @@
 import json
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
@@ -115,3 +116,50 @@ def test_overwrite_starts_afresh(tmp_path):
     _run(tmp_path / "o", stop_after=1)
     out = _run(tmp_path / "o", overwrite=True, x_range=(0.5, 0.7), z_range=(-0.7, -0.7))
     assert out.complete and out.computed == 2 and len(out.table) == 4
+
+
+class _Stop(Exception):
+    pass
+
+
+@dataclass(frozen=True)
+class _Counting:
+    """The stand-in simulator, counting its runs in ``log`` and failing after ``fail_after``."""
+
+    log: list = field(repr=False, compare=False)
+    fail_after: int | None = field(default=None, repr=False, compare=False)
+
+    def __call__(self, path, t_out):
+        if self.fail_after is not None and len(self.log) >= self.fail_after:
+            raise _Stop("interrupted")
+        self.log.append(1)
+        return ToySimulator()(path, t_out)
+
+
+def test_library_build_interrupted_and_resumed_simulates_each_sample_once(tmp_path):
+    from mocapwhip.planning.library import load_library
+
+    opts = dict(n_library=64, default=DefaultMethodSettings(n_library=64, evaluations_per_start=12))
+    whole = _run(tmp_path / "a", **opts)
+    runs: list = []
+    with pytest.raises(_Stop):
+        _run(tmp_path / "b", simulator=_Counting(runs, fail_after=40), **opts)
+    assert len(runs) == 40
+    partial = tmp_path / "b" / "library_strike.partial.npz"
+    assert partial.exists()
+    with np.load(partial) as p:
+        assert p["done"].sum() == 2            # two whole chunks of 16 (the third was cut)
+    with pytest.raises(InputError, match="pass --resume"):
+        _run(tmp_path / "b", **opts)
+    more: list = []
+    resumed = _run(tmp_path / "b", simulator=_Counting(more), resume=True, **opts)
+    assert resumed.complete and not partial.exists()
+    # Nothing simulated twice: the rest of the striking-only library, all of preparing and
+    # striking's, then the targets' own searches.
+    assert len(more) == (64 - 32) + 64 + int(resumed.table["evaluations"].sum())
+    for s in ("strike", "prepare_strike"):
+        a = load_library(tmp_path / "a" / f"library_{s}.npz")
+        b = load_library(tmp_path / "b" / f"library_{s}.npz")
+        np.testing.assert_array_equal(a.distance, b.distance)
+        np.testing.assert_array_equal(a.effort, b.effort)
+    pd.testing.assert_frame_equal(_comparable(resumed.table), _comparable(whole.table))
