@@ -74,7 +74,8 @@ def estimate_plane(positions: NDArray[np.float64], markers: Sequence[str],
     whip = [mk for _, mk in links]
     if "handle" in roles:
         whip = [roles["handle"]] + whip
-    has_data = [j for j in range(m) if np.isfinite(pos[:, j]).all(axis=1).sum() >= 3]
+    samples = np.isfinite(pos).all(axis=2).sum(axis=0)  # (m,) frames with a full sample
+    has_data = [j for j in range(m) if samples[j] >= 3]
     used = [idx[mk] for mk in whip if idx[mk] in has_data]
     points_from = "whip markers"
     if len(used) == 0 or (len(used) == 1 and len(whip) == 1):
