@@ -336,7 +336,7 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
                     whip: Any = None, method: str = "default", bounds: Bounds = Bounds(),
                     settings: CostSettings = CostSettings(),
                     starts: ArrayLike | None = None, starts_J: ArrayLike | None = None,
-                    x0: ArrayLike | None = None, pinned_starts: int = 0,
+                    x0: ArrayLike | None = None,
                     default: DefaultMethodSettings = DefaultMethodSettings(),
                     max_iterations: int = 200, initial_mesh: float = 1e-4,
                     mesh_tolerance: float = 1e-4) -> StrikeResult:
@@ -362,10 +362,6 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
     starts_J
         ``J`` of each start point against this target, NaN where unknown (then it is simulated
         once). The ``default.n_starts`` best start points are refined.
-    pinned_starts
-        Default method: the first ``pinned_starts`` rows of ``starts`` are refined whatever their
-        rank (e.g. the embedded striking-only optimum in :func:`optimize_both`), before the
-        ``default.n_starts`` best of the others.
     x0
         Pattern search: the start point, shape (N,) (default the centre of the box).
     default
@@ -424,10 +420,7 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         elif obj.pending is None or known[i] < obj.pending[1]:
             obj.pending = (np.array(candidates[i], dtype=float), float(known[i]))
     converged = False
-    pinned = min(max(int(pinned_starts), 0), candidates.shape[0])
-    for i in range(pinned):
-        converged = refine(obj, units[i], default, settings) or converged
-    order = pinned + np.argsort(known[pinned:], kind="stable")
+    order = np.argsort(known, kind="stable")
     for rank, i in enumerate(order[:max(default.n_starts, 1) + max(default.n_retries, 0)]):
         if rank >= max(default.n_starts, 1) and _hit_found(obj, settings):
             break
@@ -501,8 +494,7 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
         cands_j = np.concatenate([[strike.J], own_j])
         prep = optimize_target(target, strategy="prepare_strike", simulator=sim,
                                method=method, bounds=bounds, settings=settings,
-                               starts=cands, starts_J=cands_j, pinned_starts=1,
-                               default=default)
+                               starts=cands, starts_J=cands_j, default=default)
         if extra:
             prep = replace(prep, evaluations=prep.evaluations + int(extra))
     return strike, prep
