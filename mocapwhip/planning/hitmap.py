@@ -55,8 +55,8 @@ __all__ = [
 ]
 
 #: Default grid (m): see docs/planning.md for how it was chosen.
-DEFAULT_X_RANGE = (0.3, 0.8)
-DEFAULT_Z_RANGE = (-0.9, -0.6)
+DEFAULT_X_RANGE = (0.3, 1.0)
+DEFAULT_Z_RANGE = (-0.9, -0.4)
 DEFAULT_STEP = 0.05
 
 #: Named grids: ``run_hitmap(out, **PRESETS["coarse"])``.
