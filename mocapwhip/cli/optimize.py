@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
                          whip=args.whip)
     verdict = "hit" if r.hit else "miss"
     print(f"{r.strategy} -> ({r.target[0]:g}, {r.target[1]:g}) m: {verdict}, closest "
-          f"{r.min_distance_m * 1000:.1f} mm at {r.t_hit_s:.3f} s, J = {r.J:.6g} "
+          f"{r.min_distance_m * 1000:.2f} mm at {r.t_hit_s:.3f} s, J = {r.J:.6g} "
           f"(effort {r.J_effort:.6g} N^2), {r.evaluations} simulations in {r.wall_s:.1f} s "
           f"-> {args.out}")
     return 0
