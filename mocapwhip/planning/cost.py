@@ -259,6 +259,11 @@ class StrikeCost:
         ``min_distance_m < hit_radius_m``.
     lambda_rms_N
         Root mean square of ``||lambda||`` over the samples (N).
+    J_effort_dynamic
+        ``sum_i ||lambda_i - lambda_0||^2`` (N^2, same samples as ``J_effort``): the effort
+        beyond holding the whip still, ``lambda_0`` being the force at t = 0 with the whip at
+        rest (its weight, ``(0, M g)``). Not part of J; it shows what the effort differences
+        between strikes are made of, since the weight dominates ``J_effort``.
     """
 
     J: float
@@ -268,11 +273,13 @@ class StrikeCost:
     t_hit_s: float
     hit: bool
     lambda_rms_N: float
+    J_effort_dynamic: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         return {"J": self.J, "J_error": self.J_error, "J_effort": self.J_effort,
                 "min_distance_m": self.min_distance_m, "t_hit_s": self.t_hit_s,
-                "hit": self.hit, "lambda_rms_N": self.lambda_rms_N}
+                "hit": self.hit, "lambda_rms_N": self.lambda_rms_N,
+                "J_effort_dynamic": self.J_effort_dynamic}
 
 
 def strike_cost(sim: Any, target: ArrayLike, settings: CostSettings = CostSettings()
@@ -292,6 +299,8 @@ def strike_cost(sim: Any, target: ArrayLike, settings: CostSettings = CostSettin
     approach = closest_approach(sim.t, sim.tip, target,
                                 tip_velocity=getattr(sim, "tip_velocity", None))
     effort = effort_sum(sim.lam)
+    lam = np.asarray(sim.lam, dtype=float)
+    dynamic = effort_sum(lam - lam[:1]) if len(lam) else 0.0
     j_err = float(error_term(approach.distance_m, settings))
     n = max(len(sim.lam), 1)
     return StrikeCost(
@@ -302,6 +311,7 @@ def strike_cost(sim: Any, target: ArrayLike, settings: CostSettings = CostSettin
         t_hit_s=approach.t_s,
         hit=bool(approach.distance_m < settings.hit_radius_m),
         lambda_rms_N=math.sqrt(effort / n),
+        J_effort_dynamic=dynamic,
     )
 
 

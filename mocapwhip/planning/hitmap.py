@@ -5,7 +5,8 @@
 ``hitmap.parquet``
     One row per target and strategy: ``target_x``, ``target_z``, ``strategy``, the other fields
     of RESULT.json (``t_end_s``, ``hit``, ``min_distance_m``, ``t_hit_s``, ``J``, ``J_error``,
-    ``J_effort``, ``lambda_rms_N``, ``evaluations``, ``wall_s``, ``method``, ``converged``) and
+    ``J_effort``, ``lambda_rms_N``, ``evaluations``, ``wall_s``, ``method``, ``converged``,
+    ``J_effort_dynamic``) and
     the parameters as ``p_<name>`` columns (NaN for the other strategy's names). Checkpointed
     after every finished target (atomically), so it is always readable.
 ``hitmap.json``
@@ -456,7 +457,10 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, A
     (largest ``target_z``); the four categories' counts; on the common hits, on how many
     preparing and striking needs less effort (``J_effort``; also counted only when at least 1 %
     less, since preparing and striking starts from the striking-only optimum and is at most
-    equal by construction) and the median and smallest effort ratio prepare/strike.
+    equal by construction) and the median and smallest effort ratio prepare/strike; and, when
+    the table has ``J_effort_dynamic``, the same comparison of the effort beyond holding the
+    whip still (``common_prepare_less_dynamic_effort`` of ``common_dynamic_effort_compared``,
+    median / smallest / largest ratio).
     """
     cats = categories(table)
     out: dict[str, Any] = {"targets": int(len(cats)), "hit_radius_m": hit_radius_m,
@@ -491,6 +495,17 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, A
         out["common_prepare_less_effort_by_1pct"] = int(np.sum(ratio < 0.99))
         out["common_effort_ratio_median"] = float(np.median(ratio))
         out["common_effort_ratio_min"] = float(np.min(ratio))
+        if "J_effort_dynamic" in table.columns:
+            ds = _pivot(table, "strike", "J_effort_dynamic")
+            dp = _pivot(table, "prepare_strike", "J_effort_dynamic").reindex(ds.index)
+            dr = (dp[common] / ds[common]).to_numpy(dtype=float)
+            dr = dr[np.isfinite(dr)]
+            if dr.size:
+                out["common_dynamic_effort_compared"] = int(dr.size)
+                out["common_prepare_less_dynamic_effort"] = int(np.sum(dr < 1.0))
+                out["common_dynamic_effort_ratio_median"] = float(np.median(dr))
+                out["common_dynamic_effort_ratio_min"] = float(np.min(dr))
+                out["common_dynamic_effort_ratio_max"] = float(np.max(dr))
     else:
         out["common_prepare_less_effort"] = 0
         out["common_prepare_less_effort_by_1pct"] = 0
@@ -517,6 +532,14 @@ def format_summary(summary: Mapping[str, Any]) -> str:
                      f"{summary['common_prepare_less_effort_by_1pct']}; effort ratio "
                      f"prepare/strike median {summary['common_effort_ratio_median']:.4f}, "
                      f"smallest {summary['common_effort_ratio_min']:.4f})")
+        if summary.get("common_dynamic_effort_compared"):
+            lines.append(f"effort beyond holding the whip still: prepare_strike less on "
+                         f"{summary['common_prepare_less_dynamic_effort']} of "
+                         f"{summary['common_dynamic_effort_compared']} common hits (ratio "
+                         f"prepare/strike median "
+                         f"{summary['common_dynamic_effort_ratio_median']:.3f}, range "
+                         f"{summary['common_dynamic_effort_ratio_min']:.3f}-"
+                         f"{summary['common_dynamic_effort_ratio_max']:.3f})")
     else:
         lines.append("common hits: 0")
     return "\n".join(lines)

@@ -64,7 +64,9 @@ METHODS = ("default", "patternsearch")
 #: Fields of RESULT.json in order (issue 6).
 RESULT_FIELDS = ("strategy", "target", "params", "t_end_s", "hit", "min_distance_m", "t_hit_s",
                  "J", "J_error", "J_effort", "lambda_rms_N", "evaluations", "wall_s", "method",
-                 "converged")
+                 "converged", "J_effort_dynamic")
+#: Fields a RESULT.json may lack (written by earlier versions); read as NaN.
+OPTIONAL_FIELDS = ("J_effort_dynamic",)
 
 
 @dataclass(frozen=True)
@@ -138,7 +140,10 @@ class StrikeResult:
     method
         ``"default"`` or ``"patternsearch"``.
     converged
-        Whether the (last) local search stopped on its mesh tolerance.
+        Whether the (last) local search stopped on its mesh tolerance or trust-region radius.
+    J_effort_dynamic
+        Effort beyond holding the whip still (N^2; see
+        :class:`mocapwhip.planning.cost.StrikeCost`); not part of J.
     """
 
     strategy: str
@@ -156,6 +161,7 @@ class StrikeResult:
     wall_s: float
     method: str
     converged: bool
+    J_effort_dynamic: float = math.nan
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", {k: float(v) for k, v in self.params.items()})
@@ -174,11 +180,12 @@ class StrikeResult:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "StrikeResult":
-        missing = [f for f in RESULT_FIELDS if f not in d]
+        missing = [f for f in RESULT_FIELDS if f not in d and f not in OPTIONAL_FIELDS]
         if missing:
             raise InputError(f"result is missing fields {missing}")
-        values = {f: d[f] for f in RESULT_FIELDS}
-        for f in ("min_distance_m", "t_hit_s", "J", "J_error", "J_effort", "lambda_rms_N"):
+        values = {f: d.get(f) for f in RESULT_FIELDS}
+        for f in ("min_distance_m", "t_hit_s", "J", "J_error", "J_effort", "lambda_rms_N",
+                  "J_effort_dynamic"):
             values[f] = math.nan if values[f] is None else float(values[f])
         values["hit"] = bool(values["hit"])
         values["converged"] = bool(values["converged"])
@@ -322,6 +329,7 @@ def _result(problem: StrikeProblem, target: NDArray[np.float64], x: NDArray[np.f
         params=problem.params(x), t_end_s=path.t_end + problem.settings.t_after_s,
         hit=cost.hit, min_distance_m=cost.min_distance_m, t_hit_s=cost.t_hit_s, J=cost.J,
         J_error=cost.J_error, J_effort=cost.J_effort, lambda_rms_N=cost.lambda_rms_N,
+        J_effort_dynamic=cost.J_effort_dynamic,
         evaluations=evaluations, wall_s=wall_s, method=method, converged=converged)
 
 

@@ -112,3 +112,18 @@ def test_many_targets_agree_with_one_at_a_time(rng):
         assert dist[j] == pytest.approx(one.distance_m, abs=1e-9)
         if one.distance_m < 0.05:
             assert when[j] == pytest.approx(one.t_s, abs=1e-6)
+
+
+def test_dynamic_effort_is_the_effort_beyond_the_force_at_rest():
+    from types import SimpleNamespace
+
+    from mocapwhip.planning.cost import strike_cost
+
+    t = np.arange(5) / 1000.0
+    weight = np.array([0.0, 1.96])
+    lam = np.array([weight, weight + [0.3, 0.0], weight + [0.0, -0.4], weight, weight])
+    tip = np.column_stack([np.linspace(0.0, 0.004, 5), np.full(5, -1.0)])
+    c = strike_cost(SimpleNamespace(t=t, tip=tip, lam=lam), [0.5, -0.8])
+    assert c.J_effort == pytest.approx(5 * 1.96**2 + 0.09 - 2 * 1.96 * 0.4 + 0.16)
+    assert c.J_effort_dynamic == pytest.approx(0.09 + 0.16)      # only the deviations
+    assert c.J == pytest.approx(c.J_effort + 1e9 * c.J_error)    # not part of J

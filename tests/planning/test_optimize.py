@@ -1,4 +1,5 @@
 import json
+import math
 
 import numpy as np
 import pytest
@@ -156,3 +157,18 @@ def test_default_J_at_most_pattern_search_on_three_targets():
                                  method="patternsearch")
             assert d.J <= ps.J, (target, strategy, d.J, ps.J)
             assert d.hit or not ps.hit
+
+
+def test_result_json_without_the_dynamic_effort_still_reads(tmp_path):
+    res = optimize_target([0.5, -0.8], strategy="strike", simulator=ToySimulator(),
+                          settings=FAST, default=SMALL)
+    assert res.J_effort_dynamic > 0 and res.J_effort_dynamic < res.J_effort
+    data = res.to_dict()
+    del data["J_effort_dynamic"]                     # as written by an earlier version
+    (tmp_path / "old.json").write_text(json.dumps(data))
+    old = read_result(tmp_path / "old.json")
+    assert math.isnan(old.J_effort_dynamic) and old.J == res.J
+    del data["J"]
+    (tmp_path / "bad.json").write_text(json.dumps(data))
+    with pytest.raises(InputError, match=r"missing fields \['J'\]"):
+        read_result(tmp_path / "bad.json")
