@@ -298,7 +298,7 @@ def refine(obj: _Counted, u0: NDArray[np.float64], default: DefaultMethodSetting
         return converged
     start = min(hits, key=lambda k: seen[k].J)
     effort0 = seen[start].J_effort
-    scale = default.effort_scale * effort0
+    scale = default.effort_scale * effort0 if effort0 > 0 else 1.0
     reach = default.hit_margin * settings.hit_radius_m
 
     def gap(u: NDArray[np.float64]) -> float:
