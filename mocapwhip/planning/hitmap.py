@@ -169,12 +169,12 @@ def _library(out_dir: Path, problem: StrikeProblem, targets: NDArray[np.float64]
         partial.unlink()
 
     def save_partial() -> None:
+        finished = np.repeat(done, chunk)[:xs.shape[0]]   # per sample; unfinished ones as NaN
         with atomic_path(partial) as tmp:
             with open(tmp, "wb") as fh:
                 np.savez(fh, x=xs, targets=targets, chunk=np.array(chunk), done=done,
-                         effort=np.where(np.repeat(done, chunk)[:xs.shape[0]], effort, np.nan),
-                         distance=np.where(np.repeat(done, chunk)[:xs.shape[0], None],
-                                           distance, np.nan))
+                         effort=np.where(finished, effort, np.nan),
+                         distance=np.where(finished[:, None], distance, np.nan))
 
     todo = [i for i in range(len(starts)) if not done[i]]
     from ..progress import progress_bar
