@@ -46,3 +46,25 @@ def test_prepare_strike_never_worse_on_the_engine():
         again = StrikeProblem("prepare_strike", EngineSimulator(WHIP), settings=settings).cost(
             prep.x, target)
         assert again.J == pytest.approx(prep.J, rel=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("target", [[0.5, -0.75], [0.4, -0.85], [0.6, -0.65]])
+def test_default_J_at_most_pattern_search_on_the_whip(target):
+    """The issue's comparison on the 20-link hit-map whip, at the centre of the region the seed
+    reports as reachable (x 0.3-0.7 m, z -0.9 to -0.6 m) and two points towards its corners.
+
+    Both methods as ``mocapwhip optimize`` runs them: the default from its own 64-sample library
+    (preparing and striking after striking only), the seed's pattern search from the centre of
+    the box for each strategy.
+    """
+    from mocapwhip.planning.hitmap import default_whip
+    from mocapwhip.planning.optimize import optimize_target
+
+    sim = EngineSimulator(default_whip())
+    strike, prep = optimize_both(target, simulator=sim)
+    for strategy, d in (("strike", strike), ("prepare_strike", prep)):
+        ps = optimize_target(target, strategy=strategy, simulator=sim, method="patternsearch")
+        assert d.J <= ps.J, (strategy, d.J, ps.J)
+        assert d.hit or not ps.hit
+        assert d.evaluations < ps.evaluations

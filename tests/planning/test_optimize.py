@@ -148,7 +148,7 @@ def test_refine_reaches_then_finds_the_least_effort_hit():
 
 
 def test_default_J_at_most_pattern_search_on_three_targets():
-    """The issue's comparison on the stand-in model (the whip engine: benchmarks/)."""
+    """The issue's comparison on the stand-in model (on the whip engine: test_engine.py)."""
     sim = ToySimulator()
     for target in ([0.45, -0.85], [0.75, -0.6], [1.05, -0.5]):
         for strategy in ("strike", "prepare_strike"):
