@@ -1,5 +1,5 @@
 """``mocapwhip hitmap --out DIR [--whip WHIP.json] [--x-range A B] [--z-range A B] [--step S]
-[--workers N] [--scheduler ADDRESS] [--resume]``.
+[--workers N] [--scheduler ADDRESS] [--resume] [--no-edge-pass]``.
 
 Both strategies over a grid of targets (:func:`mocapwhip.planning.hitmap.run_hitmap`):
 ``DIR/hitmap.parquet`` (checkpointed per target), figures and ``DIR/summary.json``; the summary
@@ -43,6 +43,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         help="run on a dask.distributed scheduler, e.g. tcp://host:8786")
     parser.add_argument("--resume", action="store_true",
                         help="continue an interrupted sweep in DIR (nothing done is recomputed)")
+    parser.add_argument("--no-edge-pass", dest="repair", action="store_false",
+                        help="skip the edge pass that retries every missed target next to a "
+                             "hit from its neighbours' optima")
     parser.add_argument("--formats", nargs="+", choices=("png", "svg", "pdf"), default=["png"],
                         help="figure formats (default: png)")
     parser.set_defaults(func=run)
@@ -58,8 +61,9 @@ def run(args: argparse.Namespace) -> int:
             grid[key] = getattr(args, key)
     out = run_hitmap(args.out, whip=args.whip, workers=args.workers, scheduler=args.scheduler,
                      resume=args.resume, method=args.method, figure_formats=args.formats,
-                     **grid)
+                     repair=args.repair, **grid)
     print(format_summary(out.summary))
-    print(f"{out.computed} targets computed, {out.skipped} already done, {out.wall_s:.1f} s "
+    print(f"{out.computed} targets and {out.edge_attempts} edge-pass attempts computed, "
+          f"{out.skipped} targets already done, {out.wall_s:.1f} s "
           f"-> {args.out}")
     return 0

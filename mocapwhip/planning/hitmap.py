@@ -14,6 +14,9 @@
     different configuration.
 ``library_strike.npz``, ``library_prepare_strike.npz``
     The default method's simulation libraries (kept for resuming).
+``repair.json``, ``repair.parquet``
+    The edge pass (:mod:`mocapwhip.planning.repair`): its candidates and its finished attempts,
+    merged into ``hitmap.parquet`` (column ``repaired``) when the pass is complete.
 ``hitmap.png`` (+ ``.svg``/``.pdf`` on request), ``summary.json``
     The figure (binary hit map, two effort maps masked to targets both strategies hit) and the
     seed's claims in numbers (:func:`summarize`).
@@ -39,6 +42,8 @@ from .cost import CostSettings
 from .library import Library, load_library, sample_box, save_library, score_samples
 from .optimize import DefaultMethodSettings, METHODS, RESULT_FIELDS, StrikeResult, optimize_both
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem
+from .repair import REPAIR_KEY_COLUMNS, merge_repairs, repair_candidates, repair_starts, \
+    repair_target
 from .sweep import SweepOutcome, parallel_map, read_table, run_sweep
 
 __all__ = [
@@ -261,6 +266,8 @@ class HitmapOutcome:
         Whether every target is in the table.
     computed, skipped
         Targets computed in this call and targets found already done.
+    edge_attempts
+        Edge-pass attempts (one target and strategy each) computed in this call.
     wall_s
         Wall-clock time of the call (s).
     files
@@ -274,6 +281,7 @@ class HitmapOutcome:
     skipped: int
     wall_s: float
     files: Mapping[str, Path] = field(default_factory=dict)
+    edge_attempts: int = 0
 
 
 def run_hitmap(out_dir: str | Path, *, whip: Any = None,
@@ -285,7 +293,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
                default: DefaultMethodSettings = DefaultMethodSettings(),
                n_library: int = 1024, simulator: Simulator | None = None,
                stop_after: int | None = None, figure_formats: Sequence[str] = ("png",),
-               overwrite: bool = False) -> HitmapOutcome:
+               overwrite: bool = False, repair: bool = True) -> HitmapOutcome:
     """Hit map and effort maps of both strategies over a grid of targets.
 
     Parameters
@@ -310,13 +318,17 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         Replaces the whip engine (e.g. a cheap stand-in in tests); must be picklable to run in
         other processes.
     stop_after
-        Stop after this many targets (as if interrupted; resume later).
+        Stop after this many targets and edge-pass attempts (as if interrupted; resume later).
     figure_formats
         Figure formats among ``png``, ``svg``, ``pdf``.
     overwrite
         Start afresh in an ``out_dir`` that holds a previous sweep (its table, libraries and
         summary are removed first). Without it (and without ``resume``) an existing table is an
         error.
+    repair
+        Run the edge pass after the two waves (default method only; see
+        :mod:`mocapwhip.planning.repair`): every target a strategy missed next to one it hit is
+        retried from the neighbours' optima.
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
@@ -340,12 +352,15 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         "x_range": [float(v) for v in x_range], "z_range": [float(v) for v in z_range],
         "step": float(step), "method": method, "whip": whip_desc, "bounds": bounds.to_dict(),
         "settings": settings.to_dict(), "default_method": vars(default).copy(),
-        "n_library": int(n_library),
+        "n_library": int(n_library), "repair": bool(repair and method == "default"),
     }
+    repair = bool(config["repair"])
     config_path = out / "hitmap.json"
     table_path = out / "hitmap.parquet"
+    repair_json = out / "repair.json"
+    repair_path = out / "repair.parquet"
     if overwrite and not resume:
-        for stale in (table_path, config_path, out / "summary.json",
+        for stale in (table_path, config_path, out / "summary.json", repair_json, repair_path,
                       *(out / f"library_{s}.npz" for s in STRATEGIES),
                       *(out / f"library_{s}.partial.npz" for s in STRATEGIES)):
             if stale.exists():
@@ -357,7 +372,8 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
             raise InputError(f"cannot resume: the sweep was started with other settings "
                              f"({', '.join(diff)})", path=config_path)
     elif not resume:
-        for existing in (table_path, *(out / f"library_{s}.partial.npz" for s in STRATEGIES)):
+        for existing in (table_path, repair_path,
+                         *(out / f"library_{s}.partial.npz" for s in STRATEGIES)):
             if existing.exists():
                 raise InputError("already exists; pass --resume to continue it, or choose "
                                  "another output folder", path=existing)
@@ -413,8 +429,33 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     done = {(round(float(a), 9), round(float(b), 9))
             for a, b in zip(final["target_x"], final["target_z"])} if len(final) else set()
     complete = all((round(k[0], 9), round(k[1], 9)) in done for k in keys)
+    attempts = 0
+    if complete and repair and "repaired" not in final.columns:
+        # The edge pass: candidates fixed from the waves' table (kept for a resumed sweep).
+        if repair_json.exists():
+            cands = [(float(c[0]), float(c[1]), str(c[2]))
+                     for c in read_json(repair_json)["candidates"]]
+        else:
+            cands = repair_candidates(final)
+            write_json(repair_json, {"candidates": [list(c) for c in cands]})
+        items = []
+        for x, z, s in cands:
+            st, sj = repair_starts(final, (x, z), s)
+            items.append(((x, z), s, simulator, bounds, settings, default, st, sj))
+        left = None if stop_after is None else stop_after - computed
+        pass_out = run_sweep(repair_target, items, keys=cands, key_columns=REPAIR_KEY_COLUMNS,
+                             out_path=repair_path, workers=workers, scheduler=scheduler,
+                             resume=True, stop_after=left, desc="hit map (edge pass)")
+        attempts = pass_out.computed
+        complete = pass_out.complete
+        if complete:
+            final = merge_repairs(final, pass_out.table, bounds)
+            with atomic_path(table_path) as tmp:
+                final.to_parquet(tmp, index=False)
     outcome = SweepOutcome(table=final, computed=computed, skipped=skipped, complete=complete)
     files: dict[str, Path] = {"table": table_path, "config": config_path}
+    if repair and repair_path.exists():
+        files["edge_pass"] = repair_path
     summary: dict[str, Any] = {}
     if outcome.complete:
         summary = summarize(outcome.table, hit_radius_m=settings.hit_radius_m)
@@ -424,7 +465,8 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
             files[f"figure_{fmt}"] = plot_hitmap(outcome.table, out / f"hitmap.{fmt}")
     return HitmapOutcome(table=outcome.table, summary=summary, complete=outcome.complete,
                          computed=outcome.computed, skipped=outcome.skipped,
-                         wall_s=time.perf_counter() - t_start, files=files)
+                         wall_s=time.perf_counter() - t_start, files=files,
+                         edge_attempts=attempts)
 
 
 def _jsonish(obj: Any) -> Any:
@@ -460,7 +502,8 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, A
     equal by construction) and the median and smallest effort ratio prepare/strike; and, when
     the table has ``J_effort_dynamic``, the same comparison of the effort beyond holding the
     whip still (``common_prepare_less_dynamic_effort`` of ``common_dynamic_effort_compared``,
-    median / smallest / largest ratio).
+    median / smallest / largest ratio); when the edge pass ran, per strategy the rows it
+    improved (``edge_pass_improved``) and the hits it added (``edge_pass_new_hits``).
     """
     cats = categories(table)
     out: dict[str, Any] = {"targets": int(len(cats)), "hit_radius_m": hit_radius_m,
@@ -485,6 +528,12 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, A
         entry["median_evaluations"] = float(sub["evaluations"].median()) if len(sub) else math.nan
         out["strategies"][s] = entry
     out["categories"] = {c: int((cats == c).sum()) for c in CATEGORIES}
+    if "repaired" in table.columns:
+        rep = table[table["repaired"].astype(bool)]
+        out["edge_pass_improved"] = {s: int((rep["strategy"] == s).sum()) for s in STRATEGIES}
+        out["edge_pass_new_hits"] = {s: int(((rep["strategy"] == s)
+                                             & rep["hit"].astype(bool)).sum())
+                                     for s in STRATEGIES}
     es = _pivot(table, "strike", "J_effort")
     ep = _pivot(table, "prepare_strike", "J_effort").reindex(es.index)
     common = cats == CATEGORIES[0]
@@ -526,6 +575,10 @@ def format_summary(summary: Mapping[str, Any]) -> str:
                      f"farthest from the handle {e['farthest_from_handle_m']:.3f} m")
         lines.append(line)
     lines.append("categories: " + ", ".join(f"{k} {v}" for k, v in summary["categories"].items()))
+    if "edge_pass_new_hits" in summary:
+        lines.append("edge pass: new hits " + ", ".join(
+            f"{s} {n}" for s, n in summary["edge_pass_new_hits"].items()) + " (rows improved: "
+            + ", ".join(f"{s} {n}" for s, n in summary["edge_pass_improved"].items()) + ")")
     if summary["common_hits"]:
         lines.append(f"common hits: {summary['common_hits']}; prepare_strike needs less effort "
                      f"on {summary['common_prepare_less_effort']} (at least 1 % less on "

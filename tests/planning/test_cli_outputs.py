@@ -55,3 +55,20 @@ def test_hitmap_bad_workers_and_file_as_out_write_nothing(tmp_path, capsys, no_w
     assert main(["hitmap", "--out", str(afile)]) == 2
     assert "must be a folder" in _one_line_error(capsys, "a.csv")
     assert afile.read_text() == "x\n"
+
+
+def test_hitmap_edge_pass_flag_reaches_the_sweep(tmp_path, monkeypatch, capsys):
+    import mocapwhip.planning.hitmap as hitmap
+
+    seen = []
+
+    def fake(out, **kwargs):
+        seen.append(kwargs["repair"])
+        return hitmap.HitmapOutcome(table=None, summary={}, complete=False, computed=0,
+                                    skipped=0, wall_s=0.0)
+
+    monkeypatch.setattr(hitmap, "run_hitmap", fake)
+    assert main(["hitmap", "--out", str(tmp_path / "a")]) == 0
+    assert main(["hitmap", "--out", str(tmp_path / "b"), "--no-edge-pass"]) == 0
+    assert seen == [True, False]
+    assert "0 edge-pass attempts computed" in capsys.readouterr().out

@@ -1,0 +1,176 @@
+"""The hit map's edge pass: missed targets retried from the optima of neighbours that hit.
+
+The two checkerboard waves of :func:`mocapwhip.planning.hitmap.run_hitmap` give each second-wave
+target its four first-wave neighbours' optima as extra start points, but the first-wave targets
+get none, and a start point is refined only if it ranks first by ``J``. At the edge of a
+strategy's reach that leaves holes: a target missed between two neighbours that hit. The edge
+pass takes every target a strategy missed while at least one of its eight neighbours hit, and
+refines from those neighbours' optima in turn (nearest first, while the target is still missed),
+with the target's own optimum as a start whose ``J`` is known, so the result is never worse.
+
+Rows are merged into the table by the lower ``J``; ``evaluations`` and ``wall_s`` then count
+both attempts, and the column ``repaired`` tells which rows the pass improved. Candidates are
+fixed from the table the waves wrote (``repair.json``) and every finished attempt is
+checkpointed (``repair.parquet``), so an interrupted pass resumes deterministically.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+
+from ..minjerk import PARAM_NAMES, STRATEGIES
+from .cost import CostSettings
+from .optimize import DefaultMethodSettings, optimize_target
+from .problem import Bounds, Simulator, embed_strike
+
+__all__ = ["REPAIR_KEY_COLUMNS", "repair_candidates", "repair_starts", "repair_target",
+           "merge_repairs"]
+
+#: Key of a repair attempt: one target and one strategy.
+REPAIR_KEY_COLUMNS = ("target_x", "target_z", "strategy")
+#: Most neighbour optima refined per candidate (nearest first).
+MAX_NEIGHBOUR_STARTS = 3
+
+
+def _grid_index(table: pd.DataFrame) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    xs = np.unique(table["target_x"].to_numpy(dtype=float))
+    zs = np.unique(table["target_z"].to_numpy(dtype=float))
+    return (np.searchsorted(xs, table["target_x"].to_numpy(dtype=float)),
+            np.searchsorted(zs, table["target_z"].to_numpy(dtype=float)))
+
+
+def repair_candidates(table: pd.DataFrame) -> list[tuple[float, float, str]]:
+    """``(x, z, strategy)`` of every miss with at least one of its 8 grid neighbours hit.
+
+    Sorted by strategy (``STRATEGIES`` order), then x, then z.
+    """
+    if not len(table):
+        return []
+    ix, iz = _grid_index(table)
+    hit = table["hit"].astype(bool).to_numpy()
+    strategy = table["strategy"].to_numpy()
+    out = []
+    for s in STRATEGIES:
+        rows = np.flatnonzero(strategy == s)
+        hits = {(int(ix[r]), int(iz[r])) for r in rows if hit[r]}
+        for r in rows:
+            if hit[r]:
+                continue
+            a, b = int(ix[r]), int(iz[r])
+            if any((a + da, b + db) in hits for da in (-1, 0, 1) for db in (-1, 0, 1)):
+                out.append((float(table["target_x"].iloc[r]), float(table["target_z"].iloc[r]),
+                            s))
+    return sorted(out, key=lambda c: (STRATEGIES.index(c[2]), c[0], c[1]))
+
+
+def repair_starts(table: pd.DataFrame, target: tuple[float, float], strategy: str
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Start points of one attempt: the target's own optimum (``J`` known) and the optima of its
+    8 neighbours that hit (``J`` NaN: simulated once), nearest first, at most
+    :data:`MAX_NEIGHBOUR_STARTS` of them.
+
+    Returns ``(starts (k, N), starts_J (k,))``.
+    """
+    ix, iz = _grid_index(table)
+    tx = table["target_x"].to_numpy(dtype=float)
+    tz = table["target_z"].to_numpy(dtype=float)
+    own = np.flatnonzero((table["strategy"].to_numpy() == strategy)
+                         & np.isclose(tx, target[0], atol=1e-9)
+                         & np.isclose(tz, target[1], atol=1e-9))
+    if own.size != 1:
+        raise ValueError(f"no single {strategy} row for target {target}")
+    r0 = int(own[0])
+    cols = [f"p_{n}" for n in PARAM_NAMES[strategy]]
+    mask = ((table["strategy"].to_numpy() == strategy) & table["hit"].astype(bool).to_numpy()
+            & (np.abs(ix - ix[r0]) <= 1) & (np.abs(iz - iz[r0]) <= 1))
+    near = np.flatnonzero(mask)
+    # nearest first (4-neighbours before diagonals), ties in table order (sorted by x, z)
+    steps = np.abs(ix[near] - ix[r0]) + np.abs(iz[near] - iz[r0])
+    near = near[np.argsort(steps, kind="stable")][:MAX_NEIGHBOUR_STARTS]
+    params = table[cols].to_numpy(dtype=float)
+    starts = np.vstack([params[r0:r0 + 1], params[near]])
+    known = np.concatenate([[float(table["J"].iloc[r0])], np.full(near.size, np.nan)])
+    return starts, known
+
+
+def repair_target(target: tuple[float, float], strategy: str, simulator: Simulator,
+                  bounds: Bounds, settings: CostSettings, default: DefaultMethodSettings,
+                  starts: NDArray[np.float64], starts_J: NDArray[np.float64]
+                  ) -> list[dict[str, Any]]:
+    """One attempt: the default method from ``starts``, each refined in turn while missed.
+
+    Returns the attempt's row (``evaluations`` and ``wall_s`` of this attempt alone).
+    """
+    from .hitmap import result_row
+
+    retry = replace(default, n_starts=1, n_retries=max(int(starts.shape[0]) - 1, 0))
+    result = optimize_target(target, strategy=strategy, simulator=simulator, bounds=bounds,
+                             settings=settings, starts=starts, starts_J=starts_J,
+                             default=retry)
+    return [result_row(result)]
+
+
+def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
+                  bounds: Bounds = Bounds()) -> pd.DataFrame:
+    """The table with every attempt merged: the lower ``J`` wins; costs add up.
+
+    Adds the boolean column ``repaired`` (whether the attempt replaced the row); the row order
+    is kept. A striking-only row that the pass improved below its target's preparing-and-
+    striking ``J`` is also given, embedded, to preparing and striking (``bounds``: those of the
+    sweep).
+    """
+    out = table.copy()
+    out["repaired"] = False
+    if not len(attempts):
+        return out
+    index = {(round(float(x), 9), round(float(z), 9), s): i
+             for i, (x, z, s) in enumerate(zip(out["target_x"], out["target_z"],
+                                               out["strategy"]))}
+    for _, att in attempts.iterrows():
+        i = index[(round(float(att["target_x"]), 9), round(float(att["target_z"]), 9),
+                   att["strategy"])]
+        label = out.index[i]
+        evaluations = int(out.at[label, "evaluations"]) + int(att["evaluations"])
+        wall = float(out.at[label, "wall_s"]) + float(att["wall_s"])
+        old_j = float(out.at[label, "J"])
+        if float(att["J"]) < old_j or (math.isnan(old_j) and not math.isnan(float(att["J"]))):
+            for col in attempts.columns:
+                if col in out.columns:
+                    out.at[label, col] = att[col]
+            out.at[label, "repaired"] = True
+        out.at[label, "evaluations"] = evaluations
+        out.at[label, "wall_s"] = wall
+    _prepare_not_worse(out, bounds)
+    return out
+
+
+def _prepare_not_worse(table: pd.DataFrame, bounds: Bounds) -> None:
+    """Where an improved striking-only row now beats preparing and striking, the latter takes
+    the striking-only optimum embedded (:func:`mocapwhip.planning.problem.embed_strike`: the
+    same handle path, hence the same cost), so preparing and striking stays never worse."""
+    strike_cols = [f"p_{n}" for n in PARAM_NAMES["strike"]]
+    prep_cols = [f"p_{n}" for n in PARAM_NAMES["prepare_strike"]]
+    keyed = {(round(float(x), 9), round(float(z), 9), s): label
+             for label, x, z, s in zip(table.index, table["target_x"], table["target_z"],
+                                       table["strategy"])}
+    for (x, z, s), label in keyed.items():
+        if s != "strike" or not bool(table.at[label, "repaired"]):
+            continue
+        other = keyed.get((x, z, "prepare_strike"))
+        if other is None or not float(table.at[label, "J"]) < float(table.at[other, "J"]):
+            continue
+        embedded = embed_strike(table.loc[label, strike_cols].to_numpy(dtype=float), bounds)
+        for col in table.columns:
+            if col.startswith("p_") or col in ("target_x", "target_z", "strategy",
+                                               "evaluations", "wall_s"):
+                continue
+            table.at[other, col] = table.at[label, col]
+        for col, value in zip(prep_cols, embedded):
+            table.at[other, col] = float(value)
+        table.at[other, "repaired"] = True
