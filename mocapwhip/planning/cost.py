@@ -182,12 +182,9 @@ def closest_approach(t: ArrayLike, tip: ArrayLike, target: ArrayLike, *,
     if v.shape != p.shape:
         raise InputError(f"tip_velocity must have shape {p.shape}, got {v.shape}")
     h = np.diff(t)
-    secant = np.diff(p, axis=0) / h[:, None]
-    speed_bound = (1.5 * np.hypot(secant[:, 0], secant[:, 1]) + np.hypot(v[:-1, 0], v[:-1, 1])
-                   + np.hypot(v[1:, 0], v[1:, 1]))
-    # Any point of the Hermite cubic on interval j lies within h/2 * max|p'| of an end point,
-    # and max|p'| <= 1.5 |secant| + |v0| + |v1| (bounds of the basis derivatives on [0, 1]).
-    lower = np.minimum(d[:-1], d[1:]) - 0.5 * h * speed_bound
+    lower = np.maximum(np.minimum(d[:-1], d[1:]) - _endpoint_slack(h, p, v),
+                       _chord_distance(r[:-1, 0], r[:-1, 1], r[1:, 0], r[1:, 1])
+                       - _hermite_slack(h, p, v))
     order = np.argsort(lower)
     for j in order:
         if lower[j] >= best[0]:
@@ -196,6 +193,46 @@ def closest_approach(t: ArrayLike, tip: ArrayLike, target: ArrayLike, *,
         if d_min < best[0]:
             best = (d_min, float(t[j] + s_min * h[j]), (point[0] + c[0], point[1] + c[1]))
     return ClosestApproach(*best)
+
+
+def _endpoint_slack(h: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64]
+                    ) -> NDArray[np.float64]:
+    """Largest distance (m) of any point of each interval's cubic from its nearer end point.
+
+    Within ``h/2 * max|p'|`` of an end point, and ``max|p'| <= 1.5 |secant| + |v0| + |v1|``
+    (bounds of the basis derivatives on [0, 1]); shape (n - 1,).
+    """
+    secant = np.diff(p, axis=0) / h[:, None]
+    return 0.5 * h * (1.5 * np.hypot(secant[:, 0], secant[:, 1])
+                      + np.hypot(v[:-1, 0], v[:-1, 1]) + np.hypot(v[1:, 0], v[1:, 1]))
+
+
+def _hermite_slack(h: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64]
+                   ) -> NDArray[np.float64]:
+    """Largest distance (m) of each interval's Hermite cubic from its chord, shape (n - 1,).
+
+    In Bezier form the cubic has control points ``p0, p0 + h v0 / 3, p1 - h v1 / 3, p1`` and
+    the chord ``p0 + i (p1 - p0) / 3``, so the cubic minus the chord is
+    ``B1(s) (h v0 - dp) / 3 + B2(s) (dp - h v1) / 3`` (``B1 = 3 s (1 - s)^2``,
+    ``B2 = 3 s^2 (1 - s)``, each at most 4/9 on [0, 1]): within
+    ``4/27 h (|v0 - secant| + |v1 - secant|)`` of the chord. Small where the path is smooth
+    on the scale of ``h``.
+    """
+    secant = np.diff(p, axis=0) / h[:, None]
+    e0 = v[:-1] - secant
+    e1 = v[1:] - secant
+    return (4.0 / 27.0) * h * (np.hypot(e0[:, 0], e0[:, 1]) + np.hypot(e1[:, 0], e1[:, 1]))
+
+
+def _chord_distance(r0x: NDArray[np.float64], r0z: NDArray[np.float64],
+                    r1x: NDArray[np.float64], r1z: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance from the origin to each segment ``r0 -> r1`` (any matching shapes)."""
+    ex, ez = r1x - r0x, r1z - r0z
+    ee = ex * ex + ez * ez
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(ee > 0, -(r0x * ex + r0z * ez) / np.where(ee > 0, ee, 1.0), 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    return np.hypot(r0x + s * ex, r0z + s * ez)
 
 
 def _hermite_min(r0: NDArray[np.float64], r1: NDArray[np.float64], v0: NDArray[np.float64],
@@ -354,11 +391,13 @@ def closest_approaches(t: ArrayLike, tip: ArrayLike, targets: ArrayLike, *,
         return best_d, best_t
     v = spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
     h = np.diff(t)
-    secant = np.diff(p, axis=0) / h[:, None]
-    bound = 0.5 * h * (1.5 * np.hypot(secant[:, 0], secant[:, 1])
-                       + np.hypot(v[:-1, 0], v[:-1, 1]) + np.hypot(v[1:, 0], v[1:, 1]))
-    lower = np.minimum(d[:-1], d[1:]) - bound[:, None]     # (n-1, m)
+    lower = np.minimum(d[:-1], d[1:]) - _endpoint_slack(h, p, v)[:, None]   # (n-1, m)
     jj, mm = np.nonzero(lower < best_d[None, :])
+    # the tighter chord bound, only where the cheap one leaves the pair open
+    chord = (_chord_distance(dx[jj, mm], dz[jj, mm], dx[jj + 1, mm], dz[jj + 1, mm])
+             - _hermite_slack(h, p, v)[jj])
+    keep = chord < best_d[mm]
+    jj, mm = jj[keep], mm[keep]
     if jj.size == 0:
         return best_d, best_t
     # Hermite coefficients of each candidate (interval, target) pair, relative to the target.

@@ -69,6 +69,30 @@ def test_branch_and_bound_agrees_with_dense_sampling(rng):
         assert res.distance_m == pytest.approx(brute, abs=1e-6)
 
 
+def test_interval_bounds_never_exceed_the_true_distance(rng):
+    """The branch-and-bound's lower bounds are rigorous, on random Hermite intervals (with
+    velocities far from the secant) and targets next to them."""
+    from mocapwhip.planning.cost import _chord_distance, _endpoint_slack, _hermite_slack
+
+    n = 4000
+    h = rng.uniform(1e-4, 0.1, n)
+    p0, p1 = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
+    v0, v1 = rng.normal(scale=30.0, size=(n, 2)), rng.normal(scale=30.0, size=(n, 2))
+    target = 0.5 * (p0 + p1) + rng.normal(scale=0.3, size=(n, 2))
+    s = np.linspace(0.0, 1.0, 4001)[:, None, None]
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    curve = h00 * p0 + h10 * h[:, None] * v0 + h01 * p1 + h11 * h[:, None] * v1 - target
+    true = np.min(np.hypot(curve[..., 0], curve[..., 1]), axis=0)
+    for j in range(n):   # each interval on its own two-sample path
+        pts, vel, hj = np.stack([p0[j], p1[j]]), np.stack([v0[j], v1[j]]), h[j:j + 1]
+        r = pts - target[j]
+        chord = _chord_distance(r[:1, 0], r[:1, 1], r[1:, 0], r[1:, 1])[0]
+        assert chord - _hermite_slack(hj, pts, vel)[0] <= true[j] + 1e-12
+        ends = min(np.hypot(*r[0]), np.hypot(*r[1]))
+        assert ends - _endpoint_slack(hj, pts, vel)[0] <= true[j] + 1e-12
+
+
 def test_effort_sum_of_a_whip_held_still():
     mg = 0.2 * 9.81
     lam = np.tile([0.0, mg], (1001, 1))
