@@ -372,7 +372,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
             raise InputError(f"cannot resume: the sweep was started with other settings "
                              f"({', '.join(diff)})", path=config_path)
     elif not resume:
-        for existing in (table_path, repair_path,
+        for existing in (table_path, repair_path, repair_json,
                          *(out / f"library_{s}.partial.npz" for s in STRATEGIES)):
             if existing.exists():
                 raise InputError("already exists; pass --resume to continue it, or choose "
