@@ -4,9 +4,10 @@ The two checkerboard waves of :func:`mocapwhip.planning.hitmap.run_hitmap` give 
 target its four first-wave neighbours' optima as extra start points, but the first-wave targets
 get none, and a start point is refined only if it ranks first by ``J``. At the edge of a
 strategy's reach that leaves holes: a target missed between two neighbours that hit. The edge
-pass takes every target a strategy missed while at least one of its eight neighbours hit, and
-refines from those neighbours' optima in turn (nearest first, while the target is still missed),
-with the target's own optimum as a start whose ``J`` is known, so the result is never worse.
+pass takes every target a strategy missed while at least one of its eight neighbours hit. The
+optima of the nearest such neighbours (up to 3) are simulated once against it and, with its own
+optimum (``J`` known), refined one after the other in order of ``J`` while the target is still
+missed; the result is never worse than the row it replaces.
 
 Rows are merged into the table by the lower ``J``; ``evaluations`` and ``wall_s`` then count
 both attempts, and the column ``repaired`` tells which rows the pass improved. Candidates are
@@ -103,7 +104,7 @@ def repair_target(target: tuple[float, float], strategy: str, simulator: Simulat
                   bounds: Bounds, settings: CostSettings, default: DefaultMethodSettings,
                   starts: NDArray[np.float64], starts_J: NDArray[np.float64]
                   ) -> list[dict[str, Any]]:
-    """One attempt: the default method from ``starts``, each refined in turn while missed.
+    """One attempt: the default method from ``starts``, refined in order of ``J`` while missed.
 
     Returns the attempt's row (``evaluations`` and ``wall_s`` of this attempt alone).
     """
