@@ -19,12 +19,13 @@ A second, post-hoc figure: the *time to the seed's J*, how long the default had 
 share included) when its best J so far first reached the pattern search's final J on that
 target. The default does not know that J and runs on to its own end; the figure says how much of
 its run the seed's answer quality took. (The trace scores every simulation once more; that
-scoring time is left out of the timestamps.)
+scoring time is left out of the timestamps and of the default's times.)
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 import tempfile
 import time
@@ -53,13 +54,20 @@ class _Tracer:
         self.t0 = time.perf_counter()
         self.excluded = 0.0
         self.trace: list[tuple[float, float]] = []
+        self.excluded_after: list[float] = []   # scoring time spent up to each entry (s)
 
     def __call__(self, path, t_out):
-        sim = self.inner(path, t_out)
+        try:
+            sim = self.inner(path, t_out)
+        except Exception:
+            self.trace.append((time.perf_counter() - self.t0 - self.excluded, math.inf))
+            self.excluded_after.append(self.excluded)
+            raise
         t = time.perf_counter()
         j = strike_cost(sim, self.target, self.settings).J
         self.trace.append((t - self.t0 - self.excluded, j))
         self.excluded += time.perf_counter() - t
+        self.excluded_after.append(self.excluded)
         return sim
 
 
@@ -124,17 +132,21 @@ def main() -> None:
         n_strike = d_strike.evaluations
         traces = {"strike": tracer.trace[:n_strike], "prepare_strike": [
             (t - tracer.trace[n_strike - 1][0], jj) for t, jj in tracer.trace[n_strike:]]}
+        # the trace's own scoring, taken out of the default's wall-clock time
+        scoring = {"strike": tracer.excluded_after[n_strike - 1],
+                   "prepare_strike": tracer.excluded - tracer.excluded_after[n_strike - 1]}
         known = {"strike": float(np.nanmin(sj)),
                  "prepare_strike": float(min(np.nanmin(pj), d_strike.J))}
         for s, d in (("strike", d_strike), ("prepare_strike", d_prep)):
             ps = optimize_target(target, strategy=s, simulator=sim, settings=settings,
                                  method="patternsearch")
             share = lib_time[s] / len(targets)
-            reach, reached = _time_to(traces[s], known[s], ps.J, d.wall_s)
+            own_s = d.wall_s - scoring[s]
+            reach, reached = _time_to(traces[s], known[s], ps.J, own_s)
             rows.append({"strategy": s, "target": target, "ps_J": ps.J, "ps_s": ps.wall_s,
                          "reach_s": reach + share, "reached": reached,
                          "ps_evals": ps.evaluations, "ps_hit": ps.hit, "def_J": d.J,
-                         "def_s": d.wall_s + share, "def_evals": d.evaluations
+                         "def_s": own_s + share, "def_evals": d.evaluations
                          + args.library / len(targets), "def_hit": d.hit})
             r = rows[-1]
             print(f"{s:15s} ({target[0]:.3f}, {target[1]:.3f}): PS J {r['ps_J']:.6g} "

@@ -42,8 +42,8 @@ from .cost import CostSettings
 from .library import Library, load_library, sample_box, save_library, score_samples
 from .optimize import DefaultMethodSettings, METHODS, RESULT_FIELDS, StrikeResult, optimize_both
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem
-from .repair import REPAIR_KEY_COLUMNS, merge_repairs, repair_candidates, repair_starts, \
-    repair_target
+from .repair import REPAIR_KEY_COLUMNS, merge_repairs, read_candidates, repair_candidates, \
+    repair_starts, repair_target
 from .sweep import SweepOutcome, parallel_map, read_table, run_sweep
 
 __all__ = [
@@ -367,6 +367,8 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
                 stale.unlink()
     if resume and config_path.exists():
         old = read_json(config_path)
+        if isinstance(old, dict) and "repair" not in old:
+            old["repair"] = config["repair"]   # a sweep begun before the edge pass existed
         if old != _jsonish(config):
             diff = sorted(k for k in set(old) | set(config) if old.get(k) != _jsonish(config).get(k))
             raise InputError(f"cannot resume: the sweep was started with other settings "
@@ -433,8 +435,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     if complete and repair and "repaired" not in final.columns:
         # The edge pass: candidates fixed from the waves' table (kept for a resumed sweep).
         if repair_json.exists():
-            cands = [(float(c[0]), float(c[1]), str(c[2]))
-                     for c in read_json(repair_json)["candidates"]]
+            cands = read_candidates(repair_json, final)
         else:
             cands = repair_candidates(final)
             write_json(repair_json, {"candidates": [list(c) for c in cands]})
@@ -531,8 +532,9 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, A
     if "repaired" in table.columns:
         rep = table[table["repaired"].astype(bool)]
         out["edge_pass_improved"] = {s: int((rep["strategy"] == s).sum()) for s in STRATEGIES}
-        out["edge_pass_new_hits"] = {s: int(((rep["strategy"] == s)
-                                             & rep["hit"].astype(bool)).sum())
+        new_hit = (rep["repaired_new_hit"].astype(bool) if "repaired_new_hit" in rep.columns
+                   else rep["hit"].astype(bool))
+        out["edge_pass_new_hits"] = {s: int(((rep["strategy"] == s) & new_hit).sum())
                                      for s in STRATEGIES}
     es = _pivot(table, "strike", "J_effort")
     ep = _pivot(table, "prepare_strike", "J_effort").reindex(es.index)

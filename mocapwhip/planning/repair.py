@@ -30,8 +30,8 @@ from .cost import CostSettings
 from .optimize import DefaultMethodSettings, optimize_target
 from .problem import Bounds, Simulator, embed_strike
 
-__all__ = ["REPAIR_KEY_COLUMNS", "repair_candidates", "repair_starts", "repair_target",
-           "merge_repairs"]
+__all__ = ["REPAIR_KEY_COLUMNS", "repair_candidates", "read_candidates", "repair_starts",
+           "repair_target", "merge_repairs"]
 
 #: Key of a repair attempt: one target and one strategy.
 REPAIR_KEY_COLUMNS = ("target_x", "target_z", "strategy")
@@ -68,6 +68,35 @@ def repair_candidates(table: pd.DataFrame) -> list[tuple[float, float, str]]:
                 out.append((float(table["target_x"].iloc[r]), float(table["target_z"].iloc[r]),
                             s))
     return sorted(out, key=lambda c: (STRATEGIES.index(c[2]), c[0], c[1]))
+
+
+def read_candidates(path: Any, table: pd.DataFrame) -> list[tuple[float, float, str]]:
+    """The candidates saved in ``repair.json``, checked against the table.
+
+    Raises :class:`mocapwhip.errors.InputError` (naming the file) when the file is not a
+    candidate list of this sweep.
+    """
+    from .._io import read_json
+    from ..errors import InputError
+
+    data = read_json(path)
+    cands = data.get("candidates") if isinstance(data, dict) else None
+    if not isinstance(cands, list):
+        raise InputError("not an edge-pass candidate list (no 'candidates' list)", path=path)
+    keys = {(round(float(x), 9), round(float(z), 9), s)
+            for x, z, s in zip(table["target_x"], table["target_z"], table["strategy"])}
+    out = []
+    for c in cands:
+        try:
+            x, z, s = float(c[0]), float(c[1]), str(c[2])
+            ok = len(c) == 3 and (round(x, 9), round(z, 9), s) in keys
+        except (TypeError, ValueError, IndexError, KeyError):
+            ok = False
+        if not ok:
+            raise InputError(f"edge-pass candidate {c!r} is not a (x, z, strategy) of this "
+                             "sweep's table", path=path)
+        out.append((x, z, s))
+    return out
 
 
 def repair_starts(table: pd.DataFrame, target: tuple[float, float], strategy: str
@@ -121,14 +150,16 @@ def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
                   bounds: Bounds = Bounds()) -> pd.DataFrame:
     """The table with every attempt merged: the lower ``J`` wins; costs add up.
 
-    Adds the boolean column ``repaired`` (whether the attempt replaced the row); the row order
-    is kept. A striking-only row that the pass improved below its target's preparing-and-
+    Adds the boolean columns ``repaired`` (whether the attempt replaced the row) and
+    ``repaired_new_hit`` (a miss before, a hit now); the row order is kept. A striking-only row that the pass improved below its target's preparing-and-
     striking ``J`` is also given, embedded, to preparing and striking (``bounds``: those of the
     sweep).
     """
     out = table.copy()
     out["repaired"] = False
+    hit_before = out["hit"].astype(bool).to_numpy().copy()
     if not len(attempts):
+        out["repaired_new_hit"] = False
         return out
     index = {(round(float(x), 9), round(float(z), 9), s): i
              for i, (x, z, s) in enumerate(zip(out["target_x"], out["target_z"],
@@ -139,8 +170,7 @@ def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
         label = out.index[i]
         evaluations = int(out.at[label, "evaluations"]) + int(att["evaluations"])
         wall = float(out.at[label, "wall_s"]) + float(att["wall_s"])
-        old_j = float(out.at[label, "J"])
-        if float(att["J"]) < old_j or (math.isnan(old_j) and not math.isnan(float(att["J"]))):
+        if _better(float(att["J"]), float(out.at[label, "J"])):
             for col in attempts.columns:
                 if col in out.columns:
                     out.at[label, col] = att[col]
@@ -148,15 +178,24 @@ def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
         out.at[label, "evaluations"] = evaluations
         out.at[label, "wall_s"] = wall
     _prepare_not_worse(out, bounds)
+    out["repaired_new_hit"] = out["repaired"].to_numpy() & out["hit"].astype(bool).to_numpy() \
+        & ~hit_before
     return out
+
+
+def _better(new_j: float, old_j: float) -> bool:
+    """Whether ``new_j`` replaces ``old_j``: lower, or finite where the old one is NaN."""
+    return new_j < old_j or (math.isnan(old_j) and not math.isnan(new_j))
 
 
 def _prepare_not_worse(table: pd.DataFrame, bounds: Bounds) -> None:
     """Where an improved striking-only row now beats preparing and striking, the latter takes
     the striking-only optimum embedded (:func:`mocapwhip.planning.problem.embed_strike`: the
-    same handle path, hence the same cost), so preparing and striking stays never worse."""
+    same handle path, hence the same cost), so preparing and striking stays never worse. Not
+    when the box excludes the embedded vector (e.g. an overlap bound below 100 %)."""
     strike_cols = [f"p_{n}" for n in PARAM_NAMES["strike"]]
     prep_cols = [f"p_{n}" for n in PARAM_NAMES["prepare_strike"]]
+    lo, hi = bounds.arrays("prepare_strike")
     keyed = {(round(float(x), 9), round(float(z), 9), s): label
              for label, x, z, s in zip(table.index, table["target_x"], table["target_z"],
                                        table["strategy"])}
@@ -164,9 +203,11 @@ def _prepare_not_worse(table: pd.DataFrame, bounds: Bounds) -> None:
         if s != "strike" or not bool(table.at[label, "repaired"]):
             continue
         other = keyed.get((x, z, "prepare_strike"))
-        if other is None or not float(table.at[label, "J"]) < float(table.at[other, "J"]):
+        if other is None or not _better(float(table.at[label, "J"]), float(table.at[other, "J"])):
             continue
         embedded = embed_strike(table.loc[label, strike_cols].to_numpy(dtype=float), bounds)
+        if not (np.all(embedded >= lo - 1e-12) and np.all(embedded <= hi + 1e-12)):
+            continue        # the box excludes a motionless, fully overlapped first segment
         for col in table.columns:
             if col.startswith("p_") or col in ("target_x", "target_z", "strategy",
                                                "evaluations", "wall_s"):

@@ -1,6 +1,7 @@
 """The hit map's edge pass: candidates, start points, merging, and a sweep that runs it."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -31,8 +32,8 @@ def _table(hits: dict[str, set[tuple[int, int]]], nx: int = 3, nz: int = 3) -> p
             for s in ("strike", "prepare_strike"):
                 hit = (i, k) in hits[s]
                 row = {"target_x": 0.5 + 0.1 * i, "target_z": -0.8 + 0.1 * k, "strategy": s,
-                       "hit": hit, "J": 1.0 if hit else 1e6 + 10 * i + k,
-                       "evaluations": 10, "wall_s": 1.0}
+                       "hit": hit, "J": 1.0 if hit else 1e6 + 10 * i + k, "J_effort": 1.0,
+                       "J_effort_dynamic": 0.5, "evaluations": 10, "wall_s": 1.0}
                 for strategy in ("strike", "prepare_strike"):
                     for j, name in enumerate(PARAM_NAMES[strategy]):
                         row[f"p_{name}"] = (100 * i + 10 * k + j) if strategy == s else np.nan
@@ -64,7 +65,8 @@ def test_merge_keeps_the_lower_J_adds_costs_and_keeps_prepare_never_worse():
     t = _table({"strike": set(), "prepare_strike": set()}, nx=2, nz=1)
     better = t.iloc[[0]].copy()                                 # strike at (0.5, -0.8)
     better["J"], better["hit"], better["evaluations"], better["wall_s"] = 5.0, True, 7, 0.5
-    better["p_x_i"] = 0.1
+    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0)):   # in the box
+        better[f"p_{name}"] = value
     worse = t.iloc[[2]].copy()                                  # strike at (0.6, -0.8)
     worse["J"], worse["evaluations"], worse["wall_s"] = 2e7, 3, 0.25
     merged = merge_repairs(t, pd.concat([better, worse]))
@@ -82,6 +84,41 @@ def test_merge_keeps_the_lower_J_adds_costs_and_keeps_prepare_never_worse():
     np.testing.assert_allclose(
         merged.iloc[1][[f"p_{n}" for n in PARAM_NAMES["prepare_strike"]]].to_numpy(float),
         embed_strike(strike_x))
+    # both became hits here: a miss before, a hit now
+    assert merged["repaired_new_hit"].tolist() == [True, True, False, False]
+    # a box without a fully overlapped first segment: no embedding, preparing and striking kept
+    from mocapwhip.planning.problem import Bounds
+
+    narrow = merge_repairs(t, pd.concat([better, worse]), Bounds(overlap_pct=(0.0, 90.0)))
+    assert narrow.iloc[1]["J"] == t.iloc[1]["J"] and not narrow.iloc[1]["repaired"]
+
+
+def test_new_hits_count_only_misses_that_became_hits():
+    from mocapwhip.planning.hitmap import summarize
+
+    t = _table({"strike": set(), "prepare_strike": {(0, 0)}}, nx=2, nz=1)
+    t.loc[1, "J"] = 3.0                                          # prepare hit at (0.5, -0.8)
+    att = t.iloc[[0]].copy()
+    att["J"], att["hit"] = 2.0, True
+    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0)):
+        att[f"p_{name}"] = value
+    merged = merge_repairs(t, att)
+    assert merged.iloc[1]["repaired"] and merged.iloc[1]["J"] == 2.0   # embedded, a hit before
+    assert merged["repaired_new_hit"].tolist() == [True, False, False, False]
+    summary = summarize(merged)
+    assert summary["edge_pass_new_hits"] == {"strike": 1, "prepare_strike": 0}
+    assert summary["edge_pass_improved"] == {"strike": 1, "prepare_strike": 1}
+
+
+def test_a_nan_J_is_replaced_by_a_finite_one():
+    t = _table({"strike": set(), "prepare_strike": set()}, nx=1, nz=1)
+    t.loc[1, "J"] = np.nan                                       # prepare_strike
+    att = t.iloc[[0]].copy()
+    att["J"] = 7.0
+    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0)):
+        att[f"p_{name}"] = value
+    merged = merge_repairs(t, att)
+    assert merged.iloc[0]["J"] == 7.0 and merged.iloc[1]["J"] == 7.0
 
 
 def _run(out, **kw):
@@ -126,4 +163,46 @@ def test_interrupted_in_the_edge_pass_and_resumed_equals_uninterrupted(tmp_path)
     again = _run(tmp_path / "b", resume=True)                    # merged: nothing runs again
     assert again.edge_attempts == 0
     pd.testing.assert_frame_equal(again.table.drop(columns=["wall_s"]),
+                                  whole.drop(columns=["wall_s"]))
+
+
+def test_left_over_edge_pass_files_need_resume_and_overwrite_removes_them(tmp_path):
+    from mocapwhip.errors import InputError
+
+    out = tmp_path / "e"
+    out.mkdir()
+    (out / "repair.json").write_text('{"candidates": []}\n')
+    with pytest.raises(InputError, match="pass --resume") as err:
+        _run(out)
+    assert Path(err.value.path).name == "repair.json"
+    done = _run(out, overwrite=True)
+    assert done.complete
+    cands = json.loads((out / "repair.json").read_text())["candidates"]
+    assert len(cands) == done.edge_attempts > 0                 # made afresh by this sweep
+
+
+def test_a_foreign_candidate_file_is_a_one_line_error(tmp_path):
+    from mocapwhip.errors import InputError
+
+    n_targets = len(_run(tmp_path / "a", repair=False).table) // 2
+    _run(tmp_path / "b", stop_after=n_targets)                   # waves done, pass not started
+    path = tmp_path / "b" / "repair.json"
+    for bad in ('{"cands": []}', '[1, 2]', '{"candidates": [[0.6, -0.8]]}',
+                '{"candidates": [[5.0, 5.0, "strike"]]}'):
+        path.write_text(bad)
+        with pytest.raises(InputError, match="candidate") as err:
+            _run(tmp_path / "b", resume=True)
+        assert err.value.path == str(path)
+
+
+def test_a_sweep_begun_before_the_edge_pass_resumes(tmp_path):
+    whole = _run(tmp_path / "a").table
+    _run(tmp_path / "b", stop_after=2)
+    config = tmp_path / "b" / "hitmap.json"
+    old = json.loads(config.read_text())
+    del old["repair"]                                            # as written before the pass
+    config.write_text(json.dumps(old))
+    resumed = _run(tmp_path / "b", resume=True)
+    assert resumed.complete
+    pd.testing.assert_frame_equal(resumed.table.drop(columns=["wall_s"]),
                                   whole.drop(columns=["wall_s"]))
