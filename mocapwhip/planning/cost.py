@@ -182,9 +182,9 @@ def closest_approach(t: ArrayLike, tip: ArrayLike, target: ArrayLike, *,
     if v.shape != p.shape:
         raise InputError(f"tip_velocity must have shape {p.shape}, got {v.shape}")
     h = np.diff(t)
-    lower = np.maximum(np.minimum(d[:-1], d[1:]) - _endpoint_slack(h, p, v),
-                       _chord_distance(r[:-1, 0], r[:-1, 1], r[1:, 0], r[1:, 1])
-                       - _hermite_slack(h, p, v))
+    endpoint_slack, chord_slack = _interval_slacks(h, p, v)
+    lower = np.maximum(np.minimum(d[:-1], d[1:]) - endpoint_slack,
+                       _chord_distance(r[:-1, 0], r[:-1, 1], r[1:, 0], r[1:, 1]) - chord_slack)
     order = np.argsort(lower)
     for j in order:
         if lower[j] >= best[0]:
@@ -195,33 +195,28 @@ def closest_approach(t: ArrayLike, tip: ArrayLike, target: ArrayLike, *,
     return ClosestApproach(*best)
 
 
-def _endpoint_slack(h: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64]
-                    ) -> NDArray[np.float64]:
-    """Largest distance (m) of any point of each interval's cubic from its nearer end point.
+def _interval_slacks(h: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64]
+                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """How far each interval's Hermite cubic can stray (m), two ways, each shape (n - 1,).
 
-    Within ``h/2 * max|p'|`` of an end point, and ``max|p'| <= 1.5 |secant| + |v0| + |v1|``
-    (bounds of the basis derivatives on [0, 1]); shape (n - 1,).
-    """
-    secant = np.diff(p, axis=0) / h[:, None]
-    return 0.5 * h * (1.5 * np.hypot(secant[:, 0], secant[:, 1])
-                      + np.hypot(v[:-1, 0], v[:-1, 1]) + np.hypot(v[1:, 0], v[1:, 1]))
+    ``endpoint``: from its nearer end point. Every point is within ``h/2 * max|p'|`` of one,
+    and ``max|p'| <= 1.5 |secant| + |v0| + |v1|`` (bounds of the basis derivatives on [0, 1]).
 
-
-def _hermite_slack(h: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64]
-                   ) -> NDArray[np.float64]:
-    """Largest distance (m) of each interval's Hermite cubic from its chord, shape (n - 1,).
-
-    In Bezier form the cubic has control points ``p0, p0 + h v0 / 3, p1 - h v1 / 3, p1`` and
-    the chord ``p0 + i (p1 - p0) / 3``, so the cubic minus the chord is
-    ``B1(s) (h v0 - dp) / 3 + B2(s) (dp - h v1) / 3`` (``B1 = 3 s (1 - s)^2``,
+    ``chord``: from its chord. In Bezier form the cubic has control points ``p0, p0 + h v0 / 3,
+    p1 - h v1 / 3, p1`` and the chord ``p0 + i (p1 - p0) / 3``, so the cubic minus the chord
+    is ``B1(s) (h v0 - dp) / 3 + B2(s) (dp - h v1) / 3`` (``B1 = 3 s (1 - s)^2``,
     ``B2 = 3 s^2 (1 - s)``, each at most 4/9 on [0, 1]): within
-    ``4/27 h (|v0 - secant| + |v1 - secant|)`` of the chord. Small where the path is smooth
-    on the scale of ``h``.
+    ``4/27 h (|v0 - secant| + |v1 - secant|)``. Small where the path is smooth on the scale
+    of ``h``.
     """
     secant = np.diff(p, axis=0) / h[:, None]
+    speed0 = np.hypot(v[:-1, 0], v[:-1, 1])
+    speed1 = np.hypot(v[1:, 0], v[1:, 1])
+    endpoint = 0.5 * h * (1.5 * np.hypot(secant[:, 0], secant[:, 1]) + speed0 + speed1)
     e0 = v[:-1] - secant
     e1 = v[1:] - secant
-    return (4.0 / 27.0) * h * (np.hypot(e0[:, 0], e0[:, 1]) + np.hypot(e1[:, 0], e1[:, 1]))
+    chord = (4.0 / 27.0) * h * (np.hypot(e0[:, 0], e0[:, 1]) + np.hypot(e1[:, 0], e1[:, 1]))
+    return endpoint, chord
 
 
 def _chord_distance(r0x: NDArray[np.float64], r0z: NDArray[np.float64],
@@ -391,11 +386,12 @@ def closest_approaches(t: ArrayLike, tip: ArrayLike, targets: ArrayLike, *,
         return best_d, best_t
     v = spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
     h = np.diff(t)
-    lower = np.minimum(d[:-1], d[1:]) - _endpoint_slack(h, p, v)[:, None]   # (n-1, m)
+    endpoint_slack, chord_slack = _interval_slacks(h, p, v)
+    lower = np.minimum(d[:-1], d[1:]) - endpoint_slack[:, None]   # (n-1, m)
     jj, mm = np.nonzero(lower < best_d[None, :])
     # the tighter chord bound, only where the cheap one leaves the pair open
     chord = (_chord_distance(dx[jj, mm], dz[jj, mm], dx[jj + 1, mm], dz[jj + 1, mm])
-             - _hermite_slack(h, p, v)[jj])
+             - chord_slack[jj])
     keep = chord < best_d[mm]
     jj, mm = jj[keep], mm[keep]
     if jj.size == 0:

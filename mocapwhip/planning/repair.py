@@ -29,6 +29,7 @@ from ..minjerk import PARAM_NAMES, STRATEGIES
 from .cost import CostSettings
 from .optimize import DefaultMethodSettings, optimize_target
 from .problem import Bounds, Simulator, embed_strike
+from .sweep import _key
 
 __all__ = ["REPAIR_KEY_COLUMNS", "repair_candidates", "read_candidates", "repair_starts",
            "repair_target", "merge_repairs"]
@@ -37,6 +38,11 @@ __all__ = ["REPAIR_KEY_COLUMNS", "repair_candidates", "read_candidates", "repair
 REPAIR_KEY_COLUMNS = ("target_x", "target_z", "strategy")
 #: Most neighbour optima refined per candidate (nearest first).
 MAX_NEIGHBOUR_STARTS = 3
+
+
+def _row_key(x: Any, z: Any, strategy: Any) -> tuple[Any, ...]:
+    """A (target, strategy) key that tolerates float round-off (as the sweep's own keys)."""
+    return _key((float(x), float(z), strategy))
 
 
 def _grid_index(table: pd.DataFrame) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -83,13 +89,13 @@ def read_candidates(path: Any, table: pd.DataFrame) -> list[tuple[float, float, 
     cands = data.get("candidates") if isinstance(data, dict) else None
     if not isinstance(cands, list):
         raise InputError("not an edge-pass candidate list (no 'candidates' list)", path=path)
-    keys = {(round(float(x), 9), round(float(z), 9), s)
+    keys = {_row_key(x, z, s)
             for x, z, s in zip(table["target_x"], table["target_z"], table["strategy"])}
     out = []
     for c in cands:
         try:
             x, z, s = float(c[0]), float(c[1]), str(c[2])
-            ok = len(c) == 3 and (round(x, 9), round(z, 9), s) in keys
+            ok = len(c) == 3 and _row_key(x, z, s) in keys
         except (TypeError, ValueError, IndexError, KeyError):
             ok = False
         if not ok:
@@ -151,9 +157,9 @@ def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
     """The table with every attempt merged: the lower ``J`` wins; costs add up.
 
     Adds the boolean columns ``repaired`` (whether the attempt replaced the row) and
-    ``repaired_new_hit`` (a miss before, a hit now); the row order is kept. A striking-only row that the pass improved below its target's preparing-and-
-    striking ``J`` is also given, embedded, to preparing and striking (``bounds``: those of the
-    sweep).
+    ``repaired_new_hit`` (a miss before, a hit now); the row order is kept. A striking-only row
+    that the pass improved below its target's preparing-and-striking ``J`` is also given,
+    embedded, to preparing and striking (``bounds``: those of the sweep).
     """
     out = table.copy()
     out["repaired"] = False
@@ -161,12 +167,11 @@ def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
     if not len(attempts):
         out["repaired_new_hit"] = False
         return out
-    index = {(round(float(x), 9), round(float(z), 9), s): i
+    index = {_row_key(x, z, s): i
              for i, (x, z, s) in enumerate(zip(out["target_x"], out["target_z"],
                                                out["strategy"]))}
     for _, att in attempts.iterrows():
-        i = index[(round(float(att["target_x"]), 9), round(float(att["target_z"]), 9),
-                   att["strategy"])]
+        i = index[_row_key(att["target_x"], att["target_z"], att["strategy"])]
         label = out.index[i]
         evaluations = int(out.at[label, "evaluations"]) + int(att["evaluations"])
         wall = float(out.at[label, "wall_s"]) + float(att["wall_s"])
@@ -196,13 +201,13 @@ def _prepare_not_worse(table: pd.DataFrame, bounds: Bounds) -> None:
     strike_cols = [f"p_{n}" for n in PARAM_NAMES["strike"]]
     prep_cols = [f"p_{n}" for n in PARAM_NAMES["prepare_strike"]]
     lo, hi = bounds.arrays("prepare_strike")
-    keyed = {(round(float(x), 9), round(float(z), 9), s): label
+    keyed = {_row_key(x, z, s): label
              for label, x, z, s in zip(table.index, table["target_x"], table["target_z"],
                                        table["strategy"])}
     for (x, z, s), label in keyed.items():
         if s != "strike" or not bool(table.at[label, "repaired"]):
             continue
-        other = keyed.get((x, z, "prepare_strike"))
+        other = keyed.get(_row_key(x, z, "prepare_strike"))
         if other is None or not _better(float(table.at[label, "J"]), float(table.at[other, "J"])):
             continue
         embedded = embed_strike(table.loc[label, strike_cols].to_numpy(dtype=float), bounds)

@@ -72,7 +72,7 @@ def test_branch_and_bound_agrees_with_dense_sampling(rng):
 def test_interval_bounds_never_exceed_the_true_distance(rng):
     """The branch-and-bound's lower bounds are rigorous, on random Hermite intervals (with
     velocities far from the secant) and targets next to them."""
-    from mocapwhip.planning.cost import _chord_distance, _endpoint_slack, _hermite_slack
+    from mocapwhip.planning.cost import _chord_distance, _interval_slacks
 
     n = 4000
     h = rng.uniform(1e-4, 0.1, n)
@@ -87,10 +87,11 @@ def test_interval_bounds_never_exceed_the_true_distance(rng):
     for j in range(n):   # each interval on its own two-sample path
         pts, vel, hj = np.stack([p0[j], p1[j]]), np.stack([v0[j], v1[j]]), h[j:j + 1]
         r = pts - target[j]
+        endpoint_slack, chord_slack = _interval_slacks(hj, pts, vel)
         chord = _chord_distance(r[:1, 0], r[:1, 1], r[1:, 0], r[1:, 1])[0]
-        assert chord - _hermite_slack(hj, pts, vel)[0] <= true[j] + 1e-12
+        assert chord - chord_slack[0] <= true[j] + 1e-12
         ends = min(np.hypot(*r[0]), np.hypot(*r[1]))
-        assert ends - _endpoint_slack(hj, pts, vel)[0] <= true[j] + 1e-12
+        assert ends - endpoint_slack[0] <= true[j] + 1e-12
 
 
 def test_effort_sum_of_a_whip_held_still():
