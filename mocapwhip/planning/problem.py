@@ -118,7 +118,10 @@ def embed_strike(strike_params: ArrayLike, bounds: Bounds = Bounds()) -> NDArray
 
 @dataclass(frozen=True)
 class EngineSimulator:
-    """The whip engine (:func:`mocapwhip.whip.simulate`) as a :data:`Simulator` (picklable).
+    """The whip engine (:func:`mocapwhip.whip.simulate_tip`) as a :data:`Simulator` (picklable).
+
+    Returns the tip, joint states and handle force, with the exact tip velocity
+    (:func:`tip_velocity`) as ``tip_velocity``.
 
     Attributes
     ----------
@@ -129,11 +132,11 @@ class EngineSimulator:
     whip: Any = None
 
     def __call__(self, path: MinJerkPath, t_out: NDArray[np.float64]) -> Any:
-        from ..whip import WhipParams, simulate  # lazily: the engine compiles on first use
+        from ..whip import WhipParams, simulate_tip  # lazily: the engine compiles on first use
 
         whip = WhipParams() if self.whip is None else self.whip
-        sim = simulate(whip, path, t_out)
-        return _WithTipVelocity(sim, tip_velocity(sim, path.velocity(sim.t)))
+        sim = simulate_tip(whip, path, t_out)
+        return _WithTipVelocity(sim, tip_velocity(sim, sim.handle_velocity))
 
 
 @dataclass(frozen=True)

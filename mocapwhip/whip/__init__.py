@@ -7,6 +7,8 @@ Public names
     The model description and the WHIP.json format (:mod:`mocapwhip.whip.params`).
 :func:`simulate` -> :class:`WhipSimulation`
     Simulation on output times, with the handle force ``lam`` (:mod:`mocapwhip.whip.simulate`).
+:func:`simulate_tip` -> :class:`TipSimulation`
+    The same simulation keeping only the tip, the joint states and ``lam`` (for planning).
 :func:`rollout_function`, :func:`stage_times`, :func:`rollout_outputs`
     A differentiable CasADi roll-out for identification and planning
     (:mod:`mocapwhip.whip.model`; see ``docs/whip.md``).
@@ -17,13 +19,15 @@ whip structure and cached on disk (:mod:`mocapwhip.whip.cache`).
 
 from .model import RolloutOutputs, rollout_function, rollout_outputs, stage_times
 from .params import WhipFile, WhipParams, load_whip, read_whip_file, save_whip
-from .simulate import WhipSimulation, simulate
+from .simulate import TipSimulation, WhipSimulation, simulate, simulate_tip
 
 __all__ = [
     "WhipParams",
     "WhipFile",
     "WhipSimulation",
+    "TipSimulation",
     "simulate",
+    "simulate_tip",
     "load_whip",
     "save_whip",
     "read_whip_file",

@@ -27,8 +27,8 @@ from . import model
 from .cache import get_integrator
 from .params import WhipParams
 
-__all__ = ["WhipSimulation", "HandlePath", "simulate", "handle_motion", "whip_points",
-           "whip_energy", "DEFAULT_MAX_STEP_S"]
+__all__ = ["WhipSimulation", "TipSimulation", "HandlePath", "simulate", "simulate_tip",
+           "handle_motion", "whip_points", "whip_energy", "DEFAULT_MAX_STEP_S"]
 
 #: Default largest integrator step (s).
 DEFAULT_MAX_STEP_S = 1e-3
@@ -81,6 +81,41 @@ class WhipSimulation:
     dq: NDArray[np.float64]
     lam: NDArray[np.float64]
     energy: NDArray[np.float64]
+    params: WhipParams
+    step_s: float
+    n_steps: int
+    max_defect: float
+    refined_chunks: int
+    compiled: bool
+
+
+@dataclass(frozen=True)
+class TipSimulation:
+    """A simulated whip motion reduced to what scoring a strike needs (SI units, time on axis 0).
+
+    The same motion as :class:`WhipSimulation` (the same integration, and ``tip``, ``q``,
+    ``dq``, ``lam`` equal to the bit), without the inner link end points and the energy.
+
+    Attributes
+    ----------
+    t : (n,) output times (s).
+    handle : (n, 2) handle position H (m).
+    handle_velocity : (n, 2) handle velocity (m/s).
+    tip : (n, 2) tip position (m), the far end of the last link.
+    q : (n, N) relative joint angles (rad); joint 1 from straight down.
+    dq : (n, N) joint rates (rad/s).
+    lam : (n, 2) force the handle exerts on the whip (N).
+    params, step_s, n_steps, max_defect, refined_chunks, compiled
+        As in :class:`WhipSimulation`.
+    """
+
+    t: NDArray[np.float64]
+    handle: NDArray[np.float64]
+    handle_velocity: NDArray[np.float64]
+    tip: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    lam: NDArray[np.float64]
     params: WhipParams
     step_s: float
     n_steps: int
@@ -293,6 +328,80 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     >>> np.allclose(sim.lam[:, 1], p.total_mass * p.gravity)
     True
     """
+    r = _run(params, handle, t_out, q0, dq0, max_step, compile)
+    n = params.n_links
+    pos, vel, q, dq = r.pos, r.vel, r.q, r.dq
+    if r.sel is not None:
+        # link end points and energy from the compiled step (row 0: the initial state)
+        rel = r.aux[r.sel, :2 * n].reshape(-1, n, 2)
+        rel[0] = whip_points(params, np.zeros((1, 2)), q[:1])[0, 1:]
+        points = np.concatenate([pos[:, None, :], pos[:, None, :] + rel], axis=1)
+        e_rel, mom = r.aux[r.sel, 2 * n], r.aux[r.sel, 2 * n + 1:2 * n + 3]
+        mtot = params.total_mass
+        energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
+                  + mtot * params.gravity * pos[:, 1])
+        energy[0] = whip_energy(params, pos[:1], vel[:1], q[:1], dq[:1])[0]
+    else:
+        trig = _trig(q)
+        points = whip_points(params, pos, q, _trig_cache=trig)
+        energy = whip_energy(params, pos, vel, q, dq, _trig_cache=trig)
+    return WhipSimulation(
+        t=_readonly(r.t_out), handle=_readonly(pos), tip=_readonly(points[:, -1, :]),
+        points=_readonly(points), q=_readonly(q), dq=_readonly(dq), lam=_readonly(r.lam),
+        energy=_readonly(energy), params=params, step_s=r.h, n_steps=r.n_steps,
+        max_defect=r.max_defect, refined_chunks=r.refined, compiled=r.compiled)
+
+
+def simulate_tip(params: WhipParams, handle: Any, t_out: ArrayLike, *,
+                 q0: ArrayLike | None = None, dq0: ArrayLike | None = None,
+                 max_step: float = DEFAULT_MAX_STEP_S, compile: bool = True) -> TipSimulation:
+    """:func:`simulate`, keeping only the tip, the joint states and the handle force.
+
+    Same parameters, errors and integration as :func:`simulate`, and the same ``tip``, ``q``,
+    ``dq`` and ``lam`` to the bit; it skips the inner link end points and the energy, which
+    scoring a strike does not need (about 5 % of a planning simulation's time).
+    """
+    r = _run(params, handle, t_out, q0, dq0, max_step, compile)
+    n = params.n_links
+    if r.sel is not None:
+        rel_tip = r.aux[r.sel, 2 * n - 2:2 * n].copy()
+        rel_tip[0] = whip_points(params, np.zeros((1, 2)), r.q[:1])[0, -1]
+        tip = r.pos + rel_tip
+    else:
+        tip = whip_points(params, r.pos, r.q)[:, -1, :]
+    return TipSimulation(
+        t=_readonly(r.t_out), handle=_readonly(r.pos), handle_velocity=_readonly(r.vel),
+        tip=_readonly(tip), q=_readonly(r.q), dq=_readonly(r.dq), lam=_readonly(r.lam),
+        params=params, step_s=r.h, n_steps=r.n_steps, max_defect=r.max_defect,
+        refined_chunks=r.refined, compiled=r.compiled)
+
+
+@dataclass(frozen=True)
+class _Run:
+    """One integration sampled at the output times (shared by the two simulate functions).
+
+    ``sel`` indexes the integrator's steps that are the output times (uniform outputs), or is
+    ``None`` when the states were interpolated; ``aux`` is the compiled step's geometry output.
+    """
+
+    t_out: NDArray[np.float64]
+    pos: NDArray[np.float64]
+    vel: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    lam: NDArray[np.float64]
+    aux: NDArray[np.float64]
+    sel: NDArray[np.intp] | None
+    h: float
+    n_steps: int
+    max_defect: float
+    refined: int
+    compiled: bool
+
+
+def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None,
+         dq0: ArrayLike | None, max_step: float, compile: bool) -> _Run:
+    """Check the inputs, integrate, and sample the states at ``t_out``."""
     if not isinstance(params, WhipParams):
         raise InputError(f"params must be a WhipParams, got {type(params).__name__}")
     t_out = _as_1d("t_out", t_out)
@@ -338,29 +447,15 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     if uniform:
         sel = np.arange(0, n_steps + 1, sub)
         q, dq, lam = states[sel, :n], states[sel, n:2 * n], lams[sel]
-        # link end points and energy from the compiled step (row 0: the initial state)
-        rel = aux[sel, :2 * n].reshape(-1, n, 2)
-        rel[0] = whip_points(params, np.zeros((1, 2)), q[:1])[0, 1:]
-        points = np.concatenate([pos[:, None, :], pos[:, None, :] + rel], axis=1)
-        e_rel, mom = aux[sel, 2 * n], aux[sel, 2 * n + 1:2 * n + 3]
-        mtot = params.total_mass
-        energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
-                  + mtot * params.gravity * pos[:, 1])
-        energy[0] = whip_energy(params, pos[:1], vel[:1], q[:1], dq[:1])[0]
     else:
+        sel = None
         q, dq = _hermite5(t_out, t_start, h, states[:, :n], states[:, n:2 * n],
                           states[:, 2 * n:3 * n])
         acc_out = _handle_eval(motion.acceleration, t_out, "acceleration")
         lam = np.asarray(integ.accel.map(t_out.size)(q.T, dq.T, acc_out.T, k, b)[1]).T
-        trig = _trig(q)
-        points = whip_points(params, pos, q, _trig_cache=trig)
-        energy = whip_energy(params, pos, vel, q, dq, _trig_cache=trig)
-    return WhipSimulation(
-        t=_readonly(t_out), handle=_readonly(pos), tip=_readonly(points[:, -1, :]),
-        points=_readonly(points), q=_readonly(q), dq=_readonly(dq), lam=_readonly(lam),
-        energy=_readonly(energy), params=params, step_s=h, n_steps=n_steps,
-        max_defect=float(np.max(defect)) if defect.size else 0.0,
-        refined_chunks=refined, compiled=integ.compiled)
+    return _Run(t_out=t_out, pos=pos, vel=vel, q=q, dq=dq, lam=lam, aux=aux, sel=sel, h=h,
+                n_steps=n_steps, max_defect=float(np.max(defect)) if defect.size else 0.0,
+                refined=refined, compiled=integ.compiled)
 
 
 #: Largest Newton defect accepted (rad/s joint-rate change of one more iteration).

@@ -8,7 +8,7 @@ from scipy.linalg import eigh
 
 from mocapwhip.errors import InputError, SimulationError
 from mocapwhip.minjerk import prepare_strike_path, strike_path
-from mocapwhip.whip import WhipParams, simulate
+from mocapwhip.whip import WhipParams, simulate, simulate_tip
 from mocapwhip.whip.reference import reference_simulate
 
 FIXED = strike_path(x_i=0.0, z_i=0.0, x_f=0.0, z_f=0.0, t_f=1.0)  # a handle that never moves
@@ -164,6 +164,24 @@ def test_non_uniform_output_times_are_interpolated_consistently(whip20, rng) -> 
         scale = np.max(np.abs(np.diff(ua, axis=0)))  # largest change per 1 ms
         assert np.max(np.abs(ub - interp)) < scale
     assert np.allclose(b.lam[0], a.lam[0], rtol=1e-12)
+
+
+@pytest.mark.parametrize("grid", ["uniform", "irregular"])
+def test_tip_only_simulation_is_the_full_one_to_the_bit(whip20, rng, grid: str) -> None:
+    path = prepare_strike_path(**MOTION)
+    t = np.linspace(0.0, 2.0, 2001)
+    if grid == "irregular":
+        t = np.sort(np.concatenate([[0.0, 2.0], rng.uniform(0.0, 2.0, 300)]))
+    full = simulate(whip20, path, t)
+    tip = simulate_tip(whip20, path, t)
+    assert np.max(np.abs(full.tip[-1] - full.tip[0])) > 0.1  # the whip moved
+    for field in ("t", "handle", "tip", "q", "dq", "lam"):
+        np.testing.assert_array_equal(getattr(tip, field), getattr(full, field), err_msg=field)
+    np.testing.assert_array_equal(tip.handle_velocity, path.velocity(t))
+    assert (tip.n_steps, tip.step_s, tip.max_defect, tip.refined_chunks) == (
+        full.n_steps, full.step_s, full.max_defect, full.refined_chunks)
+    with pytest.raises(InputError, match="strictly increasing"):
+        simulate_tip(whip20, path, [0.0, 0.2, 0.1])
 
 
 def test_virtual_machine_fallback_gives_the_same_result() -> None:
