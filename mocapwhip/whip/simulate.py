@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -51,50 +51,10 @@ def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 @dataclass(frozen=True)
-class WhipSimulation:
-    """A simulated whip motion (SI units, world x-z coordinates, time on axis 0).
-
-    Attributes
-    ----------
-    t : (n,) output times (s).
-    handle : (n, 2) handle position H (m).
-    tip : (n, 2) tip position (m), the far end of the last link.
-    points : (n, N + 1, 2) the handle, then every link's far end (m).
-    q : (n, N) relative joint angles (rad); joint 1 from straight down.
-    dq : (n, N) joint rates (rad/s).
-    lam : (n, 2) force the handle exerts on the whip (N).
-    energy : (n,) kinetic + gravitational + spring energy (J); gravity zero at z = 0.
-    params : the whip.
-    step_s : integrator step (s).
-    n_steps : integrator steps taken.
-    max_defect : largest Newton defect (rad/s): the joint-rate change one more Newton
-        iteration would have made in any step.
-    refined_chunks : how many chunks were redone with a halved step.
-    compiled : whether compiled code was used (``False``: CasADi virtual machine).
-    """
-
-    t: NDArray[np.float64]
-    handle: NDArray[np.float64]
-    tip: NDArray[np.float64]
-    points: NDArray[np.float64]
-    q: NDArray[np.float64]
-    dq: NDArray[np.float64]
-    lam: NDArray[np.float64]
-    energy: NDArray[np.float64]
-    params: WhipParams
-    step_s: float
-    n_steps: int
-    max_defect: float
-    refined_chunks: int
-    compiled: bool
-
-
-@dataclass(frozen=True)
 class TipSimulation:
-    """A simulated whip motion reduced to what scoring a strike needs (SI units, time on axis 0).
-
-    The same motion as :class:`WhipSimulation` (the same integration, and ``tip``, ``q``,
-    ``dq``, ``lam`` equal to the bit), without the inner link end points and the energy.
+    """A simulated whip motion: what scoring a strike needs (SI units, world x-z coordinates,
+    time on axis 0). Returned by :func:`simulate_tip`; :class:`WhipSimulation` adds the link end
+    points and the energy.
 
     Attributes
     ----------
@@ -105,8 +65,13 @@ class TipSimulation:
     q : (n, N) relative joint angles (rad); joint 1 from straight down.
     dq : (n, N) joint rates (rad/s).
     lam : (n, 2) force the handle exerts on the whip (N).
-    params, step_s, n_steps, max_defect, refined_chunks, compiled
-        As in :class:`WhipSimulation`.
+    params : the whip.
+    step_s : integrator step (s).
+    n_steps : integrator steps taken.
+    max_defect : largest Newton defect (rad/s): the joint-rate change one more Newton
+        iteration would have made in any step.
+    refined_chunks : how many chunks were redone with a halved step.
+    compiled : whether compiled code was used (``False``: CasADi virtual machine).
     """
 
     t: NDArray[np.float64]
@@ -122,6 +87,20 @@ class TipSimulation:
     max_defect: float
     refined_chunks: int
     compiled: bool
+
+
+@dataclass(frozen=True)
+class WhipSimulation(TipSimulation):
+    """A simulated whip motion (see :class:`TipSimulation` for the common attributes).
+
+    Attributes
+    ----------
+    points : (n, N + 1, 2) the handle, then every link's far end (m).
+    energy : (n,) kinetic + gravitational + spring energy (J); gravity zero at z = 0.
+    """
+
+    points: NDArray[np.float64]
+    energy: NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -328,15 +307,15 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     >>> np.allclose(sim.lam[:, 1], p.total_mass * p.gravity)
     True
     """
-    r = _run(params, handle, t_out, q0, dq0, max_step, compile)
+    core, aux, sel = _run(params, handle, t_out, q0, dq0, max_step, compile)
     n = params.n_links
-    pos, vel, q, dq = r.pos, r.vel, r.q, r.dq
-    if r.sel is not None:
+    pos, vel, q, dq = core.handle, core.handle_velocity, core.q, core.dq
+    if sel is not None:
         # link end points and energy from the compiled step (row 0: the initial state)
-        rel = r.aux[r.sel, :2 * n].reshape(-1, n, 2)
+        rel = aux[sel, :2 * n].reshape(-1, n, 2)
         rel[0] = whip_points(params, np.zeros((1, 2)), q[:1])[0, 1:]
         points = np.concatenate([pos[:, None, :], pos[:, None, :] + rel], axis=1)
-        e_rel, mom = r.aux[r.sel, 2 * n], r.aux[r.sel, 2 * n + 1:2 * n + 3]
+        e_rel, mom = aux[sel, 2 * n], aux[sel, 2 * n + 1:2 * n + 3]
         mtot = params.total_mass
         energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
                   + mtot * params.gravity * pos[:, 1])
@@ -345,11 +324,8 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
         trig = _trig(q)
         points = whip_points(params, pos, q, _trig_cache=trig)
         energy = whip_energy(params, pos, vel, q, dq, _trig_cache=trig)
-    return WhipSimulation(
-        t=_readonly(r.t_out), handle=_readonly(pos), tip=_readonly(points[:, -1, :]),
-        points=_readonly(points), q=_readonly(q), dq=_readonly(dq), lam=_readonly(r.lam),
-        energy=_readonly(energy), params=params, step_s=r.h, n_steps=r.n_steps,
-        max_defect=r.max_defect, refined_chunks=r.refined, compiled=r.compiled)
+    common = {f.name: getattr(core, f.name) for f in fields(TipSimulation)}
+    return WhipSimulation(**common, points=_readonly(points), energy=_readonly(energy))
 
 
 def simulate_tip(params: WhipParams, handle: Any, t_out: ArrayLike, *,
@@ -361,47 +337,18 @@ def simulate_tip(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     ``dq`` and ``lam`` to the bit; it skips the inner link end points and the energy, which
     scoring a strike does not need (about 5 % of a planning simulation's time).
     """
-    r = _run(params, handle, t_out, q0, dq0, max_step, compile)
-    n = params.n_links
-    if r.sel is not None:
-        rel_tip = r.aux[r.sel, 2 * n - 2:2 * n].copy()
-        rel_tip[0] = whip_points(params, np.zeros((1, 2)), r.q[:1])[0, -1]
-        tip = r.pos + rel_tip
-    else:
-        tip = whip_points(params, r.pos, r.q)[:, -1, :]
-    return TipSimulation(
-        t=_readonly(r.t_out), handle=_readonly(r.pos), handle_velocity=_readonly(r.vel),
-        tip=_readonly(tip), q=_readonly(r.q), dq=_readonly(r.dq), lam=_readonly(r.lam),
-        params=params, step_s=r.h, n_steps=r.n_steps, max_defect=r.max_defect,
-        refined_chunks=r.refined, compiled=r.compiled)
-
-
-@dataclass(frozen=True)
-class _Run:
-    """One integration sampled at the output times (shared by the two simulate functions).
-
-    ``sel`` indexes the integrator's steps that are the output times (uniform outputs), or is
-    ``None`` when the states were interpolated; ``aux`` is the compiled step's geometry output.
-    """
-
-    t_out: NDArray[np.float64]
-    pos: NDArray[np.float64]
-    vel: NDArray[np.float64]
-    q: NDArray[np.float64]
-    dq: NDArray[np.float64]
-    lam: NDArray[np.float64]
-    aux: NDArray[np.float64]
-    sel: NDArray[np.intp] | None
-    h: float
-    n_steps: int
-    max_defect: float
-    refined: int
-    compiled: bool
+    return _run(params, handle, t_out, q0, dq0, max_step, compile)[0]
 
 
 def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None,
-         dq0: ArrayLike | None, max_step: float, compile: bool) -> _Run:
-    """Check the inputs, integrate, and sample the states at ``t_out``."""
+         dq0: ArrayLike | None, max_step: float, compile: bool
+         ) -> tuple[TipSimulation, NDArray[np.float64], NDArray[np.intp] | None]:
+    """Check the inputs, integrate, and sample the motion at ``t_out``.
+
+    Returns the :class:`TipSimulation`, the compiled step's geometry output ``aux`` (one row
+    per integrator step) and ``sel``, the steps that are the output times (``None`` when the
+    outputs were interpolated between steps).
+    """
     if not isinstance(params, WhipParams):
         raise InputError(f"params must be a WhipParams, got {type(params).__name__}")
     t_out = _as_1d("t_out", t_out)
@@ -453,9 +400,19 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
                           states[:, 2 * n:3 * n])
         acc_out = _handle_eval(motion.acceleration, t_out, "acceleration")
         lam = np.asarray(integ.accel.map(t_out.size)(q.T, dq.T, acc_out.T, k, b)[1]).T
-    return _Run(t_out=t_out, pos=pos, vel=vel, q=q, dq=dq, lam=lam, aux=aux, sel=sel, h=h,
-                n_steps=n_steps, max_defect=float(np.max(defect)) if defect.size else 0.0,
-                refined=refined, compiled=integ.compiled)
+    if sel is not None:
+        rel_tip = aux[sel, 2 * n - 2:2 * n]
+        rel_tip[0] = whip_points(params, np.zeros((1, 2)), q[:1])[0, -1]
+        tip = pos + rel_tip
+    else:
+        tip = whip_points(params, pos, q)[:, -1, :]
+    core = TipSimulation(
+        t=_readonly(t_out), handle=_readonly(pos), handle_velocity=_readonly(vel),
+        tip=_readonly(tip), q=_readonly(q), dq=_readonly(dq), lam=_readonly(lam),
+        params=params, step_s=h, n_steps=n_steps,
+        max_defect=float(np.max(defect)) if defect.size else 0.0, refined_chunks=refined,
+        compiled=integ.compiled)
+    return core, aux, sel
 
 
 #: Largest Newton defect accepted (rad/s joint-rate change of one more iteration).

@@ -175,7 +175,8 @@ def test_tip_only_simulation_is_the_full_one_to_the_bit(whip20, rng, grid: str) 
     full = simulate(whip20, path, t)
     tip = simulate_tip(whip20, path, t)
     assert np.max(np.abs(full.tip[-1] - full.tip[0])) > 0.1  # the whip moved
-    for field in ("t", "handle", "tip", "q", "dq", "lam"):
+    assert isinstance(full, type(tip))  # a full simulation is a tip simulation and more
+    for field in ("t", "handle", "handle_velocity", "tip", "q", "dq", "lam"):
         np.testing.assert_array_equal(getattr(tip, field), getattr(full, field), err_msg=field)
     np.testing.assert_array_equal(tip.handle_velocity, path.velocity(t))
     assert (tip.n_steps, tip.step_s, tip.max_defect, tip.refined_chunks) == (
