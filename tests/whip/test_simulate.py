@@ -179,6 +179,8 @@ def test_tip_only_simulation_is_the_full_one_to_the_bit(whip20, rng, grid: str) 
     for field in ("t", "handle", "handle_velocity", "tip", "q", "dq", "lam"):
         np.testing.assert_array_equal(getattr(tip, field), getattr(full, field), err_msg=field)
     np.testing.assert_array_equal(tip.handle_velocity, path.velocity(t))
+    np.testing.assert_array_equal(full.points[:, -1, :], full.tip)  # the tip is the last point
+    np.testing.assert_array_equal(full.points[:, 0, :], full.handle)
     assert (tip.n_steps, tip.step_s, tip.max_defect, tip.refined_chunks) == (
         full.n_steps, full.step_s, full.max_defect, full.refined_chunks)
     with pytest.raises(InputError, match="strictly increasing"):
