@@ -15,6 +15,8 @@ MATLAB's GPS does with bound constraints).
 
 Scaling: ``scale`` (shape (N,)) multiplies the mesh along each coordinate; the seed's settings
 (``initial_mesh=1e-4``) are in the raw units of the parameters, so ``scale`` defaults to ones.
+(MATLAB's ``ScaleMesh`` option is on by default, but its rule is not documented, so it is not
+reproduced.)
 
 Example
 -------
