@@ -8,6 +8,7 @@ A point sample with residual < 0 is missing. The frame count comes from the data
 
 from __future__ import annotations
 
+import struct
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -104,6 +105,13 @@ def read_c3d(path: str | PathLike[str]) -> Recording:
         xyz, missing = _read_long(path, params, int(float(long_frames)), m)
         xyz *= scale
         n = xyz.shape[0]
+    elif long_frames is None:
+        declared = _header_frames(path)
+        if declared is not None and declared[1] - declared[0] + 1 > n:
+            # ezc3d reads what is there and rewrites its counts to match: check the file's own
+            raise QtmFormatError(f"the header says frames {declared[0]}-{declared[1]} "
+                                 f"({declared[1] - declared[0] + 1}) but the data block holds "
+                                 f"{n}: truncated file?", path=path)
     xyz[missing] = np.nan
     if not np.isfinite(xyz).any():
         raise QtmFormatError("no valid marker sample at all: every point is missing in every "
@@ -151,6 +159,25 @@ def read_c3d(path: str | PathLike[str]) -> Recording:
         notes.append(f"marker(s) missing in every frame, kept as all-NaN: {', '.join(all_missing)}")
     return Recording(source=path, format="c3d", markers=tuple(labels), frame=frame, time=time,
                      frequency_hz=rate, positions=xyz, header=header, notes=tuple(notes))
+
+
+def _header_frames(path: Path) -> tuple[int, int] | None:
+    """First and last frame (1-based) as the file's own header states them, or ``None``.
+
+    Words 4 and 5 of the 512-byte C3D header, in the byte order of the processor type stored in
+    the parameter block (Intel and DEC little-endian, MIPS big-endian).
+    """
+    with open(path, "rb") as fh:
+        head = fh.read(512)
+        if len(head) < 12:
+            return None
+        fh.seek((head[0] - 1) * 512 + 3)
+        proc = fh.read(1)
+    if not proc:
+        return None
+    order = ">" if proc[0] - 83 == 3 else "<"
+    first, last = struct.unpack(order + "2H", head[6:10])
+    return (int(first), int(last)) if last >= first >= 1 else None
 
 
 def _read_long(path: Path, params: Any, n_frames: int, m: int) -> tuple[np.ndarray, np.ndarray]:

@@ -71,6 +71,20 @@ def test_long_frames(tmp_path: Path) -> None:
                                2 * x[[0, 65534, 65535, n - 1]] / 1000.0)
 
 
+def test_truncated_c3d_is_refused(tmp_path: Path) -> None:
+    """A file cut inside its data block: ezc3d reads what is there, the header says more."""
+    n, m = 300, 4
+    p = tmp_path / "full.c3d"
+    _write(p, np.ones((3, m, n)), ["a", "b", "c", "d"])
+    assert read_c3d(p).n_frames == n
+    raw = p.read_bytes()
+    cut = tmp_path / "cut.c3d"
+    cut.write_bytes(raw[:len(raw) - 100 * 16 * m])  # drop 100 frames of 4 float32 words each
+    with pytest.raises(InputError, match=r"frames 1-300 \(300\) but the data block holds "
+                                         r"\d+: truncated"):
+        read_c3d(cut)
+
+
 def test_real_qtm_c3d(shared_qtm: Path) -> None:
     p = shared_qtm / "ezc3d_Qualisys.c3d"
     raw = ezc3d.c3d(str(p))
