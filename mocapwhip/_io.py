@@ -27,7 +27,7 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     pandas, pyarrow, matplotlib, ...). If the block raises, the temporary file is removed and
     ``path`` is left untouched. A ``path`` that is a folder, or whose folder cannot be created
     or written, raises :class:`~mocapwhip.errors.InputError` naming ``path`` (not the
-    temporary file).
+    temporary file); so does an ``OSError`` of the writer inside the block (a full disk).
     """
     from .errors import InputError
 
@@ -43,7 +43,14 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        yield tmp_path
+        try:
+            yield tmp_path
+        except OSError as exc:
+            if exc.filename not in (None, tmp, str(tmp_path)):
+                raise  # about another file (e.g. an input read inside the block)
+            # e.g. a full disk: name the output, not the temporary file (pyarrow names none)
+            reason = exc.strerror or str(exc) or type(exc).__name__
+            raise InputError(f"cannot write ({reason})", path=target) from None
         if tmp_path.exists():  # mkstemp makes 0600 files; give the usual umask-based mode
             os.chmod(tmp_path, 0o666 & ~_umask())
         try:

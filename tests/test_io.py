@@ -59,6 +59,24 @@ def test_atomic_path_errors_name_the_target_not_the_temp_file(tmp_path):
     assert ".tmp" not in str(info.value)
 
 
+def test_a_writer_failing_inside_the_block_names_the_output(tmp_path):
+    import errno
+
+    target = tmp_path / "out.parquet"
+    target.write_text("old")
+    with pytest.raises(InputError) as info:  # pyarrow on a full disk: an OSError, no file name
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise OSError(errno.ENOSPC, "No space left on device")
+    assert str(info.value) == f"{target}: cannot write (No space left on device)"
+    assert target.read_text() == "old" and [q.name for q in tmp_path.iterdir()] == ["out.parquet"]
+    other = tmp_path / "input.tsv"
+    with pytest.raises(FileNotFoundError) as err:  # about another file: passed on as it is
+        with atomic_path(tmp_path / "b.txt"):
+            open(other)
+    assert err.value.filename == str(other)
+
+
 def test_read_json_refuses_folders_and_binary(tmp_path):
     with pytest.raises(InputError, match="is a folder, not a file"):
         read_json(tmp_path)

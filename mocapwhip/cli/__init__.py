@@ -7,7 +7,8 @@ Each subcommand lives in its own module ``mocapwhip.cli.<name>`` exposing
 
 Errors become one line on stderr: ``error: <file>: <problem>`` with exit status 2 for bad
 input (:class:`~mocapwhip.errors.InputError`) and 3 for robot limit violations
-(:class:`~mocapwhip.errors.RobotLimitError`). ``--debug`` shows the traceback instead.
+(:class:`~mocapwhip.errors.RobotLimitError`). ``--debug`` shows the traceback instead, with
+the same exit status.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import argparse
 import importlib
 import importlib.util
 import sys
+import traceback
 from collections.abc import Sequence
 from typing import NoReturn
 
@@ -76,17 +78,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except InputError as exc:
         if args.debug:
-            raise
+            traceback.print_exc()
+            return EXIT_INPUT
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except RobotLimitError as exc:
         if args.debug:
-            raise
+            traceback.print_exc()
+            return EXIT_ROBOT_LIMIT
         print(f"error: robot limit: {exc}", file=sys.stderr)
         return EXIT_ROBOT_LIMIT
     except OSError as exc:  # an unreadable or unwritable file that no reader caught
         if args.debug:
-            raise
+            traceback.print_exc()
+            return EXIT_INPUT
         where = exc.filename2 or exc.filename
         prefix = f"{where}: " if where is not None else ""
         print(f"error: {prefix}{exc.strerror or exc}", file=sys.stderr)

@@ -427,7 +427,8 @@ def _ingest_into(paths: Sequence[PathLikeT], out: Path, *, spec: RoleSpec | None
     files, problems, notes = find_inputs(paths)
     failed: list[tuple[Path, str]] = list(problems)
     written: list[tuple[Path, Path, Path]] = []
-    names: dict[str, Path] = {}
+    names: dict[str, Path] = {}  # trial name -> the input written under it
+    inputs = {f.resolve() for f in files}
     it: Iterable[Path] = progress(files, desc="ingest", unit="file") if show_progress else files
     for f in it:
         name = f.stem
@@ -437,8 +438,12 @@ def _ingest_into(paths: Sequence[PathLikeT], out: Path, *, spec: RoleSpec | None
             continue
         if f.resolve() in {s.resolve() for s, _, _ in written}:
             continue
-        names[name] = f
         pq, js = out / f"{name}.parquet", out / f"{name}.json"
+        clash = next((o for o in (pq, js) if o.resolve() in inputs), None)
+        if clash is not None:  # never replace an input, even with --overwrite
+            failed.append((f, f"{f}: its output {clash} is an input file; choose another "
+                              "--out folder"))
+            continue
         if not overwrite and (pq.exists() or js.exists()):
             failed.append((f, f"{f}: output {pq if pq.exists() else js} exists; pass --overwrite "
                               "to replace it"))
@@ -453,7 +458,12 @@ def _ingest_into(paths: Sequence[PathLikeT], out: Path, *, spec: RoleSpec | None
         except InputError as exc:
             failed.append((f, str(exc) if exc.path else f"{f}: {exc}"))
             continue
-        pq, js = write_trial(trial, out)
+        try:
+            pq, js = write_trial(trial, out)
+        except InputError as exc:  # e.g. a full disk: report it, go on with the others
+            failed.append((f, str(exc) if exc.path else f"{f}: {exc}"))
+            continue
+        names[name] = f  # the name is taken once a trial is written under it
         written.append((f, pq, js))
         notes.extend((f, w) for w in trial.metadata.get("warnings", []))
     return IngestSummary(written=tuple(written), failed=tuple(failed), warnings=tuple(notes))

@@ -30,8 +30,20 @@ def test_stray_os_error_becomes_one_line(monkeypatch, capsys, tmp_path):
     assert main(["inspect", str(tmp_path / "locked.tsv")]) == 2
     err = capsys.readouterr().err
     assert err == f"error: {tmp_path / 'locked.tsv'}: Permission denied\n"
-    with pytest.raises(PermissionError):  # --debug after the subcommand shows the traceback
-        main(["inspect", str(tmp_path / "locked.tsv"), "--debug"])
+    # --debug (also after the subcommand) shows the traceback, with the same exit status
+    assert main(["inspect", str(tmp_path / "locked.tsv"), "--debug"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback") and "PermissionError" in err
+
+
+def test_debug_keeps_the_exit_status_of_input_errors(capsys, tmp_path):
+    empty = tmp_path / "empty.tsv"
+    empty.write_text("")
+    assert main(["inspect", str(empty)]) == 2
+    assert capsys.readouterr().err.startswith(f"error: {empty}: empty file")
+    assert main(["--debug", "inspect", str(empty)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "empty file" in err
 
 
 def test_usage_errors_are_one_line(capsys):

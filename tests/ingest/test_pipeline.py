@@ -204,6 +204,57 @@ def test_bad_out_folder_refused_before_reading(tmp_path: Path, rng: np.random.Ge
     assert not s.ok and not (tmp_path / "a").exists()
 
 
+def test_a_failed_input_does_not_take_its_trial_name(tmp_path: Path,
+                                                    rng: np.random.Generator) -> None:
+    (tmp_path / "s1").mkdir()
+    (tmp_path / "s2").mkdir()
+    (tmp_path / "s1" / "trialX.tsv").write_text("")  # fails
+    _session_tsv(tmp_path / "s2", rng, "trialX.tsv", n=200)
+    s = ingest_paths([tmp_path / "s1" / "trialX.tsv", tmp_path / "s2" / "trialX.tsv"],
+                     tmp_path / "out")
+    assert [q for q, _, _ in s.written] == [tmp_path / "s2" / "trialX.tsv"]
+    assert len(s.failed) == 1 and "empty file" in s.failed[0][1]
+    # two good files of the same name: the second is refused, the first is kept
+    _session_tsv(tmp_path / "s1", rng, "trialX.tsv", n=200)
+    s = ingest_paths([tmp_path / "s1", tmp_path / "s2"], tmp_path / "out2")
+    assert len(s.written) == 1 and "already taken" in s.failed[0][1]
+
+
+def test_an_output_never_replaces_an_input(tmp_path: Path, rng: np.random.Generator) -> None:
+    p, _ = _session_tsv(tmp_path, rng, "trial3.tsv", n=200)
+    disguised = tmp_path / "trial3.json"  # an export under the name of the trial's JSON
+    disguised.write_bytes(p.read_bytes())
+    before = disguised.read_bytes()
+    s = ingest_paths([disguised], tmp_path, overwrite=True)
+    assert not s.written and "is an input file" in s.failed[0][1]
+    assert disguised.read_bytes() == before and not (tmp_path / "trial3.parquet").exists()
+
+
+def test_a_write_failure_names_the_file_and_the_others_go_on(
+        tmp_path: Path, rng: np.random.Generator, monkeypatch: pytest.MonkeyPatch) -> None:
+    import errno
+
+    import pandas as pd
+
+    a, _ = _session_tsv(tmp_path, rng, "a.tsv", n=200)
+    b, _ = _session_tsv(tmp_path, rng, "b.tsv", n=200)
+    real = pd.DataFrame.to_parquet
+    calls = []
+
+    def full_disk(self, path, *args, **kwargs):  # the first trial's Parquet does not fit
+        calls.append(path)
+        if len(calls) == 1:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(self, path, *args, **kwargs)
+
+    monkeypatch.setattr(pd.DataFrame, "to_parquet", full_disk)
+    out = tmp_path / "out"
+    s = ingest_paths([a, b], out)
+    assert [q for q, _, _ in s.written] == [b]
+    assert s.failed == ((a, f"{out / 'a.parquet'}: cannot write (No space left on device)"),)
+    assert sorted(q.name for q in out.iterdir()) == ["b.json", "b.parquet"]
+
+
 def test_write_trial_both_or_neither(tmp_path: Path, rng: np.random.Generator) -> None:
     p, _ = _session_tsv(tmp_path, rng, n=200)
     tr = ingest_file(p)
