@@ -9,8 +9,10 @@ What is checked (constants and sources in :mod:`mocapwhip.robot.fr3`):
     datasheet maximum), for both the exported velocity ``dq`` and the 1 kHz backward difference
     of ``q`` (what a position interface derives from the positions).
 ``joint acceleration``, ``joint jerk``
-    1 kHz backward differences of ``dq`` (and of those), as libfranka's rate limiter forms them.
-    The robot rests before ``t = 0``.
+    1 kHz backward differences of ``dq`` (and of those), as libfranka's rate limiter forms them
+    (the robot rests before ``t = 0``), **and** the second and third 1 kHz differences of ``q``
+    (what a position interface sees; from the third and fourth sample on), so that a ``q``
+    that disagrees with ``dq`` cannot pass.
 ``cartesian translation|rotation velocity|acceleration|jerk``
     The flange's linear and angular velocity ``J(q) dq`` (m/s, rad/s) and their 1 kHz backward
     differences, as vector norms.
@@ -76,6 +78,9 @@ class LimitViolation:
         Time of the sample (s).
     value, bound
         The offending value and the bound it crosses (SI units of the limit).
+    margin
+        For a joint position: the distance (rad) kept from the FR3 limit, so that ``bound``
+        is the limit moved inwards by ``margin``; 0 otherwise.
     """
 
     limit: str
@@ -83,13 +88,18 @@ class LimitViolation:
     time_s: float
     value: float
     bound: float
+    margin: float = 0.0
 
     @property
     def message(self) -> str:
         where = f"joint {self.joint}" if self.joint is not None else "flange"
         unit = _UNITS.get(self.limit, "")
-        return (f"{self.limit} exceeded at {where}, t = {self.time_s:.3f} s: "
+        text = (f"{self.limit} exceeded at {where}, t = {self.time_s:.3f} s: "
                 f"{self.value:.6g} {unit} beyond the bound {self.bound:.6g} {unit}")
+        if self.margin > 0:
+            limit = self.bound + (self.margin if self.value > self.bound else -self.margin)
+            text += f" (the FR3 limit {limit:.6g} {unit} less a {self.margin:g} {unit} margin)"
+        return text
 
     def error(self) -> RobotLimitError:
         """The :class:`~mocapwhip.errors.RobotLimitError` describing this violation."""
@@ -159,6 +169,13 @@ def _backward_diff(x: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
     return np.diff(x, axis=0, prepend=x[:1]) / dt
 
 
+def _differences(x: NDArray[np.float64], order: int, dt: float) -> NDArray[np.float64]:
+    """``order``-th backward differences over ``dt**order``; 0 in the first ``order`` rows."""
+    out = np.zeros_like(x)
+    out[order:] = np.diff(x, n=order, axis=0) / dt**order
+    return out
+
+
 def _first(mask: NDArray[np.bool_]) -> int | None:
     idx = np.flatnonzero(mask)
     return int(idx[0]) if idx.size else None
@@ -222,36 +239,50 @@ def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
     bad = (q < lo) | (q > hi)
     record_joint(0, "joint position", q, bad, np.where(q < lo, lo, hi) * np.ones_like(q))
 
+    def record_worst(order: int, name: str, series: tuple[NDArray[np.float64], ...],
+                     check: Any) -> None:
+        """One limit over several estimates of the same quantity: the largest utilisation
+        and the earliest violation of any. ``check(v) -> (ratio, bad, bound)``."""
+        worst = np.zeros(7)
+        best: tuple[int, int, str, int | None, float, float] | None = None
+        for v in series:
+            ratio, bad, bound = check(v)
+            worst = np.maximum(worst, ratio.max(axis=0))
+            before = len(firsts)
+            record_joint(order, name, v, bad, bound)
+            if len(firsts) > before:
+                cand = firsts.pop()
+                if best is None or cand[0] < best[0]:
+                    best = cand
+        if best is not None:
+            firsts.append(best)
+        util[name] = tuple(float(u) for u in worst)
+
     # -- joint velocity (position dependent), exported and from differences of q -------------
     v_lo, v_up = fr3.velocity_limits(q)
-    v_worst = np.zeros(7)
-    best: tuple[int, int, str, int | None, float, float] | None = None
-    for v in (dq, _backward_diff(q, dt)):
+
+    def velocity(v: NDArray[np.float64]) -> tuple[Any, Any, Any]:
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(v >= 0.0,
                              np.where(v_up > 0.0, v / v_up, np.where(v > v_up, np.inf, 0.0)),
                              np.where(v_lo < 0.0, v / v_lo, np.where(v < v_lo, np.inf, 0.0)))
-        v_worst = np.maximum(v_worst, ratio.max(axis=0))
-        bad = (v > v_up) | (v < v_lo)
-        bound = np.where(v > v_up, v_up, v_lo)
-        before = len(firsts)
-        record_joint(1, "joint velocity", v, bad, bound)
-        if len(firsts) > before:
-            cand = firsts.pop()
-            if best is None or cand[0] < best[0]:
-                best = cand
-    if best is not None:
-        firsts.append(best)
-    util["joint velocity"] = tuple(float(v) for v in v_worst)
+        return ratio, (v > v_up) | (v < v_lo), np.where(v > v_up, v_up, v_lo)
 
-    # -- acceleration and jerk by 1 kHz backward differences --------------------------------
+    dq_from_q = _backward_diff(q, dt)
+    record_worst(1, "joint velocity", (dq, dq_from_q), velocity)
+
+    # -- acceleration and jerk by 1 kHz backward differences, of dq and of q ------------------
+    # (a robot commanded by positions sees the differences of q; both must hold)
+    # (those of q only where q defines them: from the third sample for the acceleration and the
+    # fourth for the jerk, nothing being known of the motion before the first)
     ddq = _backward_diff(dq, dt)
-    dddq = _backward_diff(ddq, dt)
-    for order, name, val, bmax in ((2, "joint acceleration", ddq, fr3.DDQ_MAX),
-                                   (3, "joint jerk", dddq, fr3.DDDQ_MAX)):
-        util[name] = tuple(float(u) for u in np.max(np.abs(val) / bmax, axis=0))
-        bad = np.abs(val) > bmax
-        record_joint(order, name, np.abs(val), bad, np.broadcast_to(bmax, val.shape))
+    ddq_from_q = _differences(q, 2, dt)
+    for order, name, series, bmax in (
+            (2, "joint acceleration", (ddq, ddq_from_q), fr3.DDQ_MAX),
+            (3, "joint jerk", (_backward_diff(ddq, dt), _differences(q, 3, dt)),
+             fr3.DDDQ_MAX)):
+        record_worst(order, name, tuple(np.abs(v) for v in series),
+                     lambda v, b=bmax: (v / b, v > b, np.broadcast_to(b, v.shape)))
 
     # -- Cartesian flange limits ---------------------------------------------------------------
     if cartesian:
@@ -287,6 +318,8 @@ def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
     violation = None
     if firsts:
         r, _, name, joint, value, bound = firsts[0]
-        violation = LimitViolation(name, joint, float(t[r]), value, bound)
+        violation = LimitViolation(name, joint, float(t[r]), value, bound,
+                                   margin=float(position_margin) if name == "joint position"
+                                   else 0.0)
     violated = tuple(dict.fromkeys(f[2] for f in sorted(firsts, key=lambda f: f[1])))
     return LimitReport(MappingProxyType(util), violation, violated, float(position_margin))

@@ -121,6 +121,37 @@ def test_acceleration_and_jerk_by_backward_differences():
     assert rep.utilisation["joint jerk"][2] == pytest.approx(12.0 / DT / 5000.0)
 
 
+def test_acceleration_and_jerk_of_q_are_checked_even_when_dq_is_smooth():
+    # a robot commanded by positions sees the differences of q: a 0.2 mrad step in q on
+    # joint 5 (dq says nothing moves) is 0.2 rad/s, 200 rad/s^2 and 2e5 rad/s^3 at 1 kHz
+    n = 101
+    t = np.arange(n) * DT
+    q = np.tile(MID, (n, 1))
+    q[50:, 4] += 2e-4
+    dq = np.zeros((n, 7))
+    rep = check_limits(t, q, dq)
+    v = rep.violation
+    assert v is not None and v.limit == "joint acceleration" and v.joint == 5
+    assert v.time_s == pytest.approx(t[50]) and v.value == pytest.approx(2e-4 / DT**2)
+    assert rep.violated == ("joint acceleration", "joint jerk")
+    assert rep.utilisation["joint acceleration"][4] == pytest.approx(2e-4 / DT**2 / 10.0)
+    assert rep.utilisation["joint jerk"][4] == pytest.approx(2 * 2e-4 / DT**3 / 5000.0)
+    assert rep.utilisation["joint velocity"][4] < 1.0  # 0.2 rad/s is fine
+
+
+def test_position_message_names_the_fr3_limit_and_the_margin():
+    n = 11
+    t = np.arange(n) * DT
+    dq = np.zeros((n, 7))
+    for joint, value, limit in ((3, fr3.Q_MAX[3] - 0.01, fr3.Q_MAX[3]),
+                                (3, fr3.Q_MIN[3] + 0.01, fr3.Q_MIN[3])):
+        q = np.tile(MID, (n, 1))
+        q[:, joint] = value
+        v = check_limits(t, q, dq).violation
+        assert v.limit == "joint position" and v.margin == 0.05
+        assert f"(the FR3 limit {limit:.6g} rad less a 0.05 rad margin)" in v.message
+
+
 def test_cartesian_acceleration_against_finite_differences_of_fk():
     # the arm leaning forward, joints 1 and 2 accelerating at 9.5 rad/s^2 (under 10) at the same
     # time: the flange, ~0.8 m out, accelerates beyond 9 m/s^2 although every joint limit holds
