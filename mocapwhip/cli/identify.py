@@ -73,6 +73,7 @@ def _check_writable(out: Path) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..errors import InputError
     from ..fitting.whip_id import check_identify_options, identify_whip
     from ..ingest.trial import read_trial
     from ..whip import load_whip, save_whip
@@ -82,9 +83,13 @@ def run(args: argparse.Namespace) -> int:
     free = [f for f in str(args.free).split(",") if f.strip()]
     link_weight = float(args.link_weight)
     check_identify_options(free=free, link_weight=link_weight)
+    seen: dict[Path, Path] = {}
     for p in args.trials:
         check_input_file(p)
         check_not_qtm_export(p)
+        first = seen.setdefault(p.resolve(), p)
+        if first is not p:  # counted twice, it would shrink the standard errors by sqrt(2)
+            raise InputError(f"given twice (also as {first}); give each trial once", path=p)
     sidecars = [p.with_suffix(".json") for p in args.trials]
     check_output_path(args.out, inputs=[*args.trials, *sidecars, args.whip])
     _check_writable(args.out)

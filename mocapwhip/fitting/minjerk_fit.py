@@ -801,8 +801,8 @@ def fit_path(t: ArrayLike, xz_raw: ArrayLike, *, xz_smooth: ArrayLike | None = N
                              "samples; pass noise_m")
         noise_m = max(noise_m, 1e-5)   # an exactly noiseless record: 10 um floor
     noise_m = float(noise_m)
-    if not noise_m > 0:
-        raise InputError(f"noise_m must be positive, got {noise_m}")
+    if not (noise_m > 0 and np.isfinite(noise_m)):
+        raise InputError(f"noise_m must be a positive, finite number (m), got {noise_m}")
     speed_window_s = 0.21
     movement = detect_movement(t, smooth, noise_m=noise_m, onset_fraction=onset_fraction,
                                merge_gap_s=merge_gap_s, pad_s=pad_s, speed_window_s=speed_window_s)

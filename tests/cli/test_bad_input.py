@@ -193,6 +193,8 @@ FIT_CASES = {
                        "tiny.parquet", "nosuch"),
     "nan noise": (["tiny.parquet", "--noise-m", "nan", "--out", "fit_out.json"],
                   "tiny.parquet", "noise_m"),
+    "infinite noise": (["tiny.parquet", "--noise-m", "inf", "--out", "fit_out.json"],
+                       "tiny.parquet", "finite"),
     "nan bic threshold": (["tiny.parquet", "--bic-threshold", "nan", "--out", "fit_out.json"],
                           "tiny.parquet", "bic_threshold"),
     "trial of 3 frames": (["short.parquet", "--out", "fit_out.json"], "short.parquet",

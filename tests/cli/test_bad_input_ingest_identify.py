@@ -277,6 +277,10 @@ def test_identify_bad_trial_inputs(files: dict[str, Path], tmp_path: Path,
                            (files["png"].with_suffix(".parquet"), "file not found")):
         assert main(["identify", str(files["pq"]), str(trial), "--out", str(out)]) == 2
         _one_error(capsys, f"error: {trial}: {problem}")
+    # the same trial twice (also under another spelling) would count its samples twice
+    again = files["pq"].parent / ".." / files["pq"].parent.name / files["pq"].name
+    assert main(["identify", str(files["pq"]), str(again), "--out", str(out)]) == 2
+    _one_error(capsys, f"error: {again}: given twice (also as {files['pq']})")
     files["png"].rename(files["png"].with_suffix(".parquet"))
     bad = files["png"].with_suffix(".parquet")
     assert main(["identify", str(bad), "--out", str(out)]) == 2
