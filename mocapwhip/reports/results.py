@@ -137,6 +137,9 @@ def load_fit(path: str | Path) -> HandleFitRecord:
             rmse_m=_float_or_nan(block.get("rmse_m")), r2=_float_or_nan(block.get("r2")),
             bic=_float_or_nan(block.get("bic")))
     model = str(d["model"]).replace("-", "_")
+    from ..fitting.minjerk_fit import read_fit
+
+    read_fit(path)  # the checks every other command applies (e.g. a negative duration)
     return HandleFitRecord(model=model, t0=_float_or_nan(d.get("t0", 0.0)),
                            models=MappingProxyType(models), path=path)
 
@@ -455,11 +458,16 @@ def load_results(results_dir: str | Path) -> SessionResults:
     problems: list[str] = []
 
     session: Mapping[str, Any] = {}
+    session_error: InputError | None = None
     if (root / "session.json").exists():
         try:
             s = read_json(root / "session.json")
-            session = s if isinstance(s, Mapping) else {}
+            if not isinstance(s, Mapping):
+                raise InputError(f"not a session summary (a JSON {type(s).__name__}, not an "
+                                 "object)", path=root / "session.json")
+            session = s
         except InputError as exc:
+            session_error = exc
             problems.append(f"session.json unreadable: {exc}")
     else:
         problems.append("no session.json (session summary of `mocapwhip analyze`)")
@@ -470,6 +478,13 @@ def load_results(results_dir: str | Path) -> SessionResults:
             whip = load_whip_record(root / "whip.json")
         except InputError as exc:
             problems.append(f"whip.json unreadable: {exc}")
+        else:
+            from ..whip import load_whip
+
+            try:  # shown as it is, but flagged when the engine would refuse it
+                load_whip(root / "whip.json")
+            except InputError as exc:
+                problems.append(f"whip.json invalid: {exc}")
     else:
         problems.append("no whip.json (identified whip parameters)")
 
@@ -513,6 +528,8 @@ def load_results(results_dir: str | Path) -> SessionResults:
         trials.append(TrialResults(name=name, trial=trial, fit=fit, sim=sim, robot=robot,
                                    target=target, target_source=source, problems=tuple(tp)))
     if not trials and whip is None and hitmap is None and not session:
+        if session_error is not None:  # the one part there is cannot be read: say so
+            raise session_error
         raise InputError("holds no results (no ingest/, fits/, sims/, robot/, whip.json, "
                          "hitmap/ or session.json)", path=root)
     if not trials:

@@ -226,10 +226,15 @@ def _min_distance(tr: TrialResults) -> float:
 
 
 def _model_distance(tr: TrialResults) -> float:
+    """Closest approach of the simulated tip, between samples too (as ``analyze`` reports it)."""
+    from ..pipeline import closest_approach
+
     if tr.sim is None or tr.target is None or tr.sim.t.size == 0:
         return math.nan
-    d = np.hypot(tr.sim.tip[:, 0] - tr.target[0], tr.sim.tip[:, 1] - tr.target[1])
-    return float(np.nanmin(d)) if np.isfinite(d).any() else math.nan
+    ok = np.isfinite(tr.sim.t) & np.all(np.isfinite(tr.sim.tip), axis=1)
+    if ok.sum() < 2:
+        return math.nan
+    return closest_approach(tr.sim.t[ok], tr.sim.tip[ok], tr.target)[0]
 
 
 def robot_status(robot: RobotRecord | None, session_status: Any = None) -> str:

@@ -62,3 +62,32 @@ def test_missing_or_empty_folder_is_an_input_error(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(InputError, match="holds no results"):
         load_results(tmp_path / "empty")
+
+
+def test_a_session_json_alone_that_cannot_be_read_is_named(tmp_path):
+    for text, problem in (("{", "not valid JSON"), ("[]", "not a session summary (a JSON list")):
+        root = tmp_path / f"s{len(text)}"
+        root.mkdir()
+        (root / "session.json").write_text(text)
+        with pytest.raises(InputError, match="session.json") as info:
+            load_results(root)
+        assert problem in str(info.value) and "holds no results" not in str(info.value)
+
+
+def test_parts_the_engine_would_refuse_are_flagged(tmp_path, rng):
+    import json
+
+    root = tmp_path / "r"
+    build_results(root, rng, parts=("ingest", "fits", "whip"))
+    whip = json.loads((root / "whip.json").read_text())
+    whip["stiffness"] = -0.1
+    (root / "whip.json").write_text(json.dumps(whip))
+    fit = json.loads((root / "fits" / "strike01.json").read_text())
+    fit["strike"]["params"]["t_f"] = -1.0
+    (root / "fits" / "strike01.json").write_text(json.dumps(fit))
+    res = load_results(root)
+    assert res.whip is not None and res.whip.params["stiffness"] == -0.1  # still shown
+    assert any(m.startswith("whip.json invalid:") and "stiffness" in m for m in res.problems)
+    s = {t.name: t for t in res.trials}["strike01"]
+    assert s.fit is None and any("fit unreadable" in m for m in s.problems)
+    assert {t.name: t for t in res.trials}["prep01"].fit is not None

@@ -42,8 +42,15 @@ def test_model_distance_from_the_simulated_tip(results_dir):
     tr = _by_name(res)["strike01"]
     s = summarize_trial(tr)
     sim = sim_frame(truth["strike01"])
-    expect = np.hypot(sim["tip_x"] - tr.target[0], sim["tip_z"] - tr.target[1]).min()
-    assert abs(s.model_min_tip_distance_m - expect) < 1e-12
+    at_samples = np.hypot(sim["tip_x"] - tr.target[0], sim["tip_z"] - tr.target[1]).min()
+    # between samples too, as analyze reports it: the straight segments sampled densely
+    w = np.linspace(0.0, 1.0, 2001)[None, :]
+    x, z = sim["tip_x"].to_numpy(), sim["tip_z"].to_numpy()
+    xs = x[:-1, None] + w * np.diff(x)[:, None]
+    zs = z[:-1, None] + w * np.diff(z)[:, None]
+    dense = np.hypot(xs - tr.target[0], zs - tr.target[1]).min()
+    assert s.model_min_tip_distance_m <= at_samples
+    assert abs(s.model_min_tip_distance_m - dense) < 1e-6
     # the simulation's own tip path, not the recorded one (which passes 4 mm from the target)
     assert abs(s.model_min_tip_distance_m - s.min_tip_distance_m) > 1e-3
 
