@@ -179,6 +179,17 @@ def load_sim(path: str | Path) -> SimRecord:
     qcols = sorted((c for c in df.columns if c.startswith("q") and c[1:].isdigit()),
                    key=lambda c: int(c[1:]))
     n = len(df)
+    try:
+        values = df[need + qcols].to_numpy(float)
+    except ValueError:
+        raise InputError("not a SIM.csv: non-numeric values", path=path) from None
+    bad = ~np.isfinite(values)
+    if bad.any():  # a simulation writes every value; a gap would break the drawn whip
+        row, col = np.argwhere(bad)[0]
+        raise InputError(f"{(need + qcols)[col]} is not a finite number at data row {row + 1}",
+                         path=path)
+    if n >= 2 and not np.all(np.diff(values[:, 0]) > 0):
+        raise InputError("the times t are not strictly increasing", path=path)
     lam = (df[["lambda_x", "lambda_z"]].to_numpy(float)
            if {"lambda_x", "lambda_z"} <= set(df.columns) else np.full((n, 2), np.nan))
     return SimRecord(t=df["t"].to_numpy(float), handle=df[["handle_x", "handle_z"]].to_numpy(float),

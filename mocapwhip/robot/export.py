@@ -52,6 +52,9 @@ __all__ = ["CSV_COLUMNS", "LoadedHandle", "ExportResult", "write_robot_csv", "re
            "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for",
            "check_robot_outputs"]
 
+#: Largest |t0| (s) of a FIT.json: a movement onset on the trial's own clock. Beyond it a
+#: double cannot resolve the 1 kHz samples to the nanosecond.
+MAX_T0_S = 1e6
 CSV_COLUMNS = ("t",) + tuple(f"q{i}" for i in range(1, 8)) + tuple(f"dq{i}" for i in range(1, 8))
 
 
@@ -285,10 +288,16 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
             raise InputError(f"model must be 'strike' or 'prepare_strike', got {doc['model']!r}",
                              path=path)
         params = _params_of(doc.get(model), model, path)
+        raw_t0 = doc.get("t0", 0.0)
+        if (isinstance(raw_t0, bool) or not isinstance(raw_t0, (int, float))
+                or not abs(raw_t0) <= MAX_T0_S):
+            # beyond ~1e6 s a double no longer resolves the 1 kHz samples to the nanosecond
+            got = (f"{raw_t0:g}" if isinstance(raw_t0, (int, float))
+                   and not isinstance(raw_t0, bool) else repr(raw_t0))
+            raise InputError(f"t0 must be a number of seconds within +-{MAX_T0_S:g}, got {got}",
+                             path=path)
+        t0 = float(raw_t0)
         try:
-            t0 = float(doc.get("t0", 0.0))
-            if not math.isfinite(t0):
-                raise ValueError(f"t0 must be a finite number of seconds, got {t0}")
             hp = path_from_params(model, params, t0=t0)
         except (TypeError, ValueError) as exc:
             raise InputError(f"bad {model} parameters: {exc}", path=path) from None

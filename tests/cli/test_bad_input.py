@@ -89,6 +89,9 @@ def inputs(tmp_path: Path, rng: np.random.Generator) -> dict[str, Path]:
         "x_i": 0.0, "z_i": 0.0, "x_f": 0.05, "z_f": 0.0, "t_f": 0.8}}}))
     put("fit_t0_nan.json", '{"model": "strike", "t0": NaN, "strike": {"params": {"x_i": 0, '
         '"z_i": 0, "x_f": 0.05, "z_f": 0, "t_f": 0.8}}}')
+    for name, t0 in (("fit_t0_null.json", "null"), ("fit_t0_huge.json", "1e12")):
+        put(name, '{"model": "strike", "t0": ' + t0 + ', "strike": {"params": {"x_i": 0, '
+            '"z_i": 0, "x_f": 0.05, "z_f": 0, "t_f": 0.8}}}')
     put("result_target_nan.json", '{"strategy": "strike", "target": [NaN, -0.5], "params": '
         '{"x_i": 0, "z_i": 0, "x_f": 0.05, "z_f": 0, "t_f": 0.8}}')
     put("result_target_text.json", '{"strategy": "strike", "target": "there", "params": '
@@ -230,6 +233,10 @@ RETARGET_CASES = {
     "bad model": (["bad_model.json", "--out", "robot.csv"], "bad_model.json", "banana"),
     "nan parameter": (["fit_nan.json", "--out", "robot.csv"], "fit_nan.json", "x_f"),
     "nan t0": (["fit_t0_nan.json", "--out", "robot.csv"], "fit_t0_nan.json", "t0"),
+    "null t0": (["fit_t0_null.json", "--out", "robot.csv"], "fit_t0_null.json",
+                "t0 must be a number of seconds within +-1e+06, got None"),
+    "t0 beyond the clock's resolution": (["fit_t0_huge.json", "--out", "robot.csv"],
+                                         "fit_t0_huge.json", "within +-1e+06, got 1e+12"),
     "nan stored target": (["result_target_nan.json", "--out", "robot.csv"],
                           "result_target_nan.json", "target"),
     "text stored target": (["result_target_text.json", "--out", "robot.csv"],

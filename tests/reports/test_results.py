@@ -91,3 +91,27 @@ def test_parts_the_engine_would_refuse_are_flagged(tmp_path, rng):
     s = {t.name: t for t in res.trials}["strike01"]
     assert s.fit is None and any("fit unreadable" in m for m in s.problems)
     assert {t.name: t for t in res.trials}["prep01"].fit is not None
+
+
+def test_a_sim_csv_with_a_gap_or_going_back_in_time_is_refused(tmp_path, rng):
+    import pandas as pd
+
+    from mocapwhip.reports.results import load_sim
+
+    root = tmp_path / "r"
+    build_results(root, rng, parts=("ingest", "fits", "sims"))
+    path = root / "sims" / "strike01.csv"
+    good = pd.read_csv(path)
+    assert load_sim(path).tip.shape == (len(good), 2)
+    gap = good.copy()
+    gap.loc[7, "tip_x"] = np.nan
+    gap.to_csv(path, index=False)
+    with pytest.raises(InputError, match="tip_x is not a finite number at data row 8"):
+        load_sim(path)
+    back = good.iloc[::-1]
+    back.to_csv(path, index=False)
+    with pytest.raises(InputError, match="not strictly increasing"):
+        load_sim(path)
+    res = load_results(root)
+    s = {t.name: t for t in res.trials}["strike01"]
+    assert s.sim is None and any("simulation unreadable" in m for m in s.problems)
