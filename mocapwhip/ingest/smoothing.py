@@ -63,8 +63,11 @@ __all__ = [
 #: Prior standard deviation of velocity (m/s) and acceleration (m/s^2) at a segment start.
 PRIOR_VELOCITY_STD = 10.0
 PRIOR_ACCELERATION_STD = 1000.0
-#: Floors of the estimated noise levels: measurement (m) and jerk (m/s^3).
-MIN_MEASUREMENT_STD = 1e-5
+#: Floors of the estimated noise levels: measurement (m) and jerk (m/s^3). Real QTM exports
+#: can show a few hundredths of a millimetre between frames and still jump by millimetres where
+#: the reconstruction switches cameras; trusting so small an estimate, the smoother interpolates
+#: the jumps and rings around them (see docs/ingest.md), so it is floored at 0.1 mm.
+MIN_MEASUREMENT_STD = 1e-4
 MIN_JERK_STD = 1.0
 #: Used when a series has too few consecutive samples to estimate from (m, m/s^3).
 DEFAULT_MEASUREMENT_STD = 1e-3

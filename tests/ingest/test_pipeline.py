@@ -165,6 +165,20 @@ def test_real_exports_ingest(shared_qtm: Path, tmp_path: Path) -> None:
     assert md["gaps"]["thumb_tip"]["frames_missing"] == 493
     assert md["source"]["sha256"] == \
         "75ea91c0dd0ad54b6ef8860f240ff6a2175a6e2c0db248fc8861cf0c4b640141"
+    # velocities are the motion's, not the noise's: no marker's peak smoothed speed is far
+    # above its largest speed over 10 raw frames (15.6 times with a 10 um noise floor, at a
+    # hip marker whose reconstruction jumps by 2.5 mm; see docs/ingest.md)
+    worst = 0.0
+    for _src, pq, _js in s.written:
+        tr = read_trial(pq)
+        df = tr.to_frame()
+        for m in tr.markers:
+            raw = df[[f"{m}/raw_{c}" for c in "xyz"]].to_numpy()
+            speed = np.linalg.norm(df[[f"{m}/v{c}" for c in "xyz"]].to_numpy(), axis=1)
+            moved = np.linalg.norm(raw[10:] - raw[:-10], axis=1) * tr.frequency_hz / 10
+            if np.isfinite(moved).sum() >= 10 and np.isfinite(speed).any():
+                worst = max(worst, np.nanmax(speed) / max(np.nanmax(moved), 1e-6))
+    assert 1.0 < worst < 2.5
 
 
 def test_bad_options(tmp_path: Path, rng: np.random.Generator) -> None:

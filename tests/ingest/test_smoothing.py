@@ -252,3 +252,24 @@ def test_kernel_without_a_cache_location(rng: np.random.Generator,
                         cached(fn))
     res = kalman_rts(z, DT, measurement_std=0.001, jerk_std=50.0, max_gap_frames=20)
     np.testing.assert_array_equal(res.position, ref.position)
+
+
+def test_measurement_noise_floor_keeps_reconstruction_jumps_from_ringing(
+        rng: np.random.Generator) -> None:
+    # 0.02 mm of white noise, and three jumps of 2.5 mm lasting 0.1 s (a reconstruction that
+    # switches cameras): trusting the white noise, the smoother would interpolate the jumps
+    # and ring around them (max speed error 0.14 m/s with a 10 um floor); at the 0.1 mm floor
+    # the error stays near what the jumps themselves imply
+    import mocapwhip.ingest.smoothing as sm
+
+    t = np.arange(1000) * DT
+    truth = np.stack([0.3 * np.sin(0.5 * t), 0.2 * np.cos(0.3 * t), 0.05 * t], axis=1)[:, None]
+    v_true = np.stack([0.15 * np.cos(0.5 * t), -0.06 * np.sin(0.3 * t), 0.05 + 0 * t], axis=1)
+    z = truth + rng.normal(0.0, 2e-5, truth.shape)
+    for a in (150, 420, 700):
+        z[a:a + 10, 0, 2] += 2.5e-3
+    r, j = estimate_noise(z, DT)
+    assert sm.MIN_MEASUREMENT_STD == 1e-4 and r[0] == pytest.approx(1e-4)
+    res = kalman_rts(z, DT, measurement_std=r, jerk_std=j, max_gap_frames=20)
+    err = np.linalg.norm(res.velocity[:, 0] - v_true, axis=1)
+    assert err.max() < 0.07 and np.sqrt(np.mean(err**2)) < 0.011
