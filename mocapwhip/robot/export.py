@@ -41,6 +41,7 @@ from .retarget import (
     DEFAULT_ANCHOR,
     DEFAULT_TOOL_OFFSET_M,
     DEFAULT_TOOL_PITCH_RAD,
+    UNFIXABLE_LIMITS,
     HandlePath,
     RobotTrajectory,
     SampledHandlePath,
@@ -383,6 +384,10 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
         if exc.path is not None:
             raise
         raise InputError(exc.problem, path=input_path) from None
+    v = traj.limits.violation
+    if (slow_down_to_limits and v is not None and not allow_limit_violations
+            and traj.time_scale > 1.0 and v.limit not in UNFIXABLE_LIMITS):
+        raise v.error(slowed_down=traj.time_scale)  # the slow-down reached its largest scale
     if target is None:
         target = loaded.target
     if target is not None and (traj.limits.passed or allow_limit_violations):

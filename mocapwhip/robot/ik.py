@@ -43,7 +43,7 @@ from . import fr3
 __all__ = [
     "SHOULDER", "UPPER_ARM", "FOREARM",
     "planar_fk", "planar_ik", "planar_rates", "planar_to_full", "full_to_planar",
-    "IKResult", "ik_dls",
+    "IKResult", "ik_dls", "OutOfReachError",
 ]
 
 #: Joint 2's axis position in the x-z plane (m).
@@ -54,6 +54,16 @@ UPPER_ARM = np.array([fr3.DH_A[3], fr3.DH_D[2]])
 FOREARM = np.array([fr3.DH_A[4], fr3.DH_D[4]])
 for _a in (SHOULDER, UPPER_ARM, FOREARM):
     _a.setflags(write=False)
+
+
+class OutOfReachError(ValueError):
+    """A tool point the arm cannot reach: ``index`` of the first such sample and its ``point``
+    (x, z) in m."""
+
+    def __init__(self, message: str, *, index: int, point: tuple[float, float]):
+        super().__init__(message)
+        self.index = index
+        self.point = point
 
 
 def _hand(tool_offset: float) -> NDArray[np.float64]:
@@ -124,8 +134,9 @@ def planar_ik(points: ArrayLike, *, pitch: float, tool_offset: float = 0.0) -> N
 
     Raises
     ------
-    ValueError
-        If a point is out of the arm's reach at that pitch (names the first such sample).
+    OutOfReachError
+        (a ``ValueError``) If a point is out of the arm's reach at that pitch (names the first
+        such sample).
     """
     p = np.atleast_2d(np.asarray(points, dtype=float))
     if p.ndim != 2 or p.shape[1] != 2:
@@ -142,8 +153,10 @@ def planar_ik(points: ArrayLike, *, pitch: float, tool_offset: float = 0.0) -> N
     bad = np.flatnonzero(np.abs(c) > 1.0)
     if bad.size:
         i = int(bad[0])
-        raise ValueError(f"point {i} ({p[i, 0]:.4f}, {p[i, 1]:.4f}) m is out of reach at tool "
-                         f"pitch {pitch:.4f} rad (wrist {np.sqrt(d2[i]):.4f} m from the shoulder)")
+        raise OutOfReachError(
+            f"point {i} ({p[i, 0]:.4f}, {p[i, 1]:.4f}) m is out of reach at tool pitch "
+            f"{pitch:.4f} rad (wrist {np.sqrt(d2[i]):.4f} m from the shoulder)", index=i,
+            point=(float(p[i, 0]), float(p[i, 1])))
     gamma = np.arctan2(B, A) + np.arccos(c)
     u = UPPER_ARM + _rot(gamma, FOREARM)                               # (n, 2)
     # R(q2) u = w  <=>  angle(u) - q2 = angle(w), angles measured from x towards z

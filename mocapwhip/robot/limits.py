@@ -101,10 +101,17 @@ class LimitViolation:
             text += f" (the FR3 limit {limit:.6g} {unit} less a {self.margin:g} {unit} margin)"
         return text
 
-    def error(self) -> RobotLimitError:
-        """The :class:`~mocapwhip.errors.RobotLimitError` describing this violation."""
+    def error(self, *, slowed_down: float | None = None) -> RobotLimitError:
+        """The :class:`~mocapwhip.errors.RobotLimitError` describing this violation.
+
+        ``slowed_down``: the time scale the strategy was already slowed down by, when the
+        slow-down stopped at its largest value with this limit still violated.
+        """
         if self.limit in ("joint position", "start at rest", "end at rest"):
             hint = "move the anchor (--anchor) or scale the path down (--scale)"
+        elif slowed_down is not None:
+            hint = (f"even slowed down {slowed_down:g} times, the most --slow-down-to-limits "
+                    "does; move the anchor (--anchor) or scale the path down (--scale)")
         else:
             hint = "slow the strategy down (--slow-down-to-limits) or move the anchor"
         return RobotLimitError(f"{self.message}; {hint}", limit=self.limit, joint=self.joint,

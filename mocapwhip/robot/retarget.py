@@ -451,9 +451,12 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
     if planar:
         try:
             q3 = ik.planar_ik(pos[:, [0, 2]], pitch=tool_pitch, tool_offset=tool_offset)
-        except ValueError as exc:
-            raise InputError(f"handle path: {exc}; move the anchor (--anchor) or scale the path "
-                             "down (--scale)") from None
+        except ik.OutOfReachError as exc:
+            x, z = exc.point
+            raise InputError(f"handle path out of reach at t = {ts[exc.index]:.3f} s of the "
+                             f"export: the tool point ({x:.4f}, {z:.4f}) m is out of reach at "
+                             f"tool pitch {tool_pitch:.4f} rad; move the anchor (--anchor) or "
+                             "scale the path down (--scale)") from None
         dq3, ddq3 = ik.planar_rates(q3, vel[:, [0, 2]], acc[:, [0, 2]])
         q[n_lead:] = ik.planar_to_full(q3, q7)
         dq[n_lead:] = ik.planar_to_full(dq3, 0.0)
@@ -486,11 +489,12 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
 
 
 #: Limits that slowing the strategy down cannot fix.
-_UNFIXABLE = ("joint position", "start at rest", "end at rest")
+#: Limits that slowing the strategy down cannot fix.
+UNFIXABLE_LIMITS = ("joint position", "start at rest", "end at rest")
 
 
 def _unfixable(report: LimitReport) -> bool:
-    return any(name in _UNFIXABLE for name in report.violated)
+    return any(name in UNFIXABLE_LIMITS for name in report.violated)
 
 
 def retarget_within_limits(handle: HandlePath, /, *, slow_down: bool = False,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -222,6 +223,15 @@ def test_cli_exit_codes(tmp_path, capsys):
     assert json.loads(out4.with_suffix(".json").read_text())["time_scale"] > 1.0
     capsys.readouterr()
 
+    # a strike no slow-down of at most 20 times can fix: the message says the cap was reached
+    flash = _result_json(tmp_path / "FLASH.json", dict(FAST, t_f=0.01))
+    out5 = tmp_path / "ROBOT_FLASH.csv"
+    assert main(["retarget", str(flash), "--out", str(out5), "--slow-down-to-limits"]) == 3
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("error: robot limit: joint ")
+    assert "even slowed down 20 times, the most --slow-down-to-limits does" in err
+    assert not out5.exists() and not out5.with_suffix(".json").exists()
+
 
 def test_cli_bad_input(tmp_path, capsys):
     bad = _write(tmp_path / "BAD.json", "{not json")
@@ -234,6 +244,8 @@ def test_cli_bad_input(tmp_path, capsys):
     assert main(["retarget", str(far), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert "out of reach" in err and str(far) in err and err.count("\n") == 0
+    assert re.search(r"handle path out of reach at t = \d+\.\d{3} s of the export: the tool "
+                     r"point \(-?\d+\.\d{4}, -?\d+\.\d{4}\) m is out of reach", err), err
     assert main(["retarget", str(_fit_json(tmp_path / "F.json")), "--out", str(out),
                  "--scale", "-1"]) == 2
     assert "scale" in capsys.readouterr().err
