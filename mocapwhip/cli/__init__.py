@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -35,6 +36,7 @@ SUBCOMMANDS = (
 EXIT_OK = 0
 EXIT_INPUT = 2
 EXIT_ROBOT_LIMIT = 3
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
 
 
 class _Parser(argparse.ArgumentParser):
@@ -88,6 +90,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_ROBOT_LIMIT
         print(f"error: robot limit: {exc}", file=sys.stderr)
         return EXIT_ROBOT_LIMIT
+    except BrokenPipeError:
+        # stdout closed early (e.g. `| head`): the work is done, only the printing stopped;
+        # the shell's status for a pipe closed under a writer, no error line
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return EXIT_BROKEN_PIPE
     except OSError as exc:  # an unreadable or unwritable file that no reader caught
         if args.debug:
             traceback.print_exc()

@@ -57,3 +57,15 @@ def test_usage_errors_are_one_line(capsys):
         main(["no-such-command"])
     assert info.value.code == 2
     assert capsys.readouterr().err.startswith("error: argument COMMAND: invalid choice")
+
+
+def test_a_closed_stdout_is_not_an_input_error(monkeypatch, capsys):
+    import mocapwhip.cli.inspect as inspect_cli
+
+    def closed(args):
+        raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+    monkeypatch.setattr(inspect_cli, "run", closed)
+    monkeypatch.setattr("os.dup2", lambda *a: None)  # keep pytest's own stdout
+    assert main(["inspect", "x.tsv"]) == 141
+    assert capsys.readouterr().err == ""
