@@ -290,11 +290,9 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
                              path=path)
         params = _params_of(doc.get(model), model, path)
         raw_t0 = doc.get("t0", 0.0)
-        if (isinstance(raw_t0, bool) or not isinstance(raw_t0, (int, float))
-                or not abs(raw_t0) <= MAX_T0_S):
-            # beyond ~1e6 s a double no longer resolves the 1 kHz samples to the nanosecond
-            got = (f"{raw_t0:g}" if isinstance(raw_t0, (int, float))
-                   and not isinstance(raw_t0, bool) else repr(raw_t0))
+        number = isinstance(raw_t0, (int, float)) and not isinstance(raw_t0, bool)
+        if not (number and abs(raw_t0) <= MAX_T0_S):  # NaN fails the comparison too
+            got = f"{raw_t0:g}" if number else repr(raw_t0)
             raise InputError(f"t0 must be a number of seconds within +-{MAX_T0_S:g}, got {got}",
                              path=path)
         t0 = float(raw_t0)
