@@ -1,7 +1,8 @@
 """ROBOT.csv / ROBOT.json: the FR3 trajectory on disk, and the whole retarget step from a file.
 
 ROBOT.csv
-    Columns ``t, q1..q7, dq1..dq7`` (s, rad, rad/s), one row per 1 kHz sample from ``t = 0``
+    Columns ``t, q1..q7, dq1..dq7, tau1..tau7`` (s, rad, rad/s, N·m: the joint torques of the
+    arm's inverse dynamics under the tool and the whip), one row per 1 kHz sample from ``t = 0``
     (``t = k / 1000``, the double nearest to it), starting and ending at rest. Numbers are
     written as Python's ``repr`` (the shortest text that reads back as the same double, at most
     17 significant digits), so the file round-trips exactly: rounded to 6 decimals, the rounding
@@ -12,8 +13,10 @@ ROBOT.json
     ``utilisation`` (limit -> per-joint ``max |value| / bound``), ``limits_passed``,
     ``first_violation``, ``target``, ``predicted_min_tip_distance_m`` and ``target_hit`` (when a
     target was given; the whip re-simulated under the executed handle path), with
-    ``human_timing_min_tip_distance_m`` for comparison when the strategy was slowed down, and
-    the source.
+    ``human_timing_min_tip_distance_m`` for comparison when the strategy was slowed down,
+    ``client`` (whose joint velocity ceilings were checked), ``torque`` (per joint the peak
+    ``|tau|`` and ``|dtau/dt|``, their limits and utilisation, and the load model: tool mass,
+    whip, whether its simulated force was included) and the source.
 
 Both files are written atomically. An export that violates a limit is refused with
 :class:`~mocapwhip.errors.RobotLimitError` before anything is written (unless
@@ -31,12 +34,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+import dataclasses
+
 from .._io import atomic_path, to_jsonable, write_text
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, path_from_params
 from ..paths import (check_input_file, check_not_qtm_export, check_output_path,
                           output_errors, read_json_input)
-from . import fr3
+from . import fr3, inertia
 from .retarget import (
     DEFAULT_ANCHOR,
     DEFAULT_TOOL_OFFSET_M,
@@ -47,16 +52,21 @@ from .retarget import (
     SampledHandlePath,
     predict_tip_distance,
     retarget_within_limits,
+    seed_whip,
 )
 
-__all__ = ["CSV_COLUMNS", "LoadedHandle", "ExportResult", "write_robot_csv", "read_robot_csv",
+__all__ = ["CSV_COLUMNS", "CSV_COLUMNS_WITHOUT_TORQUES", "RobotSamples", "LoadedHandle", "ExportResult", "write_robot_csv", "read_robot_csv",
            "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for",
            "check_robot_outputs"]
 
 #: Largest |t0| (s) of a FIT.json: a movement onset on the trial's own clock. Beyond it a
 #: double cannot resolve the 1 kHz samples to the nanosecond.
 MAX_T0_S = 1e6
-CSV_COLUMNS = ("t",) + tuple(f"q{i}" for i in range(1, 8)) + tuple(f"dq{i}" for i in range(1, 8))
+#: ROBOT.csv's columns before the joint torques were added; :func:`read_robot_csv` still reads
+#: such files.
+CSV_COLUMNS_WITHOUT_TORQUES = (("t",) + tuple(f"q{i}" for i in range(1, 8))
+                               + tuple(f"dq{i}" for i in range(1, 8)))
+CSV_COLUMNS = CSV_COLUMNS_WITHOUT_TORQUES + tuple(f"tau{i}" for i in range(1, 8))
 
 
 def json_path_for(csv_path: str | Path) -> Path:
@@ -65,28 +75,73 @@ def json_path_for(csv_path: str | Path) -> Path:
 
 
 def write_robot_csv(traj: RobotTrajectory, path: str | Path) -> Path:
-    """Write ROBOT.csv (``t, q1..q7, dq1..dq7``, full precision) atomically."""
+    """Write ROBOT.csv (``t, q1..q7, dq1..dq7, tau1..tau7``, full precision) atomically.
+
+    A trajectory without torques (``traj.torques is None``) is written without the ``tau``
+    columns."""
     with output_errors(path):
         return write_text(path, _robot_csv_text(traj))
 
 
 def _robot_csv_text(traj: RobotTrajectory) -> str:
-    data = np.column_stack([traj.t, traj.q, traj.dq]).tolist()
-    lines = [",".join(CSV_COLUMNS)]
+    cols = [traj.t, traj.q, traj.dq]
+    names = CSV_COLUMNS_WITHOUT_TORQUES
+    if traj.torques is not None:
+        cols.append(traj.torques.tau)
+        names = CSV_COLUMNS
+    data = np.column_stack(cols).tolist()
+    lines = [",".join(names)]
     lines.extend(",".join(map(repr, row)) for row in data)
     return "\n".join(lines) + "\n"
 
 
-def read_robot_csv(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                NDArray[np.float64]]:
-    """Read ROBOT.csv; returns ``t`` (n,) s, ``q`` (n, 7) rad, ``dq`` (n, 7) rad/s."""
+@dataclass(frozen=True)
+class RobotSamples:
+    """A ROBOT.csv read back (read-only arrays).
+
+    Attributes
+    ----------
+    t
+        (n,) times (s).
+    q, dq
+        (n, 7) joint positions (rad) and velocities (rad/s).
+    tau
+        (n, 7) joint torques (N·m), or ``None`` for a file written before ROBOT.csv had them.
+
+    ``t, q, dq = read_robot_csv(path)`` unpacks the first three, as the reader returned before
+    the torques were added.
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    tau: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("t", "q", "dq", "tau"):
+            val = getattr(self, name)
+            if val is not None:
+                arr = np.array(val, dtype=float)
+                arr.setflags(write=False)
+                object.__setattr__(self, name, arr)
+
+    def __iter__(self) -> Any:
+        return iter((self.t, self.q, self.dq))
+
+
+def read_robot_csv(path: str | Path) -> RobotSamples:
+    """Read ROBOT.csv: ``t`` (n,) s, ``q`` (n, 7) rad, ``dq`` (n, 7) rad/s, ``tau`` (n, 7) N·m.
+
+    Files without the ``tau1..tau7`` columns (written before the joint torques were exported)
+    are read too; their ``tau`` is ``None``.
+    """
     path = check_input_file(path)
     try:
         with open(path, encoding="utf-8") as fh:
-            header = fh.readline().strip().split(",")
-            if tuple(header) != CSV_COLUMNS:
-                raise InputError(f"expected the columns {','.join(CSV_COLUMNS)}", path=path,
-                                 line=1)
+            header = tuple(fh.readline().strip().split(","))
+            if header not in (CSV_COLUMNS, CSV_COLUMNS_WITHOUT_TORQUES):
+                raise InputError(f"expected the columns {','.join(CSV_COLUMNS)} (or without "
+                                 "tau1..tau7)", path=path, line=1)
             data = np.loadtxt(fh, delimiter=",", ndmin=2)
     except FileNotFoundError:
         raise InputError("file not found", path=path) from None
@@ -98,9 +153,38 @@ def read_robot_csv(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.fl
         raise InputError(f"not a ROBOT.csv ({exc})", path=path) from None
     except OSError as exc:
         raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
-    if data.shape[1] != 15:
-        raise InputError(f"expected 15 columns, found {data.shape[1]}", path=path)
-    return data[:, 0], data[:, 1:8], data[:, 8:15]
+    if data.shape[1] != len(header):
+        raise InputError(f"expected {len(header)} columns as the header names, found "
+                         f"{data.shape[1]}", path=path)
+    return RobotSamples(data[:, 0], data[:, 1:8], data[:, 8:15],
+                        data[:, 15:22] if len(header) == len(CSV_COLUMNS) else None)
+
+
+def _torque_block(traj: RobotTrajectory, source: dict[str, Any]) -> dict[str, Any] | None:
+    tp = traj.torques
+    if tp is None:
+        return None
+    util = traj.limits.utilisation
+    whip = None
+    if tp.whip is not None:
+        whip = {"source": source.get("whip", "default: the seed's whip"),
+                "params": dataclasses.asdict(tp.whip), "mass_kg": float(tp.whip.total_mass)}
+    return {
+        "model": "rigid-body inverse dynamics (recursive Newton-Euler) of the FR3 arm, gravity "
+                 f"{inertia.GRAVITY_M_S2} m/s^2, franka_description's FR3 inertial parameters",
+        "peak_abs_tau_nm": np.max(np.abs(tp.tau), axis=0).tolist(),
+        "peak_abs_dtau_nm_s": np.max(np.abs(tp.dtau), axis=0).tolist(),
+        "tau_max_nm": fr3.TAU_MAX.tolist(),
+        "dtau_max_nm_s": fr3.DTAU_MAX.tolist(),
+        "utilisation": {k: list(util[k]) for k in ("joint torque", "joint torque rate")
+                        if k in util},
+        "load": {"tool_mass_kg": tp.tool_mass_kg, "tool_offset_m": traj.tool_offset_m,
+                 "whip": whip, "whip_force_included": tp.whip_dynamic,
+                 "whip_force": ("simulated" if tp.whip_dynamic else
+                                "weight only" if tp.whip is not None else "none"),
+                 "payload_kg": tp.payload_kg, "payload_max_kg": inertia.PAYLOAD_MAX_KG,
+                 "note": tp.note},
+    }
 
 
 def robot_json(traj: RobotTrajectory, *, source: dict[str, Any] | None = None,
@@ -110,8 +194,9 @@ def robot_json(traj: RobotTrajectory, *, source: dict[str, Any] | None = None,
     return {
         "format": "mocapwhip ROBOT.json",
         "robot": "Franka Research 3",
-        "csv_columns": list(CSV_COLUMNS),
-        "units": {"t": "s", "q": "rad", "dq": "rad/s"},
+        "csv_columns": list(CSV_COLUMNS if traj.torques is not None
+                            else CSV_COLUMNS_WITHOUT_TORQUES),
+        "units": {"t": "s", "q": "rad", "dq": "rad/s", "tau": "N·m"},
         "sample_rate_hz": fr3.SAMPLE_RATE_HZ,
         "n_samples": traj.n_samples,
         "duration_s": traj.duration_s,
@@ -136,6 +221,9 @@ def robot_json(traj: RobotTrajectory, *, source: dict[str, Any] | None = None,
         "predicted_min_tip_distance_m": traj.predicted_min_tip_distance_m,
         "target_hit": traj.target_hit,
         "human_timing_min_tip_distance_m": traj.human_timing_min_tip_distance_m,
+        "client": {"name": traj.client,
+                   "dq_max_rad_s": fr3.client_velocity_limits(traj.client).tolist()},
+        "torque": _torque_block(traj, source or {}),
         "notes": list(traj.notes),
         "source": source or {},
     }
@@ -337,7 +425,9 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
                   tool_pitch: float = DEFAULT_TOOL_PITCH_RAD, scale: float = 1.0,
                   target: ArrayLike | None = None, slow_down_to_limits: bool = False,
                   allow_limit_violations: bool = False, whip: Any = None,
-                  marker: str = "handle") -> ExportResult:
+                  whip_source: str | None = None,
+                  tool_mass: float = inertia.DEFAULT_TOOL_MASS_KG,
+                  client: str = fr3.DEFAULT_CLIENT, marker: str = "handle") -> ExportResult:
     """Read a handle path, retarget it to the FR3, check it and export ROBOT.csv / ROBOT.json.
 
     Parameters
@@ -356,7 +446,16 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
     allow_limit_violations
         Export even if a limit is violated (with a warning).
     whip
-        :class:`mocapwhip.whip.WhipParams` for the re-simulation (default whip if ``None``).
+        :class:`mocapwhip.whip.WhipParams` hanging from the tool point: its load enters the
+        joint torques and it is the whip re-simulated for a target. Default
+        :func:`~mocapwhip.robot.retarget.seed_whip`.
+    whip_source
+        Where ``whip`` came from (e.g. its WHIP.json), recorded in ROBOT.json.
+    tool_mass
+        Point mass (kg) at the tool point (end-plate, adapter, clamp).
+    client
+        The client that will play ROBOT.csv (:data:`mocapwhip.robot.fr3.CLIENTS`); its joint
+        velocity ceilings are checked and recorded.
     marker
         Marker role or name of the handle in a trial.
 
@@ -373,11 +472,12 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
                          "the CSV with the same stem); choose another name", path=input_path)
     check_robot_outputs(out_csv, inputs=(input_path,))
     loaded = load_handle(input_path, marker=marker)
+    if whip is None:
+        whip = seed_whip()
+    opts = dict(anchor=anchor, tool_offset=tool_offset, tool_pitch=tool_pitch, scale=scale,
+                rest_point=loaded.rest_point, tool_mass=tool_mass, whip=whip, client=client)
     try:
-        traj = retarget_within_limits(loaded.path, slow_down=slow_down_to_limits,
-                                      anchor=anchor, tool_offset=tool_offset,
-                                      tool_pitch=tool_pitch, scale=scale,
-                                      rest_point=loaded.rest_point)
+        traj = retarget_within_limits(loaded.path, slow_down=slow_down_to_limits, **opts)
     except InputError as exc:
         if exc.path is not None:
             raise
@@ -391,12 +491,12 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
     if target is not None and (traj.limits.passed or allow_limit_violations):
         human = None
         if traj.time_scale != 1.0:
-            human = retarget_within_limits(loaded.path, anchor=anchor, tool_offset=tool_offset,
-                                           tool_pitch=tool_pitch, scale=scale,
-                                           rest_point=loaded.rest_point)
+            human = retarget_within_limits(loaded.path, **opts)
         traj = predict_tip_distance(traj, target, whip=whip, human_timing=human)
     source = dict(loaded.source)
     source["input"] = str(input_path)
+    if whip_source is not None:
+        source["whip"] = str(whip_source)
     json.dumps(source)  # the source must stay JSON-ready
     return export_trajectory(traj, out_csv, allow_limit_violations=allow_limit_violations,
                              source=source)

@@ -23,6 +23,17 @@ Sources
     libfranka 0.15, ``include/franka/rate_limiting.h``: ``computeUpperLimitsJointVelocity`` and
     ``computeLowerLimitsJointVelocity`` (position-dependent joint velocity limits) and the 1 kHz
     backward differences of its rate limiter.
+``[franky]``
+    franky-control 2.0.0 checks every commanded joint velocity against its own table before it
+    sends a motion: the Panda's maxima of ``[docs]`` ("Limits for Panda"), 2.175 rad/s for
+    joints 1-4 and 2.61 rad/s for joints 5-7, below the FR3's 2.62 rad/s for joints 1-4.
+
+Clients
+-------
+A ROBOT.csv is played by a client library: ``pylibfranka`` (libfranka's own Python binding,
+which holds the motion to the FR3's limits above, nothing more) or ``franky`` (franky-control,
+which adds its ceilings). :func:`client_velocity_limits` gives a client's joint velocity
+ceilings; a trajectory must keep below them as well as below libfranka's bounds.
 
 All values are SI: m, rad, s, N·m. Arrays are read-only, shape ``(7,)`` unless stated.
 
@@ -36,6 +47,8 @@ Examples
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -48,9 +61,9 @@ __all__ = [
     "CART_TRANS_VEL_MAX", "CART_TRANS_ACC_MAX", "CART_TRANS_JERK_MAX",
     "CART_ROT_VEL_MAX", "CART_ROT_ACC_MAX", "CART_ROT_JERK_MAX",
     "ELBOW_VEL_MAX", "ELBOW_ACC_MAX", "ELBOW_JERK_MAX",
-    "HOME_Q",
+    "HOME_Q", "CLIENTS", "CLIENT_DQ_MAX", "DEFAULT_CLIENT",
     "link_transforms", "joint_frames", "flange_pose", "tool_pose", "jacobian",
-    "velocity_limits",
+    "velocity_limits", "client_velocity_limits",
 ]
 
 
@@ -82,8 +95,9 @@ Q_MIN = _ro([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])  # r
 DQ_MAX = _ro([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])                      # rad/s
 DDQ_MAX = _ro([10.0] * 7)                                                     # rad/s^2
 DDDQ_MAX = _ro([5000.0] * 7)                                                  # rad/s^3
-#: Torque and torque-rate limits (N·m, N·m/s): recommended, not necessary conditions; not
-#: checked here (that needs the arm's inertial model). [docs]
+#: Torque and torque-rate limits (N·m, N·m/s): recommended conditions of [docs] (the robot
+#: smooths a command beyond them rather than abort), checked by :mod:`mocapwhip.robot.limits`
+#: against the inverse dynamics of :mod:`mocapwhip.robot.dynamics`. [docs]
 TAU_MAX = _ro([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 DTAU_MAX = _ro([1000.0] * 7)
 
@@ -116,6 +130,17 @@ CART_ROT_JERK_MAX = 8500.0    # rad/s^3
 ELBOW_VEL_MAX = 2.62
 ELBOW_ACC_MAX = 10.0
 ELBOW_JERK_MAX = 5000.0
+
+# -- client ceilings: [franky] ----------------------------------------------------------------
+#: Client libraries that can play a ROBOT.csv, the default first.
+CLIENTS = ("pylibfranka", "franky")
+DEFAULT_CLIENT = "pylibfranka"
+#: Joint velocity ceiling (rad/s) of each client, shape (7,) each: pylibfranka adds nothing to
+#: the FR3's own limits; franky-control 2.0.0 refuses more than the Panda's maxima. [franky]
+CLIENT_DQ_MAX = MappingProxyType({
+    "pylibfranka": DQ_MAX,
+    "franky": _ro([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]),
+})
 
 #: Home ("ready") configuration (rad): the documentation's check pose, flange at
 #: (0.3069, 0, 0.5903) m pointing straight down.
@@ -247,3 +272,27 @@ def velocity_limits(q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float
     lo = np.maximum(-DQ_MAX, np.minimum(0.0, -VEL_LIMIT_A - np.sqrt(
         np.maximum(0.0, VEL_LIMIT_K * (q - VEL_LIMIT_QL))))) + VEL_LIMIT_EPS
     return lo, up
+
+
+def client_velocity_limits(client: str = DEFAULT_CLIENT) -> NDArray[np.float64]:
+    """Joint velocity ceilings (rad/s), shape (7,), of the client that will play the motion.
+
+    ``"pylibfranka"`` gives the FR3's own :data:`DQ_MAX`; ``"franky"`` franky-control 2.0.0's
+    lower table (2.175 rad/s for joints 1-4, 2.61 rad/s for joints 5-7). A joint velocity must
+    stay within ``+-`` the ceiling and within :func:`velocity_limits`.
+
+    Raises
+    ------
+    ValueError
+        For an unknown client (the message lists :data:`CLIENTS`).
+
+    Examples
+    --------
+    >>> client_velocity_limits("franky")[:5].tolist()
+    [2.175, 2.175, 2.175, 2.175, 2.61]
+    """
+    try:
+        return CLIENT_DQ_MAX[client]
+    except (KeyError, TypeError):
+        raise ValueError(f"client: expected one of {', '.join(CLIENTS)}, got {client!r}"
+                         ) from None

@@ -7,7 +7,8 @@ What is checked (constants and sources in :mod:`mocapwhip.robot.fr3`):
 ``joint velocity``
     libfranka's position-dependent bounds ``lower(q) <= v <= upper(q)`` (which include the
     datasheet maximum), for both the exported velocity ``dq`` and the 1 kHz backward difference
-    of ``q`` (what a position interface derives from the positions).
+    of ``q`` (what a position interface derives from the positions); with ``client="franky"``
+    also franky-control's ceilings ``|v| <= c`` (:func:`mocapwhip.robot.fr3.client_velocity_limits`).
 ``joint acceleration``, ``joint jerk``
     1 kHz backward differences of ``dq`` (and of those), as libfranka's rate limiter forms them
     (the robot rests before ``t = 0``), **and** the second and third 1 kHz differences of ``q``
@@ -16,14 +17,19 @@ What is checked (constants and sources in :mod:`mocapwhip.robot.fr3`):
 ``cartesian translation|rotation velocity|acceleration|jerk``
     The flange's linear and angular velocity ``J(q) dq`` (m/s, rad/s) and their 1 kHz backward
     differences, as vector norms.
+``joint torque``, ``joint torque rate`` (when the torques are given)
+    ``|tau| <= TAU_MAX`` and ``|dtau| <= DTAU_MAX`` with ``dtau`` the 1 kHz backward difference
+    of ``tau`` (the robot rests before ``t = 0``); ``tau`` from
+    :func:`mocapwhip.robot.dynamics.joint_torques` or read back from ROBOT.csv.
+``payload`` (when the carried mass is given)
+    ``mass <= PAYLOAD_MAX_KG`` (3 kg), reported at ``t = 0``.
 ``start at rest``, ``end at rest``
     ``dq`` and its difference are zero (to 1e-9) at the first and the last sample.
 
 Utilisation is ``max |value| / bound`` over the samples, per joint (Cartesian limits have one
 value). For joint position it is ``max |q - centre| / (half range - margin)`` (1 at the margin);
 for joint velocity it is ``v / upper(q)`` when moving up and ``v / lower(q)`` when moving down.
-A utilisation above 1 means the limit is violated. Torque limits need the arm's inertial model
-and are not checked.
+A utilisation above 1 means the limit is violated.
 """
 
 from __future__ import annotations
@@ -37,13 +43,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import RobotLimitError
-from . import fr3
+from . import fr3, inertia
 
-__all__ = ["JOINT_LIMITS", "CARTESIAN_LIMITS", "DEFAULT_POSITION_MARGIN_RAD", "LimitViolation",
+__all__ = ["JOINT_LIMITS", "TORQUE_LIMITS", "CARTESIAN_LIMITS", "DEFAULT_POSITION_MARGIN_RAD", "LimitViolation",
            "LimitReport", "check_limits"]
 
 #: Names of the per-joint limits, in the order they are reported.
 JOINT_LIMITS = ("joint position", "joint velocity", "joint acceleration", "joint jerk")
+#: Names of the per-joint torque limits, checked when the torques are given.
+TORQUE_LIMITS = ("joint torque", "joint torque rate")
 #: Names of the Cartesian (flange) limits with their bounds (SI).
 CARTESIAN_LIMITS: Mapping[str, float] = MappingProxyType({
     "cartesian translation velocity": fr3.CART_TRANS_VEL_MAX,
@@ -57,7 +65,8 @@ _UNITS = {"joint position": "rad", "joint velocity": "rad/s", "joint acceleratio
           "joint jerk": "rad/s^3", "cartesian translation velocity": "m/s",
           "cartesian translation acceleration": "m/s^2", "cartesian translation jerk": "m/s^3",
           "cartesian rotation velocity": "rad/s", "cartesian rotation acceleration": "rad/s^2",
-          "cartesian rotation jerk": "rad/s^3", "start at rest": "rad/s", "end at rest": "rad/s"}
+          "cartesian rotation jerk": "rad/s^3", "start at rest": "rad/s", "end at rest": "rad/s",
+          "joint torque": "N·m", "joint torque rate": "N·m/s", "payload": "kg"}
 
 #: Default distance (rad) kept from the joint position limits.
 DEFAULT_POSITION_MARGIN_RAD = 0.05
@@ -81,6 +90,9 @@ class LimitViolation:
     margin
         For a joint position: the distance (rad) kept from the FR3 limit, so that ``bound``
         is the limit moved inwards by ``margin``; 0 otherwise.
+    source
+        Whose bound it is when not the FR3's own (e.g. ``"franky-control's ceiling"``), else
+        ``""``.
     """
 
     limit: str
@@ -89,6 +101,7 @@ class LimitViolation:
     value: float
     bound: float
     margin: float = 0.0
+    source: str = ""
 
     @property
     def message(self) -> str:
@@ -99,6 +112,8 @@ class LimitViolation:
         if self.margin > 0:
             limit = self.bound + (self.margin if self.value > self.bound else -self.margin)
             text += f" (the FR3 limit {limit:.6g} {unit} less a {self.margin:g} {unit} margin)"
+        if self.source:
+            text += f" ({self.source})"
         return text
 
     def error(self, *, slowed_down: float | None = None) -> RobotLimitError:
@@ -109,17 +124,26 @@ class LimitViolation:
         """
         if self.limit in ("joint position", "start at rest", "end at rest"):
             hint = "move the anchor (--anchor) or scale the path down (--scale)"
+        elif self.limit == "payload":
+            hint = (f"the FR3 carries at most {inertia.PAYLOAD_MAX_KG:g} kg (tool and whip); "
+                    "lighten the tool (--tool-mass)")
         elif slowed_down is not None:
             hint = (f"even slowed down {slowed_down:g} times, the most --slow-down-to-limits "
                     "does; move the anchor (--anchor) or scale the path down (--scale)")
+        elif self.limit in TORQUE_LIMITS:
+            hint = ("slow the strategy down (--slow-down-to-limits), lighten the tool "
+                    "(--tool-mass) or move the anchor")
         else:
             hint = "slow the strategy down (--slow-down-to-limits) or move the anchor"
         return RobotLimitError(f"{self.message}; {hint}", limit=self.limit, joint=self.joint,
                                time_s=self.time_s, value=self.value, bound=self.bound)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"limit": self.limit, "joint": self.joint, "time_s": self.time_s,
-                "value": self.value, "bound": self.bound}
+        out = {"limit": self.limit, "joint": self.joint, "time_s": self.time_s,
+               "value": self.value, "bound": self.bound}
+        if self.source:
+            out["source"] = self.source
+        return out
 
 
 @dataclass(frozen=True)
@@ -137,12 +161,18 @@ class LimitReport:
         Names of all limits that are violated somewhere.
     position_margin_rad
         The position margin used (rad).
+    client
+        The client whose velocity ceilings were checked (see :data:`mocapwhip.robot.fr3.CLIENTS`).
+    torques_checked
+        Whether the joint torque limits were checked (the torques were given).
     """
 
     utilisation: Mapping[str, tuple[float, ...]]
     violation: LimitViolation | None
     violated: tuple[str, ...]
     position_margin_rad: float
+    client: str = fr3.DEFAULT_CLIENT
+    torques_checked: bool = False
 
     @property
     def passed(self) -> bool:
@@ -168,7 +198,8 @@ class LimitReport:
                 "passed": self.passed,
                 "first_violation": None if self.violation is None else self.violation.to_dict(),
                 "violated": list(self.violated),
-                "position_margin_rad": self.position_margin_rad}
+                "position_margin_rad": self.position_margin_rad,
+                "client": self.client, "torques_checked": self.torques_checked}
 
 
 def _backward_diff(x: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
@@ -188,10 +219,54 @@ def _first(mask: NDArray[np.bool_]) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
-def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
+_First = tuple[int, int, str, "int | None", float, float]
+
+
+def _cartesian(q: NDArray[np.float64], dq: NDArray[np.float64], dt: float,
+               util: dict[str, tuple[float, ...]], firsts: list[_First]) -> None:
+    """The flange twist ``J(q) dq`` and its backward differences against the Cartesian limits."""
+    J = fr3.jacobian(q)                                             # flange, (n, 6, 7)
+    twist = np.einsum("nij,nj->ni", J, dq)
+    series = {}
+    for kind, sl in (("translation", slice(0, 3)), ("rotation", slice(3, 6))):
+        vel = twist[:, sl]
+        acc = _backward_diff(vel, dt)
+        jerk = _backward_diff(acc, dt)
+        series[f"cartesian {kind} velocity"] = np.linalg.norm(vel, axis=1)
+        series[f"cartesian {kind} acceleration"] = np.linalg.norm(acc, axis=1)
+        series[f"cartesian {kind} jerk"] = np.linalg.norm(jerk, axis=1)
+    for order, (name, bound) in enumerate(CARTESIAN_LIMITS.items(), start=4):
+        val = series[name]
+        util[name] = (float(np.max(val) / bound),)
+        r = _first(val > bound)
+        if r is not None:
+            firsts.append((r, order, name, None, float(val[r]), float(bound)))
+
+
+def _torques(tau: NDArray[np.float64], dt: float, util: dict[str, tuple[float, ...]],
+             firsts: list[_First]) -> None:
+    """``|tau| <= TAU_MAX`` and ``|dtau| <= DTAU_MAX`` (1 kHz backward differences)."""
+    for order, name, val, bmax in ((10, "joint torque", tau, fr3.TAU_MAX),
+                                   (11, "joint torque rate", _backward_diff(tau, dt),
+                                    fr3.DTAU_MAX)):
+        ratio = np.abs(val) / bmax
+        util[name] = tuple(float(u) for u in ratio.max(axis=0))
+        rows = [(r, j) for j in range(7) if (r := _first(ratio[:, j] > 1.0)) is not None]
+        if rows:
+            r, j = min(rows)
+            v = float(val[r, j])
+            firsts.append((r, order, name, j + 1, v, float(np.copysign(bmax[j], v))))
+
+
+def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *, tau: ArrayLike | None = None,
+                 client: str = fr3.DEFAULT_CLIENT, payload_kg: float | None = None,
                  position_margin: float = DEFAULT_POSITION_MARGIN_RAD,
                  cartesian: bool = True, require_rest: bool = True) -> LimitReport:
     """Check a sampled joint trajectory against the FR3's limits at every sample.
+
+    Works on a trajectory as exported and as read back from ROBOT.csv
+    (:func:`mocapwhip.robot.export.read_robot_csv`, whose ``tau`` is ``None`` for a file
+    without torque columns).
 
     Parameters
     ----------
@@ -201,6 +276,13 @@ def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
         (n, 7) joint positions (rad).
     dq
         (n, 7) joint velocities (rad/s).
+    tau
+        (n, 7) joint torques (N·m), or ``None`` not to check the torque limits.
+    client
+        The client that will play the motion (:data:`mocapwhip.robot.fr3.CLIENTS`): its joint
+        velocity ceilings are checked too (``"pylibfranka"`` adds none).
+    payload_kg
+        The mass carried at the flange (kg, tool and whip), or ``None`` not to check it.
     position_margin
         Distance (rad) to keep from the joint position limits.
     cartesian
@@ -211,15 +293,22 @@ def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
     Returns
     -------
     LimitReport
+
+    Raises
+    ------
+    ValueError
+        For arrays of the wrong shape, non-uniform times or an unknown client.
     """
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
     dq = np.asarray(dq, dtype=float)
+    tau_a = None if tau is None else np.asarray(tau, dtype=float)
+    ceiling = fr3.client_velocity_limits(client)
     n = t.shape[0]
     if t.ndim != 1 or n < 2:
         raise ValueError(f"t: expected shape (n,) with n >= 2, got {t.shape}")
-    for name, arr in (("q", q), ("dq", dq)):
-        if arr.shape != (n, 7):
+    for name, arr in (("q", q), ("dq", dq), ("tau", tau_a)):
+        if arr is not None and arr.shape != (n, 7):
             raise ValueError(f"{name}: expected shape ({n}, 7), got {arr.shape}")
     dts = np.diff(t)
     dt = float(np.median(dts))
@@ -265,8 +354,10 @@ def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
             firsts.append(best)
         util[name] = tuple(float(u) for u in worst)
 
-    # -- joint velocity (position dependent), exported and from differences of q -------------
+    # -- joint velocity (position dependent, and the client's ceiling), exported and from
+    # differences of q
     v_lo, v_up = fr3.velocity_limits(q)
+    v_lo, v_up = np.maximum(v_lo, -ceiling), np.minimum(v_up, ceiling)
 
     def velocity(v: NDArray[np.float64]) -> tuple[Any, Any, Any]:
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -291,24 +382,14 @@ def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
         record_worst(order, name, tuple(np.abs(v) for v in series),
                      lambda v, b=bmax: (v / b, v > b, np.broadcast_to(b, v.shape)))
 
-    # -- Cartesian flange limits ---------------------------------------------------------------
     if cartesian:
-        J = fr3.jacobian(q)                                             # flange, (n, 6, 7)
-        twist = np.einsum("nij,nj->ni", J, dq)
-        series = {}
-        for kind, sl in (("translation", slice(0, 3)), ("rotation", slice(3, 6))):
-            vel = twist[:, sl]
-            acc = _backward_diff(vel, dt)
-            jerk = _backward_diff(acc, dt)
-            series[f"cartesian {kind} velocity"] = np.linalg.norm(vel, axis=1)
-            series[f"cartesian {kind} acceleration"] = np.linalg.norm(acc, axis=1)
-            series[f"cartesian {kind} jerk"] = np.linalg.norm(jerk, axis=1)
-        for order, (name, bound) in enumerate(CARTESIAN_LIMITS.items(), start=4):
-            val = series[name]
-            util[name] = (float(np.max(val) / bound),)
-            r = _first(val > bound)
-            if r is not None:
-                firsts.append((r, order, name, None, float(val[r]), float(bound)))
+        _cartesian(q, dq, dt, util, firsts)
+    if tau_a is not None:
+        _torques(tau_a, dt, util, firsts)
+    if payload_kg is not None:
+        util["payload"] = (float(payload_kg) / inertia.PAYLOAD_MAX_KG,)
+        if payload_kg > inertia.PAYLOAD_MAX_KG:
+            firsts.append((0, -1, "payload", None, float(payload_kg), inertia.PAYLOAD_MAX_KG))
 
     # -- rest at both ends ---------------------------------------------------------------------
     if require_rest:
@@ -325,8 +406,13 @@ def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *,
     violation = None
     if firsts:
         r, _, name, joint, value, bound = firsts[0]
+        source = ""
+        if (name == "joint velocity" and joint is not None and client != fr3.DEFAULT_CLIENT
+                and abs(bound) == ceiling[joint - 1]):
+            source = f"{client}'s ceiling"
         violation = LimitViolation(name, joint, float(t[r]), value, bound,
                                    margin=float(position_margin) if name == "joint position"
-                                   else 0.0)
+                                   else 0.0, source=source)
     violated = tuple(dict.fromkeys(f[2] for f in sorted(firsts, key=lambda f: f[1])))
-    return LimitReport(MappingProxyType(util), violation, violated, float(position_margin))
+    return LimitReport(MappingProxyType(util), violation, violated, float(position_margin),
+                       client=client, torques_checked=tau_a is not None)

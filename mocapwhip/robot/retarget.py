@@ -33,6 +33,13 @@ Timeline (1 kHz, t = k / 1000 s from 0)
 The lead-in ends, and the strategy starts and ends, at rest; q, dq and ddq are continuous and
 the jerk is bounded. The joint rates during the strategy are exact (closed-form Jacobian of the
 planar arm), not finite differences.
+
+Torques
+-------
+The joint torques along the whole trajectory (:func:`mocapwhip.robot.dynamics.joint_torques`)
+carry the tool mass at the tool point and the whip hanging from it, simulated under the tool
+point's x-z path from rest at ``t = 0``; they are checked with every other limit, as is the
+payload (tool and whip), and with the velocity ceilings of the client that will play the file.
 """
 
 from __future__ import annotations
@@ -47,12 +54,14 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InputError, SimulationError
 from ..minjerk import PathDerivatives, shape
 from . import fr3, ik
+from .dynamics import TorqueProfile, joint_torques
+from .inertia import DEFAULT_TOOL_MASS_KG
 from .limits import DEFAULT_POSITION_MARGIN_RAD, LimitReport, check_limits
 
 __all__ = [
     "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD", "HIT_DISTANCE_M",
     "HandlePath", "SampledHandlePath", "RobotTrajectory", "retarget", "retarget_within_limits",
-    "predict_tip_distance", "executed_handle_path",
+    "predict_tip_distance", "executed_handle_path", "seed_whip",
 ]
 
 #: Where the handle's rest position sits in the robot base frame (m).
@@ -249,6 +258,10 @@ class RobotTrajectory:
         strategy was slowed down, so the two can be compared.
     notes
         Human-readable remarks (e.g. why no prediction was made).
+    torques
+        Joint torques along the trajectory and their load model (``None`` if not computed).
+    client
+        The client whose velocity ceilings were checked (:data:`mocapwhip.robot.fr3.CLIENTS`).
     """
 
     t: NDArray[np.float64]
@@ -272,6 +285,8 @@ class RobotTrajectory:
     predicted_min_tip_distance_m: float | None = None
     human_timing_min_tip_distance_m: float | None = None
     notes: tuple[str, ...] = ()
+    torques: TorqueProfile | None = None
+    client: str = fr3.DEFAULT_CLIENT
 
     def __post_init__(self) -> None:
         for name in ("t", "q", "dq", "ddq", "handle", "anchor", "rest_point", "home_q"):
@@ -335,13 +350,60 @@ def _dls_path(points: NDArray[np.float64], R: NDArray[np.float64], seed: NDArray
     return q
 
 
+def seed_whip() -> Any:
+    """The whip the torques assume when none is given: the seed's hit-map whip (20 links of
+    5 cm and 10 g, k = 0.05 N·m/rad, b = 0.005 N·m·s/rad, 0.2 kg), as
+    :func:`mocapwhip.planning.hitmap.default_whip` builds it."""
+    from ..planning.hitmap import default_whip
+
+    return default_whip()
+
+
+def _check_options(anchor: ArrayLike, rest_point: ArrayLike, home_q: ArrayLike,
+                   numbers: dict[str, tuple[float, bool]]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    anchor_a = np.asarray(anchor, dtype=float)
+    if anchor_a.shape != (3,) or not np.all(np.isfinite(anchor_a)):
+        raise InputError(f"anchor: expected three finite numbers (x, y, z) in m, got {anchor!r}")
+    rest = np.asarray(rest_point, dtype=float)
+    if rest.shape != (2,):
+        raise InputError(f"rest_point: expected (x, z), got {rest_point!r}")
+    home = np.asarray(home_q, dtype=float)
+    if home.shape != (7,):
+        raise InputError(f"home_q: expected 7 joint angles, got shape {home.shape}")
+    for name, (val, ok) in numbers.items():
+        if not (np.isfinite(val) and ok):
+            raise InputError(f"{name} out of range: {val!r}")
+    return anchor_a, rest, home
+
+
+def _start_configuration(start_pt: NDArray[np.float64], planar: bool, tool_pitch: float,
+                         tool_offset: float, q7: float
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """The configuration holding the tool at ``start_pt`` (1, 3), and the fixed flange
+    orientation for the damped least-squares path (``None`` when planar)."""
+    if planar:
+        try:
+            return ik.planar_to_full(ik.planar_ik(start_pt[:, [0, 2]], pitch=tool_pitch,
+                                                  tool_offset=tool_offset), q7)[0], None
+        except ValueError as exc:
+            raise InputError(f"handle start point: {exc}") from None
+    R_fix = _fixed_orientation(tool_pitch, q7)
+    seed = ik.planar_to_full(ik.planar_ik(start_pt[:, [0, 2]], pitch=tool_pitch,
+                                          tool_offset=tool_offset), q7)[0]
+    seed[0] = np.arctan2(start_pt[0, 1], start_pt[0, 0])
+    return _dls_path(start_pt, R_fix, seed, tool_offset)[0], R_fix
+
+
 def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale: float = 1.0,
              tool_offset: float = DEFAULT_TOOL_OFFSET_M,
              tool_pitch: float = DEFAULT_TOOL_PITCH_RAD,
              rest_point: ArrayLike = (0.0, 0.0), home_q: ArrayLike = fr3.HOME_Q,
              lead_in_s: float | None = None, rest_s: float = 1.0, hold_s: float = 1.0,
              time_scale: float = 1.0,
-             position_margin: float = DEFAULT_POSITION_MARGIN_RAD) -> RobotTrajectory:
+             position_margin: float = DEFAULT_POSITION_MARGIN_RAD,
+             tool_mass: float = DEFAULT_TOOL_MASS_KG, whip: Any = None,
+             client: str = fr3.DEFAULT_CLIENT) -> RobotTrajectory:
     """Turn a handle path into a 1 kHz FR3 joint trajectory and check it against every limit.
 
     Parameters
@@ -369,33 +431,32 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         Uniform slow-down of the strategy (>= 1).
     position_margin
         Distance (rad) kept from the joint position limits in the check.
+    tool_mass
+        Point mass (kg) at the tool point: end-plate, adapter and clamp.
+    whip
+        :class:`mocapwhip.whip.WhipParams` hanging from the tool point, for the torques; default
+        :func:`seed_whip`.
+    client
+        The client that will play the trajectory (:data:`mocapwhip.robot.fr3.CLIENTS`); its
+        joint velocity ceilings are checked.
 
     Returns
     -------
     RobotTrajectory
-        With ``limits`` filled in; nothing is raised for a limit violation here.
+        With ``limits`` and ``torques`` filled in; nothing is raised for a limit violation here.
 
     Raises
     ------
     InputError
         For bad options or a handle path outside the arm's reach.
     """
-    anchor_a = np.asarray(anchor, dtype=float)
-    if anchor_a.shape != (3,) or not np.all(np.isfinite(anchor_a)):
-        raise InputError(f"anchor: expected three finite numbers (x, y, z) in m, got {anchor!r}")
-    rest = np.asarray(rest_point, dtype=float)
-    if rest.shape != (2,):
-        raise InputError(f"rest_point: expected (x, z), got {rest_point!r}")
-    home = np.asarray(home_q, dtype=float)
-    if home.shape != (7,):
-        raise InputError(f"home_q: expected 7 joint angles, got shape {home.shape}")
-    for name, val, ok in (("scale", scale, scale > 0), ("tool_offset", tool_offset,
-                          tool_offset >= 0), ("rest_s", rest_s, rest_s >= 0),
-                          ("hold_s", hold_s, hold_s >= 0),
-                          ("tool_pitch", tool_pitch, abs(tool_pitch) <= math.pi),
-                          ("time_scale", time_scale, time_scale >= 1.0)):
-        if not (np.isfinite(val) and ok):
-            raise InputError(f"{name} out of range: {val!r}")
+    anchor_a, rest, home = _check_options(anchor, rest_point, home_q, {
+        "scale": (scale, scale > 0), "tool_offset": (tool_offset, tool_offset >= 0),
+        "rest_s": (rest_s, rest_s >= 0), "hold_s": (hold_s, hold_s >= 0),
+        "tool_pitch": (tool_pitch, abs(tool_pitch) <= math.pi),
+        "time_scale": (time_scale, time_scale >= 1.0), "tool_mass": (tool_mass, tool_mass >= 0)})
+    if client not in fr3.CLIENTS:
+        raise InputError(f"client: expected one of {', '.join(fr3.CLIENTS)}, got {client!r}")
     dt = fr3.DT_S
     t0, t_end = float(handle.t0), float(handle.t_end)
     n_strategy = _ms((t_end - t0) * time_scale)
@@ -409,21 +470,9 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         return out
 
     planar = abs(anchor_a[1]) < 1e-12
-    start_pt = to_robot(handle.position([t0]), 0)
     q7 = float(home[6])
-    if planar:
-        try:
-            q_start = ik.planar_to_full(ik.planar_ik(start_pt[:, [0, 2]], pitch=tool_pitch,
-                                                     tool_offset=tool_offset), q7)[0]
-        except ValueError as exc:
-            raise InputError(f"handle start point: {exc}") from None
-    else:
-        R_fix = _fixed_orientation(tool_pitch, q7)
-        seed = ik.planar_to_full(ik.planar_ik(start_pt[:, [0, 2]], pitch=tool_pitch,
-                                              tool_offset=tool_offset), q7)[0]
-        seed[0] = np.arctan2(start_pt[0, 1], start_pt[0, 0])
-        q_start = _dls_path(start_pt, R_fix, seed, tool_offset)[0]
-
+    q_start, R_fix = _start_configuration(to_robot(handle.position([t0]), 0), planar,
+                                          tool_pitch, tool_offset, q7)
     lead = lead_in_s if lead_in_s is not None else _lead_in_duration(q_start - home)
     n_lead = max(1, _ms(lead))
     k_s = n_lead + n_rest                       # first strategy sample
@@ -448,7 +497,7 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
     pos = to_robot(handle.position(t_path), 0)
     vel = to_robot(handle.velocity(t_path), 1)
     acc = to_robot(handle.acceleration(t_path), 2)
-    if planar:
+    if R_fix is None:
         try:
             q3 = ik.planar_ik(pos[:, [0, 2]], pitch=tool_pitch, tool_offset=tool_offset)
         except ik.OutOfReachError as exc:
@@ -472,29 +521,35 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
 
     # every sample checked against forward kinematics of the full 7-joint model
     fk = fr3.tool_pose(q, tool_offset=tool_offset)[:, :3, 3]
-    handle_xyz = np.empty((n, 3))
-    handle_xyz[: n_lead] = fk[: n_lead]
-    handle_xyz[n_lead:] = pos
-    fk_err = float(np.max(np.linalg.norm(fk[n_lead:] - pos, axis=1)))
+    handle_xyz = np.concatenate([fk[:n_lead], pos])
+    fk_dist = np.linalg.norm(fk[n_lead:] - pos, axis=1)
+    fk_err = float(np.max(fk_dist))
     if not fk_err < _FK_TOL_M:
-        i = int(np.argmax(np.linalg.norm(fk[n_lead:] - pos, axis=1))) + n_lead
+        i = int(np.argmax(fk_dist)) + n_lead
         raise InputError(f"inverse kinematics check failed: forward kinematics is {fk_err:.3g} m "
                          f"off the handle path at t = {t[i]:.3f} s")
-    report = check_limits(t, q, dq, position_margin=position_margin)
+    torques = joint_torques(t, q, dq, ddq, tool_offset=tool_offset, tool_mass=tool_mass,
+                            whip=seed_whip() if whip is None else whip)
+    report = check_limits(t, q, dq, tau=torques.tau, client=client,
+                          payload_kg=torques.payload_kg, position_margin=position_margin)
     return RobotTrajectory(
         t=t, q=q, dq=dq, ddq=ddq, handle=handle_xyz, anchor=anchor_a, scale=float(scale),
         rest_point=rest, tool_offset_m=float(tool_offset), tool_pitch_rad=float(tool_pitch),
         home_q=home, strategy_start_s=k_s * dt, strategy_end_s=k_s * dt + (t_end - t0) * time_scale,
-        time_scale=float(time_scale), limits=report, ik_method=method, fk_error_m=fk_err)
+        time_scale=float(time_scale), limits=report, ik_method=method, fk_error_m=fk_err,
+        notes=(torques.note,) if torques.note else (), torques=torques, client=client)
 
 
 #: Limits that slowing the strategy down cannot fix.
-#: Limits that slowing the strategy down cannot fix.
-UNFIXABLE_LIMITS = ("joint position", "start at rest", "end at rest")
+UNFIXABLE_LIMITS = ("joint position", "start at rest", "end at rest", "payload")
 
 
-def _unfixable(report: LimitReport) -> bool:
-    return any(name in UNFIXABLE_LIMITS for name in report.violated)
+def _unfixable(traj: RobotTrajectory) -> bool:
+    """Whether slowing the strategy cannot help: a position, rest or payload limit, or any
+    violation before the strategy starts (the lead-in and the rest are not slowed)."""
+    v = traj.limits.violation
+    return (any(name in UNFIXABLE_LIMITS for name in traj.limits.violated)
+            or (v is not None and v.time_s < traj.strategy_start_s))
 
 
 def retarget_within_limits(handle: HandlePath, /, *, slow_down: bool = False,
@@ -529,13 +584,13 @@ def retarget_within_limits(handle: HandlePath, /, *, slow_down: bool = False,
     if "time_scale" in options:
         raise TypeError("retarget_within_limits() chooses time_scale itself")
     base = retarget(handle, **options)
-    if not slow_down or base.limits.passed or _unfixable(base.limits):
+    if not slow_down or base.limits.passed or _unfixable(base):
         return base
     # The strategy's own utilisation scales exactly as 1/s^power along the unchanged path, so
     # it predicts the scale; bracket the prediction closely, widen if needed, then bisect.
     k0 = int(round(base.strategy_start_s * fr3.SAMPLE_RATE_HZ))
     u = check_limits(base.t[k0 - 3:], base.q[k0 - 3:], base.dq[k0 - 3:],
-                     position_margin=base.limits.position_margin_rad,
+                     position_margin=base.limits.position_margin_rad, client=base.client,
                      require_rest=False).utilisation
     guess = 1.0
     for name, power in (("joint velocity", 1), ("joint acceleration", 2), ("joint jerk", 3),
@@ -552,7 +607,7 @@ def retarget_within_limits(handle: HandlePath, /, *, slow_down: bool = False,
         hi = min(max(lo * (1.0 + tolerance), guess * 1.01), max_time_scale)
         hi_traj = retarget(handle, time_scale=hi, **options)
     while not hi_traj.limits.passed:
-        if _unfixable(hi_traj.limits) or hi >= max_time_scale:
+        if _unfixable(hi_traj) or hi >= max_time_scale:
             return hi_traj
         lo = hi
         hi = min(1.5 * hi, max_time_scale)

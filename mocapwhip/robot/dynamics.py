@@ -1,0 +1,351 @@
+"""FR3 joint torques along a trajectory: recursive Newton-Euler with the tool and the whip's load.
+
+Inverse dynamics
+----------------
+``tau = M(q) ddq + C(q, dq) dq + g(q) - J(q)^T w_ext`` for the seven links of
+:mod:`mocapwhip.robot.inertia` (the FR3 URDF's inertial parameters, arm without the hand) on the
+modified-DH frames of :mod:`mocapwhip.robot.fr3`, computed by the recursive Newton-Euler
+algorithm over all samples at once (every quantity an ``(n, 3)`` array, one pass per link):
+
+outwards, for link ``i`` with ``R = ^{i-1}R_i``, ``p = ^{i-1}p_i`` and joint axis ``z``,
+
+    w_i  = R^T w_{i-1} + dq_i z
+    dw_i = R^T dw_{i-1} + (R^T w_{i-1}) x dq_i z + ddq_i z
+    a_i  = R^T (a_{i-1} + dw_{i-1} x p + w_{i-1} x (w_{i-1} x p))       (a_0 = +g e_z)
+
+(``a_i``: acceleration of frame ``i``'s origin; gravity enters as an upward acceleration of the
+base) and the link's force and moment about its frame origin, with mass ``m``, first moment
+``h = m c`` and inertia ``I_O = I_c + m (|c|^2 1 - c c^T)`` about that origin,
+
+    f_i = m a_i + dw_i x h + w_i x (w_i x h)
+    n_i = I_O dw_i + w_i x (I_O w_i) + h x a_i;
+
+inwards, ``F_i = f_i + R_{i+1} F_{i+1}``, ``N_i = n_i + R_{i+1} N_{i+1} + p_{i+1} x (R_{i+1}
+F_{i+1})`` and ``tau_i = N_i . z``. A wrench the environment exerts at the tool point (force
+``f_e``, moment ``m_e``) is subtracted from link 7's: ``F_7 -= f_e``, ``N_7 -= r x f_e + m_e``.
+
+Load at the tool point
+----------------------
+The tool point lies ``tool_offset`` beyond the flange along its z axis (where the whip hangs
+from the end-plate). It carries
+
+* the end-plate, adapter and clamp as a point mass ``tool_mass`` (default
+  :data:`~mocapwhip.robot.inertia.DEFAULT_TOOL_MASS_KG`), added to link 7's inertia;
+* the whip: the force it exerts on the handle, ``-lambda(t)``, with ``lambda`` the handle force
+  of :func:`mocapwhip.whip.simulate` driven by the tool point's path in the whip plane (the
+  robot's x-z plane, whip x = robot x, whip z = robot z), and the moment of the whip's first
+  joint spring and damper on the handle, ``-(k_1 q_1 + b_1 dq_1)`` about the base's +y axis (the
+  whip's angles turn about -y). At rest ``lambda = (0, M g)``: the whip's weight.
+
+The torque rate is the 1 kHz backward difference of ``tau`` (the arm rests before ``t = 0``).
+``lambda`` changes fast when the whip cracks; this is where the rate limit matters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError, SimulationError
+from . import fr3, inertia
+
+__all__ = ["inverse_dynamics", "gravity_torques", "WhipLoad", "whip_load", "static_whip_load",
+           "TorqueProfile", "joint_torques", "torque_rate"]
+
+_Z = np.array([0.0, 0.0, 1.0])
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Row-wise cross product of (n, 3) arrays (np.cross is slow on short trailing axes)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def _cross_z(a: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a x (s z)`` for (n, 3) ``a`` and (n,) ``s``."""
+    out = np.zeros_like(a)
+    out[:, 0] = a[:, 1] * s
+    out[:, 1] = -a[:, 0] * s
+    return out
+
+
+def _mv(R: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.einsum("nij,nj->ni", R, v)
+
+
+def _mtv(R: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.einsum("nji,nj->ni", R, v)
+
+
+def _link_inertias(tool_mass: float, tool_point: NDArray[np.float64]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Mass (7,), first moment (7, 3) and inertia about each frame origin (7, 3, 3)."""
+    m = inertia.LINK_MASS_KG.copy()
+    c = inertia.LINK_COM_M
+    h = m[:, None] * c
+    cc = np.einsum("ij,ij->i", c, c)
+    I_o = (inertia.LINK_INERTIA_KG_M2
+           + m[:, None, None] * (cc[:, None, None] * np.eye(3) - np.einsum("ij,ik->ijk", c, c)))
+    if tool_mass:
+        r = tool_point
+        m[6] += tool_mass
+        h[6] += tool_mass * r
+        I_o[6] += tool_mass * (float(r @ r) * np.eye(3) - np.outer(r, r))
+    return m, h, I_o
+
+
+def _as_states(q: ArrayLike, dq: ArrayLike, ddq: ArrayLike
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], bool]:
+    arrs = [np.asarray(a, dtype=float) for a in (q, dq, ddq)]
+    single = arrs[0].ndim == 1
+    out = [np.atleast_2d(a) for a in arrs]
+    for name, a in zip(("q", "dq", "ddq"), out, strict=True):
+        if a.ndim != 2 or a.shape != (out[0].shape[0], 7):
+            raise ValueError(f"{name}: expected shape (7,) or ({out[0].shape[0]}, 7), "
+                             f"got {a.shape}")
+    return out[0], out[1], out[2], single
+
+
+def inverse_dynamics(q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, *, tool_offset: float = 0.0,
+                     tool_mass: float = 0.0, tool_force: ArrayLike | None = None,
+                     tool_moment: ArrayLike | None = None,
+                     gravity: float = inertia.GRAVITY_M_S2) -> NDArray[np.float64]:
+    """Joint torques (N·m) of the FR3 arm by recursive Newton-Euler, over all samples at once.
+
+    Parameters
+    ----------
+    q, dq, ddq
+        Joint positions (rad), velocities (rad/s) and accelerations (rad/s^2), (7,) or (n, 7).
+    tool_offset
+        Tool point beyond the flange along the flange's z axis (m).
+    tool_mass
+        Point mass at the tool point (kg).
+    tool_force, tool_moment
+        Force (N) and moment (N·m) the environment exerts on the arm at the tool point, in the
+        base frame: (3,) or (n, 3). ``None``: none.
+    gravity
+        Gravitational acceleration (m/s^2) along the base's -z.
+
+    Returns
+    -------
+    ndarray
+        (n, 7) joint torques (N·m), or (7,) for a single state.
+    """
+    qa, dqa, ddqa, single = _as_states(q, dq, ddq)
+    n = qa.shape[0]
+    T = fr3.link_transforms(qa)                                     # (n, 8, 4, 4)
+    R = T[:, :, :3, :3]
+    p = T[:, :, :3, 3]
+    r_tool = np.array([0.0, 0.0, fr3.FLANGE_D + float(tool_offset)])
+    m, h, I_o = _link_inertias(float(tool_mass), r_tool)
+
+    w = np.zeros((n, 3))
+    dw = np.zeros((n, 3))
+    a = np.zeros((n, 3))
+    a[:, 2] = gravity
+    R0 = np.broadcast_to(np.eye(3), (n, 3, 3))
+    forces, moments = [], []
+    for i in range(7):
+        Ri, pi = R[:, i], p[:, i]
+        a = _mtv(Ri, a + _cross(dw, pi) + _cross(w, _cross(w, pi)))
+        w_in = _mtv(Ri, w)
+        dw = _mtv(Ri, dw) + _cross_z(w_in, dqa[:, i])
+        dw[:, 2] += ddqa[:, i]
+        w = w_in
+        w[:, 2] += dqa[:, i]
+        R0 = R0 @ Ri
+        hw = _cross(w, h[i])
+        forces.append(m[i] * a + _cross(dw, h[i]) + _cross(w, hw))
+        Iw = w @ I_o[i].T
+        moments.append(dw @ I_o[i].T + _cross(w, Iw) + _cross(h[i], a))
+
+    F = forces[6]
+    N = moments[6]
+    if tool_force is not None:
+        fe = _mtv(R0, np.broadcast_to(np.asarray(tool_force, dtype=float), (n, 3)))
+        F = F - fe
+        N = N - _cross(r_tool, fe)
+    if tool_moment is not None:
+        N = N - _mtv(R0, np.broadcast_to(np.asarray(tool_moment, dtype=float), (n, 3)))
+    tau = np.empty((n, 7))
+    tau[:, 6] = N[:, 2]
+    for i in range(5, -1, -1):
+        Rn, pn = R[:, i + 1], p[:, i + 1]
+        RF = _mv(Rn, F)
+        N = moments[i] + _mv(Rn, N) + _cross(pn, RF)
+        F = forces[i] + RF
+        tau[:, i] = N[:, 2]
+    return tau[0] if single else tau
+
+
+def gravity_torques(q: ArrayLike, *, tool_offset: float = 0.0,
+                    tool_mass: float = 0.0) -> NDArray[np.float64]:
+    """Joint torques (N·m) holding the arm (and a tool point mass) still at ``q`` (rad)."""
+    qa = np.asarray(q, dtype=float)
+    zero = np.zeros_like(qa)
+    return inverse_dynamics(qa, zero, zero, tool_offset=tool_offset, tool_mass=tool_mass)
+
+
+def torque_rate(tau: ArrayLike, dt: float = fr3.DT_S) -> NDArray[np.float64]:
+    """1 kHz backward differences of ``tau`` (n, 7) (N·m/s), 0 at the first sample (rest)."""
+    tau = np.asarray(tau, dtype=float)
+    return np.diff(tau, axis=0, prepend=tau[:1]) / dt
+
+
+@dataclass(frozen=True)
+class WhipLoad:
+    """The whip's wrench on the tool point along a trajectory (base frame, read-only arrays).
+
+    Attributes
+    ----------
+    force_n
+        (n, 3) force the whip exerts on the handle, ``(-lambda_x, 0, -lambda_z)`` (N).
+    moment_nm
+        (n, 3) moment of the whip's first joint spring and damper on the handle (N·m).
+    mass_kg
+        The whip's mass (kg).
+    dynamic
+        ``True`` when simulated; ``False`` when only the hanging whip's weight is used (the
+        simulation failed, see ``note``).
+    note
+        Why the simulation was not used, else ``""``.
+    """
+
+    force_n: NDArray[np.float64]
+    moment_nm: NDArray[np.float64]
+    mass_kg: float
+    dynamic: bool
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("force_n", "moment_nm"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+
+def static_whip_load(n: int, whip: Any, *, note: str = "") -> WhipLoad:
+    """The hanging whip's weight ``(0, 0, -M g)`` (N) at each of ``n`` samples, no moment."""
+    force = np.zeros((n, 3))
+    force[:, 2] = -whip.total_mass * whip.gravity
+    return WhipLoad(force, np.zeros((n, 3)), float(whip.total_mass), False, note)
+
+
+def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any) -> WhipLoad:
+    """Simulate the whip under the tool point's path and return its wrench on the handle.
+
+    Parameters
+    ----------
+    t
+        (n,) sample times (s), strictly increasing, n >= 4.
+    tool_point
+        (n, 3) tool point in the base frame (m); its x and z are the handle in the whip plane.
+    whip
+        :class:`mocapwhip.whip.WhipParams`; the whip hangs at rest at ``t[0]``.
+
+    Returns
+    -------
+    WhipLoad
+        Simulated; or the static weight with a note when the simulation fails (diverges).
+    """
+    from ..whip import simulate
+
+    t = np.asarray(t, dtype=float)
+    pts = np.asarray(tool_point, dtype=float)
+    if pts.shape != (t.shape[0], 3):
+        raise ValueError(f"tool_point: expected shape ({t.shape[0]}, 3), got {pts.shape}")
+    try:
+        sim = simulate(whip, (t, pts[:, 0], pts[:, 2]), t)
+    except SimulationError as exc:
+        return static_whip_load(t.shape[0], whip, note=f"whip simulation failed ({exc}); "
+                                "the torques include only the hanging whip's weight")
+    force = np.zeros((t.shape[0], 3))
+    force[:, 0] = -sim.lam[:, 0]
+    force[:, 2] = -sim.lam[:, 1]
+    moment = np.zeros((t.shape[0], 3))
+    moment[:, 1] = -(whip.k[0] * sim.q[:, 0] + whip.b[0] * sim.dq[:, 0])
+    return WhipLoad(force, moment, float(whip.total_mass), True)
+
+
+@dataclass(frozen=True)
+class TorqueProfile:
+    """Joint torques along a trajectory and the load model behind them.
+
+    Attributes
+    ----------
+    tau
+        (n, 7) joint torques (N·m), gravity included.
+    tool_mass_kg
+        Point mass at the tool point (kg).
+    whip
+        The whip whose load is included (:class:`mocapwhip.whip.WhipParams`), or ``None``.
+    whip_dynamic
+        Whether the whip's load is its simulated wrench (``False``: its weight only, or none).
+    note
+        Remarks on the load model (e.g. a failed whip simulation).
+    """
+
+    tau: NDArray[np.float64]
+    tool_mass_kg: float
+    whip: Any = None
+    whip_dynamic: bool = False
+    note: str = ""
+
+    def __post_init__(self) -> None:
+        arr = np.array(self.tau, dtype=float)
+        arr.setflags(write=False)
+        object.__setattr__(self, "tau", arr)
+
+    @property
+    def dtau(self) -> NDArray[np.float64]:
+        """(n, 7) torque rate (N·m/s), 1 kHz backward differences."""
+        return torque_rate(self.tau)
+
+    @property
+    def payload_kg(self) -> float:
+        """What the flange carries (kg): the tool and the whip."""
+        return self.tool_mass_kg + (0.0 if self.whip is None else float(self.whip.total_mass))
+
+
+def joint_torques(t: ArrayLike, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, *,
+                  tool_offset: float, tool_mass: float = inertia.DEFAULT_TOOL_MASS_KG,
+                  whip: Any = None) -> TorqueProfile:
+    """Joint torques along a 1 kHz trajectory under the tool mass and the whip's load.
+
+    Parameters
+    ----------
+    t
+        (n,) times (s).
+    q, dq, ddq
+        (n, 7) joint positions (rad), velocities (rad/s), accelerations (rad/s^2).
+    tool_offset
+        Tool point beyond the flange (m).
+    tool_mass
+        Point mass at the tool point (kg), >= 0.
+    whip
+        :class:`mocapwhip.whip.WhipParams` hanging from the tool point (simulated under the tool
+        point's x-z path from rest at ``t[0]``), or ``None`` for no whip.
+
+    Returns
+    -------
+    TorqueProfile
+    """
+    if not (np.isfinite(tool_mass) and tool_mass >= 0):
+        raise InputError(f"tool mass must be a non-negative number of kg, got {tool_mass!r}")
+    qa = np.asarray(q, dtype=float)
+    force = moment = None
+    dynamic = False
+    note = ""
+    if whip is not None:
+        tool = fr3.tool_pose(qa, tool_offset=tool_offset)[:, :3, 3]
+        load = whip_load(t, tool, whip)
+        force, moment, dynamic, note = load.force_n, load.moment_nm, load.dynamic, load.note
+    tau = inverse_dynamics(qa, dq, ddq, tool_offset=tool_offset, tool_mass=tool_mass,
+                           tool_force=force, tool_moment=moment)
+    return TorqueProfile(tau, float(tool_mass), whip, dynamic, note)
