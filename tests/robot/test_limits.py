@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -83,7 +85,7 @@ def test_position_dependent_velocity_limit():
     v = rep.violation
     assert v is not None and v.limit == "joint velocity" and v.joint == 4
     bound = -0.3 + np.sqrt(8.0 * (-0.1458 - q[:, 3])) - 0.001
-    first = int(np.flatnonzero(1.2 > bound)[0])
+    first = int(np.flatnonzero(bound < 1.2)[0])
     assert t[first] == pytest.approx((0.45 - 0.4274) / 1.2, abs=2 * DT)
     assert v.time_s == pytest.approx(t[first], abs=DT + 1e-12)
     assert v.bound == pytest.approx(bound[int(round(v.time_s / DT))], abs=1e-12)
@@ -195,3 +197,81 @@ def test_bad_shapes():
         check_limits(np.arange(5) * DT, np.zeros((5, 6)), np.zeros((5, 7)))
     with pytest.raises(ValueError, match="uniformly"):
         check_limits(np.array([0.0, 0.001, 0.003]), np.zeros((3, 7)), np.zeros((3, 7)))
+
+
+def _still(duration=1.0, q0=MID):
+    n = int(round(duration / DT)) + 1
+    return np.arange(n) * DT, np.tile(q0, (n, 1)), np.zeros((n, 7))
+
+
+def test_torque_violation_names_torque_joint_time_value_and_limit():
+    t, q, dq = _still()
+    tau = np.tile([10.0, -30.0, 5.0, 20.0, 1.0, 0.5, 0.1], (t.size, 1))
+    # joint 5 rises smoothly (0.5 N m per ms, under the rate limit) to -13 N m, beyond 12 N m
+    k = np.arange(t.size)
+    tau[:, 4] = -np.clip(0.5 * (k - 400), 1.0, 13.0)
+    rep = check_limits(t, q, dq, tau=tau)
+    v = rep.violation
+    first = int(np.flatnonzero(np.abs(tau[:, 4]) > 12.0)[0])
+    assert v is not None and (v.limit, v.joint) == ("joint torque", 5)
+    assert v.time_s == pytest.approx(t[first]) and v.value == tau[first, 4] and v.bound == -12.0
+    assert rep.violated == ("joint torque",) and rep.torques_checked
+    assert rep.utilisation["joint torque"][4] == pytest.approx(13.0 / 12.0)
+    assert rep.utilisation["joint torque"][1] == pytest.approx(30.0 / 87.0)
+    msg = str(v.error())
+    assert re.search(r"joint torque exceeded at joint 5, t = 0\.425 s: -12\.5 N·m beyond the "
+                     r"bound -12 N·m", msg), msg
+    assert "--tool-mass" in msg
+    with pytest.raises(RobotLimitError, match="joint torque") as info:
+        rep.raise_if_violated()
+    assert info.value.joint == 5 and info.value.bound == -12.0
+
+
+def test_torque_rate_by_backward_differences():
+    t, q, dq = _still()
+    tau = np.zeros((t.size, 7))
+    # joint 2 ramps at 1200 N m/s from t = 0.3 s to 0.35 s (60 N m, under 87 N m)
+    tau[:, 1] = 1200.0 * np.clip(t - 0.3, 0.0, 0.05)
+    rep = check_limits(t, q, dq, tau=tau)
+    v = rep.violation
+    assert (v.limit, v.joint) == ("joint torque rate", 2)
+    assert v.time_s == pytest.approx(0.301) and v.value == pytest.approx(1200.0)
+    assert v.bound == 1000.0
+    assert rep.utilisation["joint torque rate"][1] == pytest.approx(1.2)
+    assert rep.utilisation["joint torque"][1] == pytest.approx(60.0 / 87.0)
+    # without torques the torque limits are not checked, and say so
+    plain = check_limits(t, q, dq)
+    assert plain.passed and not plain.torques_checked and "joint torque" not in plain.utilisation
+
+
+def test_franky_ceiling_refuses_what_pylibfranka_allows():
+    # joint 1 moves 1.2267 rad in 1 s from the home pose: peak 1.875 * 1.2267 = 2.300 rad/s,
+    # under the FR3's 2.62 rad/s, over franky's 2.175 rad/s
+    q0 = fr3.HOME_Q.copy()
+    q0[0] = -0.6
+    t, q, dq = _minjerk_joint(0, 1.2267, 1.0, q0=q0)
+    assert np.max(dq[:, 0]) == pytest.approx(2.3, abs=1e-3)
+    assert check_limits(t, q, dq).passed
+    assert check_limits(t, q, dq, client="pylibfranka").passed
+    rep = check_limits(t, q, dq, client="franky")
+    v = rep.violation
+    assert (v.limit, v.joint, v.bound) == ("joint velocity", 1, 2.175)
+    first = int(np.flatnonzero(np.maximum(dq[:, 0], np.diff(q[:, 0], prepend=q[0, 0]) / DT)
+                               > 2.175)[0])
+    assert v.time_s == pytest.approx(t[first])
+    assert "franky's ceiling" in v.message and rep.client == "franky"
+    assert rep.utilisation["joint velocity"][0] == pytest.approx(2.3 / 2.175, rel=1e-3)
+    np.testing.assert_array_equal(fr3.client_velocity_limits("franky"),
+                                  [2.175] * 4 + [2.61] * 3)
+    np.testing.assert_array_equal(fr3.client_velocity_limits("pylibfranka"), fr3.DQ_MAX)
+    with pytest.raises(ValueError, match="pylibfranka, franky"):
+        check_limits(t, q, dq, client="libfranka-rs")
+
+
+def test_payload_limit():
+    t, q, dq = _still(0.1)
+    assert check_limits(t, q, dq, payload_kg=2.9).passed
+    rep = check_limits(t, q, dq, payload_kg=3.7)
+    v = rep.violation
+    assert (v.limit, v.joint, v.time_s, v.value, v.bound) == ("payload", None, 0.0, 3.7, 3.0)
+    assert "payload exceeded at flange" in v.message and "3 kg" in str(v.error())
