@@ -3,9 +3,15 @@
 Public names
 ------------
 :mod:`~mocapwhip.robot.fr3`
-    Kinematics (modified DH, flange) and every published limit, each with its source.
+    Kinematics (modified DH, flange), every published limit and the clients' velocity ceilings
+    (:func:`client_velocity_limits`), each with its source.
+:mod:`~mocapwhip.robot.inertia`
+    The arm's inertial parameters (franka_description's FR3 URDF), payload, default tool mass.
+:func:`inverse_dynamics`, :func:`joint_torques` -> :class:`TorqueProfile`, :func:`whip_load`
+    Joint torques by recursive Newton-Euler under the tool mass and the whip (:mod:`.dynamics`).
 :func:`check_limits` -> :class:`LimitReport` (:class:`LimitViolation`)
-    Every joint and Cartesian limit checked at every 1 kHz sample (:mod:`.limits`).
+    Every joint, torque, payload and Cartesian limit checked at every 1 kHz sample
+    (:mod:`.limits`).
 :func:`planar_ik`, :func:`ik_dls`
     Closed-form planar and damped least-squares inverse kinematics (:mod:`.ik`).
 :func:`retarget_within_limits`, :func:`predict_tip_distance` -> :class:`RobotTrajectory`;
@@ -13,16 +19,20 @@ Public names
     Handle path -> joint trajectory: mapping, lead-in, rest, strategy, stop (:mod:`.retarget`).
     The single-time-scale builder is ``mocapwhip.robot.retarget.retarget`` (not re-exported
     here: its name is the module's).
-:func:`export_trajectory`, :func:`retarget_file`, :func:`read_robot_csv`, :func:`load_handle`
+:func:`export_trajectory`, :func:`retarget_file`, :func:`read_robot_csv` -> :class:`RobotSamples`,
+:func:`load_handle`
     ROBOT.csv / ROBOT.json (:mod:`.export`).
 
 Nothing heavy happens at import.
 """
 
-from . import fr3
+from . import fr3, inertia
+from .dynamics import TorqueProfile, WhipLoad, inverse_dynamics, joint_torques, whip_load
+from .fr3 import client_velocity_limits
 from .export import (
     ExportResult,
     LoadedHandle,
+    RobotSamples,
     export_trajectory,
     load_handle,
     read_robot_csv,
@@ -40,15 +50,17 @@ from .retarget import (
     executed_handle_path,
     predict_tip_distance,
     retarget_within_limits,
+    seed_whip,
 )
 
 __all__ = [
-    "fr3",
+    "fr3", "inertia", "client_velocity_limits",
+    "inverse_dynamics", "joint_torques", "whip_load", "TorqueProfile", "WhipLoad",
     "check_limits", "LimitReport", "LimitViolation",
     "planar_ik", "planar_fk", "ik_dls", "IKResult",
     "retarget_within_limits", "predict_tip_distance", "executed_handle_path",
     "RobotTrajectory", "SampledHandlePath",
-    "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD",
+    "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD", "seed_whip",
     "export_trajectory", "retarget_file", "read_robot_csv", "write_robot_csv", "load_handle",
-    "ExportResult", "LoadedHandle",
+    "ExportResult", "LoadedHandle", "RobotSamples",
 ]

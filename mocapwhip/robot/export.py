@@ -263,7 +263,7 @@ def export_trajectory(traj: RobotTrajectory, csv_path: str | Path, *,
     violation = traj.limits.violation
     if violation is not None:
         if not allow_limit_violations:
-            raise violation.error()
+            raise violation.error(before_strategy=violation.time_s < traj.strategy_start_s)
         warnings.append(f"exported despite a limit violation: {violation.message}; "
                         "the FR3 will abort this motion")
     csv_path = Path(csv_path)

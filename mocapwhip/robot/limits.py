@@ -116,13 +116,20 @@ class LimitViolation:
             text += f" ({self.source})"
         return text
 
-    def error(self, *, slowed_down: float | None = None) -> RobotLimitError:
+    def error(self, *, slowed_down: float | None = None,
+              before_strategy: bool = False) -> RobotLimitError:
         """The :class:`~mocapwhip.errors.RobotLimitError` describing this violation.
 
         ``slowed_down``: the time scale the strategy was already slowed down by, when the
         slow-down stopped at its largest value with this limit still violated.
+        ``before_strategy``: the violation comes before the strategy starts (in the lead-in or
+        the rest), which slowing the strategy down does not change.
         """
-        if self.limit in ("joint position", "start at rest", "end at rest"):
+        if self.limit in TORQUE_LIMITS and before_strategy:
+            hint = ("before the strategy starts, so slowing it down does not help; lighten the "
+                    "tool (--tool-mass), shorten the end-plate (--tool-offset) or move the "
+                    "anchor (--anchor)")
+        elif self.limit in ("joint position", "start at rest", "end at rest"):
             hint = "move the anchor (--anchor) or scale the path down (--scale)"
         elif self.limit == "payload":
             hint = (f"the FR3 carries at most {inertia.PAYLOAD_MAX_KG:g} kg (tool and whip); "

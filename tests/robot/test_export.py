@@ -254,3 +254,107 @@ def test_cli_bad_input(tmp_path, capsys):
     assert main(["retarget", str(tmp_path / "F.json"), "--out", str(tmp_path / "F.csv")]) == 2
     assert "overwrite" in capsys.readouterr().err
     assert json.loads((tmp_path / "F.json").read_text())["model"] == "prepare_strike"
+
+
+def test_torque_columns_round_trip_and_json_torque_block(tmp_path):
+    from mocapwhip.robot import dynamics, inertia
+
+    fit = _fit_json(tmp_path / "FIT.json")
+    res = retarget_file(fit, tmp_path / "ROBOT.csv", tool_mass=0.4)
+    header = res.csv_path.read_text().splitlines()[0].split(",")
+    assert header[15:] == [f"tau{i}" for i in range(1, 8)] and header == list(CSV_COLUMNS)
+    back = read_robot_csv(res.csv_path)
+    traj = res.trajectory
+    assert np.array_equal(back.tau, traj.torques.tau) and np.array_equal(back.q, traj.q)
+    # at t = 0 the arm rests at home with the whip hanging still: gravity, the tool mass and the
+    # whip's weight (0.2 kg) at the tool point, by J^T
+    J = fr3.jacobian(fr3.HOME_Q, tool_offset=traj.tool_offset_m)
+    weight = np.array([0.0, 0.0, -(0.4 + 0.2) * inertia.GRAVITY_M_S2])
+    np.testing.assert_allclose(back.tau[0], dynamics.gravity_torques(fr3.HOME_Q) - J[:3].T
+                               @ weight, atol=1e-9)
+    # the limits re-checked from the file alone, torques included, agree with ROBOT.json
+    rep = check_limits(back.t, back.q, back.dq, tau=back.tau, payload_kg=0.6)
+    meta = json.loads(res.json_path.read_text())
+    assert rep.passed and meta["limits_passed"] and meta["csv_columns"] == list(CSV_COLUMNS)
+    block = meta["torque"]
+    np.testing.assert_allclose(block["peak_abs_tau_nm"], np.abs(back.tau).max(axis=0),
+                               rtol=1e-12)
+    dtau = np.diff(back.tau, axis=0) / DT
+    np.testing.assert_allclose(block["peak_abs_dtau_nm_s"], np.abs(dtau).max(axis=0),
+                               rtol=1e-9)
+    assert block["tau_max_nm"] == [87.0] * 4 + [12.0] * 3 and block["dtau_max_nm_s"] == [1000.0] * 7
+    for name in ("joint torque", "joint torque rate"):
+        np.testing.assert_allclose(block["utilisation"][name], rep.utilisation[name], rtol=1e-12)
+    load = block["load"]
+    assert load["tool_mass_kg"] == 0.4 and load["whip_force_included"]
+    assert load["whip"]["params"]["stiffness"] == 0.05
+    assert load["whip"]["mass_kg"] == pytest.approx(0.2)
+    assert load["payload_kg"] == pytest.approx(0.6) and load["payload_max_kg"] == 3.0
+    assert meta["client"]["name"] == "pylibfranka"
+
+
+def test_reads_a_robot_csv_without_torque_columns(tmp_path):
+    traj = retarget(strike_path(x_i=0.0, z_i=0.0, x_f=0.1, z_f=0.0, t_f=1.5))
+    old = tmp_path / "OLD.csv"
+    rows = np.column_stack([traj.t, traj.q, traj.dq]).tolist()
+    old.write_text(",".join(CSV_COLUMNS[:15]) + "\n"
+                   + "\n".join(",".join(map(repr, r)) for r in rows) + "\n")
+    back = read_robot_csv(old)
+    assert back.tau is None and np.array_equal(back.q, traj.q)
+    t, q, dq = back                                   # the older three-array form unpacks
+    assert np.array_equal(dq, traj.dq) and check_limits(t, q, dq).passed
+    bad = tmp_path / "BAD.csv"
+    bad.write_text(",".join(CSV_COLUMNS) + "\n" + ",".join(["0"] * 15) + "\n")
+    with pytest.raises(InputError, match="expected 22 columns"):
+        read_robot_csv(bad)
+
+
+def test_cli_heavy_tool_and_franky_client(tmp_path, capsys):
+    fit = _fit_json(tmp_path / "FIT.json")
+    out = tmp_path / "ROBOT.csv"
+    # 3.5 kg of tool and 0.2 kg of whip: beyond the FR3's 3 kg payload, a limit (exit 3)
+    assert main(["retarget", str(fit), "--out", str(out), "--tool-mass", "3.5"]) == 3
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "payload" in err and "3.7 kg" in err and "3 kg" in err
+    assert not out.exists() and not out.with_suffix(".json").exists()
+    assert main(["retarget", str(fit), "--out", str(out), "--tool-mass", "-1"]) == 2
+    assert "tool_mass" in capsys.readouterr().err and not out.exists()
+    # this strategy passes pylibfranka's limits (the FR3's own) but needs 2.1754 rad/s of
+    # joint 4, beyond franky's 2.175 rad/s ceiling
+    assert main(["retarget", str(fit), "--out", str(out)]) == 0
+    assert "peak |tau|" in capsys.readouterr().out
+    assert json.loads(out.with_suffix(".json").read_text())["client"]["name"] == "pylibfranka"
+    out2 = tmp_path / "FRANKY.csv"
+    assert main(["retarget", str(fit), "--out", str(out2), "--client", "franky"]) == 3
+    err = capsys.readouterr().err
+    assert "joint velocity" in err and "franky's ceiling" in err and "2.175 rad/s" in err
+    assert not out2.exists()
+    assert main(["retarget", str(fit), "--out", str(out2), "--client", "franky",
+                 "--slow-down-to-limits"]) == 0
+    capsys.readouterr()
+    meta = json.loads(out2.with_suffix(".json").read_text())
+    assert meta["client"] == {"name": "franky", "dq_max_rad_s": [2.175] * 4 + [2.61] * 3}
+    assert meta["time_scale"] > 1.0 and meta["limits_passed"]
+
+
+def test_static_torque_limit_is_refused_even_with_slow_down(tmp_path, capsys):
+    # 2.8 kg of tool 0.36 m beyond the flange (3.0 kg with the whip, the whole payload): joint 6
+    # needs more than its 12 N m already to hold the tool during the lead-in
+    fit = _fit_json(tmp_path / "FIT.json", model="strike")
+    out = tmp_path / "ROBOT.csv"
+    args = ["retarget", str(fit), "--out", str(out), "--tool-mass", "2.8", "--tool-offset", "0.36"]
+    assert main(args + ["--slow-down-to-limits"]) == 3
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and not out.exists() and not out.with_suffix(".json").exists()
+    m = re.search(r"joint torque exceeded at joint 6, t = (\d+\.\d{3}) s: (\S+) N·m beyond the "
+                  r"bound 12 N·m; before the strategy starts", err)
+    assert m, err
+    assert float(m.group(2)) > 12.0 and "--tool-mass" in err
+    # the same file exported anyway: the CSV's own torques show the violation at that time
+    assert main(args + ["--allow-limit-violations"]) == 0
+    assert "joint torque" in capsys.readouterr().err
+    back = read_robot_csv(out)
+    k = int(np.argmin(np.abs(back.t - float(m.group(1)))))
+    assert abs(back.tau[k, 5]) > 12.0 and np.all(np.abs(back.tau[:k, 5]) <= 12.0)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["exported_with_violations"] and meta["first_violation"]["limit"] == "joint torque"
