@@ -28,7 +28,6 @@ Nothing heavy happens at import.
 
 from . import fr3, inertia
 from .dynamics import TorqueProfile, WhipLoad, inverse_dynamics, joint_torques, whip_load
-from .fr3 import client_velocity_limits
 from .export import (
     ExportResult,
     LoadedHandle,
@@ -39,6 +38,7 @@ from .export import (
     retarget_file,
     write_robot_csv,
 )
+from .fr3 import client_velocity_limits
 from .ik import IKResult, ik_dls, planar_fk, planar_ik
 from .limits import LimitReport, LimitViolation, check_limits
 from .retarget import (
