@@ -6,10 +6,17 @@ Run::
 
 Measures, as medians over the repeats:
 
-* ``retarget``: the closed-form planar retargeting plus the check of every limit at every sample,
+* ``retarget``: the closed-form planar retargeting, the joint torques and the check of every
+  limit at every sample,
   for a 5 s preparing-and-striking strategy at 1 kHz; with the lead-in from home, the rest and
   the stop around it the exported trajectory lasts about 9.6 s (so this is conservative);
 * ``check only``: :func:`mocapwhip.robot.limits.check_limits` on that trajectory;
+* ``torques``: :func:`mocapwhip.robot.dynamics.joint_torques` on that trajectory, split into the
+  whip's load (the whip simulated under the tool point's path, :func:`~mocapwhip.robot.dynamics.
+  whip_load`) and the vectorised recursive Newton-Euler pass
+  (:func:`~mocapwhip.robot.dynamics.inverse_dynamics`), each per second of trajectory, and the
+  ratio of the torques to the rest of ``retarget`` (target: a small fraction); with pinocchio
+  installed, its C++ ``rnea`` called once per sample from Python, for comparison;
 * ``slow-down search``: the same strategy at a human timing too fast for the FR3, with the
   bisection for the smallest time scale;
 * ``export``: writing ROBOT.csv (full precision) and ROBOT.json;
@@ -24,22 +31,44 @@ from __future__ import annotations
 
 import argparse
 import sys
+
+import numpy as np
 import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mocapwhip.minjerk import prepare_strike_path  # noqa: E402
+from mocapwhip.robot import dynamics  # noqa: E402
 from mocapwhip.robot.export import export_trajectory  # noqa: E402
 from mocapwhip.robot.limits import check_limits  # noqa: E402
 from mocapwhip.robot.retarget import (  # noqa: E402
     DEFAULT_ANCHOR,
     retarget,
     retarget_within_limits,
+    seed_whip,
 )
 
 
 from _timing import median_time  # noqa: E402  (benchmarks/ is on sys.path)
+
+
+def _pinocchio_per_sample(traj) -> float | None:
+    """pinocchio's rnea over the trajectory, one call per sample (None if not installed)."""
+    try:
+        import franky_sim
+        import pinocchio as pin
+    except ImportError:
+        return None
+    urdf = Path(franky_sim.__file__).parent / "assets" / "fr3_clean.urdf"
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+
+    def run() -> None:
+        for k in range(traj.t.size):
+            pin.rnea(model, data, traj.q[k], traj.dq[k], traj.ddq[k])
+
+    return median_time(run, 1)[0]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,6 +84,17 @@ def main(argv: list[str] | None = None) -> int:
     t_ret, traj = median_time(lambda: retarget(path, **opts), args.repeats)
     assert traj.strategy_end_s - traj.strategy_start_s == 5.0
     t_chk, _ = median_time(lambda: check_limits(traj.t, traj.q, traj.dq), args.repeats)
+    whip = seed_whip()
+    tool = dynamics.fr3.tool_pose(traj.q, tool_offset=traj.tool_offset_m)[:, :3, 3]
+    dynamics.whip_load(traj.t, tool, whip)        # the whip's compiled integrator, built once
+    t_whip, _ = median_time(lambda: dynamics.whip_load(traj.t, tool, whip), args.repeats)
+    t_rnea, _ = median_time(lambda: dynamics.inverse_dynamics(
+        traj.q, traj.dq, traj.ddq, tool_offset=traj.tool_offset_m, tool_mass=0.3,
+        tool_force=np.zeros(3)), args.repeats)
+    t_tau, _ = median_time(lambda: dynamics.joint_torques(
+        traj.t, traj.q, traj.dq, traj.ddq, tool_offset=traj.tool_offset_m, whip=whip),
+        args.repeats)
+    t_pin = _pinocchio_per_sample(traj)
 
     fast = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=0.1, t1_f=0.5, x2_f=0.2,
                                z2_f=0.0, t2_f=0.5, overlap=20.0)
@@ -72,6 +112,17 @@ def main(argv: list[str] | None = None) -> int:
           f"limits passed: {traj.limits.passed}")
     print(f"retarget + check (closed form)   median {t_ret * 1e3:8.1f} ms  (target <= 1000 ms)")
     print(f"  of which check_limits          median {t_chk * 1e3:8.1f} ms")
+    per_s = 1e3 / traj.duration_s
+    print(f"  of which joint torques         median {t_tau * 1e3:8.1f} ms  "
+          f"({t_tau * per_s:.2f} ms per s of trajectory)")
+    print(f"    whip load (simulation)       median {t_whip * 1e3:8.1f} ms  "
+          f"({t_whip * per_s:.2f} ms per s)")
+    print(f"    recursive Newton-Euler       median {t_rnea * 1e3:8.1f} ms  "
+          f"({t_rnea * per_s:.2f} ms per s)")
+    print(f"  ratio torques / rest of retarget: {t_tau / (t_ret - t_tau):.2f}")
+    if t_pin is not None:
+        print(f"  pinocchio rnea, once per sample  {t_pin * 1e3:8.1f} ms  "
+              f"(ratio to ours {t_pin / t_rnea:.1f}x)")
     print(f"slow-down search                 median {t_slow * 1e3:8.1f} ms  "
           f"(time scale {slowed.time_scale:.3f}, passed {slowed.limits.passed})")
     print(f"export ROBOT.csv + ROBOT.json    median {t_exp * 1e3:8.1f} ms")

@@ -55,32 +55,36 @@ from . import fr3, inertia
 __all__ = ["inverse_dynamics", "gravity_torques", "WhipLoad", "whip_load", "static_whip_load",
            "TorqueProfile", "joint_torques", "torque_rate"]
 
-_Z = np.array([0.0, 0.0, 1.0])
+# Vectors over the samples are kept as triples of (n,) arrays: the per-link arithmetic is then
+# plain elementwise numpy on contiguous rows, with the link constants as Python floats.
+_Vec = tuple[Any, Any, Any]
 
 
-def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Row-wise cross product of (n, 3) arrays (np.cross is slow on short trailing axes)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
+def _cross(a: _Vec, b: _Vec) -> _Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _cross_z(a: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``a x (s z)`` for (n, 3) ``a`` and (n,) ``s``."""
-    out = np.zeros_like(a)
-    out[:, 0] = a[:, 1] * s
-    out[:, 1] = -a[:, 0] * s
-    return out
+def _add(*vs: _Vec) -> _Vec:
+    return (sum(v[0] for v in vs), sum(v[1] for v in vs), sum(v[2] for v in vs))
 
 
-def _mv(R: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.einsum("nij,nj->ni", R, v)
+def _matvec(M: NDArray[np.float64], v: _Vec) -> _Vec:
+    """A constant (3, 3) matrix times a vector over the samples."""
+    return tuple(M[r, 0] * v[0] + M[r, 1] * v[1] + M[r, 2] * v[2] for r in range(3))
 
 
-def _mtv(R: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:
-    return np.einsum("nji,nj->ni", R, v)
+def _rot_t(c: Any, s: Any, ca: float, sa: float, v: _Vec) -> _Vec:
+    """``(RotX(alpha) RotZ(theta))^T v`` with ``c, s`` of theta and ``ca, sa`` of alpha."""
+    u1 = ca * v[1] + sa * v[2]
+    u2 = -sa * v[1] + ca * v[2]
+    return (c * v[0] + s * u1, -s * v[0] + c * u1, u2)
+
+
+def _rot(c: Any, s: Any, ca: float, sa: float, v: _Vec) -> _Vec:
+    """``RotX(alpha) RotZ(theta) v``."""
+    u0 = c * v[0] - s * v[1]
+    u1 = s * v[0] + c * v[1]
+    return (u0, ca * u1 - sa * v[2], sa * u1 + ca * v[2])
 
 
 def _link_inertias(tool_mass: float, tool_point: NDArray[np.float64]
@@ -139,48 +143,52 @@ def inverse_dynamics(q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, *, tool_offset
     """
     qa, dqa, ddqa, single = _as_states(q, dq, ddq)
     n = qa.shape[0]
-    T = fr3.link_transforms(qa)                                     # (n, 8, 4, 4)
-    R = T[:, :, :3, :3]
-    p = T[:, :, :3, 3]
+    cq, sq = np.cos(qa.T), np.sin(qa.T)                             # (7, n) each
+    dqt, ddqt = np.ascontiguousarray(dqa.T), np.ascontiguousarray(ddqa.T)
+    ca, sa = np.cos(fr3.DH_ALPHA).tolist(), np.sin(fr3.DH_ALPHA).tolist()
+    # ^{i-1}p_i = RotX(alpha) (a, 0, d): constant in each link
+    p = [(float(fr3.DH_A[i]), -sa[i] * float(fr3.DH_D[i]), ca[i] * float(fr3.DH_D[i]))
+         for i in range(8)]
     r_tool = np.array([0.0, 0.0, fr3.FLANGE_D + float(tool_offset)])
     m, h, I_o = _link_inertias(float(tool_mass), r_tool)
 
-    w = np.zeros((n, 3))
-    dw = np.zeros((n, 3))
-    a = np.zeros((n, 3))
-    a[:, 2] = gravity
-    R0 = np.broadcast_to(np.eye(3), (n, 3, 3))
+    zero = np.zeros(n)
+    w: _Vec = (zero, zero, zero)
+    dw: _Vec = (zero, zero, zero)
+    acc: _Vec = (zero, zero, np.full(n, float(gravity)))
+    ext = [None if x is None else tuple(np.broadcast_to(np.asarray(x, dtype=float), (n, 3)).T)
+           for x in (tool_force, tool_moment)]
     forces, moments = [], []
     for i in range(7):
-        Ri, pi = R[:, i], p[:, i]
-        a = _mtv(Ri, a + _cross(dw, pi) + _cross(w, _cross(w, pi)))
-        w_in = _mtv(Ri, w)
-        dw = _mtv(Ri, dw) + _cross_z(w_in, dqa[:, i])
-        dw[:, 2] += ddqa[:, i]
-        w = w_in
-        w[:, 2] += dqa[:, i]
-        R0 = R0 @ Ri
-        hw = _cross(w, h[i])
-        forces.append(m[i] * a + _cross(dw, h[i]) + _cross(w, hw))
-        Iw = w @ I_o[i].T
-        moments.append(dw @ I_o[i].T + _cross(w, Iw) + _cross(h[i], a))
+        c, s_, pi = cq[i], sq[i], p[i]
+        # acceleration of frame i's origin, from frame i-1's motion
+        acc = _rot_t(c, s_, ca[i], sa[i], _add(acc, _cross(dw, pi), _cross(w, _cross(w, pi))))
+        w_in = _rot_t(c, s_, ca[i], sa[i], w)
+        dw_in = _rot_t(c, s_, ca[i], sa[i], dw)
+        dw = (dw_in[0] + w_in[1] * dqt[i], dw_in[1] - w_in[0] * dqt[i], dw_in[2] + ddqt[i])
+        w = (w_in[0], w_in[1], w_in[2] + dqt[i])
+        ext = [None if x is None else _rot_t(c, s_, ca[i], sa[i], x) for x in ext]
+        hi = tuple(float(v) for v in h[i])
+        forces.append(_add(tuple(m[i] * v for v in acc), _cross(dw, hi),
+                           _cross(w, _cross(w, hi))))
+        moments.append(_add(_matvec(I_o[i], dw), _cross(w, _matvec(I_o[i], w)),
+                            _cross(hi, acc)))
 
-    F = forces[6]
-    N = moments[6]
-    if tool_force is not None:
-        fe = _mtv(R0, np.broadcast_to(np.asarray(tool_force, dtype=float), (n, 3)))
-        F = F - fe
-        N = N - _cross(r_tool, fe)
-    if tool_moment is not None:
-        N = N - _mtv(R0, np.broadcast_to(np.asarray(tool_moment, dtype=float), (n, 3)))
+    F, N = forces[6], moments[6]
+    rt = tuple(float(v) for v in r_tool)
+    if ext[0] is not None:
+        F = tuple(F[k] - ext[0][k] for k in range(3))
+        N = tuple(N[k] - v for k, v in enumerate(_cross(rt, ext[0])))
+    if ext[1] is not None:
+        N = tuple(N[k] - ext[1][k] for k in range(3))
     tau = np.empty((n, 7))
-    tau[:, 6] = N[:, 2]
+    tau[:, 6] = N[2]
     for i in range(5, -1, -1):
-        Rn, pn = R[:, i + 1], p[:, i + 1]
-        RF = _mv(Rn, F)
-        N = moments[i] + _mv(Rn, N) + _cross(pn, RF)
-        F = forces[i] + RF
-        tau[:, i] = N[:, 2]
+        j = i + 1
+        RF = _rot(cq[j], sq[j], ca[j], sa[j], F)
+        N = _add(moments[i], _rot(cq[j], sq[j], ca[j], sa[j], N), _cross(p[j], RF))
+        F = _add(forces[i], RF)
+        tau[:, i] = N[2]
     return tau[0] if single else tau
 
 

@@ -403,7 +403,7 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
              time_scale: float = 1.0,
              position_margin: float = DEFAULT_POSITION_MARGIN_RAD,
              tool_mass: float = DEFAULT_TOOL_MASS_KG, whip: Any = None,
-             client: str = fr3.DEFAULT_CLIENT) -> RobotTrajectory:
+             client: str = fr3.DEFAULT_CLIENT, torques: bool = True) -> RobotTrajectory:
     """Turn a handle path into a 1 kHz FR3 joint trajectory and check it against every limit.
 
     Parameters
@@ -439,6 +439,9 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
     client
         The client that will play the trajectory (:data:`mocapwhip.robot.fr3.CLIENTS`); its
         joint velocity ceilings are checked.
+    torques
+        Compute and check the joint torques (``False``: only the payload of the torque checks,
+        and ``torques`` is ``None``; for a quicker search).
 
     Returns
     -------
@@ -528,16 +531,19 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         i = int(np.argmax(fk_dist)) + n_lead
         raise InputError(f"inverse kinematics check failed: forward kinematics is {fk_err:.3g} m "
                          f"off the handle path at t = {t[i]:.3f} s")
-    torques = joint_torques(t, q, dq, ddq, tool_offset=tool_offset, tool_mass=tool_mass,
-                            whip=seed_whip() if whip is None else whip)
-    report = check_limits(t, q, dq, tau=torques.tau, client=client,
-                          payload_kg=torques.payload_kg, position_margin=position_margin)
+    whip = seed_whip() if whip is None else whip
+    profile = (joint_torques(t, q, dq, ddq, tool_offset=tool_offset, tool_mass=tool_mass,
+                             whip=whip) if torques else None)
+    report = check_limits(t, q, dq, tau=None if profile is None else profile.tau, client=client,
+                          payload_kg=tool_mass + whip.total_mass,
+                          position_margin=position_margin)
     return RobotTrajectory(
         t=t, q=q, dq=dq, ddq=ddq, handle=handle_xyz, anchor=anchor_a, scale=float(scale),
         rest_point=rest, tool_offset_m=float(tool_offset), tool_pitch_rad=float(tool_pitch),
         home_q=home, strategy_start_s=k_s * dt, strategy_end_s=k_s * dt + (t_end - t0) * time_scale,
         time_scale=float(time_scale), limits=report, ik_method=method, fk_error_m=fk_err,
-        notes=(torques.note,) if torques.note else (), torques=torques, client=client)
+        notes=(profile.note,) if profile is not None and profile.note else (), torques=profile,
+        client=client)
 
 
 #: Limits that slowing the strategy down cannot fix.
@@ -562,7 +568,13 @@ def retarget_within_limits(handle: HandlePath, /, *, slow_down: bool = False,
     found by bisection: joint rates scale with 1/s, accelerations with 1/s^2 and jerks with 1/s^3
     along the unchanged geometric path, so passing is monotone in ``s`` (up to the 1 kHz
     sampling). Position limits cannot be fixed this way: when one is violated anywhere, the
-    trajectory is returned at ``s = 1`` with its violation.
+    trajectory is returned at ``s = 1`` with its violation; nor can the payload or anything
+    violated before the strategy starts (the lead-in and the rest are not slowed).
+
+    The search runs on the other limits first, without the torques (no whip simulation), then
+    checks the torques at the scale found and searches on with them only if they fail there.
+    Torques do not fall to zero with the speed (gravity stays), so a torque limit may stay
+    violated up to ``max_time_scale``.
 
     Parameters
     ----------
@@ -586,24 +598,40 @@ def retarget_within_limits(handle: HandlePath, /, *, slow_down: bool = False,
     base = retarget(handle, **options)
     if not slow_down or base.limits.passed or _unfixable(base):
         return base
+    # search on the kinematic limits first (no whip simulation, no torques: much quicker), then
+    # check the torques at that scale, and only if they fail search on with them
+    kin = _slowest_passing(handle, base, 1.0, max_time_scale, tolerance,
+                           dict(options, torques=False))
+    full = retarget(handle, time_scale=kin.time_scale, **options)
+    if full.limits.passed or not kin.limits.passed or _unfixable(full):
+        return full
+    return _slowest_passing(handle, full, kin.time_scale, max_time_scale, tolerance, options)
+
+
+def _slowest_passing(handle: HandlePath, failing: RobotTrajectory, lo: float,
+                     max_time_scale: float, tolerance: float,
+                     options: dict[str, Any]) -> RobotTrajectory:
+    """The trajectory at the smallest time scale above ``lo`` (where ``failing`` was made and
+    fails) that passes every limit, to ``tolerance``; or the failing one at the largest scale
+    tried, when that is ``max_time_scale`` or its violation cannot be fixed by slowing down."""
     # The strategy's own utilisation scales exactly as 1/s^power along the unchanged path, so
     # it predicts the scale; bracket the prediction closely, widen if needed, then bisect.
-    k0 = int(round(base.strategy_start_s * fr3.SAMPLE_RATE_HZ))
-    u = check_limits(base.t[k0 - 3:], base.q[k0 - 3:], base.dq[k0 - 3:],
-                     position_margin=base.limits.position_margin_rad, client=base.client,
+    k0 = int(round(failing.strategy_start_s * fr3.SAMPLE_RATE_HZ))
+    u = check_limits(failing.t[k0 - 3:], failing.q[k0 - 3:], failing.dq[k0 - 3:],
+                     position_margin=failing.limits.position_margin_rad, client=failing.client,
                      require_rest=False).utilisation
-    guess = 1.0
+    guess = lo
     for name, power in (("joint velocity", 1), ("joint acceleration", 2), ("joint jerk", 3),
                         ("cartesian translation velocity", 1),
                         ("cartesian translation acceleration", 2),
                         ("cartesian translation jerk", 3), ("cartesian rotation velocity", 1),
                         ("cartesian rotation acceleration", 2), ("cartesian rotation jerk", 3)):
-        guess = max(guess, max(u[name]) ** (1.0 / power))
-    lo = max(1.0, min(guess / 1.01, max_time_scale))
-    if lo > 1.0 and retarget(handle, time_scale=lo, **options).limits.passed:
-        hi, lo = lo, 1.0
-        hi_traj = retarget(handle, time_scale=hi, **options)
+        guess = max(guess, lo * max(u[name]) ** (1.0 / power))
+    first = max(lo, min(guess / 1.01, max_time_scale))
+    if first > lo and (cand := retarget(handle, time_scale=first, **options)).limits.passed:
+        hi, hi_traj = first, cand
     else:
+        lo = first if first > lo else lo
         hi = min(max(lo * (1.0 + tolerance), guess * 1.01), max_time_scale)
         hi_traj = retarget(handle, time_scale=hi, **options)
     while not hi_traj.limits.passed:
