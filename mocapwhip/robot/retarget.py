@@ -686,7 +686,8 @@ def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any 
     target
         (2,) target (x, z) in m.
     whip
-        :class:`mocapwhip.whip.WhipParams`; default the engine's default whip.
+        :class:`mocapwhip.whip.WhipParams`; default the engine's default whip
+        (``WhipParams()``, no spring); ``retarget_file`` passes :func:`seed_whip`.
     human_timing
         The same strategy retargeted at ``time_scale = 1`` (limits need not hold); when given,
         its closest approach is recorded too, so a slowed-down export says whether the target
