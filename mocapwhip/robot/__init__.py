@@ -20,8 +20,9 @@ Public names
     The single-time-scale builder is ``mocapwhip.robot.retarget.retarget`` (not re-exported
     here: its name is the module's).
 :func:`export_trajectory`, :func:`retarget_file`, :func:`read_robot_csv` -> :class:`RobotSamples`,
-:func:`load_handle`
-    ROBOT.csv / ROBOT.json (:mod:`.export`).
+:func:`load_handle`, :func:`check_robot_csv`
+    ROBOT.csv / ROBOT.json (:mod:`.export`); ``check_robot_csv`` checks a file as written, e.g.
+    before playing it.
 
 Nothing heavy happens at import.
 """
@@ -32,6 +33,7 @@ from .export import (
     ExportResult,
     LoadedHandle,
     RobotSamples,
+    check_robot_csv,
     export_trajectory,
     load_handle,
     read_robot_csv,
@@ -62,5 +64,6 @@ __all__ = [
     "RobotTrajectory", "SampledHandlePath",
     "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD", "seed_whip",
     "export_trajectory", "retarget_file", "read_robot_csv", "write_robot_csv", "load_handle",
+    "check_robot_csv",
     "ExportResult", "LoadedHandle", "RobotSamples",
 ]

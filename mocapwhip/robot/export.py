@@ -42,6 +42,7 @@ from ..minjerk import PARAM_NAMES, path_from_params
 from ..paths import (check_input_file, check_not_qtm_export, check_output_path,
                           output_errors, read_json_input)
 from . import fr3, inertia
+from .limits import DEFAULT_POSITION_MARGIN_RAD, LimitReport, check_limits
 from .retarget import (
     DEFAULT_ANCHOR,
     DEFAULT_TOOL_OFFSET_M,
@@ -57,7 +58,7 @@ from .retarget import (
 
 __all__ = ["CSV_COLUMNS", "CSV_COLUMNS_WITHOUT_TORQUES", "RobotSamples", "LoadedHandle", "ExportResult", "write_robot_csv", "read_robot_csv",
            "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for",
-           "check_robot_outputs"]
+           "check_robot_outputs", "check_robot_csv"]
 
 #: Largest |t0| (s) of a FIT.json: a movement onset on the trial's own clock. Beyond it a
 #: double cannot resolve the 1 kHz samples to the nanosecond.
@@ -158,6 +159,52 @@ def read_robot_csv(path: str | Path) -> RobotSamples:
                          f"{data.shape[1]}", path=path)
     return RobotSamples(data[:, 0], data[:, 1:8], data[:, 8:15],
                         data[:, 15:22] if len(header) == len(CSV_COLUMNS) else None)
+
+
+def check_robot_csv(path: str | Path, *, client: str | None = None) -> LimitReport:
+    """Check a ROBOT.csv as written (every sample, every limit), e.g. before playing it.
+
+    The torques are checked when the file has them; the payload, the position margin and (unless
+    ``client`` is given) the client are taken from the ROBOT.json beside the file when it exists
+    and says (else: no payload check, the default margin, ``"pylibfranka"``).
+
+    Parameters
+    ----------
+    path
+        ROBOT.csv.
+    client
+        The client that will play it (:data:`mocapwhip.robot.fr3.CLIENTS`), overriding
+        ROBOT.json's.
+
+    Returns
+    -------
+    LimitReport
+
+    Raises
+    ------
+    InputError
+        An unreadable ROBOT.csv or ROBOT.json, times that are not uniform, or an unknown client.
+    """
+    samples = read_robot_csv(path)
+    meta: dict[str, Any] = {}
+    jpath = json_path_for(path)
+    if jpath.is_file():
+        doc = read_json_input(jpath, what="ROBOT.json")
+        meta = doc if isinstance(doc, dict) else {}
+    torque = meta.get("torque") if isinstance(meta.get("torque"), dict) else {}
+    load = torque.get("load") if isinstance(torque.get("load"), dict) else {}
+    payload = load.get("payload_kg")
+    payload = float(payload) if isinstance(payload, (int, float)) else None
+    margin = meta.get("position_margin_rad", DEFAULT_POSITION_MARGIN_RAD)
+    if client is None:
+        named = meta.get("client")
+        client = named.get("name") if isinstance(named, dict) else fr3.DEFAULT_CLIENT
+    try:
+        return check_limits(samples.t, samples.q, samples.dq, tau=samples.tau,
+                            client=str(client), payload_kg=payload,
+                            position_margin=float(margin))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"cannot check: {exc}", path=path) from None
 
 
 def _torque_block(traj: RobotTrajectory, source: dict[str, Any]) -> dict[str, Any] | None:

@@ -358,3 +358,21 @@ def test_static_torque_limit_is_refused_even_with_slow_down(tmp_path, capsys):
     assert abs(back.tau[k, 5]) > 12.0 and np.all(np.abs(back.tau[:k, 5]) <= 12.0)
     meta = json.loads(out.with_suffix(".json").read_text())
     assert meta["exported_with_violations"] and meta["first_violation"]["limit"] == "joint torque"
+
+
+def test_check_robot_csv_reads_the_load_and_client_from_robot_json(tmp_path):
+    from mocapwhip.robot.export import check_robot_csv
+
+    fit = _fit_json(tmp_path / "FIT.json")
+    res = retarget_file(fit, tmp_path / "ROBOT.csv")
+    rep = check_robot_csv(res.csv_path)
+    meta = json.loads(res.json_path.read_text())
+    assert rep.passed and rep.torques_checked and rep.client == "pylibfranka"
+    assert rep.utilisation["payload"] == (pytest.approx(0.5 / 3.0),)
+    for name, vals in meta["utilisation"].items():
+        np.testing.assert_allclose(rep.utilisation[name], vals, rtol=1e-12)
+    # played by franky instead, joint 4's 2.1754 rad/s is beyond its 2.175 rad/s ceiling
+    franky = check_robot_csv(res.csv_path, client="franky")
+    assert franky.violation.limit == "joint velocity" and franky.violation.joint == 4
+    with pytest.raises(InputError, match="client"):
+        check_robot_csv(res.csv_path, client="ros")
