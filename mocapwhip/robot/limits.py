@@ -250,6 +250,20 @@ def _cartesian(q: NDArray[np.float64], dq: NDArray[np.float64], dt: float,
             firsts.append((r, order, name, None, float(val[r]), float(bound)))
 
 
+def _rest(dq: NDArray[np.float64], ddq: NDArray[np.float64], dt: float,
+          firsts: list[_First]) -> None:
+    """``dq`` zero at the first and the last sample (and its difference at the last)."""
+    n = dq.shape[0]
+    for order, (name, row) in enumerate((("start at rest", 0), ("end at rest", n - 1)),
+                                        start=20):
+        moving = np.abs(dq[row]) > _REST_TOL
+        if row == n - 1:
+            moving |= np.abs(ddq[row]) * dt > _REST_TOL
+        if moving.any():
+            j = int(np.argmax(moving))
+            firsts.append((row, order, name, j + 1, float(dq[row, j]), 0.0))
+
+
 def _torques(tau: NDArray[np.float64], dt: float, util: dict[str, tuple[float, ...]],
              firsts: list[_First]) -> None:
     """``|tau| <= TAU_MAX`` and ``|dtau| <= DTAU_MAX`` (1 kHz backward differences)."""
@@ -398,28 +412,25 @@ def check_limits(t: ArrayLike, q: ArrayLike, dq: ArrayLike, *, tau: ArrayLike | 
         if payload_kg > inertia.PAYLOAD_MAX_KG:
             firsts.append((0, -1, "payload", None, float(payload_kg), inertia.PAYLOAD_MAX_KG))
 
-    # -- rest at both ends ---------------------------------------------------------------------
     if require_rest:
-        for order, (name, row) in enumerate((("start at rest", 0), ("end at rest", n - 1)),
-                                            start=20):
-            moving = np.abs(dq[row]) > _REST_TOL
-            if row == n - 1:
-                moving |= np.abs(ddq[row]) * dt > _REST_TOL
-            if moving.any():
-                j = int(np.argmax(moving))
-                firsts.append((row, order, name, j + 1, float(dq[row, j]), 0.0))
+        _rest(dq, ddq, dt, firsts)
 
-    firsts.sort(key=lambda f: (f[0], f[1]))
-    violation = None
-    if firsts:
-        r, _, name, joint, value, bound = firsts[0]
-        source = ""
-        if (name == "joint velocity" and joint is not None and client != fr3.DEFAULT_CLIENT
-                and abs(bound) == ceiling[joint - 1]):
-            source = f"{client}'s ceiling"
-        violation = LimitViolation(name, joint, float(t[r]), value, bound,
-                                   margin=float(position_margin) if name == "joint position"
-                                   else 0.0, source=source)
     violated = tuple(dict.fromkeys(f[2] for f in sorted(firsts, key=lambda f: f[1])))
-    return LimitReport(MappingProxyType(util), violation, violated, float(position_margin),
-                       client=client, torques_checked=tau_a is not None)
+    return LimitReport(MappingProxyType(util), _earliest(firsts, t, client, position_margin),
+                       violated, float(position_margin), client=client,
+                       torques_checked=tau_a is not None)
+
+
+def _earliest(firsts: list[_First], t: NDArray[np.float64], client: str,
+              position_margin: float) -> LimitViolation | None:
+    """The earliest violation (ties in the table's order), naming a client's ceiling."""
+    if not firsts:
+        return None
+    r, _, name, joint, value, bound = min(firsts, key=lambda f: (f[0], f[1]))
+    source = ""
+    if (name == "joint velocity" and joint is not None and client != fr3.DEFAULT_CLIENT
+            and abs(bound) == fr3.client_velocity_limits(client)[joint - 1]):
+        source = f"{client}'s ceiling"
+    return LimitViolation(name, joint, float(t[r]), value, bound,
+                          margin=float(position_margin) if name == "joint position" else 0.0,
+                          source=source)
