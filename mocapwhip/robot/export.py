@@ -214,7 +214,7 @@ def _torque_block(traj: RobotTrajectory, source: dict[str, Any]) -> dict[str, An
     util = traj.limits.utilisation
     whip = None
     if tp.whip is not None:
-        whip = {"source": source.get("whip", "default: the seed's whip"),
+        whip = {"source": source.get("whip", "given by the caller"),
                 "params": dataclasses.asdict(tp.whip), "mass_kg": float(tp.whip.total_mass)}
     return {
         "model": "rigid-body inverse dynamics (recursive Newton-Euler) of the FR3 arm, gravity "
@@ -519,6 +519,8 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
                          "the CSV with the same stem); choose another name", path=input_path)
     check_robot_outputs(out_csv, inputs=(input_path,))
     loaded = load_handle(input_path, marker=marker)
+    whip_label = (str(whip_source) if whip_source is not None
+                  else "default: the seed's whip" if whip is None else "given by the caller")
     if whip is None:
         whip = seed_whip()
     opts = dict(anchor=anchor, tool_offset=tool_offset, tool_pitch=tool_pitch, scale=scale,
@@ -542,8 +544,7 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
         traj = predict_tip_distance(traj, target, whip=whip, human_timing=human)
     source = dict(loaded.source)
     source["input"] = str(input_path)
-    if whip_source is not None:
-        source["whip"] = str(whip_source)
+    source["whip"] = whip_label
     json.dumps(source)  # the source must stay JSON-ready
     return export_trajectory(traj, out_csv, allow_limit_violations=allow_limit_violations,
                              source=source)

@@ -376,3 +376,27 @@ def test_check_robot_csv_reads_the_load_and_client_from_robot_json(tmp_path):
     assert franky.violation.limit == "joint velocity" and franky.violation.joint == 4
     with pytest.raises(InputError, match="client"):
         check_robot_csv(res.csv_path, client="ros")
+
+
+def test_robot_json_names_the_whip_behind_the_torques(tmp_path, capsys):
+    from mocapwhip.whip import WhipParams, save_whip
+
+    fit = _fit_json(tmp_path / "FIT.json")
+    heavy = WhipParams(link_mass=0.02, stiffness=0.05, damping=0.005)      # 0.4 kg
+    save_whip(tmp_path / "WHIP.json", heavy)
+    out = tmp_path / "ROBOT.csv"
+    assert main(["retarget", str(fit), "--out", str(out), "--whip",
+                 str(tmp_path / "WHIP.json")]) == 0
+    capsys.readouterr()
+    load = json.loads(out.with_suffix(".json").read_text())["torque"]["load"]
+    assert load["whip"]["source"] == str(tmp_path / "WHIP.json")
+    assert load["whip"]["mass_kg"] == pytest.approx(0.4)
+    assert load["payload_kg"] == pytest.approx(0.7)
+    res = retarget_file(fit, tmp_path / "R2.csv", whip=heavy)
+    load2 = json.loads(res.json_path.read_text())["torque"]["load"]
+    assert load2["whip"]["source"] == "given by the caller"
+    # the heavier whip's extra 0.2 kg at rest: J^T of its weight, at t = 0 (home)
+    light = retarget_file(fit, tmp_path / "R3.csv").trajectory.torques.tau[0]
+    J = fr3.jacobian(fr3.HOME_Q, tool_offset=res.trajectory.tool_offset_m)
+    np.testing.assert_allclose(res.trajectory.torques.tau[0] - light,
+                               -J[:3].T @ np.array([0.0, 0.0, -0.2 * 9.81]), atol=1e-9)
