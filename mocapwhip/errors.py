@@ -2,14 +2,16 @@
 
 Every error that a user can cause with bad input subclasses :class:`InputError`, which the CLI
 turns into one line ``error: <file>: <problem>`` and exit status 2. Robot limit violations raise
-:class:`RobotLimitError` (exit status 3).
+:class:`RobotLimitError` (exit status 3); a robot that cannot be reached or that stops a motion
+raises :class:`RobotCommunicationError` (exit status 4).
 """
 
 from __future__ import annotations
 
 from os import PathLike
 
-__all__ = ["MocapwhipError", "InputError", "QtmFormatError", "RobotLimitError", "SimulationError"]
+__all__ = ["MocapwhipError", "InputError", "QtmFormatError", "RobotLimitError", "SimulationError",
+           "RobotCommunicationError"]
 
 
 class MocapwhipError(Exception):
@@ -74,4 +76,24 @@ class RobotLimitError(MocapwhipError):
         self.time_s = time_s
         self.value = value
         self.bound = bound
+        super().__init__(message)
+
+
+class RobotCommunicationError(MocapwhipError, RuntimeError):
+    """The robot could not be reached, or it (or its control library) stopped a motion.
+
+    The message is libfranka's, prefixed with the robot's address, and says what to check.
+
+    Attributes
+    ----------
+    host
+        The robot's address, if known.
+    record
+        The record of the motion written before the error (what was executed up to it), if any.
+    """
+
+    def __init__(self, message: str, *, host: str | None = None,
+                 record: str | PathLike[str] | None = None) -> None:
+        self.host = host
+        self.record = None if record is None else str(record)
         super().__init__(message)

@@ -6,14 +6,16 @@ Each subcommand lives in its own module ``mocapwhip.cli.<name>`` exposing
     adds the subcommand's parser and sets ``func`` (``args -> int`` exit status) as a default.
 
 Errors become one line on stderr: ``error: <file>: <problem>`` with exit status 2 for bad
-input (:class:`~mocapwhip.errors.InputError`) and 3 for robot limit violations
-(:class:`~mocapwhip.errors.RobotLimitError`). ``--debug`` shows the traceback instead, with
+input (:class:`~mocapwhip.errors.InputError`), 3 for robot limit violations
+(:class:`~mocapwhip.errors.RobotLimitError`) and 4 for a robot that cannot be reached or that
+stopped a motion (:class:`~mocapwhip.errors.RobotCommunicationError`). ``--debug`` shows the traceback instead, with
 the same exit status.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import os
@@ -23,19 +25,20 @@ from collections.abc import Sequence
 from typing import NoReturn
 
 from .. import __version__
-from ..errors import InputError, RobotLimitError
+from ..errors import InputError, RobotCommunicationError, RobotLimitError
 
 __all__ = ["main", "build_parser", "SUBCOMMANDS"]
 
 #: Subcommands in the order ``--help`` lists them.
 SUBCOMMANDS = (
     "analyze", "ingest", "inspect", "fit", "simulate", "identify", "optimize", "hitmap",
-    "retarget", "report", "view",
+    "retarget", "play", "report", "view",
 )
 
 EXIT_OK = 0
 EXIT_INPUT = 2
 EXIT_ROBOT_LIMIT = 3
+EXIT_ROBOT_COMMUNICATION = 4
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE
 
 
@@ -90,13 +93,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_ROBOT_LIMIT
         print(f"error: robot limit: {exc}", file=sys.stderr)
         return EXIT_ROBOT_LIMIT
+    except RobotCommunicationError as exc:
+        if args.debug:
+            traceback.print_exc()
+            return EXIT_ROBOT_COMMUNICATION
+        print(f"error: robot: {exc}", file=sys.stderr)
+        return EXIT_ROBOT_COMMUNICATION
     except BrokenPipeError:
         # stdout closed early (e.g. `| head`): the work is done, only the printing stopped;
         # the shell's status for a pipe closed under a writer, no error line
-        try:
+        with contextlib.suppress(OSError, ValueError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        except (OSError, ValueError):
-            pass
         return EXIT_BROKEN_PIPE
     except OSError as exc:  # an unreadable or unwritable file that no reader caught
         if args.debug:
