@@ -17,8 +17,8 @@ EXECUTED.json
     Beside the Parquet file, same stem: ``robot_csv`` (the file played), ``host``, ``client``,
     ``libfranka_version``, ``realtime`` (``"enforce"`` or ``"ignore"``), ``n_cycles``,
     ``skipped_cycles``, ``completed`` (the last sample was commanded and the motion finished),
-    ``error`` (libfranka's message when the robot or the connection stopped the motion, else
-    null), ``approach`` (start configuration, duration), ``tracking`` (largest and RMS
+    ``errors`` (libfranka's messages when the robot or the connection stopped the motion, else
+    empty), ``approach`` (start configuration, duration), ``tracking`` (largest and RMS
     ``|q - q_file|`` per joint over the played samples) and ``whip`` (``target``,
     ``min_tip_distance_m`` of the whip driven by the executed tool path, ``target_hit``, the
     prediction of ROBOT.json for comparison, and notes).
@@ -131,8 +131,9 @@ class ExecutedRecord:
 
     @property
     def error(self) -> str | None:
-        err = self.meta.get("error")
-        return None if err is None else str(err)
+        """The first of EXECUTED.json's ``errors`` (what stopped the motion), or ``None``."""
+        errs = self.meta.get("errors") or []
+        return str(errs[0]) if errs else None
 
     def frame(self) -> Any:
         """The cycles as a :class:`pandas.DataFrame` with :data:`EXECUTED_COLUMNS`."""

@@ -33,7 +33,6 @@ The loop (:func:`stream_joint_positions`) only talks to a small control interfac
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -505,7 +504,7 @@ def _record_meta(check: FileCheck, robot: RobotConnection, approach: Approach, l
         "n_samples_approach": n_approach,
         "skipped_cycles": int(np.sum(np.maximum(steps - 1, 0))) if steps.size else 0,
         "completed": bool(log.finished),
-        "error": log.error,
+        "errors": [] if log.error is None else [log.error],
         "wall_s": log.wall_s,
         "approach": approach.to_dict(),
     }
@@ -557,11 +556,16 @@ def play_trajectory(check: FileCheck, robot: RobotConnection, record_path: str |
                                      errors=robot.errors, on_cycle=on_cycle)
     finally:
         bar.close()
+    stop_error = None
     if log.error is not None:
-        with contextlib.suppress(*robot.errors):
+        try:
             robot.stop()
+        except robot.errors as exc:
+            stop_error = f"stopping the robot after the error: {exc}"
     t = (log.index - (n_a - 1)) / fr3.SAMPLE_RATE_HZ
     meta = _record_meta(check, robot, approach, log, n_a)
+    if stop_error is not None:
+        meta["errors"].append(stop_error)
     record = ExecutedRecord(t, log.q, log.q_d, log.dq, log.tau_J, meta)
     tracking = tracking_error(record, check.q)
     outcome = executed_whip(record, robot_json_meta(check.path), check.n_samples, check.limits,

@@ -218,7 +218,7 @@ def test_record_round_trips_and_is_read_only(tmp_path, rng):
     n = 50
     t = (np.arange(n) - 10) / 1000.0
     arrays = [rng.normal(size=(n, 7)) for _ in range(4)]
-    rec = ExecutedRecord(t, *arrays, meta={"host": "h", "completed": True, "error": None})
+    rec = ExecutedRecord(t, *arrays, meta={"host": "h", "completed": True, "errors": []})
     path = write_executed(tmp_path / "EXECUTED.parquet", rec)
     back = read_executed(path)
     for name in ("t", "q", "q_d", "dq", "tau_J"):
@@ -247,7 +247,7 @@ def test_ideal_robot_hits_as_predicted_and_robot_error_keeps_the_record(calm_fil
     assert res.whip.target_hit
     assert abs(res.whip.min_tip_distance_m - traj.predicted_min_tip_distance_m) < 1e-5
     meta = json.loads(executed_json_path(tmp_path / "EXECUTED.parquet").read_text())
-    assert meta["completed"] and meta["error"] is None and meta["skipped_cycles"] == 0
+    assert meta["completed"] and meta["errors"] == [] and meta["skipped_cycles"] == 0
     assert meta["whip"]["target_hit"] is True
     assert meta["tracking"]["max_abs_rad"] == pytest.approx(
         list(tracking_error(rec, check.q).max_abs_rad))
