@@ -124,12 +124,20 @@ def play_cli(loopback_guard: Path, tmp_path: Path) -> Any:
                                                        if env.get("PYTHONPATH") else []))
     env.setdefault("MOCAPWHIP_CACHE_DIR", str(tmp_path / "cache"))
 
+    def command(args: Sequence[str]) -> list[str]:
+        return [sys.executable, "-m", "mocapwhip", "play", *map(str, args)]
+
     def run(args: Sequence[str], *, timeout: float = 300.0) -> CliRun:
-        proc = subprocess.run([sys.executable, "-m", "mocapwhip", "play", *map(str, args)],
-                              env=env, capture_output=True, text=True, timeout=timeout,
-                              stdin=subprocess.DEVNULL)
+        proc = subprocess.run(command(args), env=env, capture_output=True, text=True,
+                              timeout=timeout, stdin=subprocess.DEVNULL)
         return CliRun(proc.returncode, proc.stdout, proc.stderr)
 
+    def start(args: Sequence[str]) -> subprocess.Popen:
+        """The same, started in the background (``communicate()`` it)."""
+        return subprocess.Popen(command(args), env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+
+    run.start = start  # type: ignore[attr-defined]
     return run
 
 
@@ -177,6 +185,13 @@ class SimRobot:
 
     def client_connected(self) -> bool:
         return any(rs.tcp_connected for rs in self.server.robot_servers)
+
+    def halt(self) -> None:
+        """Stop stepping and sending states (as a robot that went silent); the sockets stay
+        open until the fixture stops the simulator."""
+        self.server.running = False
+        if self.server.async_thread is not None:
+            self.server.async_thread.join()
 
 
 @pytest.fixture

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import sys
+import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -362,6 +363,36 @@ def test_a_file_beyond_a_limit_is_refused_and_the_robot_does_not_move(calm_files
     assert not sim.client_connected()
     # unmoved: the file would turn joint 1 by 2.9 rad; the arm only settles (~1e-5 rad)
     np.testing.assert_allclose(sim.q(), before, rtol=0, atol=1e-4)
+
+
+def test_a_robot_that_goes_silent_mid_motion_exits_4_and_keeps_the_record(calm_files,
+                                                                          franky_sim, play_cli,
+                                                                          tmp_path):
+    csv, _ = calm_files
+    sim = franky_sim(fr3.HOME_Q + 0.03)
+    out = tmp_path / "EXECUTED.parquet"
+    proc = play_cli.start([csv, "--robot", sim.host, "--record", out, "--no-realtime"])
+    try:
+        deadline = time.monotonic() + 120.0
+        while not sim.client_connected():  # the command imports, checks and connects first
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        time.sleep(2.0)  # into the motion (1 s approach, then the file's 1 s at rest)
+        sim.halt()
+        _, stderr = proc.communicate(timeout=120.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 4, stderr
+    err = stderr.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("error: robot: 127.0.0.1: ")
+    assert "libfranka" in err and str(out) in err
+    rec = read_executed(out)
+    assert not rec.completed and "libfranka" in rec.error
+    total = rec.meta["n_samples_approach"] - 1 + rec.meta["n_samples_file"]
+    assert 0 < rec.n_cycles < total
+    assert np.all(np.diff(rec.sample) >= 1)
 
 
 def test_a_dry_run_reads_the_robot_and_moves_nothing(calm_files, franky_sim, play_cli):
