@@ -25,6 +25,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import types
 from collections.abc import Sequence
@@ -158,11 +159,46 @@ def _loopback_socket_module() -> types.SimpleNamespace:
     return types.SimpleNamespace(**names)
 
 
-def fci_port_free() -> bool:
+def _fci_port_free() -> bool:
     """True when nothing listens on 127.0.0.1:1337."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.settimeout(1.0)
         return s.connect_ex((HOST, FCI_PORT)) != 0
+
+
+@pytest.fixture
+def fci_port() -> Any:
+    """Hold 127.0.0.1:1337 for this test: one simulator test at a time on this machine.
+
+    libfranka's command port is fixed, so the tests that start a simulator, or that need
+    nothing listening there, take an exclusive lock on a file in the temporary folder (shared
+    by the test workers) for their whole run.
+    """
+    import fcntl
+
+    lock_path = Path(tempfile.gettempdir()) / "mocapwhip-fr3-sim-127.0.0.1-1337.lock"
+    with open(lock_path, "a") as fh:
+        deadline = time.monotonic() + 600.0
+        while True:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    pytest.fail(f"{lock_path} stayed locked for 10 minutes")
+                time.sleep(0.2)
+        try:
+            yield _fci_port_free
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+@pytest.fixture
+def nothing_listening(fci_port: Any) -> str:
+    """127.0.0.1, with nothing listening on libfranka's port (the test is skipped otherwise)."""
+    if not fci_port():
+        pytest.skip(f"something listens on {HOST}:{FCI_PORT}; this test needs nothing there")
+    return HOST
 
 
 @dataclass
@@ -195,7 +231,8 @@ class SimRobot:
 
 
 @pytest.fixture
-def franky_sim(monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest) -> Any:
+def franky_sim(monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest,
+               fci_port: Any) -> Any:
     """``start(initial_q) -> SimRobot``: franky-sim's MuJoCo FR3 standing at ``initial_q``
     (rad) on 127.0.0.1, running in real time; stopped by its own handle after the test."""
     pytest.importorskip("pylibfranka", reason="pylibfranka (mocapwhip[robot]) is not installed")

@@ -29,8 +29,6 @@ from mocapwhip.robot.play import (FRANKY_DQ_MAX, check_file, connect_pylibfranka
                                   play_trajectory, stream_joint_positions)
 from mocapwhip.robot.retarget import executed_handle_path, predict_tip_distance
 
-from .conftest import fci_port_free
-
 # a calm strike about the home pose's tool point, scaled down: joint speeds below 0.5 rad/s
 _HOME_TOOL = fr3.tool_pose(fr3.HOME_Q, tool_offset=0.1)[:3, 3]
 CALM_ANCHOR = (float(_HOME_TOOL[0]), 0.0, float(_HOME_TOOL[2]))
@@ -409,12 +407,11 @@ def test_a_dry_run_reads_the_robot_and_moves_nothing(calm_files, franky_sim, pla
     np.testing.assert_allclose(sim.q(), before, rtol=0, atol=1e-4)  # only settling (~1e-5)
 
 
-def test_no_robot_listening_exits_4_with_libfrankas_message(calm_files, play_cli, tmp_path):
-    if not fci_port_free():
-        pytest.skip("something listens on 127.0.0.1:1337; this test needs nothing there")
+def test_no_robot_listening_exits_4_with_libfrankas_message(calm_files, play_cli, tmp_path,
+                                                            nothing_listening):
     csv, _ = calm_files
     out = tmp_path / "EXECUTED.parquet"
-    run = play_cli([csv, "--robot", "127.0.0.1", "--record", out, "--no-realtime"])
+    run = play_cli([csv, "--robot", nothing_listening, "--record", out, "--no-realtime"])
     assert run.returncode == 4, run.stderr
     err = run.stderr.strip()
     assert len(err.splitlines()) == 1
