@@ -411,10 +411,11 @@ class _PylibfrankaConnection:
         try:
             self._robot = pf.Robot(host, config)
         except self.errors as exc:
-            hint = ""
-            if isinstance(exc, pf.RealtimeException) or "realtime" in str(exc).lower():
-                hint = "; on a kernel without real-time scheduling pass --no-realtime"
-            raise RobotCommunicationError(f"{host}: cannot connect: {exc}{hint}",
+            message = str(exc).rstrip(". ") or type(exc).__name__
+            if isinstance(exc, pf.RealtimeException) or "realtime" in message.lower():
+                message += ("; on a kernel without real-time scheduling pass --no-realtime "
+                            "(simulators and tests only)")
+            raise RobotCommunicationError(f"{host}: cannot connect: {message}",
                                           host=host) from None
 
     def read_q(self) -> NDArray[np.float64]:

@@ -393,6 +393,20 @@ def test_a_robot_that_goes_silent_mid_motion_exits_4_and_keeps_the_record(calm_f
     assert np.all(np.diff(rec.sample) >= 1)
 
 
+def test_real_time_is_enforced_unless_no_realtime(calm_files, franky_sim, play_cli, tmp_path):
+    if Path("/sys/kernel/realtime").exists():
+        pytest.skip("this kernel has real-time scheduling; libfranka would not refuse")
+    csv, _ = calm_files
+    sim = franky_sim(fr3.HOME_Q)
+    out = tmp_path / "EXECUTED.parquet"
+    run = play_cli([csv, "--robot", sim.host, "--record", out])
+    assert run.returncode == 4, run.stderr
+    err = run.stderr.strip()
+    assert len(err.splitlines()) == 1
+    assert "realtime" in err and "pass --no-realtime" in err
+    assert not out.exists()
+
+
 def test_a_dry_run_reads_the_robot_and_moves_nothing(calm_files, franky_sim, play_cli):
     csv, _ = calm_files
     start_q = fr3.HOME_Q + 0.05
