@@ -630,6 +630,9 @@ def play_file(path: str | Path, /, *, host: str | None, record: str | Path | Non
         Bad input (2), a limit (3), the robot or the connection (4).
     """
     path = Path(path)
+    if not (math.isfinite(approach_fraction) and 0.0 < approach_fraction <= 1.0):
+        raise InputError(f"--approach-speed must be in (0, 1] (a share of the joint limits), "
+                         f"got {approach_fraction!r}")
     if not dry_run:
         if host is None or record is None:
             raise InputError("a robot (--robot HOST) and a record (--record EXECUTED.parquet) "

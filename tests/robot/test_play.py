@@ -290,6 +290,42 @@ def test_dry_run_without_a_robot_checks_the_file_only(calm_files, tmp_path, caps
     assert len(err.splitlines()) == 1
 
 
+def _bad_input_cases(csv: Path, tmp: Path) -> list[tuple[list[str], str]]:
+    """(arguments, expected message) pairs that fail before any robot is contacted."""
+    binary = tmp / "BINARY.csv"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(64))
+    wrong = tmp / "WRONG.csv"
+    wrong.write_text("t,x,z\n0,0,0\n0.001,0,0\n")
+    rec = str(tmp / "EXECUTED.parquet")
+    robot = ["--robot", "127.0.0.1"]
+    return [
+        ([str(tmp / "MISSING.csv"), *robot, "--record", rec], "MISSING.csv: file not found"),
+        ([str(binary), *robot, "--record", rec], "BINARY.csv: not a ROBOT.csv"),
+        ([str(wrong), *robot, "--record", rec], "WRONG.csv: line 1: expected the columns"),
+        ([str(csv), *robot, "--record", str(csv)], "ROBOT.csv: is an input of this command"),
+        ([str(csv), *robot, "--record", str(csv.with_suffix(".parquet"))],
+         "ROBOT.json: is an input of this command"),  # EXECUTED.json would replace ROBOT.json
+        ([str(csv), *robot, "--record", str(tmp / "X.json")], "must not end in .json"),
+        ([str(csv), "--record", rec], "a robot (--robot HOST) and a record"),
+        ([str(csv), *robot], "a robot (--robot HOST) and a record"),
+        ([str(csv), *robot, "--record", rec, "--client", "franky"], "can only check the file"),
+        ([str(csv), *robot, "--record", rec, "--approach-speed", "0"], "--approach-speed"),
+        ([str(csv), "--dry-run", "--approach-speed", "nan"], "--approach-speed"),
+    ]
+
+
+def test_bad_input_is_one_line_exit_2_before_any_connection(calm_files, tmp_path, capsys):
+    csv, _ = calm_files
+    before = {p: p.read_bytes() for p in (csv, csv.with_suffix(".json"))}
+    for args, expected in _bad_input_cases(csv, tmp_path):
+        assert main(["play", *args]) == 2, args
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.startswith("error: "), (args, err)
+        assert expected in err, (args, err)
+    assert not list(tmp_path.glob("EXECUTED*")) and not (tmp_path / "X.json").exists()
+    assert {p: p.read_bytes() for p in before} == before  # inputs untouched
+
+
 def test_missing_pylibfranka_is_one_clear_error(monkeypatch):
     monkeypatch.setitem(sys.modules, "pylibfranka", None)
     with pytest.raises(RobotCommunicationError, match=r"pylibfranka is not installed.*"
