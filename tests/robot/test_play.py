@@ -250,6 +250,9 @@ def test_ideal_robot_hits_as_predicted_and_robot_error_keeps_the_record(calm_fil
     assert meta["whip"]["target_hit"] is True
     assert meta["tracking"]["max_abs_rad"] == pytest.approx(
         list(tracking_error(rec, check.q).max_abs_rad))
+    # one cycle late, the tracking error is the largest step between consecutive samples
+    np.testing.assert_allclose(res.tracking.max_abs_rad,
+                               np.max(np.abs(np.diff(check.q, axis=0)), axis=0), atol=1e-9)
 
     robot = FakeRobot(q0, fail_at=n_a + 500)
     with pytest.raises(RobotCommunicationError, match="stopped after .* cycles: libfranka: Move "
@@ -258,6 +261,16 @@ def test_ideal_robot_hits_as_predicted_and_robot_error_keeps_the_record(calm_fil
     partial = read_executed(tmp_path / "EXECUTED2.parquet")
     assert robot.stopped and partial.n_cycles == n_a + 500 and not partial.completed
     assert "reflex" in partial.error
+
+
+def test_without_robot_json_the_whip_is_not_resimulated(calm_files, tmp_path):
+    _, traj = calm_files
+    csv = write_robot_csv(traj, tmp_path / "BARE.csv")  # no ROBOT.json beside it
+    res = play_trajectory(check_file(csv), FakeRobot(traj.q[0]), tmp_path / "EXECUTED.parquet")
+    assert res.whip.min_tip_distance_m is None and res.whip.target_hit is None
+    assert "no ROBOT.json beside the played file" in res.whip.notes[0]
+    meta = read_executed(tmp_path / "EXECUTED.parquet").meta
+    assert meta["whip"]["target"] is None and meta["completed"]
 
 
 # -- checks before anything moves ------------------------------------------------------------
