@@ -33,6 +33,7 @@ The loop (:func:`stream_joint_positions`) only talks to a small control interfac
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -319,7 +320,8 @@ def stream_joint_positions(control: ControlHandle, commands: ArrayLike, *,
     the periods, 0 in the first cycle) is the row commanded, capped at the last row, which is
     sent with ``finished=True`` and ends the loop. The first state must lie within
     ``start_tolerance`` (rad) of the first row, else the robot is told to stay where it is (its
-    own position, as the end of the motion) and the log's ``error`` says why.
+    own position, as the end of the motion) and the log's ``error`` says why. Python's garbage
+    collector is paused while the loop runs.
 
     Parameters
     ----------
@@ -348,6 +350,8 @@ def stream_joint_positions(control: ControlHandle, commands: ArrayLike, *,
     i = k = 0
     finished = interrupted = False
     error: str | None = None
+    gc_was_enabled = gc.isenabled()
+    gc.disable()  # no collector pause inside a 1 ms cycle; the loop makes no reference cycles
     t_wall = time.perf_counter()
     try:
         while True:
@@ -385,6 +389,9 @@ def stream_joint_positions(control: ControlHandle, commands: ArrayLike, *,
         error = str(exc) or type(exc).__name__
     except KeyboardInterrupt:
         error, interrupted = "interrupted", True
+    finally:
+        if gc_was_enabled:
+            gc.enable()
     wall = time.perf_counter() - t_wall
     return CycleLog(index[:i].copy(), bq[:i].copy(), bqd[:i].copy(), bdq[:i].copy(),
                     btau[:i].copy(), finished and error is None, error, interrupted, wall)
