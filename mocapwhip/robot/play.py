@@ -4,7 +4,7 @@ Procedure (:func:`play_file`)
 -----------------------------
 1. **Check the file.** ROBOT.csv is checked again against every limit of
    :func:`mocapwhip.robot.check_limits` (and, with ``client="franky"``, against franky's lower
-   joint velocity ceilings, :data:`FRANKY_DQ_MAX`). A file beyond a limit raises
+   joint velocity ceilings, :data:`mocapwhip.robot.fr3.CLIENT_DQ_MAX`). A file beyond a limit raises
    :class:`~mocapwhip.errors.RobotLimitError` before the robot is contacted.
 2. **Connect** with pylibfranka (libfranka's Python bindings, the optional extra
    ``mocapwhip[robot]``), with real-time scheduling enforced unless ``realtime=False``, and read
@@ -51,18 +51,17 @@ from ..progress import progress_bar
 from . import fr3
 from .executed import (ExecutedRecord, TrackingError, WhipOutcome, executed_json_path,
                        executed_whip, robot_json_meta, tracking_error, write_executed)
-from .export import json_path_for, read_robot_csv
+from .export import check_robot_csv, json_path_for, read_robot_csv
 from .limits import LimitReport, check_limits
 
-__all__ = ["CLIENTS", "FRANKY_DQ_MAX", "DEFAULT_APPROACH_FRACTION", "START_TOLERANCE_RAD",
+__all__ = ["CLIENTS", "DEFAULT_APPROACH_FRACTION", "START_TOLERANCE_RAD",
            "FileCheck", "Approach", "CycleLog", "PlayResult", "ControlHandle",
            "RobotConnection", "check_file", "plan_approach", "stream_joint_positions",
            "connect_pylibfranka", "play_trajectory", "play_file"]
 
-#: Clients ``play`` knows; only pylibfranka plays (franky's ceilings can be checked).
-CLIENTS = ("pylibfranka", "franky")
-#: franky's joint velocity ceilings (rad/s), lower than the FR3's; franky refuses faster motions.
-FRANKY_DQ_MAX = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
+#: Clients ``play`` knows (:data:`mocapwhip.robot.fr3.CLIENTS`); only pylibfranka plays
+#: (franky's ceilings, :data:`mocapwhip.robot.fr3.CLIENT_DQ_MAX`, can be checked).
+CLIENTS = fr3.CLIENTS
 #: Default share of each joint's velocity, acceleration and jerk limit the approach may use.
 DEFAULT_APPROACH_FRACTION = 0.1
 _APPROACH_MIN_S = 1.0
@@ -109,23 +108,6 @@ class FileCheck:
         return float(self.t[-1])
 
 
-def _check_franky(path: Path, t: NDArray[np.float64], q: NDArray[np.float64],
-                  dq: NDArray[np.float64]) -> None:
-    ceiling = np.asarray(FRANKY_DQ_MAX)
-    dq_from_q = np.diff(q, axis=0, prepend=q[:1]) * fr3.SAMPLE_RATE_HZ
-    for series in (dq, dq_from_q):
-        bad = np.abs(series) > ceiling
-        if bad.any():
-            r, j = np.argwhere(bad)[0]
-            v = float(series[r, j])
-            raise RobotLimitError(
-                f"{path}: franky joint velocity exceeded at joint {j + 1}, t = {t[r]:.3f} s: "
-                f"{v:.6g} rad/s beyond franky's ceiling {ceiling[j]:g} rad/s; slow the "
-                "strategy down (retarget --slow-down-to-limits) or play with --client "
-                "pylibfranka", limit="franky joint velocity", joint=int(j + 1),
-                time_s=float(t[r]), value=v, bound=float(ceiling[j]))
-
-
 def check_file(path: str | Path, /, *, client: str = "pylibfranka") -> FileCheck:
     """Read ROBOT.csv and check it against every limit (before anything moves).
 
@@ -146,7 +128,8 @@ def check_file(path: str | Path, /, *, client: str = "pylibfranka") -> FileCheck
     if client not in CLIENTS:
         raise InputError(f"client must be one of {', '.join(CLIENTS)}, got {client!r}")
     path = Path(path)
-    t, q, dq = read_robot_csv(path)
+    samples = read_robot_csv(path)
+    t, q, dq = samples.t, samples.q, samples.dq
     n = t.shape[0]
     k = np.arange(n)
     if n < 2 or not np.allclose(t, k / fr3.SAMPLE_RATE_HZ, rtol=0.0, atol=1e-9):
@@ -154,14 +137,12 @@ def check_file(path: str | Path, /, *, client: str = "pylibfranka") -> FileCheck
                          "samples; write it with `mocapwhip retarget`", path=path)
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
         raise InputError("a joint position or velocity is not finite", path=path)
-    report = check_limits(t, q, dq)
+    report = check_robot_csv(path, client=client)
     if report.violation is not None:
         err = report.violation.error()
         raise RobotLimitError(f"{path}: {err}; the robot was not moved", limit=err.limit,
                               joint=err.joint, time_s=err.time_s, value=err.value,
                               bound=err.bound)
-    if client == "franky":
-        _check_franky(path, t, q, dq)
     return FileCheck(path, t, q, dq, report, client)
 
 

@@ -25,7 +25,7 @@ from mocapwhip.minjerk import shape, strike_path
 from mocapwhip.robot import export_trajectory, fr3, retarget_within_limits, write_robot_csv
 from mocapwhip.robot.executed import (ExecutedRecord, executed_json_path, read_executed,
                                       tracking_error, write_executed)
-from mocapwhip.robot.play import (FRANKY_DQ_MAX, check_file, connect_pylibfranka, plan_approach,
+from mocapwhip.robot.play import (check_file, connect_pylibfranka, plan_approach,
                                   play_trajectory, stream_joint_positions)
 from mocapwhip.robot.retarget import executed_handle_path, predict_tip_distance
 
@@ -284,12 +284,12 @@ def test_franky_ceilings_are_lower_than_the_fr3s(calm_files, tmp_path):
     dq = np.zeros((n, 7))
     q[:, 0] = -D / 2 + D * shape(t / T)
     dq[:, 0] = D * shape(t / T, 1) / T
-    path = write_robot_csv(replace(traj, t=t, q=q, dq=dq, ddq=np.zeros((n, 7))),
+    path = write_robot_csv(replace(traj, t=t, q=q, dq=dq, ddq=np.zeros((n, 7)), torques=None),
                            tmp_path / "FAST.csv")
     assert check_file(path).limits.passed
-    with pytest.raises(RobotLimitError, match="franky joint velocity exceeded at joint 1"):
+    with pytest.raises(RobotLimitError, match="joint velocity exceeded at joint 1.*franky's ceiling"):
         check_file(path, client="franky")
-    assert max(FRANKY_DQ_MAX[:4]) < 2.3 < fr3.DQ_MAX[0]
+    assert max(fr3.CLIENT_DQ_MAX["franky"][:4]) < 2.3 < fr3.DQ_MAX[0]
 
 
 def test_dry_run_without_a_robot_checks_the_file_only(calm_files, tmp_path, capsys):
