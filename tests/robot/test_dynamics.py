@@ -1,4 +1,4 @@
-"""FR3 inverse dynamics against pinocchio, the static load against J^T by finite differences, and
+"""FR3 inverse dynamics against pinocchio and MuJoCo, the static load against J^T by finite differences, and
 the whip's wrench on the handle against the whip's own momentum balance."""
 
 from __future__ import annotations
@@ -64,6 +64,25 @@ def test_rnea_matches_pinocchio_on_random_states(pin_model, rng):
     # a single state gives the same as a row of the batch
     np.testing.assert_allclose(dynamics.inverse_dynamics(q[3], dq[3], ddq[3]), ours[3],
                                atol=1e-12)
+
+
+def test_rnea_matches_mujoco_inverse_on_random_states(rng):
+    mujoco = pytest.importorskip("mujoco", reason="MuJoCo is not installed")
+    model = mujoco.MjModel.from_xml_path(str(_urdf()))
+    # rigid bodies only: no joint damping, friction loss, rotor inertia or limit constraints
+    model.dof_damping[:] = 0.0
+    model.dof_frictionloss[:] = 0.0
+    model.dof_armature[:] = 0.0
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    np.testing.assert_allclose(model.opt.gravity, [0.0, 0.0, -G])
+    data = mujoco.MjData(model)
+    q, dq, ddq = _random_states(rng, 100)
+    ref = np.empty_like(q)
+    for k in range(q.shape[0]):
+        data.qpos[:], data.qvel[:], data.qacc[:] = q[k], dq[k], ddq[k]
+        mujoco.mj_inverse(model, data)
+        ref[k] = data.qfrc_inverse
+    np.testing.assert_allclose(dynamics.inverse_dynamics(q, dq, ddq), ref, atol=1e-9, rtol=0)
 
 
 def test_rnea_with_tool_mass_and_external_wrench_matches_pinocchio(pin_model, rng):
