@@ -23,12 +23,17 @@ Public names
 :func:`load_handle`, :func:`check_robot_csv`
     ROBOT.csv / ROBOT.json (:mod:`.export`); ``check_robot_csv`` checks a file as written, e.g.
     before playing it.
+:func:`play_file`, :func:`check_file` -> :class:`PlayResult`
+    Playing ROBOT.csv on an FR3 through pylibfranka, every cycle recorded (:mod:`.play`).
+:func:`read_executed` -> :class:`ExecutedRecord`, :func:`tracking_error`
+    EXECUTED.parquet / EXECUTED.json, what the robot did (:mod:`.executed`).
 
-Nothing heavy happens at import.
+Nothing heavy happens at import (pylibfranka is imported when a robot is connected).
 """
 
 from . import fr3, inertia
 from .dynamics import TorqueProfile, WhipLoad, inverse_dynamics, joint_torques, whip_load
+from .executed import ExecutedRecord, TrackingError, read_executed, tracking_error
 from .export import (
     ExportResult,
     LoadedHandle,
@@ -43,6 +48,7 @@ from .export import (
 from .fr3 import client_velocity_limits
 from .ik import IKResult, ik_dls, planar_fk, planar_ik
 from .limits import LimitReport, LimitViolation, check_limits
+from .play import PlayResult, check_file, play_file
 from .retarget import (
     DEFAULT_ANCHOR,
     DEFAULT_TOOL_OFFSET_M,
@@ -66,4 +72,6 @@ __all__ = [
     "export_trajectory", "retarget_file", "read_robot_csv", "write_robot_csv", "load_handle",
     "check_robot_csv",
     "ExportResult", "LoadedHandle", "RobotSamples",
+    "play_file", "check_file", "PlayResult",
+    "read_executed", "tracking_error", "ExecutedRecord", "TrackingError",
 ]

@@ -341,15 +341,15 @@ def test_fit_warns_when_the_plane_is_unknown(tmp_path, rng, capsys, monkeypatch)
     assert "strike" in captured.out and (tmp_path / "fit.json").is_file()
 
 
-def test_retarget_warns_when_the_whip_is_not_used(inputs, tmp_path, capsys,
-                                                  monkeypatch) -> None:
+def test_retarget_without_a_target_uses_the_whip_for_the_torques(inputs, tmp_path, capsys,
+                                                                 monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     assert main(["retarget", "fit.json", "--out", "robot.csv", "--whip", "whip.json"]) == 0
     captured = capsys.readouterr()
-    assert captured.err.strip().splitlines() == [
-        "warning: whip.json: not used: the whip is only re-simulated for a target (--target, "
-        "or the target of a RESULT.json)"]
-    assert (tmp_path / "robot.csv").is_file() and (tmp_path / "robot.json").is_file()
+    assert "warning" not in captured.err
+    assert (tmp_path / "robot.csv").is_file()
+    meta = json.loads((tmp_path / "robot.json").read_text())
+    assert meta["torque"]["load"]["whip"]["source"] == "whip.json"
 
 
 def test_handle_csv_column_names_ignore_case_and_spaces(tmp_path) -> None:
