@@ -7,8 +7,8 @@ Modules: :mod:`.qtm_tsv` and :mod:`.c3d` (readers -> :class:`Recording`), :mod:`
 
 from .c3d import read_c3d
 from .inspect import Inspection, inspect_file
-from .pipeline import (IngestSummary, MissingMarkerWarning, ingest_file, ingest_paths,
-                       read_recording)
+from .pipeline import (IngestSummary, IngestWarning, MissingMarkerWarning, ModelOutputWarning,
+                       ingest_file, ingest_paths, read_recording)
 from .plane import estimate_plane
 from .qtm_tsv import read_qtm_tsv
 from .recording import Recording
@@ -19,6 +19,6 @@ from .trial import PlaneMapping, Trial, read_trial, write_trial
 __all__ = [
     "PlaneMapping", "Trial", "read_trial", "write_trial", "Recording", "read_qtm_tsv",
     "read_c3d", "read_recording", "ingest_file", "ingest_paths", "IngestSummary",
-    "MissingMarkerWarning", "inspect_file", "Inspection", "RoleSpec", "load_roles",
-    "assign_roles", "estimate_plane", "estimate_noise", "kalman_rts",
+    "IngestWarning", "MissingMarkerWarning", "ModelOutputWarning", "inspect_file", "Inspection",
+    "RoleSpec", "load_roles", "assign_roles", "estimate_plane", "estimate_noise", "kalman_rts",
 ]

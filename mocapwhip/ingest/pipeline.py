@@ -26,7 +26,7 @@ from .roles import RoleSpec, assign_roles, load_roles
 from .smoothing import (PRIOR_ACCELERATION_STD, PRIOR_VELOCITY_STD, estimate_noise, kalman_rts)
 from .trial import Trial, write_trial
 
-__all__ = ["MissingMarkerWarning", "IngestSummary", "read_recording", "smooth_recording",
+__all__ = ["IngestWarning", "MissingMarkerWarning", "ModelOutputWarning", "IngestSummary", "read_recording", "smooth_recording",
            "gap_statistics", "ingest_file", "ingest_paths", "find_inputs", "DEFAULT_MAX_GAP_S",
            "INPUT_SUFFIXES"]
 
@@ -38,8 +38,16 @@ INPUT_SUFFIXES = (".tsv", ".c3d")
 PathLikeT = str | PathLike[str]
 
 
-class MissingMarkerWarning(UserWarning):
+class IngestWarning(UserWarning):
+    """Something in an export worth knowing that does not stop it being read."""
+
+
+class MissingMarkerWarning(IngestWarning):
     """A marker has no sample in any frame (it is kept as all-NaN)."""
+
+
+class ModelOutputWarning(IngestWarning):
+    """A C3D holds model outputs (angles, forces, ...) as points: they were left out."""
 
 
 def _is_c3d(path: Path) -> bool:
@@ -77,7 +85,8 @@ def _sha256(path: Path) -> str:
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     """Runs ``[a, b)`` of True in a 1-D mask."""
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(),
+                    strict=True))
 
 
 def gap_statistics(missing: NDArray[np.bool_], filled: NDArray[np.bool_],
@@ -215,6 +224,9 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
     -----
     MissingMarkerWarning
         For markers missing in every frame (kept as all-NaN; also listed in the metadata).
+    ModelOutputWarning
+        For a C3D's model outputs (``POINT:ANGLES``, ``FORCES``...), which are left out and
+        listed under ``model_outputs_dropped`` in the metadata.
     """
     spec = _resolve_roles(roles)
     rec = read_recording(path, missing_token=missing_token)
@@ -239,6 +251,11 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
     if all_missing:
         warnings.warn(f"{rec.source}: marker(s) missing in every frame, kept as all-NaN: "
                       f"{', '.join(all_missing)}", MissingMarkerWarning, stacklevel=2)
+    dropped = [{"group": grp, **g} for grp, g in rec.header.get("model_outputs", {}).items()]
+    if dropped:
+        warnings.warn(f"{rec.source}: model outputs are not markers, left out: " +
+                      ", ".join(f"{d['count']} {d['group']}" for d in dropped),
+                      ModelOutputWarning, stacklevel=2)
     long_gaps = {mk: g["gaps_too_long"] for mk, g in gaps.items() if g["gaps_too_long"]}
     if long_gaps:
         notes.append("gaps longer than max_gap left missing: " +
@@ -255,6 +272,8 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
         "plane_detection": plane_info,
         "warnings": notes,
     }
+    if dropped:
+        metadata["model_outputs_dropped"] = dropped
     return Trial(name=src.stem, frame=rec.frame, time=rec.time, markers=rec.markers,
                  positions=sm.positions, velocities=sm.velocities,
                  accelerations=sm.accelerations, raw=rec.positions, filled=missing,
@@ -450,7 +469,7 @@ def _ingest_into(paths: Sequence[PathLikeT], out: Path, *, spec: RoleSpec | None
             continue
         try:
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore", MissingMarkerWarning)
+                warnings.simplefilter("ignore", IngestWarning)  # also in the trial's notes
                 trial = ingest_file(f, roles=spec, max_gap_s=max_gap_s,
                                     missing_token=missing_token,
                                     measurement_std_m=measurement_std_m,

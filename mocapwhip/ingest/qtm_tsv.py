@@ -20,11 +20,13 @@ Coordinates are converted from mm to m here, once. Every problem is a
 
 from __future__ import annotations
 
+import contextlib
 import io
 import re
 from os import PathLike
 from pathlib import Path
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -301,7 +303,7 @@ def read_qtm_tsv(path: str | PathLike[str], *, missing_token: str | None = None,
         if len(tt) != m:
             raise _err(path, f"TRAJECTORY_TYPES has {len(tt)} entries for {m} markers",
                        key_line["TRAJECTORY_TYPES"])
-        header["trajectory_types"] = dict(zip(names, tt))
+        header["trajectory_types"] = dict(zip(names, tt, strict=True))
     for key, out, conv in (("NO_OF_FRAMES", "frames_declared", _count),
                            ("NO_OF_CAMERAS", "cameras", _count),
                            ("NO_OF_ANALOG", "analog_channels", _count),
@@ -320,10 +322,8 @@ def read_qtm_tsv(path: str | PathLike[str], *, missing_token: str | None = None,
         ts = keys["TIME_STAMP"]
         header["time_stamp"] = ts[0] if ts else None
         if len(ts) > 1:
-            try:
+            with contextlib.suppress(ValueError):
                 header["time_stamp_ticks_s"] = float(ts[1])
-            except ValueError:
-                pass
     if "DATA_INCLUDED" in keys:
         header["data_included"] = " ".join(keys["DATA_INCLUDED"])
     known = {"FILE_VERSION", "FREQUENCY", "NO_OF_MARKERS", "TRAJECTORY_TYPES", "NO_OF_FRAMES",
@@ -508,7 +508,7 @@ def _check_counts(path: Path, eff: NDArray[np.int64], ncol: int, linenos: Sequen
 def _raise_non_numeric(path: Path, lines: list[str], linenos: Sequence[int], colnames: list[str],
                        tokens: set[str], n_lead: int, missing_token: str | None) -> None:
     """Find the first field that is neither a number nor a missing token and raise for it."""
-    for ln, no in zip(lines, linenos):
+    for ln, no in zip(lines, linenos, strict=True):
         for c, tok in enumerate(ln.split("\t")[:len(colnames)]):
             s = tok.strip()
             if s in tokens or tok in tokens or _is_number(s):

@@ -350,7 +350,7 @@ def segments(observed: NDArray[np.bool_], max_gap_frames: int) -> list[tuple[int
     breaks = np.flatnonzero(np.diff(idx) - 1 > max_gap_frames)
     starts = np.concatenate([[idx[0]], idx[breaks + 1]])
     stops = np.concatenate([idx[breaks], [idx[-1]]]) + 1
-    return [(int(a), int(b)) for a, b in zip(starts, stops)]
+    return [(int(a), int(b)) for a, b in zip(starts, stops, strict=True)]
 
 
 def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc, filled,

@@ -285,7 +285,7 @@ _NOT_METADATA = "not a trial metadata file"
 def _read_sidecar(js: Path) -> dict[str, Any]:
     """Read and check the ``TRIAL.json`` beside a trial parquet (every problem names ``js``)."""
     if js.is_dir():
-        raise InputError(f"is a folder, not a file (the trial's metadata file is expected "
+        raise InputError("is a folder, not a file (the trial's metadata file is expected "
                          "here)", path=js)
     try:
         data = read_json(js)

@@ -74,7 +74,7 @@ def test_real_missing_counts(shared_qtm: Path) -> None:
     assert rula.missing.sum() == 2037
     assert np.count_nonzero(rula.missing.any(axis=0)) == 9
     hand = read_qtm_tsv(shared_qtm / "handemb_recording.tsv")
-    miss = dict(zip(hand.markers, hand.missing.sum(axis=0)))
+    miss = dict(zip(hand.markers, hand.missing.sum(axis=0), strict=True))
     assert (miss["thumb_tip"], miss["middle_tip"], miss["ring_tip"]) == (493, 78, 42)
     assert sum(miss.values()) == 493 + 78 + 42
     assert hand.header["trajectory_types"]["middle_tip"] == "Mixed"

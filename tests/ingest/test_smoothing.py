@@ -241,7 +241,7 @@ def test_kernel_without_a_cache_location(rng: np.random.Generator,
     # is compiled in the process instead; the results are the same.
     from numba.core import caching
 
-    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl")  # name varies
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # name varies
     monkeypatch.setattr(impl, "_locator_classes", [])
     kernel = sm._compiled.__wrapped__(sm._kalman_groups)
     assert type(kernel._cache).__name__ == "NullCache"
