@@ -23,6 +23,7 @@ from .plane import estimate_plane
 from .qtm_tsv import read_qtm_tsv
 from .recording import Recording
 from .roles import RoleSpec, assign_roles, load_roles
+from .rotations import fill_rotations
 from .smoothing import (PRIOR_ACCELERATION_STD, PRIOR_VELOCITY_STD, estimate_noise, kalman_rts)
 from .trial import Trial, write_trial
 
@@ -274,10 +275,15 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
     }
     if dropped:
         metadata["model_outputs_dropped"] = dropped
+    if rec.rotations:
+        metadata["rigid_bodies"] = list(rec.rotations)
+        metadata["rotation_filling"] = ("recorded rotations projected onto SO(3); gaps up to "
+                                        "max_gap filled by slerp; longer gaps NaN")
+    rotations = {mk: fill_rotations(r, max_gap_frames=mgf) for mk, r in rec.rotations.items()}
     return Trial(name=src.stem, frame=rec.frame, time=rec.time, markers=rec.markers,
                  positions=sm.positions, velocities=sm.velocities,
                  accelerations=sm.accelerations, raw=rec.positions, filled=missing,
-                 roles=role_map, plane=plane, metadata=metadata)
+                 roles=role_map, plane=plane, metadata=metadata, rotations=rotations)
 
 
 def find_inputs(paths: Iterable[PathLikeT]

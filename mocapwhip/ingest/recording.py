@@ -27,7 +27,7 @@ class Recording:
     source
         The file read.
     format
-        ``"qtm_tsv"`` or ``"c3d"``.
+        ``"qtm_tsv"``, ``"qtm_tsv_6d"`` (rigid bodies) or ``"c3d"``.
     markers
         Marker names in column order (unique).
     frame
@@ -42,6 +42,9 @@ class Recording:
         JSON-ready metadata from the file (QTM header keys, events, ...).
     notes
         Things worth telling the user that are not errors (e.g. a marker missing in every frame).
+    rotations
+        Rigid bodies (6DOF exports): member name -> (n, 3, 3) rotation matrices (columns: the
+        body's axes in the lab frame), NaN where missing; the body's origin is its position.
     """
 
     source: Path
@@ -53,6 +56,7 @@ class Recording:
     positions: NDArray[np.float64]
     header: Mapping[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    rotations: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n = int(np.asarray(self.frame).shape[0])
@@ -71,6 +75,15 @@ class Recording:
         object.__setattr__(self, "source", Path(self.source))
         object.__setattr__(self, "header", MappingProxyType(dict(self.header)))
         object.__setattr__(self, "notes", tuple(self.notes))
+        rots = {}
+        for name, r in self.rotations.items():
+            arr = np.array(r, dtype=float)
+            if name not in self.markers or arr.shape != (n, 3, 3):
+                raise ValueError(f"rotations[{name!r}]: expected a member with shape ({n}, 3, 3),"
+                                 f" got {arr.shape}")
+            arr.setflags(write=False)
+            rots[name] = arr
+        object.__setattr__(self, "rotations", MappingProxyType(rots))
 
     @property
     def n_frames(self) -> int:

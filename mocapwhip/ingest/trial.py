@@ -4,7 +4,9 @@ A trial is written as ``<name>.parquet`` (the samples) plus ``<name>.json`` (met
 columns: ``frame`` (int), ``time`` (s), and for every marker ``M``: ``M/x, M/y, M/z`` (smoothed
 position, m), ``M/vx, M/vy, M/vz`` (m/s), ``M/ax, M/ay, M/az`` (m/s^2), ``M/raw_x, M/raw_y,
 M/raw_z`` (as recorded, m, NaN where missing) and ``M/filled`` (bool: the recorded frame was
-missing). Array convention: time on axis 0, markers ``(n_frames, n_markers, 3)``.
+missing). A rigid body (6DOF export) is a member like a marker, its origin as the position, plus
+``M/R00 .. M/R22``: its rotation matrix ``R[i, j]`` (columns: the body's axes in the lab frame).
+Array convention: time on axis 0, markers ``(n_frames, n_markers, 3)``.
 """
 
 from __future__ import annotations
@@ -110,6 +112,9 @@ class Trial:
         The detected motion plane.
     metadata
         JSON-ready metadata (source, QTM header, gap statistics, smoothing settings, ...).
+    rotations
+        Rigid bodies: member name -> (n, 3, 3) rotation matrices, NaN where not known (the
+        member's position is the body's origin).
     """
 
     name: str
@@ -124,6 +129,7 @@ class Trial:
     roles: Mapping[str, str] = field(default_factory=dict)
     plane: PlaneMapping = field(default_factory=PlaneMapping.identity)
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    rotations: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n = np.asarray(self.time).shape[0]
@@ -146,6 +152,14 @@ class Trial:
         for role, marker in self.roles.items():
             if marker not in self.markers:
                 raise ValueError(f"role {role!r} names marker {marker!r}, which is not in the trial")
+        rots = {}
+        for name, r in self.rotations.items():
+            arr = _readonly(r)
+            if name not in self.markers or arr.shape != (n, 3, 3):
+                raise ValueError(f"rotations[{name!r}]: expected a member with shape ({n}, 3, 3),"
+                                 f" got {arr.shape}")
+            rots[name] = arr
+        object.__setattr__(self, "rotations", MappingProxyType(rots))
 
     # -- access ------------------------------------------------------------------------------
     @property
@@ -195,7 +209,41 @@ class Trial:
             for k, ax in enumerate("xyz"):
                 cols[f"{mk}/raw_{ax}"] = self.raw[:, j, k]
             cols[f"{mk}/filled"] = self.filled[:, j]
+            if mk in self.rotations:
+                for i in range(3):
+                    for k in range(3):
+                        cols[f"{mk}/R{i}{k}"] = self.rotations[mk][:, i, k]
         return pd.DataFrame(cols)
+
+    def window(self, start_s: float, end_s: float, *, name: str | None = None) -> Trial:
+        """The frames with ``start_s <= time <= end_s`` as a trial of their own.
+
+        Times and frame numbers are kept (not rebased to 0), so a window's samples keep the times
+        of the capture and events still line up. Roles, plane and metadata are kept; the
+        metadata gains ``window`` (``start_s``, ``end_s``, ``first_frame``, ``last_frame``, the
+        parent trial's name). Writes and reads like any trial.
+
+        Raises
+        ------
+        InputError
+            The window holds fewer than 2 frames.
+        """
+        sel = np.flatnonzero((self.time >= start_s - 1e-9) & (self.time <= end_s + 1e-9))
+        if sel.size < 2:
+            raise InputError(f"trial {self.name!r}: the window {start_s:g}-{end_s:g} s holds "
+                             f"{sel.size} frame(s) (the trial spans {self.time[0]:g}-"
+                             f"{self.time[-1]:g} s)")
+        a, b = int(sel[0]), int(sel[-1]) + 1
+        meta = dict(self.metadata)
+        meta["window"] = {"start_s": float(self.time[a]), "end_s": float(self.time[b - 1]),
+                          "first_frame": int(self.frame[a]), "last_frame": int(self.frame[b - 1]),
+                          "parent": self.name}
+        return Trial(name=name or f"{self.name}_{int(self.frame[a])}", frame=self.frame[a:b],
+                     time=self.time[a:b], markers=self.markers, positions=self.positions[a:b],
+                     velocities=self.velocities[a:b], accelerations=self.accelerations[a:b],
+                     raw=self.raw[a:b], filled=self.filled[a:b], roles=self.roles,
+                     plane=self.plane, metadata=meta,
+                     rotations={k: v[a:b] for k, v in self.rotations.items()})
 
     def json_dict(self) -> dict[str, Any]:
         meta = dict(self.metadata)
@@ -265,6 +313,9 @@ def read_trial(path: str | Path) -> Trial:
             if m else np.zeros((n, 0), bool)
     except KeyError as exc:
         raise InputError(f"trial file lacks column {exc.args[0]!r}", path=path) from None
+    rotations = {mk: np.stack([np.stack([df[f"{mk}/R{i}{k}"].to_numpy(dtype=float)
+                                         for k in range(3)], axis=-1) for i in range(3)], axis=1)
+                 for mk in markers if f"{mk}/R00" in df.columns}
     meta: dict[str, Any] = {}
     js = path.with_suffix(".json")
     if js.exists():
@@ -276,7 +327,8 @@ def read_trial(path: str | Path) -> Trial:
     name = meta.pop("name", path.stem)
     return Trial(name=name, frame=df["frame"].to_numpy(np.int64), time=df["time"].to_numpy(float),
                  markers=tuple(markers), positions=pos, velocities=vel, accelerations=acc,
-                 raw=raw, filled=filled, roles=roles, plane=plane, metadata=meta)
+                 raw=raw, filled=filled, roles=roles, plane=plane, metadata=meta,
+                 rotations=rotations)
 
 
 _NOT_METADATA = "not a trial metadata file"

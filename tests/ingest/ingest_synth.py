@@ -67,3 +67,34 @@ def smooth_paths(n: int, m: int, freq: float, rng: np.random.Generator) -> np.nd
     return out
 
 
+
+
+def tsv_6d_text(names: Sequence[str], pos_mm: np.ndarray, angles_deg: np.ndarray,
+                rot: np.ndarray, *, freq: float = 100.0, column_header: bool = True,
+                frame_time: bool = True, residual: float = 1.5) -> str:
+    """A QTM 6DOF TSV export: per body ``X Y Z Roll Pitch Yaw Residual Rot[0]..Rot[8]`` (Rot in
+    column order), an empty field between bodies; a body missing in a frame (NaN in
+    ``pos_mm``) is written as empty fields. ``pos_mm`` (n, k, 3), ``angles_deg`` (n, k, 3),
+    ``rot`` (n, k, 3, 3)."""
+    n, k, _ = pos_mm.shape
+    out = [f"NO_OF_FRAMES\t{n}", "NO_OF_CAMERAS\t8", f"NO_OF_BODIES\t{k}", f"FREQUENCY\t{freq:g}",
+           "NO_OF_ANALOG\t0", "ANALOG_FREQUENCY\t0", "DESCRIPTION\t--",
+           "TIME_STAMP\t2026-12-01, 10:11:12.345\t1234.56789", "DATA_INCLUDED\t6D",
+           "BODY_NAMES\t" + "\t".join(names)]
+    fields = ["X", "Y", "Z", "Roll", "Pitch", "Yaw", "Residual"] + [f"Rot[{j}]" for j in range(9)]
+    if column_header:
+        cols = (["Frame", "Time"] if frame_time else []) + \
+            "\t\t".join("\t".join(fields) for _ in names).split("\t")
+        out.append("\t".join(cols))
+    for t in range(n):
+        row = [str(t + 1), f"{t / freq:.5f}"] if frame_time else []
+        for j in range(k):
+            if j:
+                row.append("")
+            if not np.all(np.isfinite(pos_mm[t, j])):
+                row += [""] * 16
+                continue
+            row += [f"{v:.3f}" for v in pos_mm[t, j]] + [f"{v:.3f}" for v in angles_deg[t, j]]
+            row += [f"{residual:.3f}"] + [f"{v:.6f}" for v in rot[t, j].ravel(order="F")]
+        out.append("\t".join(row))
+    return "\r\n".join(out) + "\r\n"
