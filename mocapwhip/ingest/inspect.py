@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -12,10 +12,10 @@ import numpy as np
 
 from ..errors import InputError
 from .pipeline import DEFAULT_MAX_GAP_S, _resolve_roles, gap_statistics, read_recording
-from .roles import RoleSpec, assign_roles
+from .roles import RoleSpec, assign_roles, optional_role_candidates
 from .smoothing import segments
 
-__all__ = ["Inspection", "inspect_file"]
+__all__ = ["Inspection", "inspect_file", "event_text"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,8 @@ class Inspection:
         marker -> gap statistics (see :func:`~mocapwhip.ingest.pipeline.gap_statistics`).
     notes
         Warnings (e.g. markers missing in every frame).
+    info
+        Remarks that need no action (e.g. optional roles matched on both sides).
     """
 
     path: Path
@@ -41,6 +43,7 @@ class Inspection:
     markers: tuple[tuple[str, str | None], ...]
     gaps: Mapping[str, Mapping[str, Any]]
     notes: tuple[str, ...] = field(default_factory=tuple)
+    info: tuple[str, ...] = field(default_factory=tuple)
 
     def render(self) -> str:
         """Human-readable text."""
@@ -52,10 +55,10 @@ class Inspection:
             if key in md and md[key] is not None:
                 lines.append(f"  {key:16s} {md[key]}")
         ev = md.get("events") or []
-        lines.append(f"  {'events':16s} {len(ev)}" +
-                     "".join(f"\n    {e.get('name')} frame {e.get('frame')}" +
-                             (f" t={e['time_s']:.4f} s" if e.get('time_s') is not None else "")
-                             for e in ev[:20]))
+        lines.append(f"  {'events':16s} {len(ev)}" + "".join(f"\n    {event_text(e)}"
+                                                             for e in ev[:20]))
+        if len(ev) > 20:
+            lines.append(f"    ... and {len(ev) - 20} more")
         lines.append(f"markers ({len(self.markers)}):")
         width = max((len(n) for n, _ in self.markers), default=6)
         lines.append(f"  {'name':{width}s}  {'role':10s} {'missing':>8s} {'gaps':>5s} "
@@ -67,7 +70,24 @@ class Inspection:
                          f"{g['frames_filled']:8d} {g['gaps_too_long']:8d}")
         for n in self.notes:
             lines.append(f"warning: {n}")
+        for n in self.info:
+            lines.append(f"info: {n}")
         return "\n".join(lines)
+
+
+def event_text(event: Mapping[str, Any]) -> str:
+    """One event as ``[context ]name at T s (frame F)``, e.g. ``Left Foot Strike at 1.23 s``."""
+    name = " ".join(str(x) for x in (event.get("context"), event.get("name")) if x)
+    t = event.get("time_s")
+    when = f" at {t:.3f} s" if t is not None else ""
+    frame = f" (frame {event['frame']})" if event.get("frame") is not None else ""
+    return f"{name}{when}{frame}"
+
+
+def _optional_role_info(markers: Sequence[str]) -> tuple[str, ...]:
+    return tuple(f"{role} matches {', '.join(hits)}: left unassigned (optional, not used by the "
+                 "analysis; name one in a roles file to keep it)"
+                 for role, hits in optional_role_candidates(markers).items())
 
 
 def inspect_file(path: str | PathLike[str], *,
@@ -122,4 +142,4 @@ def inspect_file(path: str | PathLike[str], *,
     markers = tuple((mk, next((r for r, m in role_map.items() if m == mk), None))
                     for mk in rec.markers)
     return Inspection(path=path, metadata=dict(rec.header), markers=markers, gaps=gaps,
-                      notes=tuple(rec.notes) + tuple(notes))
+                      notes=tuple(rec.notes) + tuple(notes), info=_optional_role_info(rec.markers))

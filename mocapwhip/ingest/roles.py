@@ -15,7 +15,10 @@ link_k     ``whip1``..``whipN``, ``W01``..``WNN``, ``link_1``.., ``L1``.. (order
 tip        ``tip``, ``whip_tip``: becomes the link after the highest-numbered one
 ========== ==============================================================================
 
-A role matched by more than one marker is left unassigned (with a note). Unknown markers are
+A role matched by more than one marker is left unassigned. For the roles the analysis needs
+(``handle``, ``target``, the whip links and the tip) that is a note; the arm roles (``shoulder``,
+``elbow``, ``wrist``) are optional, and full-body marker sets match them on both sides (``LSHO``,
+``RSHO``): :func:`optional_role_candidates` lists those for information. Unknown markers are
 kept, without a role. A TOML file overrides the defaults::
 
     [roles]
@@ -40,10 +43,13 @@ from typing import Any
 
 from ..errors import InputError
 
-__all__ = ["RoleSpec", "BODY_ROLES", "default_roles", "load_roles", "assign_roles"]
+__all__ = ["RoleSpec", "BODY_ROLES", "OPTIONAL_ROLES", "default_roles", "load_roles",
+           "assign_roles", "optional_role_candidates"]
 
 #: Roles other than the whip links.
 BODY_ROLES = ("shoulder", "elbow", "wrist", "handle", "target")
+#: Roles the analysis does not need (an ambiguous match is not worth a warning).
+OPTIONAL_ROLES = ("shoulder", "elbow", "wrist")
 
 _SIDE = r"(?:r|l|right|left)?"
 _PATTERNS = {
@@ -133,7 +139,7 @@ def default_roles(markers: Sequence[str]) -> tuple[dict[str, str], list[str]]:
         hits = [mk for mk in markers if pat.match(_norm(mk))]
         if len(hits) == 1:
             roles[role] = hits[0]
-        elif len(hits) > 1:
+        elif len(hits) > 1 and role not in OPTIONAL_ROLES:
             notes.append(f"role {role} is ambiguous ({', '.join(hits)}): left unassigned; "
                          "name it in a roles file")
     numbered: dict[int, str] = {}
@@ -154,6 +160,19 @@ def default_roles(markers: Sequence[str]) -> tuple[dict[str, str], list[str]]:
     for k, mk in enumerate(links, start=1):
         roles[f"link_{k}"] = mk
     return roles, notes
+
+
+def optional_role_candidates(markers: Sequence[str]) -> dict[str, list[str]]:
+    """Optional roles (:data:`OPTIONAL_ROLES`) matched by more than one marker: role -> markers.
+
+    Such a role is left unassigned without a warning (the analysis does not use it).
+    """
+    out = {}
+    for role in OPTIONAL_ROLES:
+        hits = [mk for mk in markers if _PATTERNS[role].match(_norm(mk))]
+        if len(hits) > 1:
+            out[role] = hits
+    return out
 
 
 def assign_roles(markers: Sequence[str], spec: RoleSpec | None = None, *,

@@ -7,7 +7,8 @@ from pathlib import Path
 import pytest
 
 from mocapwhip.errors import InputError
-from mocapwhip.ingest.roles import assign_roles, default_roles, load_roles
+from mocapwhip.ingest.roles import (assign_roles, default_roles, load_roles,
+                                    optional_role_candidates)
 
 
 @pytest.mark.parametrize("names", [
@@ -30,7 +31,12 @@ def test_link_namings(names: list[str]) -> None:
 def test_tip_is_last_link_and_ambiguity_noted() -> None:
     roles, notes = default_roles(["W1", "W2", "Tip", "Shoulder_L", "Shoulder_R"])
     assert roles["link_3"] == "Tip"
-    assert "shoulder" not in roles and any("ambiguous" in n for n in notes)
+    assert "shoulder" not in roles and notes == []  # optional: no warning
+    assert optional_role_candidates(["W1", "Shoulder_L", "Shoulder_R", "LELB"]) == {
+        "shoulder": ["Shoulder_L", "Shoulder_R"]}
+    roles, notes = default_roles(["Handle", "grip", "W1"])
+    assert "handle" not in roles and any("role handle is ambiguous (Handle, grip)" in n
+                                         for n in notes)
 
 
 def test_toml_override(tmp_path: Path) -> None:
