@@ -22,7 +22,7 @@ from .c3d import read_c3d
 from .plane import estimate_plane
 from .qtm_tsv import read_qtm_tsv
 from .recording import Recording
-from .roles import RoleSpec, assign_roles, load_roles
+from .roles import RoleSpec, assign_roles, resolve_roles
 from .rotations import fill_rotations
 from .smoothing import (PRIOR_ACCELERATION_STD, PRIOR_VELOCITY_STD, estimate_noise, kalman_rts)
 from .trial import Trial, write_trial
@@ -191,16 +191,6 @@ def smooth_recording(rec: Recording, *, max_gap_s: float = DEFAULT_MAX_GAP_S,
                      missing=res.filled | res.unfilled, settings=settings)
 
 
-def _resolve_roles(roles: RoleSpec | Mapping[str, Any] | PathLikeT | None) -> RoleSpec | None:
-    if roles is None or isinstance(roles, RoleSpec):
-        return roles
-    if isinstance(roles, Mapping):
-        links = roles.get("links")
-        return RoleSpec(roles={k: v for k, v in roles.items() if k != "links"},
-                        links=tuple(links) if links is not None else None)
-    return load_roles(roles)
-
-
 def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLikeT | None = None,
                 max_gap_s: float = DEFAULT_MAX_GAP_S, missing_token: str | None = None,
                 measurement_std_m: float | None = None,
@@ -229,7 +219,7 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
         For a C3D's model outputs (``POINT:ANGLES``, ``FORCES``...), which are left out and
         listed under ``model_outputs_dropped`` in the metadata.
     """
-    spec = _resolve_roles(roles)
+    spec = resolve_roles(roles)
     rec = read_recording(path, missing_token=missing_token)
     _check_smoothing_options(max_gap_s, measurement_std_m, jerk_std_m_s3)
     role_map, role_notes = assign_roles(rec.markers, spec, trial=rec.source.name)
@@ -373,7 +363,7 @@ def ingest_paths(paths: Sequence[PathLikeT], out_dir: PathLikeT, *,
         or written. Output folders this call created are removed again when no trial was
         written.
     """
-    spec = _resolve_roles(roles)
+    spec = resolve_roles(roles)
     if not (np.isfinite(max_gap_s) and max_gap_s >= 0):
         raise InputError(f"--max-gap {max_gap_s!r} s must be a number >= 0")
     for name, v in (("measurement noise", measurement_std_m), ("jerk noise", jerk_std_m_s3)):

@@ -44,7 +44,7 @@ from typing import Any
 from ..errors import InputError
 
 __all__ = ["RoleSpec", "BODY_ROLES", "OPTIONAL_ROLES", "default_roles", "load_roles",
-           "assign_roles", "optional_role_candidates"]
+           "assign_roles", "optional_role_candidates", "resolve_roles"]
 
 #: Roles other than the whip links.
 BODY_ROLES = ("shoulder", "elbow", "wrist", "handle", "target")
@@ -160,6 +160,19 @@ def default_roles(markers: Sequence[str]) -> tuple[dict[str, str], list[str]]:
     for k, mk in enumerate(links, start=1):
         roles[f"link_{k}"] = mk
     return roles, notes
+
+
+def resolve_roles(roles: RoleSpec | Mapping[str, Any] | str | PathLike[str] | None
+                  ) -> RoleSpec | None:
+    """A :class:`RoleSpec` from a spec, a mapping like the TOML ``[roles]`` table, or the path
+    of a roles TOML file (``None`` stays ``None``: the default recognition)."""
+    if roles is None or isinstance(roles, RoleSpec):
+        return roles
+    if isinstance(roles, Mapping):
+        links = roles.get("links")
+        return RoleSpec(roles={k: v for k, v in roles.items() if k != "links"},
+                        links=tuple(links) if links is not None else None)
+    return load_roles(roles)
 
 
 def optional_role_candidates(markers: Sequence[str]) -> dict[str, list[str]]:

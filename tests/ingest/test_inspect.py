@@ -6,8 +6,9 @@ from pathlib import Path
 
 import ezc3d
 import numpy as np
+import pytest
 
-from mocapwhip.ingest import inspect_file
+from mocapwhip.ingest import inspect_file, inspect_session
 
 from ingest_synth import tsv_text
 
@@ -40,3 +41,39 @@ def test_full_body_sides_are_info_not_warnings(tmp_path: Path, rng: np.random.Ge
     text = ins.render()
     assert "warning: role" not in text and "info: elbow matches LELB, RELB" in text
     assert dict(ins.markers)["Handle"] == "handle"
+
+
+def _two_strikes_mm(rng: np.random.Generator) -> np.ndarray:
+    """(500, 2, 3) mm: a handle striking twice (at 1 s and 3 s, rest between) and a link."""
+    from mocapwhip.minjerk import strike_path
+
+    t = np.arange(500) / 100.0
+    x = np.zeros(t.size)
+    for t0, d in ((1.0, 0.3), (3.0, -0.3)):
+        x += strike_path(x_i=0, z_i=0, x_f=d, z_f=0, t_f=0.6, t0=t0).position(t)[:, 0]
+    handle = np.stack([500 + 1000 * x, 200 + 0 * t, 1000 + 0 * t], axis=1)
+    link = handle + [0.0, 0.0, -300.0]
+    return np.stack([handle, link], axis=1) + rng.normal(0, 1.0, (t.size, 2, 3))
+
+
+def test_inspect_session_folder(tmp_path: Path, rng: np.random.Generator,
+                                capsys: pytest.CaptureFixture[str]) -> None:
+    from mocapwhip.cli import main
+
+    data = _two_strikes_mm(rng)
+    (tmp_path / "capture.tsv").write_text(tsv_text(["Handle", "W01"], data))
+    (tmp_path / "nohandle.tsv").write_text(tsv_text(["A", "B"], data))
+    (tmp_path / "capture_a.tsv").write_text("NO_OF_SAMPLES\t10\nFREQUENCY\t1000\n"
+                                            "CHANNEL_NAMES\tEMG1\n1\t0.5\n")
+    s = inspect_session(tmp_path)
+    by = {f.path.name: f for f in s.files}
+    assert len(by["capture.tsv"].strikes) == 2 and by["capture.tsv"].roles["handle"] == "Handle"
+    w1, w2 = by["capture.tsv"].strikes
+    assert w1.start_s < 1.0 < 1.6 < w1.end_s < w2.start_s < 3.0 < 3.6 < w2.end_s
+    assert by["nohandle.tsv"].strikes == () and "no handle" in by["nohandle.tsv"].notes[-1]
+    assert "analog export" in by["capture_a.tsv"].error
+    assert main(["inspect", str(tmp_path)]) == 2
+    cap = capsys.readouterr()
+    assert "capture strike 2: " in cap.out and "2 export(s) analyze would use" in cap.out
+    errs = cap.err.strip().splitlines()
+    assert len(errs) == 1 and errs[0].startswith("error: ") and "capture_a.tsv" in errs[0]
