@@ -376,13 +376,6 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
     """
     G, n, C = z.shape
     K = r.shape[1]
-    h = 0.5 * dt * dt
-    d2 = dt * dt
-    d3 = d2 * dt
-    d4 = d2 * d2
-    idt = 1.0 / dt
-    idt2 = 1.0 / d2
-    nan = math.nan
     obs = np.empty(n, np.bool_)
     act = np.empty(n, np.bool_)
     st = np.empty(n, np.bool_)
@@ -397,188 +390,241 @@ def _kalman_groups(z, r, q, dt, max_gap, prior_v, prior_a, smooth, pos, vel, acc
     w = np.zeros((C, 3))
     mm = np.empty(9)
     for g in range(G):
-        # --- samples and segments of the group ------------------------------------------------
-        for t in range(n):
-            o = True
-            for c in range(C):
-                if not np.isfinite(z[g, t, c]):
-                    o = False
-            obs[t] = o
-            act[t] = False
-            st[t] = False
-            en[t] = False
-        last = -1
-        for t in range(n):
-            if obs[t]:
-                if last < 0 or t - last - 1 > max_gap:
-                    if last >= 0:
-                        en[last] = True
-                    st[t] = True
-                else:
-                    for s in range(last + 1, t):
-                        act[s] = True
-                act[t] = True
-                last = t
-        if last >= 0:
-            en[last] = True
+        _group_segments(z, g, max_gap, obs, act, st, en)
         if smooth:
             for t in range(n):
                 filled[g, t] = act[t] and not obs[t]
                 unfilled[g, t] = not act[t]
         for k in range(K):
-            R = r[g, k] * r[g, k]
-            qv = (q[g, k] * dt) ** 2
-            q00 = qv * (h * h)
-            q01 = qv * (h * dt)
-            q02 = qv * h
-            q11 = qv * (dt * dt)
-            q12 = qv * dt
-            q22 = qv
-            p00 = p01 = p02 = p11 = p12 = p22 = 0.0
-            n_upd = 0
-            lk = 0.0
-            # --- forward pass ---------------------------------------------------------------
-            for t in range(n):
-                if not act[t]:
-                    continue
-                if st[t]:
-                    p00, p01, p02, p11, p12, p22 = R, 0.0, 0.0, prior_v * prior_v, 0.0, \
-                        prior_a * prior_a
-                    for c in range(C):
-                        u[c, 0] = 0.0
-                        u[c, 1] = 0.0
-                        u[c, 2] = 0.0
-                        zc[c] = z[g, t, c]
-                    n_upd = 0
-                # predict: Pp = F P F^T + Q (A = F P, upper triangle of A F^T)
-                a00 = p00 + dt * p01 + h * p02
-                a01 = p01 + dt * p11 + h * p12
-                a02 = p02 + dt * p12 + h * p22
-                a11 = p11 + dt * p12
-                a12 = p12 + dt * p22
-                s00 = a00 + dt * a01 + h * a02 + q00
-                s01 = a01 + dt * a02 + q01
-                s02 = a02 + q02
-                s11 = a11 + dt * a12 + q11
-                s12 = a12 + q12
-                s22 = p22 + q22
-                if smooth and not st[t]:
-                    # C_{t-1}^T = Pp_t^-1 F Pf_{t-1} in scaled states (scaled F = [[1, 1, 1/2],
-                    # [0, 1, 1], [0, 0, 1]]), by LDL^T of the scaled Pp_t.
-                    f00, f01, f02 = p00, p01 * dt, p02 * d2
-                    f11, f12, f22 = p11 * d2, p12 * d3, p22 * d4
-                    mm[0] = f00 + f01 + 0.5 * f02
-                    mm[1] = f01 + f11 + 0.5 * f12
-                    mm[2] = f02 + f12 + 0.5 * f22
-                    mm[3] = f01 + f02
-                    mm[4] = f11 + f12
-                    mm[5] = f12 + f22
-                    mm[6] = f02
-                    mm[7] = f12
-                    mm[8] = f22
-                    ie0 = 1.0 / s00
-                    l10 = s01 * dt * ie0
-                    l20 = s02 * d2 * ie0
-                    e1 = s11 * d2 - l10 * l10 * s00
-                    ie1 = 1.0 / e1
-                    l21 = (s12 * d3 - l20 * l10 * s00) * ie1
-                    ie2 = 1.0 / (s22 * d4 - l20 * l20 * s00 - l21 * l21 * e1)
-                    for j in range(3):
-                        y0 = mm[j]
-                        y1 = mm[3 + j] - l10 * y0
-                        y2 = mm[6 + j] - l20 * y0 - l21 * y1
-                        x2 = y2 * ie2
-                        x1 = y1 * ie1 - l21 * x2
-                        x0 = y0 * ie0 - l10 * x1 - l20 * x2
-                        # x_i = (scaled C^T)_ij = scaled C_ji; unscaled C_ji = x_i d_i / d_j
-                        idj = 1.0 if j == 0 else (idt if j == 1 else idt2)
-                        gain[t - 1, 3 * j + 0] = x0 * idj
-                        gain[t - 1, 3 * j + 1] = x1 * dt * idj
-                        gain[t - 1, 3 * j + 2] = x2 * d2 * idj
-                if obs[t]:
-                    S = s00 + R
-                    iS = 1.0 / S
-                    k0 = s00 * iS
-                    k1 = s01 * iS
-                    k2 = s02 * iS
-                    rs = R * iS  # 1 - k0
-                    p00 = s00 * rs
-                    p01 = s01 * rs
-                    p02 = s02 * rs
-                    p11 = s11 - k1 * s01
-                    p12 = s12 - k1 * s02
-                    p22 = s22 - k2 * s02
-                    use = not smooth and n_upd >= 3
-                    lg = math.log(2.0 * math.pi * S) if use else 0.0
-                    for c in range(C):
-                        up0 = u[c, 0] + dt * u[c, 1] + h * u[c, 2]
-                        up1 = u[c, 1] + dt * u[c, 2]
-                        zt = z[g, t, c]
-                        nu = (zt - zc[c]) - up0
-                        u[c, 0] = -rs * nu  # x_f - z_t = xp + K nu - z_t
-                        u[c, 1] = up1 + k1 * nu
-                        u[c, 2] = u[c, 2] + k2 * nu
-                        zc[c] = zt
-                        if smooth:
-                            kn[t, c, 0] = k0 * nu
-                            kn[t, c, 1] = k1 * nu
-                            kn[t, c, 2] = k2 * nu
-                        elif use:
-                            lk -= 0.5 * (lg + nu * nu * iS)
-                    n_upd += 1
-                else:
-                    p00, p01, p02, p11, p12, p22 = s00, s01, s02, s11, s12, s22
-                    for c in range(C):
-                        u[c, 0] = u[c, 0] + dt * u[c, 1] + h * u[c, 2]
-                        u[c, 1] = u[c, 1] + dt * u[c, 2]
-                        if smooth:
-                            kn[t, c, 0] = 0.0
-                            kn[t, c, 1] = 0.0
-                            kn[t, c, 2] = 0.0
-                if smooth:
-                    for c in range(C):
-                        us[t, c, 0] = u[c, 0]
-                        us[t, c, 1] = u[c, 1]
-                        us[t, c, 2] = u[c, 2]
-                        zr[t, c] = zc[c]
+            lk = _forward_pass(z, g, r[g, k], q[g, k], dt, prior_v, prior_a, smooth, obs, act,
+                               st, gain, us, kn, zr, u, zc, mm)
             if not smooth:
                 ll[g, k] = lk
                 continue
-            # --- backward (RTS) pass ----------------------------------------------------------
-            for t in range(n - 1, -1, -1):
-                if not act[t]:
-                    for c in range(C):
-                        pos[g, t, c] = nan
-                        vel[g, t, c] = nan
-                        acc[g, t, c] = nan
-                    continue
-                for c in range(C):
-                    if en[t]:
-                        w[c, 0] = 0.0
-                        w[c, 1] = 0.0
-                        w[c, 2] = 0.0
-                    else:
-                        y0 = w[c, 0] + kn[t + 1, c, 0]
-                        y1 = w[c, 1] + kn[t + 1, c, 1]
-                        y2 = w[c, 2] + kn[t + 1, c, 2]
-                        w[c, 0] = gain[t, 0] * y0 + gain[t, 1] * y1 + gain[t, 2] * y2
-                        w[c, 1] = gain[t, 3] * y0 + gain[t, 4] * y1 + gain[t, 5] * y2
-                        w[c, 2] = gain[t, 6] * y0 + gain[t, 7] * y1 + gain[t, 8] * y2
-                    pos[g, t, c] = zr[t, c] + (us[t, c, 0] + w[c, 0])
-                    vel[g, t, c] = us[t, c, 1] + w[c, 1]
-                    acc[g, t, c] = us[t, c, 2] + w[c, 2]
+            _backward_pass(g, act, en, gain, us, kn, zr, w, pos, vel, acc)
+
+
+def _group_segments(z, g, max_gap, obs, act, st, en):  # type: ignore[no-untyped-def]
+    """Masks of group ``g``'s frames: sampled (``obs``: all ``C`` series finite), inside a
+    segment (``act``: runs of samples joined across gaps of at most ``max_gap``), a segment's
+    first (``st``) and last (``en``) sample."""
+    n, C = z.shape[1], z.shape[2]
+    for t in range(n):
+        o = True
+        for c in range(C):
+            if not np.isfinite(z[g, t, c]):
+                o = False
+        obs[t] = o
+        act[t] = False
+        st[t] = False
+        en[t] = False
+    last = -1
+    for t in range(n):
+        if obs[t]:
+            if last < 0 or t - last - 1 > max_gap:
+                if last >= 0:
+                    en[last] = True
+                st[t] = True
+            else:
+                for s in range(last + 1, t):
+                    act[s] = True
+            act[t] = True
+            last = t
+    if last >= 0:
+        en[last] = True
+
+
+def _forward_pass(z, g, r, q, dt, prior_v, prior_a, smooth, obs, act, st, gain, us, kn, zr, u,
+                  zc, mm):  # type: ignore[no-untyped-def]
+    """The Kalman filter of group ``g`` with measurement noise ``r`` (m) and jerk noise ``q``
+    (m/s^3). With ``smooth`` it stores what the backward pass needs (``gain``, ``us``, ``kn``,
+    ``zr``) and returns 0; else it returns the innovations' log-likelihood."""
+    n, C = z.shape[1], z.shape[2]
+    h = 0.5 * dt * dt
+    R = r * r
+    qv = (q * dt) ** 2
+    q00 = qv * (h * h)
+    q01 = qv * (h * dt)
+    q02 = qv * h
+    q11 = qv * (dt * dt)
+    q12 = qv * dt
+    q22 = qv
+    p00 = p01 = p02 = p11 = p12 = p22 = 0.0
+    n_upd = 0
+    lk = 0.0
+    for t in range(n):
+        if not act[t]:
+            continue
+        if st[t]:
+            p00, p01, p02, p11, p12, p22 = R, 0.0, 0.0, prior_v * prior_v, 0.0, prior_a * prior_a
+            for c in range(C):
+                u[c, 0] = 0.0
+                u[c, 1] = 0.0
+                u[c, 2] = 0.0
+                zc[c] = z[g, t, c]
+            n_upd = 0
+        # predict: Pp = F P F^T + Q (A = F P, upper triangle of A F^T)
+        a00 = p00 + dt * p01 + h * p02
+        a01 = p01 + dt * p11 + h * p12
+        a02 = p02 + dt * p12 + h * p22
+        a11 = p11 + dt * p12
+        a12 = p12 + dt * p22
+        s00 = a00 + dt * a01 + h * a02 + q00
+        s01 = a01 + dt * a02 + q01
+        s02 = a02 + q02
+        s11 = a11 + dt * a12 + q11
+        s12 = a12 + q12
+        s22 = p22 + q22
+        if smooth and not st[t]:
+            _rts_gain(gain, t - 1, dt, mm, p00, p01, p02, p11, p12, p22, s00, s01, s02, s11,
+                      s12, s22)
+        if obs[t]:
+            S = s00 + R
+            iS = 1.0 / S
+            k0 = s00 * iS
+            k1 = s01 * iS
+            k2 = s02 * iS
+            rs = R * iS  # 1 - k0
+            p00 = s00 * rs
+            p01 = s01 * rs
+            p02 = s02 * rs
+            p11 = s11 - k1 * s01
+            p12 = s12 - k1 * s02
+            p22 = s22 - k2 * s02
+            use = not smooth and n_upd >= 3
+            lg = math.log(2.0 * math.pi * S) if use else 0.0
+            for c in range(C):
+                up0 = u[c, 0] + dt * u[c, 1] + h * u[c, 2]
+                up1 = u[c, 1] + dt * u[c, 2]
+                zt = z[g, t, c]
+                nu = (zt - zc[c]) - up0
+                u[c, 0] = -rs * nu  # x_f - z_t = xp + K nu - z_t
+                u[c, 1] = up1 + k1 * nu
+                u[c, 2] = u[c, 2] + k2 * nu
+                zc[c] = zt
+                if smooth:
+                    kn[t, c, 0] = k0 * nu
+                    kn[t, c, 1] = k1 * nu
+                    kn[t, c, 2] = k2 * nu
+                elif use:
+                    lk -= 0.5 * (lg + nu * nu * iS)
+            n_upd += 1
+        else:
+            p00, p01, p02, p11, p12, p22 = s00, s01, s02, s11, s12, s22
+            for c in range(C):
+                u[c, 0] = u[c, 0] + dt * u[c, 1] + h * u[c, 2]
+                u[c, 1] = u[c, 1] + dt * u[c, 2]
+                if smooth:
+                    kn[t, c, 0] = 0.0
+                    kn[t, c, 1] = 0.0
+                    kn[t, c, 2] = 0.0
+        if smooth:
+            for c in range(C):
+                us[t, c, 0] = u[c, 0]
+                us[t, c, 1] = u[c, 1]
+                us[t, c, 2] = u[c, 2]
+                zr[t, c] = zc[c]
+    return lk
+
+
+def _rts_gain(gain, t, dt, mm, p00, p01, p02, p11, p12, p22, s00, s01, s02, s11, s12,
+              s22):  # type: ignore[no-untyped-def]
+    """``gain[t] = C_t = Pf_t F^T Pp_{t+1}^-1`` (row-major) from the filtered covariance ``p``
+    at ``t`` and the predicted one ``s`` at ``t + 1``: ``C_t^T = Pp^-1 F Pf`` solved in scaled
+    states (scaled F = [[1, 1, 1/2], [0, 1, 1], [0, 0, 1]]) by LDL^T of the scaled ``Pp``."""
+    d2 = dt * dt
+    d3 = d2 * dt
+    d4 = d2 * d2
+    idt = 1.0 / dt
+    idt2 = 1.0 / d2
+    f00, f01, f02 = p00, p01 * dt, p02 * d2
+    f11, f12, f22 = p11 * d2, p12 * d3, p22 * d4
+    mm[0] = f00 + f01 + 0.5 * f02
+    mm[1] = f01 + f11 + 0.5 * f12
+    mm[2] = f02 + f12 + 0.5 * f22
+    mm[3] = f01 + f02
+    mm[4] = f11 + f12
+    mm[5] = f12 + f22
+    mm[6] = f02
+    mm[7] = f12
+    mm[8] = f22
+    ie0 = 1.0 / s00
+    l10 = s01 * dt * ie0
+    l20 = s02 * d2 * ie0
+    e1 = s11 * d2 - l10 * l10 * s00
+    ie1 = 1.0 / e1
+    l21 = (s12 * d3 - l20 * l10 * s00) * ie1
+    ie2 = 1.0 / (s22 * d4 - l20 * l20 * s00 - l21 * l21 * e1)
+    for j in range(3):
+        y0 = mm[j]
+        y1 = mm[3 + j] - l10 * y0
+        y2 = mm[6 + j] - l20 * y0 - l21 * y1
+        x2 = y2 * ie2
+        x1 = y1 * ie1 - l21 * x2
+        x0 = y0 * ie0 - l10 * x1 - l20 * x2
+        # x_i = (scaled C^T)_ij = scaled C_ji; unscaled C_ji = x_i d_i / d_j
+        idj = 1.0 if j == 0 else (idt if j == 1 else idt2)
+        gain[t, 3 * j + 0] = x0 * idj
+        gain[t, 3 * j + 1] = x1 * dt * idj
+        gain[t, 3 * j + 2] = x2 * d2 * idj
+
+
+def _backward_pass(g, act, en, gain, us, kn, zr, w, pos, vel, acc):  # type: ignore[no-untyped-def]
+    """The RTS pass of group ``g``: ``w_t = C_t (w_{t+1} + K_{t+1} nu_{t+1})`` (``w = 0`` at a
+    segment's last frame), ``x_s = zref + u + w``; NaN outside the segments."""
+    n, C = act.shape[0], zr.shape[1]
+    nan = math.nan
+    for t in range(n - 1, -1, -1):
+        if not act[t]:
+            for c in range(C):
+                pos[g, t, c] = nan
+                vel[g, t, c] = nan
+                acc[g, t, c] = nan
+            continue
+        for c in range(C):
+            if en[t]:
+                w[c, 0] = 0.0
+                w[c, 1] = 0.0
+                w[c, 2] = 0.0
+            else:
+                y0 = w[c, 0] + kn[t + 1, c, 0]
+                y1 = w[c, 1] + kn[t + 1, c, 1]
+                y2 = w[c, 2] + kn[t + 1, c, 2]
+                w[c, 0] = gain[t, 0] * y0 + gain[t, 1] * y1 + gain[t, 2] * y2
+                w[c, 1] = gain[t, 3] * y0 + gain[t, 4] * y1 + gain[t, 5] * y2
+                w[c, 2] = gain[t, 6] * y0 + gain[t, 7] * y1 + gain[t, 8] * y2
+            pos[g, t, c] = zr[t, c] + (us[t, c, 0] + w[c, 0])
+            vel[g, t, c] = us[t, c, 1] + w[c, 1]
+            acc[g, t, c] = us[t, c, 2] + w[c, 2]
+
+
+#: The compiled kernels' parts: compiled (and put in their place in this module) on first use.
+_KERNEL_PARTS = ("_group_segments", "_forward_pass", "_rts_gain", "_backward_pass")
 
 
 @functools.cache
 def _compiled(fn: Any) -> Any:
     """``fn`` compiled by numba (on first use; the machine code is cached on disk, see the module
-    docstring). Without any writable cache location it is compiled in every process."""
+    docstring). Without any writable cache location it is compiled in every process.
+
+    The kernel's parts (:data:`_KERNEL_PARTS`) are made numba functions first, inlined into the
+    kernel where it calls them (``inline="always"``: the kernel compiles and loads from the cache
+    as one piece, as fast as when it was one function), and replace the Python functions of the
+    same name in this module.
+    """
     import numba
 
-    try:
-        return numba.njit(cache=True, nogil=True)(fn)
-    except RuntimeError:  # numba found no writable cache location
-        return numba.njit(cache=False, nogil=True)(fn)
+    def jit(f: Any) -> Any:
+        try:
+            return numba.njit(cache=True, nogil=True)(f)
+        except RuntimeError:  # numba found no writable cache location
+            return numba.njit(cache=False, nogil=True)(f)
+
+    space = globals()
+    for name in _KERNEL_PARTS:
+        if not isinstance(space[name], numba.core.registry.CPUDispatcher):
+            space[name] = numba.njit(inline="always", nogil=True)(space[name])
+    return jit(fn)
 
 
 def _run_kernel(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],

@@ -193,6 +193,10 @@ def test_real_qtm_c3d(shared_qtm: Path) -> None:
     np.testing.assert_allclose(rec.positions[10, 3], raw["data"]["points"][:3, 3, 10] / 1000.0)
     assert [e["name"] for e in rec.header["events"]][:3] == ["LHS", "RTO", "RHS"]
     assert rec.header["events"][0]["time_s"] == pytest.approx(3.59, abs=1e-6)
+    # a plain marker C3D: no model outputs, the counts agree (LONG_FRAMES, header, data)
+    assert "model_outputs" not in rec.header and rec.notes == ()
+    assert rec.header["frame_count_source"] == "POINT:LONG_FRAMES"
+    assert rec.header["frames_in_header"] == 340
 
 
 def test_bad_c3d(tmp_path: Path) -> None:
