@@ -21,14 +21,15 @@ from ..errors import InputError
 from .c3d import read_c3d
 from .plane import estimate_plane
 from .qtm_tsv import read_qtm_tsv
-from .recording import Recording
+from .recording import Recording, merge_recordings
 from .roles import RoleSpec, assign_roles, resolve_roles
 from .rotations import fill_rotations
 from .smoothing import (PRIOR_ACCELERATION_STD, PRIOR_VELOCITY_STD, estimate_noise, kalman_rts)
 from .trial import Trial, write_trial
 
 __all__ = ["IngestWarning", "MissingMarkerWarning", "ModelOutputWarning", "IngestSummary", "read_recording", "smooth_recording",
-           "gap_statistics", "ingest_file", "ingest_paths", "find_inputs", "DEFAULT_MAX_GAP_S",
+           "gap_statistics", "ingest_file", "ingest_paths", "find_inputs", "bodies_companion",
+           "DEFAULT_MAX_GAP_S",
            "INPUT_SUFFIXES"]
 
 #: Longest gap filled by the smoother by default (s).
@@ -62,17 +63,38 @@ def _is_c3d(path: Path) -> bool:
     return len(head) == 2 and head[1] == 0x50  # C3D: byte 2 is the parameter-section key 80
 
 
-def read_recording(path: PathLikeT, *, missing_token: str | None = None) -> Recording:
-    """Read a QTM TSV or C3D export (chosen by ending, else by content)."""
+def bodies_companion(path: PathLikeT) -> Path | None:
+    """QTM's 6DOF export of the same capture beside a 3D export: ``<trial>_6d.tsv`` next to
+    ``<trial>.tsv`` or ``<trial>.c3d`` (``None`` when there is none, or ``path`` is one)."""
+    path = Path(path)
+    if path.stem.lower().endswith("_6d"):
+        return None
+    for suffix in ("_6d.tsv", "_6D.tsv"):
+        q = path.with_name(path.stem + suffix)
+        if q.is_file():
+            return q
+    return None
+
+
+def read_recording(path: PathLikeT, *, missing_token: str | None = None,
+                   merge_6d: bool = True) -> Recording:
+    """Read a QTM TSV or C3D export (chosen by ending, else by content).
+
+    With ``merge_6d`` (default) the rigid bodies of QTM's ``<trial>_6d.tsv`` beside a 3D export
+    are added to its members (:func:`~mocapwhip.ingest.recording.merge_recordings`), so that a
+    handle tracked as a rigid body and whip links tracked as markers make one trial.
+    """
     path = Path(path)
     if path.is_dir():
         raise InputError("is a folder, not a file: give one export (.tsv or .c3d); "
                          "`mocapwhip ingest` also takes folders", path=path)
     if not path.exists():
         raise InputError("file not found", path=path)
-    if _is_c3d(path):
-        return read_c3d(path)
-    return read_qtm_tsv(path, missing_token=missing_token)
+    rec = read_c3d(path) if _is_c3d(path) else read_qtm_tsv(path, missing_token=missing_token)
+    companion = bodies_companion(path) if merge_6d and not rec.rotations else None
+    if companion is not None:
+        rec = merge_recordings(rec, read_qtm_tsv(companion, missing_token=missing_token))
+    return rec
 
 
 def _sha256(path: Path) -> str:
@@ -194,7 +216,7 @@ def smooth_recording(rec: Recording, *, max_gap_s: float = DEFAULT_MAX_GAP_S,
 def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLikeT | None = None,
                 max_gap_s: float = DEFAULT_MAX_GAP_S, missing_token: str | None = None,
                 measurement_std_m: float | None = None,
-                jerk_std_m_s3: float | None = None) -> Trial:
+                jerk_std_m_s3: float | None = None, merge_6d: bool = True) -> Trial:
     """Read one export and turn it into a smoothed :class:`Trial` (nothing is written).
 
     Parameters
@@ -210,6 +232,9 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
         Extra null string of the TSV export.
     measurement_std_m, jerk_std_m_s3
         Override the estimated noise levels (m; m/s^3) for every marker.
+    merge_6d
+        Add the rigid bodies of QTM's ``<trial>_6d.tsv`` beside a 3D export (see
+        :func:`read_recording`).
 
     Warns
     -----
@@ -220,7 +245,7 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
         listed under ``model_outputs_dropped`` in the metadata.
     """
     spec = resolve_roles(roles)
-    rec = read_recording(path, missing_token=missing_token)
+    rec = read_recording(path, missing_token=missing_token, merge_6d=merge_6d)
     _check_smoothing_options(max_gap_s, measurement_std_m, jerk_std_m_s3)
     role_map, role_notes = assign_roles(rec.markers, spec, trial=rec.source.name)
     src = rec.source
@@ -265,6 +290,11 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
     }
     if dropped:
         metadata["model_outputs_dropped"] = dropped
+    if "rigid_bodies_file" in rec.header:
+        bodies_src = Path(rec.header["rigid_bodies_file"])
+        metadata["source"]["rigid_bodies"] = {"path": str(bodies_src.resolve()),
+                                              "sha256": _sha256(bodies_src),
+                                              "size_bytes": bodies_src.stat().st_size}
     if rec.rotations:
         metadata["rigid_bodies"] = list(rec.rotations)
         metadata["rotation_filling"] = ("recorded rotations projected onto SO(3); gaps up to "
@@ -303,7 +333,15 @@ def find_inputs(paths: Iterable[PathLikeT]
     chosen: dict[tuple[Path, str], Path] = {}
     notes: list[tuple[Path, str]] = []
     out: list[Path] = []
+    resolved = {f.resolve() for f in files}
+    companions = {c.resolve(): f for f in files if (c := bodies_companion(f)) is not None}
     for f in files:
+        if f.resolve() in companions and companions[f.resolve()].resolve() in resolved:
+            owner = companions[f.resolve()]
+            note = f"its rigid bodies are added to the trial {owner.stem} (from {owner.name})"
+            if (f, note) not in notes:
+                notes.append((f, note))
+            continue
         key = (f.resolve().parent, f.stem)
         if key in chosen:
             prev = chosen[key]

@@ -1,7 +1,8 @@
 """The :class:`Recording`: marker samples exactly as an export holds them, in SI units.
 
 Readers (:mod:`.qtm_tsv`, :mod:`.c3d`) return a recording; :mod:`.pipeline` smooths it into a
-:class:`~mocapwhip.ingest.trial.Trial`.
+:class:`~mocapwhip.ingest.trial.Trial`. :func:`merge_recordings` adds a capture's rigid bodies
+(QTM's ``<trial>_6d.tsv``) to its markers.
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Recording"]
+from ..errors import InputError
+
+__all__ = ["Recording", "merge_recordings"]
 
 
 @dataclass(frozen=True)
@@ -93,3 +96,55 @@ class Recording:
     def missing(self) -> NDArray[np.bool_]:
         """(n, m) bool: the marker has no sample in the frame."""
         return ~np.all(np.isfinite(self.positions), axis=2)
+
+
+def merge_recordings(markers: Recording, bodies: Recording) -> Recording:
+    """A marker recording with the rigid bodies of the same capture added as members.
+
+    QTM writes a capture's 6DOF bodies to ``<trial>_6d.tsv`` beside its 3D export
+    ``<trial>.tsv``. The bodies are matched to the marker frames by frame number (body frames
+    outside the marker export are dropped; marker frames without a body row have the body
+    missing).
+
+    Parameters
+    ----------
+    markers
+        The 3D export.
+    bodies
+        The 6DOF export of the same capture (``bodies.rotations`` holds every member).
+
+    Raises
+    ------
+    InputError
+        The two differ in frequency, share no frame, or use a name for both a marker and a body.
+    """
+    if abs(bodies.frequency_hz - markers.frequency_hz) > 1e-6 * markers.frequency_hz:
+        raise InputError(f"{bodies.frequency_hz:g} Hz, but {markers.source.name} is at "
+                         f"{markers.frequency_hz:g} Hz: not the same capture?", path=bodies.source)
+    clash = sorted(set(markers.markers) & set(bodies.markers))
+    if clash:
+        raise InputError(f"{clash[0]!r} is both a marker of {markers.source.name} and a rigid "
+                         "body here: rename one in QTM", path=bodies.source)
+    common, im, ib = np.intersect1d(markers.frame, bodies.frame, return_indices=True)
+    if common.size == 0:
+        raise InputError(f"no frame in common with {markers.source.name} (frames "
+                         f"{markers.frame[0]}-{markers.frame[-1]} there, {bodies.frame[0]}-"
+                         f"{bodies.frame[-1]} here): not the same capture?", path=bodies.source)
+    n, k = markers.n_frames, len(bodies.markers)
+    pos = np.full((n, k, 3), np.nan)
+    pos[im] = bodies.positions[ib]
+    rotations = {}
+    for name, r in bodies.rotations.items():
+        full = np.full((n, 3, 3), np.nan)
+        full[im] = r[ib]
+        rotations[name] = full
+    header = dict(markers.header)
+    header["rigid_bodies_file"] = str(bodies.source)
+    header["bodies"] = dict(bodies.header.get("bodies", {}))
+    note = (f"rigid bodies from {bodies.source.name} added: {', '.join(bodies.markers)}"
+            + (f" ({n - common.size} frame(s) without a body row)" if common.size < n else ""))
+    return Recording(source=markers.source, format=markers.format,
+                     markers=markers.markers + bodies.markers, frame=markers.frame,
+                     time=markers.time, frequency_hz=markers.frequency_hz,
+                     positions=np.concatenate([markers.positions, pos], axis=1), header=header,
+                     notes=markers.notes + (note,) + bodies.notes, rotations=rotations)

@@ -146,3 +146,44 @@ def test_other_qtm_exports_say_what_they_are(tmp_path: Path, name: str, keys: li
                                              match: str) -> None:
     with pytest.raises(InputError, match=match):
         read_qtm_tsv(_header_file(tmp_path, name, keys))
+
+
+def test_bodies_beside_a_marker_export_join_its_trial(tmp_path: Path,
+                                                      rng: np.random.Generator) -> None:
+    """QTM writes <trial>.tsv (markers) and <trial>_6d.tsv (bodies): one trial from both."""
+    from mocapwhip.ingest import ingest_paths
+    from mocapwhip.ingest.pipeline import find_inputs
+
+    n = 250
+    pos, ang, rot = _bodies(n, 1, rng)
+    links = pos[:, :1] + np.array([[[0.0, 0.0, -100.0], [0.0, 0.0, -200.0]]])  # (n, 2, 3)
+    (tmp_path / "c1.tsv").write_text(tsv_text(["W01", "W02"], links))
+    (tmp_path / "c1_6d.tsv").write_text(tsv_6d_text(["Handle"], pos[:230], ang[:230],
+                                                    rot[:230]))
+    files, _, notes = find_inputs([tmp_path])
+    assert files == [tmp_path / "c1.tsv"]
+    assert notes == [(tmp_path / "c1_6d.tsv", "its rigid bodies are added to the trial c1 "
+                                              "(from c1.tsv)")]
+    summary = ingest_paths([tmp_path], tmp_path / "out", show_progress=False)
+    assert summary.ok and len(summary.written) == 1
+    trial = read_trial(tmp_path / "out" / "c1.parquet")
+    assert trial.markers == ("W01", "W02", "Handle") and trial.roles["handle"] == "Handle"
+    assert trial.roles["link_2"] == "W02" and set(trial.rotations) == {"Handle"}
+    j = trial.marker_index("handle")
+    # the 6DOF file's frames 1..230 are the marker file's frames 1..230: matched by number
+    np.testing.assert_allclose(trial.raw[:230, j], pos[:230, 0] / 1000.0, atol=1e-6)
+    assert np.isnan(trial.raw[230:, j]).all()
+    assert trial.metadata["source"]["rigid_bodies"]["path"].endswith("c1_6d.tsv")
+    assert any("rigid bodies from c1_6d.tsv added: Handle (20 frame(s) without a body row)" in w
+               for w in trial.metadata["warnings"])
+
+
+def test_a_name_for_a_marker_and_a_body_is_refused(tmp_path: Path,
+                                                   rng: np.random.Generator) -> None:
+    pos, ang, rot = _bodies(30, 1, rng)
+    (tmp_path / "c2.tsv").write_text(tsv_text(["Handle"], pos))
+    (tmp_path / "c2_6d.tsv").write_text(tsv_6d_text(["Handle"], pos, ang, rot))
+    with pytest.raises(InputError, match=r"c2_6d.tsv: 'Handle' is both a marker of c2.tsv and a "
+                                         r"rigid body here"):
+        ingest_file(tmp_path / "c2.tsv")
+    assert ingest_file(tmp_path / "c2.tsv", merge_6d=False).markers == ("Handle",)
