@@ -242,7 +242,9 @@ def inspect_session(folder: str | PathLike[str], *,
     spec = resolve_roles(roles)
     files, problems, notes = find_inputs([folder])
     if problems:
-        raise InputError(problems[0][1].split(": ", 1)[-1], path=folder)
+        raise InputError("is a folder, not a file: give one export (.tsv, .c3d or an ingested "
+                         ".parquet) or a session folder of exports (this one has no .tsv or "
+                         ".c3d file)", path=folder)
     out = []
     for f in files:
         try:

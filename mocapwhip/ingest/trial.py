@@ -221,7 +221,8 @@ class Trial:
         Times and frame numbers are kept (not rebased to 0), so a window's samples keep the times
         of the capture and events still line up. Roles, plane and metadata are kept; the
         metadata gains ``window`` (``start_s``, ``end_s``, ``first_frame``, ``last_frame``, the
-        parent trial's name). Writes and reads like any trial.
+        parent trial's name); the rest of it (gap statistics, noise levels) describes the whole
+        capture. Writes and reads like any trial.
 
         Raises
         ------
