@@ -13,6 +13,8 @@ A synthetic QTM TSV export (100 Hz, ``--markers`` markers, 5 % of frames missing
   of the smoother (the process's one-time numba import and kernel load, printed on its own);
 * ``kalman_rts`` alone (the compiled smoother, same data and noise levels), median;
 * ``read_qtm_tsv`` alone (parsing), median;
+* ``find_strikes`` on the recorded handle path (the session's paths are sums of sinusoids, so
+  the count it prints is not meaningful; the time is), median;
 * the first call in a fresh process (``python -c``: import, then ``estimate_noise`` +
   ``kalman_rts`` on a small array), once with an empty numba cache folder (``NUMBA_CACHE_DIR``
   set to a new temporary folder: the kernels are compiled) and once more with that folder (the
@@ -50,6 +52,7 @@ from ingest_synth import smooth_paths, tsv_text  # noqa: E402
 from mocapwhip.ingest import smoothing as sm  # noqa: E402
 from mocapwhip.ingest.pipeline import ingest_file  # noqa: E402
 from mocapwhip.ingest.qtm_tsv import read_qtm_tsv  # noqa: E402
+from mocapwhip.ingest.strikes import find_strikes  # noqa: E402
 
 FREQ = 100.0
 
@@ -151,6 +154,10 @@ def main() -> None:
         t_parse, _ = median_time(lambda: read_qtm_tsv(path), args.repeat)
         print(f"kalman_rts alone: median {t_smooth:.3f} s; read_qtm_tsv alone: median "
               f"{t_parse:.3f} s")
+        handle = np.asarray(trial.raw[:, trial.marker_index("handle")])
+        t_strikes, found = median_time(lambda: find_strikes(trial.time, handle), args.repeat)
+        print(f"find_strikes on the raw handle path: median {t_strikes * 1000:.1f} ms "
+              f"({len(found)} movement(s) between rests)")
         k = args.baseline_series
         picks = [(jj % m, jj % 3) for jj in range(0, 3 * m, max(1, 3 * m // k))][:k]
         t0 = time.perf_counter()
