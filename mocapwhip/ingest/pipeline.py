@@ -20,7 +20,7 @@ from .. import __version__
 from ..errors import InputError
 from .c3d import read_c3d
 from .plane import estimate_plane
-from .qtm_tsv import read_qtm_tsv
+from .qtm_tsv import other_export_kind, read_qtm_tsv
 from .recording import Recording, merge_recordings
 from .roles import RoleSpec, assign_roles, resolve_roles
 from .rotations import fill_rotations
@@ -311,13 +311,17 @@ def find_inputs(paths: Iterable[PathLikeT]
     """Expand folders into their ``.tsv``/``.c3d`` files (sorted, not recursive).
 
     The same trial exported twice into one folder (``X.tsv`` and ``X.c3d``) is ingested once,
-    from the TSV (which carries QTM's header and events); the other file is noted.
+    from the TSV (which carries QTM's header and events); the other file is noted. QTM's other
+    exports in a folder (analog ``X_a.tsv``, force ``X_f_1.tsv``, skeleton ``X_s_Name.tsv``,
+    2D, recognised by their header) are noted and left out; given as files they are errors
+    naming what they are. ``X_6d.tsv`` beside ``X.tsv`` is read with it (noted).
 
     Returns ``(files, problems, notes)``; a problem is ``(path, message)`` for an input that does
     not exist or a folder without exports; a note is ``(path, message)``.
     """
     files: list[Path] = []
     problems: list[tuple[Path, str]] = []
+    skipped: list[tuple[Path, str]] = []
     for p in map(Path, paths):
         if p.is_dir():
             found = sorted(q for q in p.iterdir()
@@ -325,13 +329,18 @@ def find_inputs(paths: Iterable[PathLikeT]
                            and not q.name.startswith("."))
             if not found:
                 problems.append((p, f"{p}: folder has no .tsv or .c3d exports"))
-            files.extend(found)
+            for q in found:
+                kind = other_export_kind(q) if q.suffix.lower() == ".tsv" else None
+                if kind is None:
+                    files.append(q)
+                else:  # QTM writes these beside the 3D export of a session: not an error here
+                    skipped.append((q, f"a QTM {kind} export, not marker data: not read"))
         elif p.exists():
             files.append(p)
         else:
             problems.append((p, f"{p}: file not found"))
     chosen: dict[tuple[Path, str], Path] = {}
-    notes: list[tuple[Path, str]] = []
+    notes: list[tuple[Path, str]] = list(skipped)
     out: list[Path] = []
     resolved = {f.resolve() for f in files}
     companions = {c.resolve(): f for f in files if (c := bodies_companion(f)) is not None}

@@ -36,7 +36,8 @@ from numpy.typing import NDArray
 from ..errors import QtmFormatError
 from .recording import Recording
 
-__all__ = ["read_qtm_tsv", "rotation_from_qtm_angles", "DEFAULT_MISSING_TOKENS", "BODY_FIELDS"]
+__all__ = ["read_qtm_tsv", "other_export_kind", "rotation_from_qtm_angles",
+           "DEFAULT_MISSING_TOKENS", "BODY_FIELDS"]
 
 #: Field values QTM writes for a missing coordinate (besides the ``0.000`` triplet).
 DEFAULT_MISSING_TOKENS = ("", "nan", "NaN", "NAN", "-nan", "-NaN", "null", "NULL")
@@ -264,6 +265,28 @@ _OTHER_EXPORTS = (
 )
 _DATA_INCLUDED_KIND = {"analog": "analog", "force": "force", "skeleton": "skeleton",
                        "2d": "2D", "eye": "eye tracker", "gaze": "eye tracker"}
+
+
+def other_export_kind(path: str | PathLike[str]) -> str | None:
+    """What a QTM TSV export holds when it is not marker or rigid-body data, from its header
+    alone (``"analog"``, ``"force"``, ``"skeleton"``, ``"2D"``...), else ``None`` (also for files
+    that are not QTM exports at all: :func:`read_qtm_tsv` says what is wrong with them)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(1 << 16)
+    except OSError:
+        return None
+    if b"\x00" in head:
+        return None
+    text = head.decode("latin-1").replace("\r", "")
+    lines = text.split("\n")[:-1] if "\n" in text else [text]
+    try:
+        _refuse_other_exports(path, _parse_header(path, lines))
+    except QtmFormatError as exc:
+        m = re.search(r"a QTM (.+?) export", exc.problem)
+        return m.group(1) if m else "analysis"
+    return None
 
 
 def _refuse_other_exports(path: Path, hdr: _Header) -> None:

@@ -65,15 +65,19 @@ def test_inspect_session_folder(tmp_path: Path, rng: np.random.Generator,
     (tmp_path / "nohandle.tsv").write_text(tsv_text(["A", "B"], data))
     (tmp_path / "capture_a.tsv").write_text("NO_OF_SAMPLES\t10\nFREQUENCY\t1000\n"
                                             "CHANNEL_NAMES\tEMG1\n1\t0.5\n")
+    broken = tsv_text(["Handle"], data[:, :1]).replace("\t1.", "\tx", 1)  # a non-numeric field
+    (tmp_path / "broken.tsv").write_text(broken)
     s = inspect_session(tmp_path)
     by = {f.path.name: f for f in s.files}
     assert len(by["capture.tsv"].strikes) == 2 and by["capture.tsv"].roles["handle"] == "Handle"
     w1, w2 = by["capture.tsv"].strikes
     assert w1.start_s < 1.0 < 1.6 < w1.end_s < w2.start_s < 3.0 < 3.6 < w2.end_s
     assert by["nohandle.tsv"].strikes == () and "no handle" in by["nohandle.tsv"].notes[-1]
-    assert "analog export" in by["capture_a.tsv"].error
+    assert "non-numeric value" in by["broken.tsv"].error and "capture_a.tsv" not in by
+    assert dict(s.skipped)[tmp_path / "capture_a.tsv"].startswith("a QTM analog export")
     assert main(["inspect", str(tmp_path)]) == 2
     cap = capsys.readouterr()
     assert "capture strike 2: " in cap.out and "2 export(s) analyze would use" in cap.out
+    assert "skipped: capture_a.tsv: a QTM analog export" in cap.out
     errs = cap.err.strip().splitlines()
-    assert len(errs) == 1 and errs[0].startswith("error: ") and "capture_a.tsv" in errs[0]
+    assert len(errs) == 1 and errs[0].startswith("error: ") and "broken.tsv" in errs[0]

@@ -187,3 +187,24 @@ def test_a_name_for_a_marker_and_a_body_is_refused(tmp_path: Path,
                                          r"rigid body here"):
         ingest_file(tmp_path / "c2.tsv")
     assert ingest_file(tmp_path / "c2.tsv", merge_6d=False).markers == ("Handle",)
+
+
+def test_a_session_folder_leaves_qtm_analog_and_force_exports_out(
+        tmp_path: Path, rng: np.random.Generator) -> None:
+    from mocapwhip.ingest.pipeline import find_inputs
+    from mocapwhip.ingest.qtm_tsv import other_export_kind
+
+    (tmp_path / "t1.tsv").write_text(tsv_text(["Handle", "W01"],
+                                              rng.uniform(0, 500, (20, 2, 3))))
+    _header_file(tmp_path, "t1_a.tsv", ["NO_OF_SAMPLES\t10", "CHANNEL_NAMES\tEMG1"])
+    _header_file(tmp_path, "t1_f_1.tsv", ["NO_OF_SAMPLES\t10", "FORCE_PLATE_TYPE\t2"])
+    assert other_export_kind(tmp_path / "t1_a.tsv") == "analog"
+    assert other_export_kind(tmp_path / "t1.tsv") is None
+    files, problems, notes = find_inputs([tmp_path])
+    assert files == [tmp_path / "t1.tsv"] and problems == []
+    assert dict(notes) == {tmp_path / "t1_a.tsv": "a QTM analog export, not marker data: "
+                                                  "not read",
+                           tmp_path / "t1_f_1.tsv": "a QTM force export, not marker data: "
+                                                    "not read"}
+    files, _, _ = find_inputs([tmp_path / "t1_a.tsv"])  # given by name: read (and refused)
+    assert files == [tmp_path / "t1_a.tsv"]
