@@ -66,11 +66,13 @@ class Inspection:
         width = max((len(n) for n, _ in self.markers), default=6)
         lines.append(f"  {'name':{width}s}  {'role':10s} {'missing':>8s} {'gaps':>5s} "
                      f"{'longest':>8s} {'fillable':>8s} {'too long':>8s}")
+        bodies = md.get("bodies") or {}
         for name, role in self.markers:
             g = self.gaps[name]
             lines.append(f"  {name:{width}s}  {role or '-':10s} {g['frames_missing']:8d} "
                          f"{g['gaps']:5d} {g['longest_gap_frames']:8d} "
-                         f"{g['frames_filled']:8d} {g['gaps_too_long']:8d}")
+                         f"{g['frames_filled']:8d} {g['gaps_too_long']:8d}"
+                         + ("  (rigid body)" if name in bodies else ""))
         for n in self.notes:
             lines.append(f"warning: {n}")
         for n in self.info:

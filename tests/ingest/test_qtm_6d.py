@@ -48,6 +48,10 @@ def test_6d_export_reads_bodies(tmp_path: Path, rng: np.random.Generator, kw: di
     body = rec.header["bodies"]["Hand"]
     assert body["orthonormality_error"] < 1e-5
     assert body["largest_angle_to_roll_pitch_yaw_deg"] < 0.01  # Qualisys' roll-pitch-yaw
+    from mocapwhip.ingest import inspect_file
+
+    text = inspect_file(p).render()
+    assert "Handle" in text and text.count("(rigid body)") == 2
 
 
 def test_qualisys_angles_match_an_independent_reference(rng: np.random.Generator) -> None:
