@@ -13,6 +13,15 @@ Variants accepted (all seen in real exports):
   user-chosen null string given with ``missing_token=``;
 * ``NO_OF_FRAMES`` larger than the rows present (a cut export: the rows are counted), frames not
   starting at 1 (cropped exports keep QTM's numbering), CRLF or LF line ends.
+* unlabelled trajectories: an empty name in ``MARKER_NAMES`` becomes ``marker_<k>`` (``k`` its
+  1-based column position);
+* QTM 6DOF exports (``<trial>_6d.tsv``: ``BODY_NAMES``, ``DATA_INCLUDED 6D``): per rigid body
+  ``X Y Z Roll Pitch Yaw Residual Rot[0]..Rot[8]``, an empty field between bodies, a body not
+  found written as empty fields. Positions are the bodies' origins (mm -> m); ``Rot`` is read
+  in column order (``R[i, j] = Rot[3 j + i]``, the body's axes are the columns), checked for
+  orthonormality and compared with Qualisys' standard roll, pitch, yaw.
+
+QTM's analog, force, skeleton and 2D exports are refused with what they are.
 
 Coordinates are converted from mm to m here, once. Every problem is a
 :class:`~mocapwhip.errors.QtmFormatError` naming the file and, where it applies, the line.
