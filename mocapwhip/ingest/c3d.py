@@ -138,6 +138,9 @@ def read_c3d(path: str | PathLike[str]) -> Recording:
         header["model_outputs"] = model["groups"]
         notes.append("model outputs are not markers, left out: " + ", ".join(
             f"{g['count']} {grp}" for grp, g in model["groups"].items()))
+    if "ROTATION" in params:
+        notes.append("the file has a ROTATION group (rigid-body transforms, not standard C3D): "
+                     "not read; the bodies' markers are")
     all_missing = [labels[j] for j in range(len(labels)) if not np.isfinite(xyz[:, j]).any()]
     if all_missing:
         notes.append(f"marker(s) missing in every frame, kept as all-NaN: {', '.join(all_missing)}")

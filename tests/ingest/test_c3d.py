@@ -159,6 +159,16 @@ def test_model_outputs_are_not_markers(tmp_path: Path, rng: np.random.Generator)
     assert set(trial.metadata["plane_detection"]["markers_used"]) <= {"W01", "W02", "Handle"}
 
 
+def test_a_rotation_group_is_noted(tmp_path: Path) -> None:
+    p = tmp_path / "rot.c3d"
+    _write(p, np.ones((3, 1, 10)), ["Handle"])
+    c = ezc3d.c3d(str(p))
+    c.add_parameter("ROTATION", "LABELS", ["Bat"])
+    c.write(str(p))
+    rec = read_c3d(p)
+    assert rec.markers == ("Handle",) and any("ROTATION group" in n for n in rec.notes)
+
+
 def test_only_model_outputs_is_refused(tmp_path: Path) -> None:
     p = tmp_path / "angles.c3d"
     _write(p, np.ones((3, 2, 10)), ["LHipAngles", "RHipAngles"],
