@@ -315,8 +315,8 @@ def _refuse_other_exports(path: Path, hdr: _Header) -> None:
             raise _err(path, f"not a marker export: a QTM {kind} export (QTM names it "
                              f"<trial>{fname}; it has {hit}); {fix}", hdr.line[hit])
     low = included.lower()
-    if included and low not in ("3d", "6d") and "3d" not in low.split() and \
-            "6d" not in low.split():
+    words = re.findall(r"[a-z0-9]+", low)
+    if included and "3d" not in words and "6d" not in words:
         kind = next((v for k, v in _DATA_INCLUDED_KIND.items() if k in low), included)
         raise _err(path, f"not a marker export: DATA_INCLUDED is {included!r} (a QTM {kind} "
                          f"export); {fix}", hdr.line["DATA_INCLUDED"])
@@ -697,7 +697,7 @@ _NB = len(BODY_FIELDS)
 
 
 def _is_6d(hdr: _Header) -> bool:
-    included = " ".join(hdr.keys.get("DATA_INCLUDED", [])).lower().split()
+    included = re.findall(r"[a-z0-9]+", " ".join(hdr.keys.get("DATA_INCLUDED", [])).lower())
     return "BODY_NAMES" in hdr.keys or ("6d" in included and "MARKER_NAMES" not in hdr.keys)
 
 
