@@ -20,14 +20,16 @@ from .. import __version__
 from ..errors import InputError
 from .c3d import read_c3d
 from .plane import estimate_plane
-from .qtm_tsv import read_qtm_tsv
-from .recording import Recording
-from .roles import RoleSpec, assign_roles, load_roles
+from .qtm_tsv import other_export_kind, read_qtm_tsv
+from .recording import Recording, merge_recordings
+from .roles import RoleSpec, assign_roles, resolve_roles
+from .rotations import fill_rotations
 from .smoothing import (PRIOR_ACCELERATION_STD, PRIOR_VELOCITY_STD, estimate_noise, kalman_rts)
 from .trial import Trial, write_trial
 
-__all__ = ["MissingMarkerWarning", "IngestSummary", "read_recording", "smooth_recording",
-           "gap_statistics", "ingest_file", "ingest_paths", "find_inputs", "DEFAULT_MAX_GAP_S",
+__all__ = ["IngestWarning", "MissingMarkerWarning", "ModelOutputWarning", "IngestSummary", "read_recording", "smooth_recording",
+           "gap_statistics", "ingest_file", "ingest_paths", "find_inputs", "bodies_companion",
+           "DEFAULT_MAX_GAP_S",
            "INPUT_SUFFIXES"]
 
 #: Longest gap filled by the smoother by default (s).
@@ -38,8 +40,16 @@ INPUT_SUFFIXES = (".tsv", ".c3d")
 PathLikeT = str | PathLike[str]
 
 
-class MissingMarkerWarning(UserWarning):
+class IngestWarning(UserWarning):
+    """Something in an export worth knowing that does not stop it being read."""
+
+
+class MissingMarkerWarning(IngestWarning):
     """A marker has no sample in any frame (it is kept as all-NaN)."""
+
+
+class ModelOutputWarning(IngestWarning):
+    """A C3D holds model outputs (angles, forces, ...) as points: they were left out."""
 
 
 def _is_c3d(path: Path) -> bool:
@@ -53,17 +63,38 @@ def _is_c3d(path: Path) -> bool:
     return len(head) == 2 and head[1] == 0x50  # C3D: byte 2 is the parameter-section key 80
 
 
-def read_recording(path: PathLikeT, *, missing_token: str | None = None) -> Recording:
-    """Read a QTM TSV or C3D export (chosen by ending, else by content)."""
+def bodies_companion(path: PathLikeT) -> Path | None:
+    """QTM's 6DOF export of the same capture beside a 3D export: ``<trial>_6d.tsv`` next to
+    ``<trial>.tsv`` or ``<trial>.c3d`` (``None`` when there is none, or ``path`` is one)."""
+    path = Path(path)
+    if path.stem.lower().endswith("_6d"):
+        return None
+    for suffix in ("_6d.tsv", "_6D.tsv"):
+        q = path.with_name(path.stem + suffix)
+        if q.is_file():
+            return q
+    return None
+
+
+def read_recording(path: PathLikeT, *, missing_token: str | None = None,
+                   merge_6d: bool = True) -> Recording:
+    """Read a QTM TSV or C3D export (chosen by ending, else by content).
+
+    With ``merge_6d`` (default) the rigid bodies of QTM's ``<trial>_6d.tsv`` beside a 3D export
+    are added to its members (:func:`~mocapwhip.ingest.recording.merge_recordings`), so that a
+    handle tracked as a rigid body and whip links tracked as markers make one trial.
+    """
     path = Path(path)
     if path.is_dir():
         raise InputError("is a folder, not a file: give one export (.tsv or .c3d); "
                          "`mocapwhip ingest` also takes folders", path=path)
     if not path.exists():
         raise InputError("file not found", path=path)
-    if _is_c3d(path):
-        return read_c3d(path)
-    return read_qtm_tsv(path, missing_token=missing_token)
+    rec = read_c3d(path) if _is_c3d(path) else read_qtm_tsv(path, missing_token=missing_token)
+    companion = bodies_companion(path) if merge_6d and not rec.rotations else None
+    if companion is not None:
+        rec = merge_recordings(rec, read_qtm_tsv(companion, missing_token=missing_token))
+    return rec
 
 
 def _sha256(path: Path) -> str:
@@ -77,7 +108,8 @@ def _sha256(path: Path) -> str:
 def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     """Runs ``[a, b)`` of True in a 1-D mask."""
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(),
+                    strict=True))
 
 
 def gap_statistics(missing: NDArray[np.bool_], filled: NDArray[np.bool_],
@@ -181,20 +213,10 @@ def smooth_recording(rec: Recording, *, max_gap_s: float = DEFAULT_MAX_GAP_S,
                      missing=res.filled | res.unfilled, settings=settings)
 
 
-def _resolve_roles(roles: RoleSpec | Mapping[str, Any] | PathLikeT | None) -> RoleSpec | None:
-    if roles is None or isinstance(roles, RoleSpec):
-        return roles
-    if isinstance(roles, Mapping):
-        links = roles.get("links")
-        return RoleSpec(roles={k: v for k, v in roles.items() if k != "links"},
-                        links=tuple(links) if links is not None else None)
-    return load_roles(roles)
-
-
 def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLikeT | None = None,
                 max_gap_s: float = DEFAULT_MAX_GAP_S, missing_token: str | None = None,
                 measurement_std_m: float | None = None,
-                jerk_std_m_s3: float | None = None) -> Trial:
+                jerk_std_m_s3: float | None = None, merge_6d: bool = True) -> Trial:
     """Read one export and turn it into a smoothed :class:`Trial` (nothing is written).
 
     Parameters
@@ -210,14 +232,20 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
         Extra null string of the TSV export.
     measurement_std_m, jerk_std_m_s3
         Override the estimated noise levels (m; m/s^3) for every marker.
+    merge_6d
+        Add the rigid bodies of QTM's ``<trial>_6d.tsv`` beside a 3D export (see
+        :func:`read_recording`).
 
     Warns
     -----
     MissingMarkerWarning
         For markers missing in every frame (kept as all-NaN; also listed in the metadata).
+    ModelOutputWarning
+        For a C3D's model outputs (``POINT:ANGLES``, ``FORCES``...), which are left out and
+        listed under ``model_outputs_dropped`` in the metadata.
     """
-    spec = _resolve_roles(roles)
-    rec = read_recording(path, missing_token=missing_token)
+    spec = resolve_roles(roles)
+    rec = read_recording(path, missing_token=missing_token, merge_6d=merge_6d)
     _check_smoothing_options(max_gap_s, measurement_std_m, jerk_std_m_s3)
     role_map, role_notes = assign_roles(rec.markers, spec, trial=rec.source.name)
     src = rec.source
@@ -239,6 +267,11 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
     if all_missing:
         warnings.warn(f"{rec.source}: marker(s) missing in every frame, kept as all-NaN: "
                       f"{', '.join(all_missing)}", MissingMarkerWarning, stacklevel=2)
+    dropped = [{"group": grp, **g} for grp, g in rec.header.get("model_outputs", {}).items()]
+    if dropped:
+        warnings.warn(f"{rec.source}: model outputs are not markers, left out: " +
+                      ", ".join(f"{d['count']} {d['group']}" for d in dropped),
+                      ModelOutputWarning, stacklevel=2)
     long_gaps = {mk: g["gaps_too_long"] for mk, g in gaps.items() if g["gaps_too_long"]}
     if long_gaps:
         notes.append("gaps longer than max_gap left missing: " +
@@ -255,10 +288,22 @@ def ingest_file(path: PathLikeT, *, roles: RoleSpec | Mapping[str, Any] | PathLi
         "plane_detection": plane_info,
         "warnings": notes,
     }
+    if dropped:
+        metadata["model_outputs_dropped"] = dropped
+    if "rigid_bodies_file" in rec.header:
+        bodies_src = Path(rec.header["rigid_bodies_file"])
+        metadata["source"]["rigid_bodies"] = {"path": str(bodies_src.resolve()),
+                                              "sha256": _sha256(bodies_src),
+                                              "size_bytes": bodies_src.stat().st_size}
+    if rec.rotations:
+        metadata["rigid_bodies"] = list(rec.rotations)
+        metadata["rotation_filling"] = ("recorded rotations projected onto SO(3); gaps up to "
+                                        "max_gap filled by slerp; longer gaps NaN")
+    rotations = {mk: fill_rotations(r, max_gap_frames=mgf) for mk, r in rec.rotations.items()}
     return Trial(name=src.stem, frame=rec.frame, time=rec.time, markers=rec.markers,
                  positions=sm.positions, velocities=sm.velocities,
                  accelerations=sm.accelerations, raw=rec.positions, filled=missing,
-                 roles=role_map, plane=plane, metadata=metadata)
+                 roles=role_map, plane=plane, metadata=metadata, rotations=rotations)
 
 
 def find_inputs(paths: Iterable[PathLikeT]
@@ -266,13 +311,17 @@ def find_inputs(paths: Iterable[PathLikeT]
     """Expand folders into their ``.tsv``/``.c3d`` files (sorted, not recursive).
 
     The same trial exported twice into one folder (``X.tsv`` and ``X.c3d``) is ingested once,
-    from the TSV (which carries QTM's header and events); the other file is noted.
+    from the TSV (which carries QTM's header and events); the other file is noted. QTM's other
+    exports in a folder (analog ``X_a.tsv``, force ``X_f_1.tsv``, skeleton ``X_s_Name.tsv``,
+    2D, recognised by their header) are noted and left out; given as files they are errors
+    naming what they are. ``X_6d.tsv`` beside ``X.tsv`` is read with it (noted).
 
     Returns ``(files, problems, notes)``; a problem is ``(path, message)`` for an input that does
     not exist or a folder without exports; a note is ``(path, message)``.
     """
     files: list[Path] = []
     problems: list[tuple[Path, str]] = []
+    skipped: list[tuple[Path, str]] = []
     for p in map(Path, paths):
         if p.is_dir():
             found = sorted(q for q in p.iterdir()
@@ -280,15 +329,28 @@ def find_inputs(paths: Iterable[PathLikeT]
                            and not q.name.startswith("."))
             if not found:
                 problems.append((p, f"{p}: folder has no .tsv or .c3d exports"))
-            files.extend(found)
+            for q in found:
+                kind = other_export_kind(q) if q.suffix.lower() == ".tsv" else None
+                if kind is None:
+                    files.append(q)
+                else:  # QTM writes these beside the 3D export of a session: not an error here
+                    skipped.append((q, f"a QTM {kind} export, not marker data: not read"))
         elif p.exists():
             files.append(p)
         else:
             problems.append((p, f"{p}: file not found"))
     chosen: dict[tuple[Path, str], Path] = {}
-    notes: list[tuple[Path, str]] = []
+    notes: list[tuple[Path, str]] = list(skipped)
     out: list[Path] = []
+    resolved = {f.resolve() for f in files}
+    companions = {c.resolve(): f for f in files if (c := bodies_companion(f)) is not None}
     for f in files:
+        if f.resolve() in companions and companions[f.resolve()].resolve() in resolved:
+            owner = companions[f.resolve()]
+            note = f"its rigid bodies are added to the trial {owner.stem} (from {owner.name})"
+            if (f, note) not in notes:
+                notes.append((f, note))
+            continue
         key = (f.resolve().parent, f.stem)
         if key in chosen:
             prev = chosen[key]
@@ -348,7 +410,7 @@ def ingest_paths(paths: Sequence[PathLikeT], out_dir: PathLikeT, *,
         or written. Output folders this call created are removed again when no trial was
         written.
     """
-    spec = _resolve_roles(roles)
+    spec = resolve_roles(roles)
     if not (np.isfinite(max_gap_s) and max_gap_s >= 0):
         raise InputError(f"--max-gap {max_gap_s!r} s must be a number >= 0")
     for name, v in (("measurement noise", measurement_std_m), ("jerk noise", jerk_std_m_s3)):
@@ -450,7 +512,7 @@ def _ingest_into(paths: Sequence[PathLikeT], out: Path, *, spec: RoleSpec | None
             continue
         try:
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore", MissingMarkerWarning)
+                warnings.simplefilter("ignore", IngestWarning)  # also in the trial's notes
                 trial = ingest_file(f, roles=spec, max_gap_s=max_gap_s,
                                     missing_token=missing_token,
                                     measurement_std_m=measurement_std_m,
