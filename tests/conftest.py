@@ -8,7 +8,17 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_QTM = REPO.parent / "shared" / "qtm"
+
+
+def _find_shared_qtm() -> Path | None:
+    """``shared/qtm`` in the nearest folder above the repository that has one."""
+    for up in REPO.parents:
+        if (up / "shared" / "qtm").is_dir():
+            return up / "shared" / "qtm"
+    return None
+
+
+SHARED_QTM = _find_shared_qtm()
 
 
 @pytest.fixture
@@ -19,7 +29,7 @@ def rng() -> np.random.Generator:
 
 @pytest.fixture
 def shared_qtm() -> Path:
-    """``../shared/qtm`` beside the repository; tests using it are skipped when it is absent."""
-    if not SHARED_QTM.is_dir():
-        pytest.skip("../shared/qtm is not present")
+    """``shared/qtm`` above the repository; tests using it are skipped when it is absent."""
+    if SHARED_QTM is None:
+        pytest.skip("no shared/qtm folder above the repository")
     return SHARED_QTM

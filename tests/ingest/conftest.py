@@ -16,14 +16,3 @@ def write_tsv(tmp_path: Path):
         p.write_bytes(tsv_text(*args, **kwargs).encode())
         return p
     return _write
-
-
-@pytest.fixture
-def shared_qtm() -> Path:
-    """The real QTM exports: ``shared/qtm`` in a folder above the repository (the nearest one);
-    tests using it are skipped when there is none."""
-    here = Path(__file__).resolve()
-    for up in here.parents[2:]:
-        if (up / "shared" / "qtm").is_dir():
-            return up / "shared" / "qtm"
-    pytest.skip("no shared/qtm folder above the repository")
