@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mocapwhip.pipeline import STAGES, analyze, default_session_dir
+from mocapwhip.analysis import STAGES, analyze, default_session_dir
 
 BUDGET_S = 300.0
 

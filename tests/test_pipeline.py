@@ -1,21 +1,24 @@
-"""Tests of the session pipeline (mocapwhip.pipeline.analyze).
+"""Tests of the session analysis (mocapwhip.analysis.analyze, also as mocapwhip.pipeline).
 
 The end-to-end test runs every real stage on a reduced copy of the bundled sample session (one
 trial of each strategy) and checks the values against ``truth.json``. The orchestration tests
-(resume, unavailable stages, bad input) replace the slow stages (identification, report,
-recording) with quick stand-ins so that they test the bookkeeping, not the stages.
+(resume, failing stages, bad input) run a stage table whose slow stages (identification,
+report, recording) call quick stand-ins, so that they test the bookkeeping, not the stages.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+import mocapwhip.analysis.stages as S
 import mocapwhip.pipeline as P
 from mocapwhip.errors import InputError
 
@@ -34,15 +37,24 @@ def _copy(tmp: Path, names: list[str]) -> Path:
 
 
 # -- quick stand-ins for the slow stages -------------------------------------------------------
-def _fake_identify(trial_paths, out_path):
-    from mocapwhip.whip import WhipParams, save_whip
+@dataclass(frozen=True)
+class _FakeIdentification:
+    params: object
+    trials: tuple[str, ...]
 
-    ident = {"tip_error_mean_m": 0.002, "passes_5cm": True,
-             "trials": [{"trial": Path(p).stem, "tip_error_mean_m": 0.002, "passes_5cm": True}
-                        for p in trial_paths]}
-    save_whip(out_path, WhipParams(stiffness=0.05, damping=0.005), identification=ident)
+    def to_dict(self) -> dict:
+        return {"tip_error_mean_m": 0.002, "passes_5cm": True,
+                "trials": [{"trial": n, "tip_error_mean_m": 0.002, "passes_5cm": True}
+                           for n in self.trials]}
+
+
+def _fake_identify(trials, **kw):
+    from mocapwhip.whip import WhipParams
+
     _fake_identify.calls += 1
-    return json.loads(Path(out_path).read_text())
+    _fake_identify.kwargs = kw
+    return _FakeIdentification(WhipParams(stiffness=0.05, damping=0.005),
+                               tuple(t.name for t in trials))
 
 
 def _fake_report(results_dir):
@@ -53,19 +65,26 @@ def _fake_report(results_dir):
     return write_text(results_dir / "report.html", f"<html>{names}</html>"), None
 
 
-def _fake_recording(results_dir, out, names):
+def _fake_recording(results_dir):
     from mocapwhip._io import write_bytes
 
-    return write_bytes(out, b"rrd " + " ".join(names).encode())
+    s = json.loads((results_dir / "session.json").read_text())
+    names = " ".join(t["name"] for t in s["trials"])
+    return write_bytes(results_dir / "session.rrd", b"rrd " + names.encode())
+
+
+def _quick_table(table=P.STAGE_TABLE):
+    """The stage table with identification, report and recording replaced by stand-ins."""
+    table = P.replace_stage(table, "identify", partial(S.run_identify, identify=_fake_identify))
+    return P.replace_stage(table, "report", partial(S.run_report, report=_fake_report,
+                                                    record=_fake_recording))
 
 
 @pytest.fixture
-def quick(monkeypatch):
+def quick():
     _fake_identify.calls = 0
-    monkeypatch.setattr(P, "_identify", _fake_identify)
-    monkeypatch.setattr(P, "_report", _fake_report)
-    monkeypatch.setattr(P, "_recording", _fake_recording)
-    return _fake_identify
+    _fake_identify.kwargs = None
+    return _quick_table()
 
 
 # -- pieces ------------------------------------------------------------------------------------
@@ -101,22 +120,24 @@ def test_bad_options(tmp_path: Path) -> None:
         P.analyze(src, tmp_path / "out", hitmap="huge")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="no such trial"):
         P.analyze(src, tmp_path / "out", trials=["trial09"])
+    with pytest.raises(InputError, match="split must be"):
+        P.analyze(src, tmp_path / "out", split="some")  # type: ignore[arg-type]
 
 
 # -- orchestration -------------------------------------------------------------------------------
 def test_resume_recomputes_only_what_changed(tmp_path: Path, quick) -> None:
     src = _copy(tmp_path, ["trial01", "trial06"])
     out = tmp_path / "out"
-    first = P.analyze(src, out, log=None)
+    first = P.analyze(src, out, log=None, stages=quick)
     assert [s.status for s in first.stages] == ["done", "done", "done", "done", "done",
                                                  "skipped", "done"]
-    assert quick.calls == 1
+    assert _fake_identify.calls == 1
     sim_before = (out / "sims" / "trial01.csv").read_bytes()
-    again = P.analyze(src, out, resume=True, log=None)
+    again = P.analyze(src, out, resume=True, log=None, stages=quick)
     assert {s.name: s.status for s in again.stages} == {
         "ingest": "reused", "fit": "reused", "identify": "reused", "simulate": "reused",
         "retarget": "reused", "hitmap": "skipped", "report": "reused"}
-    assert quick.calls == 1
+    assert _fake_identify.calls == 1
     assert [t.to_dict() for t in again.trials] == [t.to_dict() for t in first.trials]
     # change one input: that trial is redone, and whatever depends on all trials
     lines = (src / "trial06.tsv").read_bytes().split(b"\r\n")
@@ -125,96 +146,145 @@ def test_resume_recomputes_only_what_changed(tmp_path: Path, quick) -> None:
     fields[2] = b"%.3f" % (float(fields[2]) + 0.5)        # the shoulder moves by 0.5 mm
     lines[i] = b"\t".join(fields)
     (src / "trial06.tsv").write_bytes(b"\r\n".join(lines))
-    third = P.analyze(src, out, resume=True, log=None)
+    third = P.analyze(src, out, resume=True, log=None, stages=quick)
     st = {s.name: s for s in third.stages}
     assert (st["ingest"].computed, st["ingest"].reused) == (1, 1)
-    assert quick.calls == 2
+    assert _fake_identify.calls == 2
     assert (out / "sims" / "trial01.csv").read_bytes() == sim_before
     # an output deleted behind our back is recomputed
     (out / "fits" / "trial01.json").unlink()
-    fourth = P.analyze(src, out, resume=True, log=None)
+    fourth = P.analyze(src, out, resume=True, log=None, stages=quick)
     assert fourth.stage("fit").computed == 1 and (out / "fits" / "trial01.json").exists()
     # without resume everything runs again
-    fifth = P.analyze(src, out, log=None)
+    fifth = P.analyze(src, out, log=None, stages=quick)
     assert fifth.stage("ingest").computed == 2
 
 
-def test_a_missing_stage_is_reported_and_the_rest_runs(tmp_path: Path, quick, monkeypatch
-                                                       ) -> None:
-    def unavailable(*_a, **_k):
-        raise P.StageUnavailable("whip identification is not available (test)")
+def test_a_failing_stage_is_recorded_and_the_later_stages_run(tmp_path: Path, quick) -> None:
+    def broken(ctx):
+        raise InputError("the identification broke (test)")
 
-    monkeypatch.setattr(P, "_identify", unavailable)
     src = _copy(tmp_path, ["trial01"])
-    s = P.analyze(src, tmp_path / "out", log=None)
-    assert s.stage("identify").status == "unavailable"
-    assert "not available" in s.stage("identify").message
+    s = P.analyze(src, tmp_path / "out", log=None,
+                  stages=P.replace_stage(quick, "identify", broken))
+    assert [st.name for st in s.stages] == list(P.STAGES)
+    assert s.stage("identify").status == "failed"
+    assert s.stage("identify").message == "the identification broke (test)"
+    assert s.stage("identify").wall_s >= 0.0
     assert s.whip["source"] == "defaults" and s.passes_5cm is None
+    assert s.whip["stiffness"] == 0.0 and s.whip["damping"] == 0.0
     assert not (tmp_path / "out" / "whip.json").exists()
-    assert s.stage("simulate").status == "done"           # with the default whip
+    assert {st.name: st.status for st in s.stages if st.name != "identify"} == {
+        "ingest": "done", "fit": "done", "simulate": "done", "retarget": "done",
+        "hitmap": "skipped", "report": "done"}                # with the default whip
     assert (tmp_path / "out" / "sims" / "trial01.csv").exists()
     saved = json.loads((tmp_path / "out" / "session.json").read_text())
     assert saved["whip"]["source"] == "defaults"
-    assert saved["stages"][2]["status"] == "unavailable"
+    assert saved["stages"][2] == {"name": "identify", "status": "failed",
+                                  "message": "the identification broke (test)",
+                                  "wall_s": saved["stages"][2]["wall_s"], "computed": 0,
+                                  "reused": 0}
+
+
+def test_an_identification_error_falls_back_to_the_default_whip(tmp_path: Path) -> None:
+    def refuses(trials, **kw):
+        raise InputError("trial 'trial01' has no whip link markers (test)")
+
+    table = _quick_table()
+    table = P.replace_stage(table, "identify", partial(S.run_identify, identify=refuses))
+    s = P.analyze(_copy(tmp_path, ["trial01"]), tmp_path / "out", log=None, stages=table)
+    assert s.stage("identify").status == "failed"
+    assert s.stage("identify").message == ("trial 'trial01' has no whip link markers (test); "
+                                           "the whip model's defaults are used")
+    assert s.stage("simulate").status == "done"
+
+
+def test_without_fits_the_trial_stages_are_skipped(tmp_path: Path, quick) -> None:
+    def no_fits(ctx):
+        raise InputError("no fits (test)")
+
+    s = P.analyze(_copy(tmp_path, ["trial01"]), tmp_path / "out", log=None,
+                  stages=P.replace_stage(quick, "fit", no_fits))
+    assert {st.name: st.status for st in s.stages} == {
+        "ingest": "done", "fit": "failed", "identify": "done", "simulate": "skipped",
+        "retarget": "skipped", "hitmap": "skipped", "report": "done"}
+    assert s.trials[0].strategy is None and s.trials[0].robot_status is None
 
 
 def test_a_broken_file_does_not_stop_the_session(tmp_path: Path, quick) -> None:
     src = _copy(tmp_path, ["trial01"])
     (src / "trial02.tsv").write_text("NO_OF_FRAMES\t3\r\nthis is not a QTM export\r\n")
-    s = P.analyze(src, tmp_path / "out", log=None)
+    s = P.analyze(src, tmp_path / "out", log=None, stages=quick)
     by = {t.name: t for t in s.trials}
     assert by["trial02"].problems and by["trial02"].problems[0].startswith("ingest:")
     assert by["trial02"].strategy is None
     assert by["trial01"].strategy == TRUE["trial01"]["strategy"]
     assert not (tmp_path / "out" / "ingest" / "trial02.parquet").exists()
+    assert s.stage("ingest").status == "done"
+    assert s.stage("ingest").message == "1 of 2 trials"
 
 
 # -- end to end, every real stage ----------------------------------------------------------------
+def _plane(out: Path, name: str) -> dict:
+    return json.loads((out / "ingest" / f"{name}.json").read_text())["plane"]
+
+
+def _to_truth(plane: dict, x: float, z: float) -> np.ndarray:
+    """Plane coordinates of a detected plane (m) mapped into the truth's plane frame."""
+    tp = TRUTH["plane"]
+    lab = np.array(plane["origin_m"]) + x * np.array(plane["x_axis"]) + \
+        z * np.array(plane["z_axis"])
+    d = lab - np.array(tp["origin_m"])
+    return np.array([d @ np.array(tp["x_axis"]), d @ np.array(tp["z_axis"])])
+
+
+def _check_against_truth(t: P.TrialOutcome, truth: dict, plane: dict) -> None:
+    """One analysed trial against its truth.
+
+    The strategy; the fitted path's parameters: positions within 5 mm, durations within 5 %,
+    overlap within 5 points (after mapping the detected plane's coordinates into the truth's
+    plane frame); the onset within 20 ms; the target within 1 mm; the simulated tip (identified
+    whip, fitted drive) as close to the target as the true one, within 1 cm; the model's tip
+    error under 5 mm.
+    """
+    assert t.problems == ()
+    assert t.strategy == truth["strategy"]
+    assert sorted(t.params) == sorted(truth["params"])
+    for nx in [k for k in t.params if k.startswith("x")]:
+        nz = "z" + nx[1:]
+        np.testing.assert_allclose(_to_truth(plane, t.params[nx], t.params[nz]),
+                                   [truth["params"][nx], truth["params"][nz]], atol=5e-3)
+    for nd in [k for k in t.params if k.startswith("t")]:
+        assert t.params[nd] == pytest.approx(truth["params"][nd], rel=0.05)
+    for no in [k for k in t.params if k == "overlap"]:
+        assert t.params[no] == pytest.approx(truth["params"][no], abs=5.0)
+    assert t.t0_s == pytest.approx(truth["t0_s"], abs=0.02)
+    np.testing.assert_allclose(_to_truth(plane, *t.target), truth["target_xz_m"], atol=1e-3)
+    assert t.min_distance_m is not None
+    assert abs(t.min_distance_m - truth["min_distance_m"]) < 0.01
+    assert t.tip_error_mean_m is not None and t.tip_error_mean_m < 0.005
+    assert t.passes_5cm is True
+    assert t.robot_status is not None
+
+
 @pytest.mark.slow
 def test_end_to_end_recovers_the_truth(tmp_path: Path) -> None:
     names = ["trial01", "trial02"]            # striking only, and preparing and striking
     src = _copy(tmp_path, names)
     out = tmp_path / "results"
     s = P.analyze(src, out, log=None)
+    assert {st.name: st.status for st in s.stages} == {
+        "ingest": "done", "fit": "done", "identify": "done", "simulate": "done",
+        "retarget": "done", "hitmap": "skipped", "report": "done"}
+    assert [(st.computed, st.reused) for st in s.stages] == [
+        (2, 0), (2, 0), (1, 0), (2, 0), (2, 0), (0, 0), (2, 0)]
     assert [t.name for t in s.trials] == names
     for t in s.trials:
-        truth = TRUE[t.name]
-        assert t.problems == ()
-        assert t.strategy == truth["strategy"]
-        # the fitted path's parameters: positions within 5 mm, durations within 5 %, after
-        # mapping the detected plane's coordinates into the truth's plane frame
-        plane = json.loads((out / "ingest" / f"{t.name}.json").read_text())["plane"]
-        tp = TRUTH["plane"]
-
-        def to_truth(x: float, z: float) -> np.ndarray:
-            lab = (np.array(plane["origin_m"]) + x * np.array(plane["x_axis"])
-                   + z * np.array(plane["z_axis"]))
-            d = lab - np.array(tp["origin_m"])
-            return np.array([d @ np.array(tp["x_axis"]), d @ np.array(tp["z_axis"])])
-
-        for nx in [k for k in t.params if k.startswith("x")]:
-            nz = "z" + nx[1:]
-            np.testing.assert_allclose(to_truth(t.params[nx], t.params[nz]),
-                                       [truth["params"][nx], truth["params"][nz]], atol=5e-3)
-        for nd in [k for k in t.params if k.startswith("t")]:
-            assert t.params[nd] == pytest.approx(truth["params"][nd], rel=0.05)
-        if "overlap" in t.params:
-            assert t.params["overlap"] == pytest.approx(truth["params"]["overlap"], abs=5.0)
-        assert t.t0_s == pytest.approx(truth["t0_s"], abs=0.02)
-        np.testing.assert_allclose(to_truth(*t.target), truth["target_xz_m"], atol=1e-3)
-        # the simulated tip with the identified whip and the fitted drive comes as close to
-        # the target as the true one did, within 1 cm
-        assert t.min_distance_m is not None
-        assert abs(t.min_distance_m - truth["min_distance_m"]) < 0.01
-        assert t.tip_error_mean_m is not None and t.tip_error_mean_m < 0.005
-        assert t.passes_5cm is True
-        assert t.robot_status is not None
-    ident = s.stage("identify")
-    if ident.status != "unavailable":
-        assert s.whip["source"] == "identified"
-        assert s.whip["stiffness"] == pytest.approx(TRUTH["whip"]["stiffness"], rel=0.10)
-        assert s.whip["damping"] == pytest.approx(TRUTH["whip"]["damping"], rel=0.10)
-        assert s.passes_5cm is True
+        _check_against_truth(t, TRUE[t.name], _plane(out, t.name))
+    assert s.whip["source"] == "identified"
+    assert s.whip["stiffness"] == pytest.approx(TRUTH["whip"]["stiffness"], rel=0.10)
+    assert s.whip["damping"] == pytest.approx(TRUTH["whip"]["damping"], rel=0.10)
+    assert s.passes_5cm is True
     # files of every stage, with the values the summary reports
     for n in names:
         assert (out / "ingest" / f"{n}.parquet").exists()
@@ -228,21 +298,20 @@ def test_end_to_end_recovers_the_truth(tmp_path: Path) -> None:
         assert d == pytest.approx(s.trials[names.index(n)].min_distance_m, abs=1e-3)
     saved = json.loads((out / "session.json").read_text())
     assert [t["strategy"] for t in saved["trials"]] == [TRUE[n]["strategy"] for n in names]
-    if s.report_html is not None:
-        html = s.report_html.read_text(encoding="utf-8")
-        assert all(n in html for n in names)
-    if s.report_pdf is not None:
-        assert s.report_pdf.read_bytes()[:5] == b"%PDF-"
-    if s.recording is not None:
-        assert s.recording.stat().st_size > 1000
+    assert s.report_html == out / "report.html"
+    html = s.report_html.read_text(encoding="utf-8")
+    assert all(n in html for n in names)
+    assert s.report_pdf == out / "report.pdf"
+    assert s.report_pdf.read_bytes()[:5] == b"%PDF-"
+    assert s.recording == out / "session.rrd"
+    assert s.recording.stat().st_size > 1000
     # resuming redoes nothing
     again = P.analyze(src, out, resume=True, log=None)
+    assert [st.status for st in again.stages] == ["reused"] * 5 + ["skipped", "reused"]
     assert all(st.computed == 0 for st in again.stages)
 
 
-def test_hitmap_modes_are_passed_on_and_resumed(tmp_path: Path, quick, monkeypatch) -> None:
-    import mocapwhip.planning.hitmap as hm
-
+def test_hitmap_modes_are_passed_on_and_resumed(tmp_path: Path, quick) -> None:
     calls = []
 
     def fake_run_hitmap(out_dir, **kw):
@@ -252,27 +321,29 @@ def test_hitmap_modes_are_passed_on_and_resumed(tmp_path: Path, quick, monkeypat
         pd.DataFrame({"target_x": [0.4], "target_z": [-0.8], "strategy": ["strike"],
                       "hit": [True]}).to_parquet(out_dir / "hitmap.parquet")
 
-    monkeypatch.setattr(hm, "run_hitmap", fake_run_hitmap)
-    src = _copy(tmp_path, ["trial01"])
-    s = P.analyze(src, tmp_path / "out", hitmap="coarse", log=None)
-    assert s.stage("hitmap").status == "done" and s.hitmap == "coarse"
-    assert calls[0]["step"] == P.COARSE_HITMAP_STEP_M and calls[0]["resume"] is False
-    assert calls[0]["whip"].stiffness == 0.05                 # the identified whip
-    s = P.analyze(src, tmp_path / "out", hitmap="coarse", resume=True, log=None)
-    assert s.stage("hitmap").status == "reused" and len(calls) == 1
-    # another grid: a new sweep, not a continuation of the coarse one
-    s = P.analyze(src, tmp_path / "out", hitmap="full", resume=True, log=None)
-    assert s.stage("hitmap").status == "done" and "step" not in calls[1]
-    assert calls[1]["resume"] is False
-
-    # an interrupted sweep is continued by --resume with the same settings
     def interrupted(out_dir, **kw):
         calls.append(kw)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(hm, "run_hitmap", interrupted)
+    def table(sweep):
+        return P.replace_stage(quick, "hitmap", partial(S.run_hitmap_stage, sweep=sweep))
+
+    src = _copy(tmp_path, ["trial01"])
+    s = P.analyze(src, tmp_path / "out", hitmap="coarse", log=None, stages=table(fake_run_hitmap))
+    assert s.stage("hitmap").status == "done" and s.hitmap == "coarse"
+    assert calls[0]["step"] == P.COARSE_HITMAP_STEP_M and calls[0]["resume"] is False
+    assert calls[0]["whip"].stiffness == 0.05                 # the identified whip
+    s = P.analyze(src, tmp_path / "out", hitmap="coarse", resume=True, log=None,
+                  stages=table(fake_run_hitmap))
+    assert s.stage("hitmap").status == "reused" and len(calls) == 1
+    # another grid: a new sweep, not a continuation of the coarse one
+    s = P.analyze(src, tmp_path / "out", hitmap="full", resume=True, log=None,
+                  stages=table(fake_run_hitmap))
+    assert s.stage("hitmap").status == "done" and "step" not in calls[1]
+    assert calls[1]["resume"] is False
+    # an interrupted sweep is continued by --resume with the same settings
     with pytest.raises(KeyboardInterrupt):
-        P.analyze(src, tmp_path / "out", hitmap="coarse", log=None)
-    monkeypatch.setattr(hm, "run_hitmap", fake_run_hitmap)
-    s = P.analyze(src, tmp_path / "out", hitmap="coarse", resume=True, log=None)
+        P.analyze(src, tmp_path / "out", hitmap="coarse", log=None, stages=table(interrupted))
+    s = P.analyze(src, tmp_path / "out", hitmap="coarse", resume=True, log=None,
+                  stages=table(fake_run_hitmap))
     assert calls[-1]["resume"] is True and s.stage("hitmap").status == "done"

@@ -1,7 +1,10 @@
-"""``mocapwhip analyze [INPUT] --out DIR [--hitmap none|coarse|full] [--resume]``.
+"""``mocapwhip analyze [INPUT] --out DIR [--roles ROLES.toml] [--split auto|none] ...``.
 
-Runs the whole pipeline (:func:`mocapwhip.pipeline.analyze`) on a session folder, by default
-the bundled synthetic sample session; progress goes to stderr, the summary to stdout.
+Runs the whole analysis (:func:`mocapwhip.analysis.analyze`) on a session folder, by default
+the bundled synthetic sample session; progress goes to stderr, the summary to stdout. A
+``session.toml`` in the session folder describes what the exports cannot say (marker roles,
+the whip, the target, the robot's anchor and tool; ``docs/session.md``); ``--roles`` replaces
+its roles.
 """
 
 from __future__ import annotations
@@ -33,6 +36,14 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
                         help="longest marker gap the smoother fills (default: ingest's)")
     parser.add_argument("--trial", action="append", default=[], metavar="NAME",
                         help="analyse only this trial (repeatable)")
+    parser.add_argument("--roles", type=Path, default=None, metavar="ROLES.toml",
+                        help="marker roles (handle, target, links, ...; the schema of "
+                             "`mocapwhip ingest --roles`); replaces the [roles] of the "
+                             "session folder's session.toml")
+    parser.add_argument("--split", choices=("auto", "none"), default="auto",
+                        help="auto: split every capture into its strikes (movements separated "
+                             "by rest), each analysed as trial <capture>-<k>; none: one "
+                             "movement per file (default: auto)")
     parser.set_defaults(func=run)
     return parser
 
@@ -58,8 +69,11 @@ def render(summary: Any) -> str:
             f"b = {_fmt_num(w.get('damping'))} N m s/rad "
             f"(identified); mean tip error {_fmt_m(w.get('tip_error_mean_m'))}: "
             f"{'passes' if check else 'FAILS'} the 5 cm check")
-    else:
+    elif w.get("source", "defaults") == "defaults":
         lines.append("whip: not identified (the model's default parameters were used); "
+                     "5 cm check: n/a")
+    else:
+        lines.append(f"whip: not identified (the whip of {w.get('source')} was used); "
                      "5 cm check: n/a")
     lines.append(f"{'trial':<14} {'strategy':<15} {'fit RMSE':>9} {'min dist':>9} {'hit':>4} "
                  f"{'tip err':>8} {'5 cm':>5}  robot")
@@ -73,7 +87,7 @@ def render(summary: Any) -> str:
         for p in t.problems:
             lines.append(f"    problem: {p}")
     for s in summary.stages:
-        if s.status in ("unavailable", "failed"):
+        if s.status == "failed":
             lines.append(f"stage {s.name}: {s.status}: {s.message}")
     if summary.report_html is not None:
         lines.append(f"report: {summary.report_html}")
@@ -86,13 +100,14 @@ def render(summary: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..analysis import analyze
     from ..errors import InputError
-    from ..pipeline import analyze
 
     if args.max_gap is not None and not args.max_gap >= 0:
         raise InputError(f"--max-gap must be a non-negative number of seconds, got {args.max_gap}")
     summary = analyze(args.input, args.out, hitmap=args.hitmap, resume=args.resume,
-                      max_gap_s=args.max_gap, trials=tuple(args.trial))
+                      max_gap_s=args.max_gap, trials=tuple(args.trial), roles=args.roles,
+                      split=args.split)
     print(render(summary))
     # like `mocapwhip ingest`: exit 2 when any trial file could not be read
     unreadable = [t for t in summary.trials if any(p.startswith("ingest:") for p in t.problems)]

@@ -4,35 +4,50 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import pytest
 
+import mocapwhip.analysis as A
+import mocapwhip.analysis.stages as S
 import mocapwhip.pipeline as P
 from mocapwhip.cli import main
+from mocapwhip.errors import InputError
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE = REPO / "sample_data"
 TRUTH = {t["name"]: t for t in json.loads((SAMPLE / "truth.json").read_text())["trials"]}
 
 
+@dataclass(frozen=True)
+class _FakeIdentification:
+    params: object
+    names: tuple[str, ...]
+
+    def to_dict(self) -> dict:
+        return {"tip_error_mean_m": 0.003, "passes_5cm": True,
+                "trials": [{"trial": n, "tip_error_mean_m": 0.003, "passes_5cm": True}
+                           for n in self.names]}
+
+
 @pytest.fixture
 def quick(monkeypatch):
-    """Identification, report and recording replaced by quick stand-ins."""
+    """`analyze` with identification, report and recording replaced by quick stand-ins."""
     from mocapwhip._io import write_bytes, write_text
-    from mocapwhip.whip import WhipParams, save_whip
+    from mocapwhip.whip import WhipParams
 
-    def identify(trial_paths, out_path):
-        ident = {"tip_error_mean_m": 0.003, "passes_5cm": True,
-                 "trials": [{"trial": Path(p).stem, "tip_error_mean_m": 0.003,
-                             "passes_5cm": True} for p in trial_paths]}
-        save_whip(out_path, WhipParams(stiffness=0.05, damping=0.005), identification=ident)
-        return json.loads(Path(out_path).read_text())
+    def identify(trials, **kw):
+        return _FakeIdentification(WhipParams(stiffness=0.05, damping=0.005),
+                                   tuple(t.name for t in trials))
 
-    monkeypatch.setattr(P, "_identify", identify)
-    monkeypatch.setattr(P, "_report", lambda d: (write_text(d / "report.html", "<html/>"),
-                                                 None))
-    monkeypatch.setattr(P, "_recording", lambda d, out, names: write_bytes(out, b"rrd"))
+    table = P.replace_stage(P.STAGE_TABLE, "identify",
+                            partial(S.run_identify, identify=identify))
+    table = P.replace_stage(table, "report", partial(
+        S.run_report, report=lambda d: (write_text(d / "report.html", "<html/>"), None),
+        record=lambda d: write_bytes(d / "session.rrd", b"rrd")))
+    monkeypatch.setattr(A, "analyze", partial(A.analyze, stages=table))
 
 
 def _session(tmp: Path, names: list[str]) -> Path:
@@ -98,8 +113,8 @@ def test_default_input_is_the_bundled_session(tmp_path: Path, monkeypatch, capsy
 
     def fake(input_dir, out_dir, **kw):
         seen["input"] = P.default_session_dir() if input_dir is None else input_dir
-        raise P.InputError("stop here")
+        raise InputError("stop here")
 
-    monkeypatch.setattr(P, "analyze", fake)
+    monkeypatch.setattr(A, "analyze", fake)
     assert main(["analyze", "--out", str(tmp_path / "o")]) == 2
     assert (Path(seen["input"]) / "truth.json").exists()
