@@ -347,3 +347,110 @@ def test_hitmap_modes_are_passed_on_and_resumed(tmp_path: Path, quick) -> None:
     s = P.analyze(src, tmp_path / "out", hitmap="coarse", resume=True, log=None,
                   stages=table(fake_run_hitmap))
     assert calls[-1]["resume"] is True and s.stage("hitmap").status == "done"
+
+
+# -- session descriptions ------------------------------------------------------------------------
+def _renamed_session(tmp: Path, name: str, *, drop: tuple[str, ...] = ()) -> tuple[Path, dict]:
+    """A session folder with one sample trial whose markers have QTM's default names
+    (``New 0000``, ...); returns the folder and ``{original name: new name}``."""
+    from mocapwhip.ingest import read_recording
+    from mocapwhip.synth import write_qtm_tsv
+
+    rec = read_recording(SAMPLE / f"{name}.tsv")
+    keep = [k for k, m in enumerate(rec.markers) if m not in drop]
+    new = {rec.markers[k]: f"New {i:04d}" for i, k in enumerate(keep)}
+    src = tmp / "qtm_session"
+    src.mkdir()
+    write_qtm_tsv(src / f"{name}.tsv", list(new.values()), np.asarray(rec.positions)[:, keep],
+                  frequency_hz=rec.frequency_hz)
+    return src, new
+
+
+def _roles_toml(new: dict) -> str:
+    links = ", ".join(f'"{new[f"W{k:02d}"]}"' for k in range(1, 21))
+    body = "".join(f'{role} = "{new[role]}"\n'
+                   for role in ("shoulder", "elbow", "wrist", "handle", "target") if role in new)
+    return f"[roles]\n{body}links = [{links}]\n"
+
+
+def test_a_session_toml_names_the_markers_and_the_whip(tmp_path: Path, quick) -> None:
+    src, new = _renamed_session(tmp_path, "trial02")
+    # without a description the handle is not found, and the message names analyze's option
+    bare = P.analyze(src, tmp_path / "bare", log=None, stages=quick)
+    assert bare.stage("fit").status == "failed"
+    (problem,) = bare.trials[0].problems
+    assert problem.startswith("fit: trial 'trial02' has no marker or role 'handle'")
+    assert problem.endswith('; choose the handle marker with --roles ROLES.toml '
+                            '(handle = "New 0000")')
+    (src / "session.toml").write_text(
+        "anchor = [0.65, 0.0, 0.25]\ntool_offset_m = 0.10\n"
+        "[whip]\nn_links = 20\nlink_length = 0.05\nlink_mass = 0.010\nstiffness = 0.08\n"
+        + _roles_toml(new))
+    s = P.analyze(src, tmp_path / "out", log=None, stages=quick)
+    # the described whip is the identification's start
+    assert _fake_identify.kwargs["params"].stiffness == 0.08
+    assert _fake_identify.kwargs["params"].n_links == 20
+    ref = P.analyze(_copy(tmp_path, ["trial02"]), tmp_path / "ref", log=None, stages=quick)
+    assert _fake_identify.kwargs == {}
+    assert [st.status for st in s.stages] == [st.status for st in ref.stages]
+    # the same numbers as the sample trial with its own marker names
+    assert {**s.trials[0].to_dict(), "source": ""} == {**ref.trials[0].to_dict(), "source": ""}
+    assert s.trials[0].strategy == TRUE["trial02"]["strategy"]
+
+
+def test_a_session_toml_target_is_used_without_a_target_marker(tmp_path: Path, quick) -> None:
+    src, new = _renamed_session(tmp_path, "trial01", drop=("target",))
+    (src / "session.toml").write_text("target = [0.45, -0.80]\n" + _roles_toml(new))
+    s = P.analyze(src, tmp_path / "out", log=None, stages=quick)
+    t = s.trials[0]
+    assert t.target == (0.45, -0.80)
+    sim = pd.read_csv(tmp_path / "out" / "sims" / "trial01.csv")
+    d = np.hypot(sim["tip_x"] - 0.45, sim["tip_z"] + 0.80).min()
+    assert t.min_distance_m == pytest.approx(d, abs=1e-3)
+
+
+def test_roles_given_to_analyze_replace_those_of_session_toml(tmp_path: Path, quick) -> None:
+    src, new = _renamed_session(tmp_path, "trial03")
+    (src / "session.toml").write_text('[roles]\nhandle = "New 0001"\n')
+    roles = tmp_path / "ROLES.toml"
+    roles.write_text(_roles_toml(new))
+    s = P.analyze(src, tmp_path / "out", log=None, stages=quick, roles=roles)
+    assert s.trials[0].strategy == TRUE["trial03"]["strategy"]
+    meta = json.loads((tmp_path / "out" / "ingest" / "trial03.json").read_text())
+    assert meta["roles"]["handle"] == new["handle"] == "New 0003"
+
+
+@pytest.mark.parametrize("text, message", [
+    ("colour = 'red'\n", r"session\.toml: unknown key 'colour' \(known: roles, whip, target"),
+    ("[whip]\nn_links = 20\nlength = 0.05\n", r"session\.toml: unknown key whip\.length"),
+    ("[roles]\nhandel = 'New 0003'\n", r"session\.toml: unknown role 'handel'"),
+    ("target = [0.4]\n", r"session\.toml: target must be a list of 2 finite numbers"),
+    ("anchor = [0.6, 0, 'a']\n", r"session\.toml: anchor must be a list of 3 finite numbers"),
+    ("tool_offset_m = -1\n", r"session\.toml: tool_offset_m must be a number of metres >= 0"),
+    ("[whip]\nlink_mass = -0.01\n", r"session\.toml: \[whip\]: "),
+    ("whip = 'nowhere.json'\n", r"nowhere\.json"),
+    ("target = [0.4, \n", r"session\.toml: (line \d+: )?not valid TOML"),
+])
+def test_a_bad_session_toml_names_the_file_and_the_key(tmp_path: Path, text: str,
+                                                        message: str) -> None:
+    src = _copy(tmp_path, ["trial01"])
+    (src / "session.toml").write_text(text)
+    with pytest.raises(InputError, match=message):
+        P.analyze(src, tmp_path / "out", log=None)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_whip_json_beside_session_toml_is_the_fallback_whip(tmp_path: Path, quick) -> None:
+    from mocapwhip.whip import WhipParams, save_whip
+
+    def broken(ctx):
+        raise InputError("no identification (test)")
+
+    src = _copy(tmp_path, ["trial01"])
+    save_whip(src / "lab_whip.json", WhipParams(stiffness=0.04, damping=0.006))
+    (src / "session.toml").write_text('whip = "lab_whip.json"\n')
+    s = P.analyze(src, tmp_path / "out", log=None,
+                  stages=P.replace_stage(quick, "identify", broken))
+    assert s.whip == {"source": str(src / "lab_whip.json"), "stiffness": 0.04,
+                      "damping": 0.006}
+    assert s.stage("simulate").status == "done"

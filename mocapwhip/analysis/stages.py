@@ -368,15 +368,18 @@ def run_hitmap_stage(ctx: SessionContext, *,
         return StageOutcome("hitmap", "skipped", "not asked for (--hitmap coarse|full)")
     ctx.announce(f"hitmap: {mode} grid, both strategies")
     hm = ctx.out / "hitmap" / "hitmap.parquet"
-    inputs = fingerprint([ctx.whip_json] if ctx.whip_json else [], {"mode": mode})
+    opts: dict[str, Any] = {"mode": mode}
+    if ctx.whip_json is None and ctx.description.whip is not None:
+        opts["whip"] = ctx.description.options()["whip"]
+    inputs = fingerprint([ctx.whip_json] if ctx.whip_json else [], opts)
     if ctx.ledger.fresh("hitmap", inputs):
         return StageOutcome("hitmap", "reused", str(hm), 0.0, 0, 1)
     # continue an interrupted sweep only if it was started with the same inputs
     same = ctx.ledger.pending("hitmap", inputs)
     ctx.checkpoint()
     kwargs: dict[str, Any] = {"resume": ctx.options.resume and same}
-    if ctx.whip_json is not None:
-        kwargs["whip"] = load_whip(ctx.whip_json)
+    if ctx.whip_json is not None or ctx.description.whip is not None:
+        kwargs["whip"] = whip_params(ctx)
     if mode == "coarse":
         kwargs["step"] = COARSE_HITMAP_STEP_M
     try:

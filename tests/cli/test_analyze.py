@@ -118,3 +118,38 @@ def test_default_input_is_the_bundled_session(tmp_path: Path, monkeypatch, capsy
     monkeypatch.setattr(A, "analyze", fake)
     assert main(["analyze", "--out", str(tmp_path / "o")]) == 2
     assert (Path(seen["input"]) / "truth.json").exists()
+
+
+def test_roles_name_the_markers_of_a_qtm_default_export(tmp_path: Path, quick, capsys) -> None:
+    from mocapwhip.ingest import read_recording
+    from mocapwhip.synth import write_qtm_tsv
+
+    rec = read_recording(SAMPLE / "trial05.tsv")
+    new = {m: f"New {k:04d}" for k, m in enumerate(rec.markers)}
+    src = tmp_path / "session"
+    src.mkdir()
+    write_qtm_tsv(src / "trial05.tsv", list(new.values()), rec.positions,
+                  frequency_hz=rec.frequency_hz)
+    out = tmp_path / "res"
+    assert main(["analyze", str(src), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert ('problem: fit: trial \'trial05\' has no marker or role \'handle\'' in printed
+            and 'choose the handle marker with --roles ROLES.toml (handle = "New 0000")'
+            in printed)
+    roles = tmp_path / "ROLES.toml"
+    links = ", ".join(f'"{new[f"W{k:02d}"]}"' for k in range(1, 21))
+    roles.write_text(f'[roles]\nhandle = "{new["handle"]}"\ntarget = "{new["target"]}"\n'
+                     f'links = [{links}]\n')
+    assert main(["analyze", str(src), "--out", str(out), "--roles", str(roles)]) == 0
+    row = next(ln.split() for ln in capsys.readouterr().out.splitlines()
+               if ln.startswith("trial05"))
+    assert row[1] == TRUTH["trial05"]["strategy"] == "prepare_strike"
+
+
+def test_a_missing_roles_file_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    src = _session(tmp_path, ["trial01"])
+    missing = tmp_path / "ROLES.toml"
+    assert main(["analyze", str(src), "--out", str(tmp_path / "o"), "--roles",
+                 str(missing)]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == \
+        [f"error: {missing}: roles file not found"]
