@@ -310,3 +310,55 @@ def test_sample_session_is_reproducible(tmp_path: Path) -> None:
     assert names_a == names_b
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
     np.testing.assert_allclose(a[np.isfinite(a)], b[np.isfinite(b)], atol=0.01)
+
+
+def test_a_strike_sequence_is_its_strikes_one_after_the_other() -> None:
+    from mocapwhip.synth import CaptureSpec, StrikeSequence
+
+    cap = default_session_spec().captures[0]
+    paths = cap.paths()
+    seq = StrikeSequence(paths)
+    for k, p in enumerate(paths):
+        # inside strike k the sequence is strike k's own path, value and derivatives
+        t = np.linspace(p.t0, p.t_end, 50)
+        for order in range(4):
+            np.testing.assert_allclose(seq.derivative(t, order), p.derivative(t, order),
+                                       atol=1e-12)
+        # at rest before it (after the last one) the handle holds still where it will start
+        rest = np.linspace((paths[k - 1].t_end if k else 0.0), p.t0, 7)
+        np.testing.assert_allclose(seq.position(rest), np.tile(p.start_point, (7, 1)),
+                                   atol=1e-12)
+        np.testing.assert_allclose(seq.velocity(rest), 0.0, atol=1e-12)
+    assert cap.strike_names() == ("trial07-1", "trial07-2", "trial07-3")
+    with pytest.raises(ValueError, match="strike 2 starts at"):
+        CaptureSpec("bad", (cap.strikes[0], cap.strikes[2]))
+
+
+def test_sample_capture_of_three_strikes_matches_its_truth() -> None:
+    """The bundled capture of several strikes: the recorded handle follows the true sequence of
+    minimum-jerk paths within the noise, holds still between them, and the target marker sits
+    on the true target."""
+    from mocapwhip.minjerk import path_from_params
+    from mocapwhip.synth import StrikeSequence
+
+    truth = _truth()
+    (cap,) = truth["captures"]
+    assert [s["name"] for s in cap["strikes"]] == ["trial07-1", "trial07-2", "trial07-3"]
+    assert [s["strategy"] for s in cap["strikes"]] == ["strike", "prepare_strike",
+                                                       "prepare_strike"]
+    assert cap["name"] not in {t["name"] for t in truth["trials"]}
+    _, names, frames, mm, _ = read_tsv(SAMPLE / f"{cap['name']}.tsv")
+    assert len(frames) == cap["n_frames"]
+    t = (frames - 1) / 100.0
+    paths = [path_from_params(s["strategy"], s["params"], t0=s["t0_s"]) for s in cap["strikes"]]
+    h = _plane_xz(truth, mm[:, names.index("handle")])
+    ok = np.all(np.isfinite(h), axis=1)
+    resid = h[ok] - StrikeSequence(tuple(paths)).position(t[ok])
+    assert np.sqrt(np.mean(resid**2)) == pytest.approx(truth["noise_mm"] / 1000, rel=0.15)
+    for before, after in zip(paths[:-1], paths[1:], strict=True):
+        assert after.t0 - before.t_end >= 1.0                  # at least 1 s of rest between
+        np.testing.assert_allclose(after.start_point, before.end_point, atol=1e-12)
+    tg = _plane_xz(truth, mm[:, names.index("target")])
+    np.testing.assert_allclose(tg.mean(axis=0), cap["target_xz_m"], atol=3e-4)
+    assert cap["strikes"][0]["min_distance_m"] < 0.01        # the first strike sets the target
+    assert t[-1] < 8.0          # short enough for the identification (8 s at most per trial)

@@ -8,13 +8,18 @@ bundled ``sample_data/`` session is made with :func:`generate_sample_session`.
 
 from .arm import ArmGeometry, arm_points
 from .session import (
+    CaptureSpec,
     LabFrame,
     SessionSpec,
+    StrikeSequence,
+    SyntheticCapture,
     SyntheticTrial,
     TrialSpec,
     default_session_spec,
     generate_sample_session,
     link_marker_names,
+    make_capture,
+    make_captures,
     make_session,
     make_trial,
     min_distance,
@@ -23,7 +28,8 @@ from .session import (
 from .writers import write_c3d, write_qtm_tsv
 
 __all__ = [
-    "ArmGeometry", "arm_points", "LabFrame", "SessionSpec", "SyntheticTrial", "TrialSpec",
+    "ArmGeometry", "arm_points", "CaptureSpec", "StrikeSequence", "SyntheticCapture",
+    "make_capture", "make_captures", "LabFrame", "SessionSpec", "SyntheticTrial", "TrialSpec",
     "default_session_spec", "generate_sample_session", "link_marker_names", "make_session",
     "make_trial", "min_distance", "write_session", "write_c3d", "write_qtm_tsv",
 ]

@@ -38,14 +38,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._io import write_json
-from ..minjerk import MinJerkPath, path_from_params
+from ..minjerk import MinJerkPath, PathDerivatives, path_from_params
 from .arm import ArmGeometry, arm_points
 from .writers import write_c3d, write_qtm_tsv
 
 __all__ = [
     "LabFrame", "TrialSpec", "SessionSpec", "SyntheticTrial", "default_session_spec",
     "make_trial", "make_session", "write_session", "generate_sample_session",
-    "link_marker_names", "min_distance",
+    "link_marker_names", "min_distance", "CaptureSpec", "StrikeSequence", "SyntheticCapture",
+    "make_capture", "make_captures",
 ]
 
 #: Whip parameters of the sample session (20-link defaults for lengths and masses).
@@ -137,6 +138,66 @@ class TrialSpec:
 
 
 @dataclass(frozen=True)
+class StrikeSequence(PathDerivatives):
+    """Several minimum-jerk paths one after the other, each starting where the last ended."""
+
+    paths: tuple[MinJerkPath, ...]
+
+    def derivative(self, t: ArrayLike, order: int) -> NDArray[np.float64]:
+        """The ``order``-th time derivative (0-3) at times ``t`` (s), shape (n, 2); m, s."""
+        out = self.paths[0].derivative(t, order)
+        for p in self.paths[1:]:
+            out = out + p.derivative(t, order) - (p.start_point if order == 0 else 0.0)
+        return out
+
+
+@dataclass(frozen=True)
+class CaptureSpec:
+    """One capture (one export) holding several strikes separated by rest.
+
+    Attributes
+    ----------
+    name
+        File stem of the export; strike ``k`` (from 1) is the trial ``<name>-<k>``.
+    strikes
+        The strikes in order. Each one's ``hold_before_s`` is the rest before it (the whip is
+        not reset in between: it goes on swinging from the last strike); the last one's
+        ``hold_after_s`` ends the capture. Strike ``k + 1`` starts where strike ``k`` ends.
+    missing
+        How missing samples are written in the TSV.
+    """
+
+    name: str
+    strikes: tuple[TrialSpec, ...]
+    missing: Literal["zero", "nan"] = "zero"
+
+    def __post_init__(self) -> None:
+        paths = self.paths()
+        for k in range(1, len(paths)):
+            if not np.allclose(paths[k].start_point, paths[k - 1].end_point, atol=1e-9):
+                raise ValueError(f"capture {self.name!r}: strike {k + 1} starts at "
+                                 f"{paths[k].start_point.tolist()}, not where strike {k} ends "
+                                 f"({paths[k - 1].end_point.tolist()})")
+
+    def paths(self) -> tuple[MinJerkPath, ...]:
+        """The strikes' paths with their onsets in the capture's time (s)."""
+        out: list[MinJerkPath] = []
+        t = 0.0
+        for sp in self.strikes:
+            path = path_from_params(sp.strategy, dict(sp.params), t0=t + sp.hold_before_s)
+            out.append(path)
+            t = path.t_end
+        return tuple(out)
+
+    @property
+    def duration_s(self) -> float:
+        return self.paths()[-1].t_end + self.strikes[-1].hold_after_s
+
+    def strike_names(self) -> tuple[str, ...]:
+        return tuple(f"{self.name}-{k}" for k in range(1, len(self.strikes) + 1))
+
+
+@dataclass(frozen=True)
 class SessionSpec:
     """Everything that determines a synthetic session (it is deterministic given this)."""
 
@@ -151,6 +212,7 @@ class SessionSpec:
     link_prefix: str = "W"
     tune_targets: bool = True
     tune_evaluations: int = 40
+    captures: tuple[CaptureSpec, ...] = ()
 
     def whip_params(self) -> Any:
         """The session's :class:`~mocapwhip.whip.WhipParams` (20-link defaults, k and b)."""
@@ -214,6 +276,44 @@ class SyntheticTrial:
             "missing_fraction": self.missing_fraction,
             "files": [f"{self.spec.name}.tsv"] + ([f"{self.spec.name}.c3d"] if self.spec.c3d else []),
         }
+
+
+@dataclass(frozen=True)
+class SyntheticCapture:
+    """A generated capture of several strikes, and the ground truth of each.
+
+    Attributes
+    ----------
+    spec
+        The capture's specification.
+    time, markers, positions_m, true_positions_m, target_xz
+        As in :class:`SyntheticTrial`, for the whole capture.
+    min_distance_m, t_min_s
+        Per strike: the closest approach of the simulated tip to the target between the
+        strike's onset and the next one's (the end of the capture for the last) and when (s).
+    """
+
+    spec: CaptureSpec
+    time: NDArray[np.float64]
+    markers: tuple[str, ...]
+    positions_m: NDArray[np.float64]
+    true_positions_m: NDArray[np.float64]
+    target_xz: NDArray[np.float64]
+    min_distance_m: tuple[float, ...]
+    t_min_s: tuple[float, ...]
+
+    def truth_dict(self) -> dict[str, Any]:
+        strikes = []
+        for k, (sp, path) in enumerate(zip(self.spec.strikes, self.spec.paths(), strict=True)):
+            strikes.append({
+                "name": self.spec.strike_names()[k], "strategy": sp.strategy,
+                "params": dict(sp.params), "t0_s": path.t0, "t_end_s": path.t_end,
+                "target_xz_m": self.target_xz.tolist(),
+                "min_distance_m": self.min_distance_m[k], "t_min_s": self.t_min_s[k],
+                "hit_1cm": bool(self.min_distance_m[k] < 0.01)})
+        return {"name": self.spec.name, "n_frames": int(self.time.size),
+                "missing_style": self.spec.missing, "files": [f"{self.spec.name}.tsv"],
+                "target_xz_m": self.target_xz.tolist(), "strikes": strikes}
 
 
 def link_marker_names(n_links: int, prefix: str = "W") -> list[str]:
@@ -318,6 +418,39 @@ def _occlusions(speed: NDArray[np.float64], rng: np.random.Generator, *, fast_fr
     return out
 
 
+def _record(sim: Any, target: NDArray[np.float64], session: SessionSpec,
+            rng: np.random.Generator) -> tuple[NDArray[np.float64], list[str],
+                                                NDArray[np.float64], NDArray[np.float64]]:
+    """Markers of a simulated whip as recorded: ``(t, names, noisy, true)``.
+
+    The 1 kHz simulation is sampled at the session's rate; the arm reaches for the handle; the
+    target marker sits still at ``target``; noise and occlusions are drawn from ``rng``.
+    """
+    step = int(round(1000.0 / session.frequency_hz))
+    t = np.asarray(sim.t)[::step]
+    points = np.asarray(sim.points)[::step]             # (n, N+1, 2): handle, link ends
+    n_links = points.shape[1] - 1
+    arm = arm_points(points[:, 0], geometry=session.arm)
+    names = ["shoulder", "elbow", "wrist", "handle", "target",
+             *link_marker_names(n_links, session.link_prefix)]
+    fr = session.frame
+    lab = np.empty((t.size, len(names), 3))
+    lab[:, 0] = fr.to_lab(arm["shoulder"], np.full(t.size, 0.20))
+    lab[:, 1] = fr.to_lab(arm["elbow"], np.full(t.size, 0.12))
+    lab[:, 2] = fr.to_lab(arm["wrist"], np.full(t.size, 0.04))
+    lab[:, 3] = fr.to_lab(points[:, 0])
+    lab[:, 4] = fr.to_lab(np.broadcast_to(target, (t.size, 2)))
+    lab[:, 5:] = fr.to_lab(points[:, 1:])
+
+    noisy = lab + rng.normal(scale=session.noise_mm / 1000.0, size=lab.shape)
+    speed = np.linalg.norm(np.gradient(lab, t, axis=0), axis=2)
+    fast_from = 5 + int(round(0.65 * n_links))          # the outer third of the whip
+    occluded = _occlusions(speed, rng, fast_from=fast_from, frequency_hz=session.frequency_hz)
+    occluded[:, 4] = False                              # the static target is always seen
+    noisy[occluded] = np.nan
+    return t, names, noisy, lab
+
+
 def make_trial(spec: TrialSpec, session: SessionSpec, *, target_xz: ArrayLike | None,
                rng: np.random.Generator, simulate: SimulateFn | None = None,
                whip: Any | None = None) -> SyntheticTrial:
@@ -351,28 +484,7 @@ def make_trial(spec: TrialSpec, session: SessionSpec, *, target_xz: ArrayLike | 
     d_min, t_min = min_distance(sim.t, sim.tip, target)
     tip_speed = np.linalg.norm(np.gradient(np.asarray(sim.tip), sim.t, axis=0), axis=1)
 
-    step = int(round(1000.0 / session.frequency_hz))
-    t = np.asarray(sim.t)[::step]
-    points = np.asarray(sim.points)[::step]             # (n, N+1, 2): handle, link ends
-    n_links = points.shape[1] - 1
-    arm = arm_points(points[:, 0], geometry=session.arm)
-    names = ["shoulder", "elbow", "wrist", "handle", "target",
-             *link_marker_names(n_links, session.link_prefix)]
-    fr = session.frame
-    lab = np.empty((t.size, len(names), 3))
-    lab[:, 0] = fr.to_lab(arm["shoulder"], np.full(t.size, 0.20))
-    lab[:, 1] = fr.to_lab(arm["elbow"], np.full(t.size, 0.12))
-    lab[:, 2] = fr.to_lab(arm["wrist"], np.full(t.size, 0.04))
-    lab[:, 3] = fr.to_lab(points[:, 0])
-    lab[:, 4] = fr.to_lab(np.broadcast_to(target, (t.size, 2)))
-    lab[:, 5:] = fr.to_lab(points[:, 1:])
-
-    noisy = lab + rng.normal(scale=session.noise_mm / 1000.0, size=lab.shape)
-    speed = np.linalg.norm(np.gradient(lab, t, axis=0), axis=2)
-    fast_from = 5 + int(round(0.65 * n_links))          # the outer third of the whip
-    occluded = _occlusions(speed, rng, fast_from=fast_from, frequency_hz=session.frequency_hz)
-    occluded[:, 4] = False                              # the static target is always seen
-    noisy[occluded] = np.nan
+    t, names, noisy, lab = _record(sim, target, session, rng)
     return SyntheticTrial(spec=spec, time=t, markers=tuple(names), positions_m=noisy,
                           true_positions_m=lab, target_xz=target, min_distance_m=d_min,
                           t_min_s=t_min, tip_speed_max_m_s=float(np.max(tip_speed)))
@@ -404,8 +516,57 @@ def make_session(session: SessionSpec, *, simulate: SimulateFn | None = None,
     return tuple(made[i] for i in range(len(session.trials)))
 
 
+def make_capture(spec: CaptureSpec, session: SessionSpec, *, rng: np.random.Generator,
+                 simulate: SimulateFn | None = None, whip: Any | None = None
+                 ) -> SyntheticCapture:
+    """Generate one capture of several strikes (one continuous simulation).
+
+    The target is the first strike's (the farthest-ahead point of the tip while it moves,
+    nudged 3-8 mm, as for a group anchor); no strike is tuned towards it. Markers, noise and
+    occlusions as in :func:`make_trial`.
+    """
+    if simulate is None:
+        simulate = _default_simulate()
+    if whip is None:
+        whip = session.whip_params()
+    paths = spec.paths()
+    n = int(round(spec.duration_s * 1000.0)) + 1
+    sim = simulate(whip, StrikeSequence(paths), np.arange(n) / 1000.0)
+    starts = [p.t0 for p in paths] + [float(sim.t[-1]) + 1.0]
+    tip = np.asarray(sim.tip)
+    first = (sim.t >= starts[0]) & (sim.t < starts[1])
+    i = int(np.argmax(np.where(first, tip[:, 0], -np.inf)))
+    ang = rng.uniform(0, 2 * np.pi)
+    target = tip[i] + rng.uniform(0.003, 0.008) * np.array([np.cos(ang), np.sin(ang)])
+    d_min, t_min = [], []
+    for k in range(len(paths)):
+        span = (sim.t >= starts[k]) & (sim.t < starts[k + 1])
+        d, tm = min_distance(sim.t[span], tip[span], target)
+        d_min.append(d)
+        t_min.append(tm)
+    t, names, noisy, lab = _record(sim, target, session, rng)
+    return SyntheticCapture(spec=spec, time=t, markers=tuple(names), positions_m=noisy,
+                            true_positions_m=lab, target_xz=target,
+                            min_distance_m=tuple(d_min), t_min_s=tuple(t_min))
+
+
+def make_captures(session: SessionSpec, *, simulate: SimulateFn | None = None,
+                  progress: Callable[[str], None] | None = None
+                  ) -> tuple[SyntheticCapture, ...]:
+    """Generate every capture of ``session``; capture ``k`` draws from its own seeded generator
+    (``(seed, k + 1)``), so adding one leaves the trials and the other captures unchanged."""
+    out = []
+    for k, spec in enumerate(session.captures):
+        if progress is not None:
+            progress(spec.name)
+        rng = np.random.default_rng((session.seed, k + 1))
+        out.append(make_capture(spec, session, rng=rng, simulate=simulate))
+    return tuple(out)
+
+
 def default_session_spec(**overrides: Any) -> SessionSpec:
-    """The bundled sample session: 6 trials, 3 targets, both strategies at every target."""
+    """The bundled sample session: 6 trials, 3 targets, both strategies at every target; and
+    one capture of three strikes (one striking only, two preparing and striking)."""
     def strike(name: str, group: str, x_i: float, z_i: float, x_f: float, z_f: float,
                t_f: float, **kw: Any) -> TrialSpec:
         return TrialSpec(name, "strike", dict(x_i=x_i, z_i=z_i, x_f=x_f, z_f=z_f, t_f=t_f),
@@ -428,12 +589,24 @@ def default_session_spec(**overrides: Any) -> SessionSpec:
                 hold_before_s=0.5),
         strike("trial06", "C", 0.010, 0.015, 0.200, 0.190, 1.00, missing="nan"),
     )
-    return replace(SessionSpec(trials=trials), **overrides)
+    # three strikes in one capture, each from where the last ended, 1.2 s of rest between
+    captures = (CaptureSpec("trial07", (
+        strike("trial07-1", "D", -0.010, 0.000, 0.170, 0.050, 1.00, hold_before_s=0.5),
+        prepare("trial07-2", "D", 0.170, 0.050, -0.130, 0.120, 0.90, 0.160, 0.030, 0.90, 30.0,
+                hold_before_s=1.2),
+        prepare("trial07-3", "D", 0.160, 0.030, -0.120, -0.060, 0.90, 0.150, 0.120, 0.95, 35.0,
+                hold_before_s=1.2, hold_after_s=0.9),
+    )),)
+    return replace(SessionSpec(trials=trials, captures=captures), **overrides)
 
 
-def write_session(out_dir: str | Path, trials: Sequence[SyntheticTrial], session: SessionSpec
-                  ) -> list[Path]:
-    """Write every trial as QTM TSV (and C3D where asked) plus ``truth.json``; return the paths."""
+def write_session(out_dir: str | Path, trials: Sequence[SyntheticTrial], session: SessionSpec,
+                  captures: Sequence[SyntheticCapture] = ()) -> list[Path]:
+    """Write every trial and capture as QTM TSV (and C3D where asked) plus ``truth.json``.
+
+    Returns the paths written. ``truth.json`` holds the trials under ``trials`` and, when there
+    are any, the captures of several strikes under ``captures`` (each with its ``strikes``).
+    """
     out_dir = Path(out_dir)
     written: list[Path] = []
     for k, tr in enumerate(trials):
@@ -444,6 +617,11 @@ def write_session(out_dir: str | Path, trials: Sequence[SyntheticTrial], session
         if tr.spec.c3d:
             written.append(write_c3d(out_dir / f"{tr.spec.name}.c3d", tr.markers,
                                      tr.positions_m, frequency_hz=session.frequency_hz))
+    for j, cp in enumerate(captures, start=len(trials)):
+        stamp = f"2026-03-12, 14:{5 + 2 * j:02d}:{(17 * j + 11) % 60:02d}.{(137 * j) % 1000:03d}"
+        written.append(write_qtm_tsv(out_dir / f"{cp.spec.name}.tsv", cp.markers, cp.positions_m,
+                                     frequency_hz=session.frequency_hz, missing=cp.spec.missing,
+                                     time_stamp=stamp, time_stamp_s=812.5 + 131.25 * j))
     whip = session.whip_params()
     truth = {
         "synthetic": True,
@@ -462,6 +640,8 @@ def write_session(out_dir: str | Path, trials: Sequence[SyntheticTrial], session
         "whip": _whip_dict(whip),
         "trials": [tr.truth_dict() for tr in trials],
     }
+    if captures:
+        truth["captures"] = [cp.truth_dict() for cp in captures]
     written.append(write_json(out_dir / "truth.json", truth))
     for p in written:  # readable by everyone, like any shipped data file
         p.chmod(0o644)
@@ -488,5 +668,6 @@ def generate_sample_session(out_dir: str | Path, *, session: SessionSpec | None 
     """Generate the bundled sample session into ``out_dir`` (see :func:`default_session_spec`)."""
     session = default_session_spec() if session is None else session
     trials = make_session(session, simulate=simulate, progress=progress)
-    return write_session(out_dir, trials, session)
+    captures = make_captures(session, simulate=simulate, progress=progress)
+    return write_session(out_dir, trials, session, captures)
 

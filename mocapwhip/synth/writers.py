@@ -114,7 +114,8 @@ def write_qtm_tsv(path: str | Path, names: Sequence[str], positions_m: ArrayLike
     text.reshape(n, m, 3)[bad] = fill
     frames = np.arange(first_frame, first_frame + n)
     times = (frames - first_frame) / float(frequency_hz)
-    rows = [f"{fr}\t{t:.5f}\t" + "\t".join(row) for fr, t, row in zip(frames, times, text)]
+    rows = [f"{fr}\t{t:.5f}\t" + "\t".join(row) for fr, t, row in
+            zip(frames, times, text, strict=True)]
     body = "\r\n".join(lines + rows) + "\r\n"
     with atomic_path(path) as tmp:
         tmp.write_bytes(body.encode("ascii"))
