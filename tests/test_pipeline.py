@@ -90,9 +90,10 @@ def quick():
 # -- pieces ------------------------------------------------------------------------------------
 def test_default_session_is_the_bundled_sample() -> None:
     d = P.default_session_dir()
-    assert (d / "truth.json").exists()
+    truth = json.loads((d / "truth.json").read_text())
     files, notes = P.find_session_files(d)
-    assert sorted(files) == sorted(TRUE)
+    assert sorted(files) == sorted([t["name"] for t in truth["trials"]]
+                                   + [c["name"] for c in truth.get("captures", [])])
     assert all(p.suffix == ".tsv" for p in files.values())   # TSV preferred over the C3D
     assert notes == ["trial01.c3d: same trial as trial01.tsv, which is used"]
 
