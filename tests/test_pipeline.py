@@ -26,11 +26,13 @@ REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "sample_data"
 TRUTH = json.loads((SAMPLE / "truth.json").read_text())
 TRUE = {t["name"]: t for t in TRUTH["trials"]}
+(CAPTURE,) = TRUTH["captures"]                       # trial07: three strikes in one capture
+STRIKES = {t["name"]: t for t in CAPTURE["strikes"]}
 
 
 def _copy(tmp: Path, names: list[str]) -> Path:
     src = tmp / "session"
-    src.mkdir()
+    src.mkdir(exist_ok=True)
     for n in names:
         shutil.copy(SAMPLE / f"{n}.tsv", src / f"{n}.tsv")
     return src
@@ -240,14 +242,21 @@ def _to_truth(plane: dict, x: float, z: float) -> np.ndarray:
 
 
 def _check_against_truth(t: P.TrialOutcome, truth: dict, plane: dict) -> None:
-    """One analysed trial against its truth.
+    """One analysed trial against its truth: the fit (:func:`_check_fit_against_truth`); the
+    simulated tip (identified whip, fitted drive) as close to the target as the true one,
+    within 1 cm; the model's tip error under 5 mm."""
+    _check_fit_against_truth(t, truth, plane)
+    assert t.min_distance_m is not None
+    assert abs(t.min_distance_m - truth["min_distance_m"]) < 0.01
+    assert t.tip_error_mean_m is not None and t.tip_error_mean_m < 0.005
+    assert t.passes_5cm is True
+    assert t.robot_status is not None
 
-    The strategy; the fitted path's parameters: positions within 5 mm, durations within 5 %,
-    overlap within 5 points (after mapping the detected plane's coordinates into the truth's
-    plane frame); the onset within 20 ms; the target within 1 mm; the simulated tip (identified
-    whip, fitted drive) as close to the target as the true one, within 1 cm; the model's tip
-    error under 5 mm.
-    """
+
+def _check_fit_against_truth(t: P.TrialOutcome, truth: dict, plane: dict) -> None:
+    """The strategy; the fitted path's parameters: positions within 5 mm, durations within
+    5 %, overlap within 5 points (after mapping the detected plane's coordinates into the
+    truth's plane frame); the onset within 20 ms; the target within 1 mm."""
     assert t.problems == ()
     assert t.strategy == truth["strategy"]
     assert sorted(t.params) == sorted(truth["params"])
@@ -261,27 +270,29 @@ def _check_against_truth(t: P.TrialOutcome, truth: dict, plane: dict) -> None:
         assert t.params[no] == pytest.approx(truth["params"][no], abs=5.0)
     assert t.t0_s == pytest.approx(truth["t0_s"], abs=0.02)
     np.testing.assert_allclose(_to_truth(plane, *t.target), truth["target_xz_m"], atol=1e-3)
-    assert t.min_distance_m is not None
-    assert abs(t.min_distance_m - truth["min_distance_m"]) < 0.01
-    assert t.tip_error_mean_m is not None and t.tip_error_mean_m < 0.005
-    assert t.passes_5cm is True
-    assert t.robot_status is not None
 
 
 @pytest.mark.slow
 def test_end_to_end_recovers_the_truth(tmp_path: Path) -> None:
     names = ["trial01", "trial02"]            # striking only, and preparing and striking
-    src = _copy(tmp_path, names)
+    src = _copy(tmp_path, names + [CAPTURE["name"]])   # and a capture of three strikes
     out = tmp_path / "results"
     s = P.analyze(src, out, log=None)
     assert {st.name: st.status for st in s.stages} == {
         "ingest": "done", "fit": "done", "identify": "done", "simulate": "done",
         "retarget": "done", "hitmap": "skipped", "report": "done"}
     assert [(st.computed, st.reused) for st in s.stages] == [
-        (2, 0), (2, 0), (1, 0), (2, 0), (2, 0), (0, 0), (2, 0)]
-    assert [t.name for t in s.trials] == names
-    for t in s.trials:
+        (3, 0), (5, 0), (1, 0), (5, 0), (5, 0), (0, 0), (2, 0)]
+    assert [t.name for t in s.trials] == names + list(STRIKES)
+    for t in s.trials[:2]:
         _check_against_truth(t, TRUE[t.name], _plane(out, t.name))
+    # each strike of the capture: its strategy and its fitted path as for a trial of its own
+    for t in s.trials[2:]:
+        _check_fit_against_truth(t, STRIKES[t.name], _plane(out, t.name))
+        assert t.source == str(src / "trial07.tsv")
+        assert t.tip_error_mean_m is not None and t.tip_error_mean_m < 0.005
+    assert STRIKES["trial07-1"]["min_distance_m"] < 0.01
+    assert abs(s.trials[2].min_distance_m - STRIKES["trial07-1"]["min_distance_m"]) < 0.01
     assert s.whip["source"] == "identified"
     assert s.whip["stiffness"] == pytest.approx(TRUTH["whip"]["stiffness"], rel=0.10)
     assert s.whip["damping"] == pytest.approx(TRUTH["whip"]["damping"], rel=0.10)
@@ -298,7 +309,10 @@ def test_end_to_end_recovers_the_truth(tmp_path: Path) -> None:
         d = np.linalg.norm(tip - np.array(s.trials[names.index(n)].target), axis=1).min()
         assert d == pytest.approx(s.trials[names.index(n)].min_distance_m, abs=1e-3)
     saved = json.loads((out / "session.json").read_text())
-    assert [t["strategy"] for t in saved["trials"]] == [TRUE[n]["strategy"] for n in names]
+    assert [t["strategy"] for t in saved["trials"]] == \
+        [TRUE[n]["strategy"] for n in names] + [t["strategy"] for t in STRIKES.values()]
+    assert [c["name"] for c in saved["captures"]] == names + ["trial07"]
+    assert saved["captures"][2]["trials"] == list(STRIKES)
     assert s.report_html == out / "report.html"
     html = s.report_html.read_text(encoding="utf-8")
     assert all(n in html for n in names)
@@ -455,3 +469,40 @@ def test_a_whip_json_beside_session_toml_is_the_fallback_whip(tmp_path: Path, qu
     assert s.whip == {"source": str(src / "lab_whip.json"), "stiffness": 0.04,
                       "damping": 0.006}
     assert s.stage("simulate").status == "done"
+
+
+# -- several strikes per capture -----------------------------------------------------------------
+def test_a_capture_of_three_strikes_becomes_three_trials(tmp_path: Path, quick) -> None:
+    src = _copy(tmp_path, ["trial03", CAPTURE["name"]])
+    out = tmp_path / "out"
+    s = P.analyze(src, out, log=None, stages=quick)
+    assert [t.name for t in s.trials] == ["trial03", *STRIKES]
+    assert [t.strategy for t in s.trials] == [TRUE["trial03"]["strategy"]] + \
+        [t["strategy"] for t in STRIKES.values()]
+    assert all(t.problems == () and t.source == str(src / "trial07.tsv") for t in s.trials[1:])
+    assert s.stage("ingest").message == "2 of 2 trials (4 after splitting the captures into " \
+                                        "strikes)"
+    one, capture = s.captures
+    assert (one.name, one.trials, len(one.windows_s)) == ("trial03", ("trial03",), 1)
+    assert capture.name == "trial07" and capture.trials == tuple(STRIKES)
+    for (a, b), truth in zip(capture.windows_s, STRIKES.values(), strict=True):
+        # each window holds its whole movement, and a little of the rest around it
+        assert a < truth["t0_s"] < truth["t_end_s"] < b
+        assert truth["t0_s"] - a < 0.5 and b - truth["t_end_s"] < 0.5
+    for name, (a, b) in zip(STRIKES, capture.windows_s, strict=True):
+        meta = json.loads((out / "ingest" / f"{name}.json").read_text())
+        assert meta["window"]["parent"] == "trial07"
+        assert (meta["window"]["start_s"], meta["window"]["end_s"]) == (a, b)
+    saved = json.loads((out / "session.json").read_text())
+    assert saved["split"] == "auto"
+    assert saved["captures"][1] == {"name": "trial07", "source": str(src / "trial07.tsv"),
+                                    "windows_s": [list(w) for w in capture.windows_s],
+                                    "trials": list(STRIKES)}
+    # one movement per file: the capture is one trial again, the strikes' results are gone
+    whole = P.analyze(src, out, log=None, stages=quick, split="none", resume=True)
+    assert [t.name for t in whole.trials] == ["trial03", "trial07"]
+    assert whole.captures == () and "captures" not in json.loads(
+        (out / "session.json").read_text())
+    assert whole.stage("ingest").computed == 2
+    assert sorted(p.name for p in (out / "fits").iterdir()) == ["trial03.json", "trial07.json"]
+    assert not (out / "ingest" / "trial07-1.parquet").exists()

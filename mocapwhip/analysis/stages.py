@@ -35,6 +35,7 @@ from ..errors import InputError, RobotLimitError
 from ..fitting.minjerk_fit import fit_handle, read_fit, write_fit
 from ..fitting.whip_id import identify_whip
 from ..ingest.pipeline import MissingMarkerWarning, ingest_file
+from ..ingest.strikes import StrikeWindow, find_strikes
 from ..ingest.trial import Trial, read_trial, write_trial
 from ..planning.hitmap import run_hitmap
 from ..reports.report import build_report
@@ -45,9 +46,9 @@ from ..whip.params import WhipParams, load_whip, save_whip
 from ..whip.simulate import simulate
 from .context import SessionContext
 from .ledger import fingerprint
-from .results import HIT_THRESHOLD_M, StageOutcome, closest_approach, scalar_or_list
+from .results import HIT_THRESHOLD_M, CaptureOutcome, StageOutcome, closest_approach, scalar_or_list
 
-__all__ = ["Stage", "STAGE_TABLE", "STAGES", "replace_stage", "run_ingest", "run_fit",
+__all__ = ["Stage", "STAGE_TABLE", "STAGES", "replace_stage", "strikes_of", "run_ingest", "run_fit",
            "run_identify", "run_simulate", "run_retarget", "run_hitmap_stage", "run_report",
            "SIM_TAIL_S", "SIM_RATE_HZ", "COARSE_HITMAP_STEP_M"]
 
@@ -111,39 +112,95 @@ def _handle_hint(trial: Trial) -> str:
 
 
 # -- 1. ingest ---------------------------------------------------------------------------------
+def strikes_of(trial: Trial, *, split: str) -> tuple[tuple[StrikeWindow, ...], tuple[Trial, ...]]:
+    """A captured trial as the trials ``analyze`` works on, and the strike windows found.
+
+    With ``split="auto"`` the capture is split at the handle's rests
+    (:func:`~mocapwhip.ingest.strikes.find_strikes`); two or more strikes become the trials
+    ``<capture>-<k>`` (k from 1), each cut to its window. One strike, none, no handle marker or
+    ``split="none"`` keep the capture whole, under its own name.
+    """
+    if split != "auto":
+        return (), (trial,)
+    try:
+        j = trial.marker_index("handle")
+    except InputError:
+        return (), (trial,)            # the fit says how to name the handle
+    windows = find_strikes(trial.time, trial.raw[:, j])
+    if len(windows) < 2:
+        return windows, (trial,)
+    return windows, tuple(trial.window(w.start_s, w.end_s, name=f"{trial.name}-{k}")
+                          for k, w in enumerate(windows, start=1))
+
+
+def _remove_stale(ctx: SessionContext, old: Sequence[str], new: Sequence[str]) -> None:
+    """Remove the results of trial names a capture no longer gives (e.g. after --split)."""
+    for name in set(old) - set(new):
+        for rel in (f"ingest/{name}.parquet", f"ingest/{name}.json", f"fits/{name}.json",
+                    f"sims/{name}.csv", f"robot/{name}.csv", f"robot/{name}.json"):
+            (ctx.out / rel).unlink(missing_ok=True)
+
+
+def _ingest_capture(ctx: SessionContext, name: str, opts: Mapping[str, Any],
+                    kwargs: Mapping[str, Any]) -> bool:
+    """Ingest one export (and split it into strikes); record its trials and windows."""
+    src = ctx.files[name]
+    previous = ctx.ledger.previous.get(f"ingest/{name}")
+    old_info = previous.get("info") if isinstance(previous, Mapping) else None
+    old_names = list(old_info.get("trials") or [name]) if isinstance(old_info, Mapping) \
+        else [name]
+
+    def compute() -> tuple[Sequence[Path], Mapping[str, Any]]:
+        with warnings.catch_warnings():
+            # markers missing in every frame are listed in the trial's metadata already
+            warnings.simplefilter("ignore", MissingMarkerWarning)
+            trial = ingest_file(src, **kwargs)
+        windows, pieces = strikes_of(trial, split=ctx.options.split)
+        outputs: list[Path] = []
+        for piece in pieces:
+            pq, js = write_trial(piece, ctx.out / "ingest")
+            outputs += [pq, js]
+        names = [p.name for p in pieces]
+        _remove_stale(ctx, old_names, names)
+        return outputs, {"windows_s": [[w.start_s, w.end_s] for w in windows],
+                         "trials": names}
+
+    info, computed = ctx.unit(f"ingest/{name}", fingerprint([src], opts), compute)
+    names = list(info.get("trials") or [name])
+    if ctx.options.split == "auto":
+        ctx.captures[name] = CaptureOutcome(
+            name, str(src), tuple((float(a), float(b)) for a, b in info.get("windows_s", [])),
+            tuple(names))
+    if names != [name]:
+        problems = ctx.rows.pop(name)["problems"]
+        for nm in names:
+            ctx.rows[nm] = {"name": nm, "source": str(src), "problems": list(problems)}
+    for nm in names:
+        ctx.ingested[nm] = ctx.out / "ingest" / f"{nm}.parquet"
+    return computed
+
+
 def run_ingest(ctx: SessionContext) -> StageOutcome:
-    """Smooth every export into ``DIR/ingest/<trial>.parquet|json`` and read the trials back."""
+    """Smooth every export into ``DIR/ingest/<trial>.parquet|json`` (a capture of several
+    strikes into one trial per strike, with ``split="auto"``) and read the trials back."""
     ctx.announce(f"ingest: {len(ctx.files)} trial file(s) from {ctx.src_dir}")
     desc = ctx.description
-    opts: dict[str, Any] = {"max_gap_s": ctx.options.max_gap_s}
+    opts: dict[str, Any] = {"max_gap_s": ctx.options.max_gap_s, "split": ctx.options.split}
     if desc.roles is not None:
         opts["roles"] = desc.options()["roles"]
     kwargs: dict[str, Any] = {"roles": desc.roles}
     if ctx.options.max_gap_s is not None:
         kwargs["max_gap_s"] = ctx.options.max_gap_s
-
-    def step(name: str) -> bool:
-        src = ctx.files[name]
-        pq = ctx.out / "ingest" / f"{name}.parquet"
-
-        def compute() -> tuple[Sequence[Path], Mapping[str, Any]]:
-            with warnings.catch_warnings():
-                # markers missing in every frame are listed in the trial's metadata already
-                warnings.simplefilter("ignore", MissingMarkerWarning)
-                trial = ingest_file(src, **kwargs)
-            written, _ = write_trial(trial, ctx.out / "ingest")
-            return [written, written.with_suffix(".json")], {}
-
-        _, computed = ctx.unit(f"ingest/{name}", fingerprint([src], opts), compute)
-        ctx.ingested[name] = pq
-        return computed
-
-    n_new, n_old = ctx.each_trial("ingest", ctx.files, step, failed="ingest")
+    n_new, n_old = ctx.each_trial(
+        "ingest", ctx.files, lambda name: _ingest_capture(ctx, name, opts, kwargs),
+        failed="ingest")
     if not ctx.ingested:
         status, msg = "failed", "no trial could be ingested"
     else:
         status = "reused" if n_new == 0 else "done"
-        msg = f"{len(ctx.ingested)} of {len(ctx.files)} trials"
+        msg = f"{n_new + n_old} of {len(ctx.files)} trials"
+        if len(ctx.ingested) > n_new + n_old:
+            msg += f" ({len(ctx.ingested)} after splitting the captures into strikes)"
     for name, pq in ctx.ingested.items():
         try:
             ctx.trials[name] = read_trial(pq)

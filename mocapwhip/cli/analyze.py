@@ -86,6 +86,11 @@ def render(summary: Any) -> str:
                      f"{t.robot_status or 'n/a'}")
         for p in t.problems:
             lines.append(f"    problem: {p}")
+    for c in summary.captures:
+        if len(c.trials) > 1:
+            windows = ", ".join(f"{a:.2f}-{b:.2f}" for a, b in c.windows_s)
+            lines.append(f"capture {c.name}: {len(c.trials)} strikes ({windows} s): "
+                         f"{', '.join(c.trials)}")
     for s in summary.stages:
         if s.status == "failed":
             lines.append(f"stage {s.name}: {s.status}: {s.message}")

@@ -153,3 +153,20 @@ def test_a_missing_roles_file_is_one_line_exit_2(tmp_path: Path, capsys) -> None
                  str(missing)]) == 2
     assert capsys.readouterr().err.strip().splitlines() == \
         [f"error: {missing}: roles file not found"]
+
+
+def test_a_capture_is_split_into_strikes_unless_split_none(tmp_path: Path, quick,
+                                                          capsys) -> None:
+    src = _session(tmp_path, ["trial07"])
+    assert main(["analyze", str(src), "--out", str(tmp_path / "a")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = [ln.split()[:2] for ln in lines if ln.startswith("trial07")]
+    assert rows == [["trial07-1", "strike"], ["trial07-2", "prepare_strike"],
+                    ["trial07-3", "prepare_strike"]]
+    (cap,) = [ln for ln in lines if ln.startswith("capture ")]
+    assert cap.startswith("capture trial07: 3 strikes (0.")
+    assert cap.endswith(" s): trial07-1, trial07-2, trial07-3")
+    assert main(["analyze", str(src), "--out", str(tmp_path / "b"), "--split", "none"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[0] for ln in lines if ln.startswith("trial07")] == ["trial07"]
+    assert not any(ln.startswith("capture ") for ln in lines)
