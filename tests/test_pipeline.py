@@ -245,6 +245,7 @@ def _check_against_truth(t: P.TrialOutcome, truth: dict, plane: dict) -> None:
     """One analysed trial against its truth: the fit (:func:`_check_fit_against_truth`); the
     simulated tip (identified whip, fitted drive) as close to the target as the true one,
     within 1 cm; the model's tip error under 5 mm."""
+    assert t.problems == ()
     _check_fit_against_truth(t, truth, plane)
     assert t.min_distance_m is not None
     assert abs(t.min_distance_m - truth["min_distance_m"]) < 0.01
@@ -257,7 +258,6 @@ def _check_fit_against_truth(t: P.TrialOutcome, truth: dict, plane: dict) -> Non
     """The strategy; the fitted path's parameters: positions within 5 mm, durations within
     5 %, overlap within 5 points (after mapping the detected plane's coordinates into the
     truth's plane frame); the onset within 20 ms; the target within 1 mm."""
-    assert t.problems == ()
     assert t.strategy == truth["strategy"]
     assert sorted(t.params) == sorted(truth["params"])
     for nx in [k for k in t.params if k.startswith("x")]:
@@ -290,7 +290,15 @@ def test_end_to_end_recovers_the_truth(tmp_path: Path) -> None:
     for t in s.trials[2:]:
         _check_fit_against_truth(t, STRIKES[t.name], _plane(out, t.name))
         assert t.source == str(src / "trial07.tsv")
-        assert t.tip_error_mean_m is not None and t.tip_error_mean_m < 0.005
+        assert t.robot_status is not None
+    # the third strike's window opens with the outer links occluded: the identification
+    # leaves it out (and says so), and uses the four other trials
+    assert [t.problems for t in s.trials] == [()] * 4 + [(
+        "identify: left out: trial 'trial07-3': the link markers are not available at the "
+        "first frame, so the initial state cannot be taken from the data",)]
+    assert s.stage("identify").message.endswith(" (4 of 5 trials; left out: trial07-3)")
+    assert [t.passes_5cm for t in s.trials] == [True] * 4 + [None]
+    assert all(t.tip_error_mean_m < 0.005 for t in s.trials[:4])
     assert STRIKES["trial07-1"]["min_distance_m"] < 0.01
     assert abs(s.trials[2].min_distance_m - STRIKES["trial07-1"]["min_distance_m"]) < 0.01
     assert s.whip["source"] == "identified"
@@ -506,3 +514,18 @@ def test_a_capture_of_three_strikes_becomes_three_trials(tmp_path: Path, quick) 
     assert whole.stage("ingest").computed == 2
     assert sorted(p.name for p in (out / "fits").iterdir()) == ["trial03.json", "trial07.json"]
     assert not (out / "ingest" / "trial07-1.parquet").exists()
+
+
+def test_without_identifiable_trials_the_identification_fails_and_says_why(tmp_path: Path,
+                                                                          quick) -> None:
+    src, new = _renamed_session(tmp_path, "trial02")
+    (src / "session.toml").write_text(f'[roles]\nhandle = "{new["handle"]}"\n'
+                                      f'target = "{new["target"]}"\n')
+    s = P.analyze(src, tmp_path / "out", log=None, stages=quick)
+    assert _fake_identify.calls == 0
+    assert s.stage("identify").status == "failed"
+    assert s.stage("identify").message == (
+        "no trial has the markers the identification needs (trial 'trial02' has no whip link "
+        "markers (roles link_1..link_N), so there is no tip marker to compare the model with); "
+        "the whip model's defaults are used")
+    assert s.trials[0].strategy == TRUE["trial02"]["strategy"]      # fitted all the same

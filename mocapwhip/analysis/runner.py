@@ -20,7 +20,9 @@ The runner owns the bookkeeping: it numbers and times the stages, writes ``sessi
 after each (a checkpoint that ``resume`` continues from), and records a stage that raises a
 :class:`~mocapwhip.errors.MocapwhipError` as ``failed`` while the later stages still run (on
 what there is: without an identified whip the session's or the model's default whip is
-used). Within a stage, a trial's failure is that trial's problem and the other trials go on.
+used). Within a stage, a trial's failure is that trial's problem and the other trials go on;
+the identification leaves out a trial it cannot use (no tip marker, the whip's markers missing
+at its first frame, ...) with that problem and pools the others.
 
 Resuming (:mod:`.ledger`): every unit of work is recorded with the SHA-256 of its inputs
 (input files and options) and of its outputs. With ``resume=True`` a unit is skipped when its

@@ -33,6 +33,7 @@ import numpy as np
 from .._io import read_json
 from ..errors import InputError, RobotLimitError
 from ..fitting.minjerk_fit import fit_handle, read_fit, write_fit
+from ..fitting.whip_data import WhipTrialData, prepare_trial
 from ..fitting.whip_id import identify_whip
 from ..ingest.pipeline import MissingMarkerWarning, ingest_file
 from ..ingest.strikes import StrikeWindow, find_strikes
@@ -268,6 +269,8 @@ def run_identify(ctx: SessionContext, *,
                  identify: Callable[..., Any] = identify_whip) -> StageOutcome:
     """Identify k and b pooled over the trials; ``DIR/whip.json`` with the 5 cm check.
 
+    A trial without what the identification needs (a handle, a tip recorded often enough, the
+    whip's markers at its first frame) is left out with its problem, and the others are used.
     ``identify(trials, params=...)`` returns an object with ``params`` (the whip) and
     ``to_dict()`` (the identification block); the default is
     :func:`~mocapwhip.fitting.whip_id.identify_whip`.
@@ -282,16 +285,20 @@ def run_identify(ctx: SessionContext, *,
     opts = {"whip": desc.options()["whip"]} if desc.whip is not None else {}
 
     def compute() -> tuple[Sequence[Path], Mapping[str, Any]]:
+        usable, left_out = _identifiable(ctx, names)
+        if not usable:
+            raise InputError("no trial has the markers the identification needs "
+                             f"({'; '.join(left_out.values())})")
         kwargs = {} if desc.whip is None else {"params": desc.whip}
-        ident = identify([ctx.trials[n] for n in names], **kwargs)
+        ident = identify(usable, **kwargs)
         save_whip(wj, ident.params, identification=ident.to_dict())
-        return [wj], {}
+        return [wj], {"left_out": left_out}
 
     fallback = "the whip model's defaults are used" if desc.whip is None else \
         f"the whip of {desc.whip_source} is used"
     try:
-        _, computed = ctx.unit("identify", fingerprint([ctx.ingested[n] for n in names], opts),
-                               compute)
+        info, computed = ctx.unit("identify",
+                                  fingerprint([ctx.ingested[n] for n in names], opts), compute)
         content = read_json(wj)
     except InputError as exc:
         msg = f"{exc}; {fallback}"
@@ -306,13 +313,32 @@ def run_identify(ctx: SessionContext, *,
             ctx.rows[nm]["tip_error_mean_m"] = _finite(entry.get("tip_error_mean_m"))
             pf = entry.get("passes_5cm")
             ctx.rows[nm]["passes_5cm"] = None if pf is None else bool(pf)
+    left_out = dict(info.get("left_out", {}))
+    for nm, problem in left_out.items():
+        ctx.rows[nm]["problems"].append(f"identify: left out: {problem}")
     w = ctx.whip_info
     msg = (f"k = {_fmt_value(w.get('stiffness'))} N m/rad, "
            f"b = {_fmt_value(w.get('damping'))} N m s/rad, mean tip error "
            f"{_fmt_value(w.get('tip_error_mean_m'), 1000.0)} mm")
+    if left_out:
+        msg += f" ({len(names) - len(left_out)} of {len(names)} trials; left out: " \
+               f"{', '.join(left_out)})"
     ctx.say(f"  {msg}")
     return StageOutcome("identify", "done" if computed else "reused", msg, 0.0,
                         int(computed), int(not computed))
+
+
+def _identifiable(ctx: SessionContext, names: Sequence[str]
+                  ) -> tuple[list[WhipTrialData], dict[str, str]]:
+    """The trials the identification can use, prepared; the others with their problem."""
+    usable: list[WhipTrialData] = []
+    left_out: dict[str, str] = {}
+    for name in names:
+        try:
+            usable.append(prepare_trial(ctx.trials[name]))
+        except InputError as exc:
+            left_out[name] = str(exc)
+    return usable, left_out
 
 
 def whip_params(ctx: SessionContext) -> WhipParams:
