@@ -39,6 +39,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._io import write_json
 from ..minjerk import MinJerkPath, PathDerivatives, path_from_params
+from ..whip.params import WhipParams
+from ..whip.simulate import simulate as whip_simulate
 from .arm import ArmGeometry, arm_points
 from .writers import write_c3d, write_qtm_tsv
 
@@ -214,12 +216,8 @@ class SessionSpec:
     tune_evaluations: int = 40
     captures: tuple[CaptureSpec, ...] = ()
 
-    def whip_params(self) -> Any:
+    def whip_params(self) -> WhipParams:
         """The session's :class:`~mocapwhip.whip.WhipParams` (20-link defaults, k and b)."""
-        try:
-            from ..whip import WhipParams
-        except ImportError:  # the subpackage's public names are not curated yet
-            from ..whip.params import WhipParams
         return WhipParams(stiffness=self.stiffness, damping=self.damping)
 
 
@@ -343,14 +341,6 @@ def min_distance(t: ArrayLike, tip_xz: ArrayLike, target_xz: ArrayLike) -> tuple
 SimulateFn = Callable[..., Any]
 
 
-def _default_simulate() -> SimulateFn:
-    try:
-        from ..whip import simulate
-    except ImportError:  # the subpackage's public names are not curated yet
-        from ..whip.simulate import simulate
-    return simulate
-
-
 def _simulate(spec: TrialSpec, whip: Any, simulate: SimulateFn, dense_hz: float = 1000.0
               ) -> Any:
     n = int(round(spec.duration_s * dense_hz)) + 1
@@ -472,7 +462,7 @@ def make_trial(spec: TrialSpec, session: SessionSpec, *, target_xz: ArrayLike | 
         The whip given to ``simulate`` (``session.whip_params()`` by default).
     """
     if simulate is None:
-        simulate = _default_simulate()
+        simulate = whip_simulate
     if whip is None:
         whip = session.whip_params()
     if target_xz is not None and session.tune_targets:
@@ -526,7 +516,7 @@ def make_capture(spec: CaptureSpec, session: SessionSpec, *, rng: np.random.Gene
     occlusions as in :func:`make_trial`.
     """
     if simulate is None:
-        simulate = _default_simulate()
+        simulate = whip_simulate
     if whip is None:
         whip = session.whip_params()
     paths = spec.paths()
@@ -648,18 +638,9 @@ def write_session(out_dir: str | Path, trials: Sequence[SyntheticTrial], session
     return written
 
 
-def _whip_dict(whip: Any) -> dict[str, Any]:
-    """The WHIP.json keys of ``whip``; uniform per-link values are written as scalars."""
-    if hasattr(whip, "to_dict"):
-        return dict(whip.to_dict())
-    out: dict[str, Any] = {"n_links": int(whip.n_links)}
-    for k in ("link_length", "link_mass", "stiffness", "damping", "gravity"):
-        v = getattr(whip, k, None)
-        if v is None:
-            continue
-        arr = np.asarray(v, dtype=float).ravel()
-        out[k] = float(arr[0]) if arr.size and np.allclose(arr, arr[0]) else arr.tolist()
-    return out
+def _whip_dict(whip: WhipParams) -> dict[str, Any]:
+    """The WHIP.json keys of ``whip``."""
+    return dict(whip.to_dict())
 
 
 def generate_sample_session(out_dir: str | Path, *, session: SessionSpec | None = None,
