@@ -335,7 +335,11 @@ def _identifiable(ctx: SessionContext, names: Sequence[str]
     left_out: dict[str, str] = {}
     for name in names:
         try:
-            usable.append(prepare_trial(ctx.trials[name]))
+            with warnings.catch_warnings():
+                # a marker without samples in the still window: prepare_trial's own check
+                # reports it (as the missing initial state)
+                warnings.filterwarnings("ignore", "Mean of empty slice", RuntimeWarning)
+                usable.append(prepare_trial(ctx.trials[name]))
         except InputError as exc:
             left_out[name] = str(exc)
     return usable, left_out

@@ -35,7 +35,8 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--max-gap", type=float, default=None, metavar="SECONDS",
                         help="longest marker gap the smoother fills (default: ingest's)")
     parser.add_argument("--trial", action="append", default=[], metavar="NAME",
-                        help="analyse only this trial (repeatable)")
+                        help="analyse only this trial: an export's name without its ending, "
+                             "with all its strikes (repeatable)")
     parser.add_argument("--roles", type=Path, default=None, metavar="ROLES.toml",
                         help="marker roles (handle, target, links, ...; the schema of "
                              "`mocapwhip ingest --roles`); replaces the [roles] of the "
