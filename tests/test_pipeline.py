@@ -487,7 +487,10 @@ def test_a_capture_of_three_strikes_becomes_three_trials(tmp_path: Path, quick) 
     assert [t.name for t in s.trials] == ["trial03", *STRIKES]
     assert [t.strategy for t in s.trials] == [TRUE["trial03"]["strategy"]] + \
         [t["strategy"] for t in STRIKES.values()]
-    assert all(t.problems == () and t.source == str(src / "trial07.tsv") for t in s.trials[1:])
+    assert [t.source for t in s.trials[1:]] == [str(src / "trial07.tsv")] * 3
+    # the third strike opens with the outer links occluded: left out of the identification
+    assert [t.problems for t in s.trials[:3]] == [()] * 3
+    assert [p.split(":")[:2] for p in s.trials[3].problems] == [["identify", " left out"]]
     assert s.stage("ingest").message == "2 of 2 trials (4 after splitting the captures into " \
                                         "strikes)"
     one, capture = s.captures
