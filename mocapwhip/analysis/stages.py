@@ -47,7 +47,8 @@ from ..whip.params import WhipParams, load_whip, save_whip
 from ..whip.simulate import simulate
 from .context import SessionContext
 from .ledger import fingerprint
-from .results import HIT_THRESHOLD_M, CaptureOutcome, StageOutcome, closest_approach, scalar_or_list
+from .results import (HIT_THRESHOLD_M, CaptureOutcome, StageOutcome, StageStatus, closest_approach,
+                      scalar_or_list)
 
 __all__ = ["Stage", "STAGE_TABLE", "STAGES", "replace_stage", "strikes_of", "run_ingest", "run_fit",
            "run_identify", "run_simulate", "run_retarget", "run_hitmap_stage", "run_report",
@@ -195,6 +196,7 @@ def run_ingest(ctx: SessionContext) -> StageOutcome:
     n_new, n_old = ctx.each_trial(
         "ingest", ctx.files, lambda name: _ingest_capture(ctx, name, opts, kwargs),
         failed="ingest")
+    status: StageStatus
     if not ctx.ingested:
         status, msg = "failed", "no trial could be ingested"
     else:
@@ -210,7 +212,7 @@ def run_ingest(ctx: SessionContext) -> StageOutcome:
             continue
         target = target_of(ctx.trials[name])
         ctx.rows[name]["target"] = target if target is not None else desc.target
-    return StageOutcome("ingest", status, msg, 0.0, n_new, n_old)  # type: ignore[arg-type]
+    return StageOutcome("ingest", status, msg, 0.0, n_new, n_old)
 
 
 # -- 2. fit ------------------------------------------------------------------------------------
@@ -244,11 +246,12 @@ def run_fit(ctx: SessionContext) -> StageOutcome:
         return computed
 
     n_new, n_old = ctx.each_trial("fit", list(ctx.trials), step, failed="fit")
+    status: StageStatus
     if not ctx.fits and ctx.trials:
         status = "failed"
     else:
         status = "reused" if n_new == 0 and ctx.fits else "done"
-    return StageOutcome("fit", status, f"{len(ctx.fits)} of {len(ctx.trials)} trials",  # type: ignore[arg-type]
+    return StageOutcome("fit", status, f"{len(ctx.fits)} of {len(ctx.trials)} trials",
                         0.0, n_new, n_old)
 
 
@@ -537,12 +540,13 @@ def run_report(ctx: SessionContext, *,
         messages.append(f"recording failed: {exc}")
     for m in messages:
         ctx.say(f"  {m}")
+    status: StageStatus
     if ctx.html is None and ctx.recording is None:
         status = "failed"
     else:
         status = "reused" if n_new == 0 else "done"
     written = ", ".join(str(p) for p in (ctx.html, ctx.pdf, ctx.recording) if p)
-    return StageOutcome("report", status, "; ".join(messages) or written,  # type: ignore[arg-type]
+    return StageOutcome("report", status, "; ".join(messages) or written,
                         0.0, n_new, n_old)
 
 
