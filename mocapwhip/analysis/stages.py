@@ -413,6 +413,7 @@ def run_retarget(ctx: SessionContext) -> StageOutcome:
     if desc.tool_offset_m is not None:
         robot_opts["tool_offset"] = desc.tool_offset_m
     whip = whip_params(ctx) if ctx.whip_json is not None or desc.whip is not None else None
+    source = str(ctx.whip_json) if ctx.whip_json is not None and whip is not None else None
 
     def step(name: str) -> bool:
         rc = ctx.out / "robot" / f"{name}.csv"
@@ -427,7 +428,7 @@ def run_retarget(ctx: SessionContext) -> StageOutcome:
                 rel = (target[0] - float(start[0]), target[1] - float(start[1]))
             try:
                 res = retarget_file(ctx.fits[name], rc, target=rel, slow_down_to_limits=True,
-                                    whip=whip, **robot_opts)
+                                    whip=whip, whip_source=source, **robot_opts)
             except RobotLimitError as exc:
                 return [], {"status": f"refused: {exc.limit}"
                                       + (f" (joint {exc.joint})" if exc.joint else "")}
