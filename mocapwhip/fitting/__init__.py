@@ -1,27 +1,16 @@
-"""Fitting models to recorded trials.
+"""Minimum-jerk fitting of the recorded handle path.
 
 - :mod:`.minjerk_fit`: the handle path as one minimum-jerk segment (striking only) or two
-  overlapped ones (preparing and striking), with the choice between them.
-- :mod:`.whip_id`: the whip's joint stiffness and damping identified against recorded tips.
+  overlapped ones (preparing and striking), with the choice between them, and the FIT.json
+  format (:func:`write_fit`, :func:`read_fit`).
 
-Importing this package is cheap; the whip identification (CasADi) loads on first use.
+The whip's stiffness and damping are identified in :mod:`mocapwhip.identification`.
 """
 
-from __future__ import annotations
+from .minjerk_fit import (
+    HandleFit, ModelFit, Movement, fit_from_dict, fit_handle, fit_path, fit_to_dict, read_fit,
+    write_fit,
+)
 
-from typing import Any
-
-from .minjerk_fit import HandleFit, ModelFit, fit_handle, fit_path, read_fit, write_fit
-
-__all__ = ["HandleFit", "ModelFit", "fit_handle", "fit_path", "read_fit", "write_fit",
-           "Identification", "identify_whip", "assess_whip"]
-
-_LAZY = {"Identification", "identify_whip", "assess_whip"}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        from . import whip_id
-
-        return getattr(whip_id, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__all__ = ["HandleFit", "ModelFit", "Movement", "fit_handle", "fit_path", "read_fit", "write_fit",
+           "fit_from_dict", "fit_to_dict"]

@@ -68,7 +68,7 @@ from scipy.signal import find_peaks, savgol_coeffs
 from .._io import write_json
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES, MinJerkPath, Strategy, path_from_params
-from ._blas import single_threaded_blas
+from .._blas import single_threaded_blas
 
 __all__ = [
     "ModelFit",

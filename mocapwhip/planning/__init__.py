@@ -2,8 +2,9 @@
 
 Public names
 ------------
-:class:`CostSettings`, :func:`strike_cost`, :func:`closest_approach`
-    Equations 3-5 with the 1 cm dead zone (:mod:`mocapwhip.planning.cost`).
+:class:`CostSettings`, :func:`strike_cost`
+    Equations 3-5 with the 1 cm dead zone (:mod:`mocapwhip.planning.cost`; the closest approach
+    and the hit radius are :mod:`mocapwhip.criteria`).
 :func:`pattern_search`
     MATLAB-style GPS pattern search (:mod:`mocapwhip.planning.patternsearch`).
 :class:`Bounds`, :class:`StrikeProblem`, :func:`embed_strike`
@@ -15,7 +16,7 @@ Public names
     (:mod:`mocapwhip.planning.hitmap`, :mod:`mocapwhip.planning.sweep`).
 """
 
-from .cost import CostSettings, StrikeCost, closest_approach, strike_cost
+from .cost import CostSettings, StrikeCost, strike_cost
 from .hitmap import PRESETS, HitmapOutcome, grid_targets, plot_hitmap, run_hitmap, summarize
 from .optimize import (
     DefaultMethodSettings, StrikeResult, optimize_both, optimize_target, read_result, write_result,
@@ -24,7 +25,7 @@ from .patternsearch import PatternSearchResult, pattern_search
 from .problem import Bounds, EngineSimulator, StrikeProblem, embed_strike
 
 __all__ = [
-    "CostSettings", "StrikeCost", "closest_approach", "strike_cost",
+    "CostSettings", "StrikeCost", "strike_cost",
     "PRESETS", "HitmapOutcome", "grid_targets", "plot_hitmap", "run_hitmap", "summarize",
     "DefaultMethodSettings", "StrikeResult", "optimize_both", "optimize_target", "read_result",
     "write_result", "PatternSearchResult", "pattern_search",

@@ -9,7 +9,7 @@ For a simulated strike sampled at times ``t_i``::
 
 Conventions (they fix the numbers, so they are stated here and in ``docs/planning.md``):
 
-* **Minimum over the continuous tip path.** The minimum of ``e`` is taken over the piecewise-cubic
+* **Minimum over the continuous tip path** (:func:`mocapwhip.criteria.closest_approach`). The minimum of ``e`` is taken over the piecewise-cubic
   Hermite interpolant of the tip through its samples and velocities (exact tip velocities when the
   simulation supplies them, otherwise the derivative of a C2 cubic spline through the samples,
   which makes the interpolant that spline). A branch-and-bound over the output intervals uses a
@@ -39,20 +39,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..criteria import HIT_RADIUS_M, closest_approach
 from ..errors import InputError
 
 __all__ = [
     "DEFAULT_ALPHA",
     "CostSettings",
-    "ClosestApproach",
     "StrikeCost",
-    "closest_approach",
-    "closest_approaches",
     "effort_sum",
     "error_term",
     "strike_cost",
     "output_times",
-    "spline_velocity",
 ]
 
 #: Default weight of the error term (N^2 / m^2); see the module docstring for why.
@@ -76,7 +73,7 @@ class CostSettings:
     """
 
     alpha: float = DEFAULT_ALPHA
-    hit_radius_m: float = 0.01
+    hit_radius_m: float = HIT_RADIUS_M
     sample_rate_hz: float = 1000.0
     t_after_s: float = 0.5
 
@@ -106,154 +103,6 @@ def output_times(movement_end_s: float, settings: CostSettings = CostSettings()
     horizon = float(movement_end_s) + settings.t_after_s
     n = int(math.ceil(horizon * settings.sample_rate_hz - 1e-9)) + 1
     return np.arange(n) / settings.sample_rate_hz
-
-
-@dataclass(frozen=True)
-class ClosestApproach:
-    """Closest approach of the tip path to a target.
-
-    Attributes
-    ----------
-    distance_m
-        Minimum distance over the continuous (interpolated) tip path (m).
-    t_s
-        Time of the minimum (s).
-    point
-        Tip position at the minimum (m), shape (2,).
-    """
-
-    distance_m: float
-    t_s: float
-    point: tuple[float, float]
-
-
-def spline_velocity(t: ArrayLike, tip: ArrayLike) -> NDArray[np.float64]:
-    """Tip velocity (m/s), shape (n, 2), as the derivative of a C2 cubic spline through ``tip``."""
-    from scipy.interpolate import CubicSpline
-
-    t = np.asarray(t, dtype=float)
-    tip = np.asarray(tip, dtype=float)
-    if t.size < 4:
-        return np.gradient(tip, t, axis=0)
-    return CubicSpline(t, tip, axis=0)(t, 1)
-
-
-def closest_approach(t: ArrayLike, tip: ArrayLike, target: ArrayLike, *,
-                     tip_velocity: ArrayLike | None = None) -> ClosestApproach:
-    """Minimum distance from a target to the continuous tip path.
-
-    Parameters
-    ----------
-    t
-        Sample times (s), shape (n,), strictly increasing.
-    tip
-        Tip positions (m), shape (n, 2) as (x, z).
-    target
-        Target position (m), shape (2,).
-    tip_velocity
-        Tip velocities (m/s), shape (n, 2). When omitted they are the derivative of a cubic
-        spline through ``tip``.
-
-    Returns
-    -------
-    ClosestApproach
-        Over the piecewise cubic Hermite interpolant of ``(tip, tip_velocity)``.
-    """
-    t = np.asarray(t, dtype=float)
-    p = np.asarray(tip, dtype=float)
-    c = np.asarray(target, dtype=float).reshape(-1)
-    if t.ndim != 1 or t.size < 1:
-        raise InputError(f"t must have shape (n,) with n >= 1, got {t.shape}")
-    if p.shape != (t.size, 2):
-        raise InputError(f"tip must have shape ({t.size}, 2), got {p.shape}")
-    if c.shape != (2,):
-        raise InputError(f"target must have shape (2,), got {c.shape}")
-    if t.size > 1 and np.any(np.diff(t) <= 0):
-        raise InputError("t must be strictly increasing")
-    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(t))):
-        raise InputError("tip path contains NaN or infinite values")
-    r = p - c
-    d = np.hypot(r[:, 0], r[:, 1])
-    k = int(np.argmin(d))
-    best = (float(d[k]), float(t[k]), (float(p[k, 0]), float(p[k, 1])))
-    if t.size == 1:
-        return ClosestApproach(*best)
-    v = spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
-    if v.shape != p.shape:
-        raise InputError(f"tip_velocity must have shape {p.shape}, got {v.shape}")
-    h = np.diff(t)
-    endpoint_slack, chord_slack = _interval_slacks(h, p, v)
-    lower = np.maximum(np.minimum(d[:-1], d[1:]) - endpoint_slack,
-                       _chord_distance(r[:-1, 0], r[:-1, 1], r[1:, 0], r[1:, 1]) - chord_slack)
-    order = np.argsort(lower)
-    for j in order:
-        if lower[j] >= best[0]:
-            break
-        s_min, d_min, point = _hermite_min(r[j], r[j + 1], v[j], v[j + 1], h[j])
-        if d_min < best[0]:
-            best = (d_min, float(t[j] + s_min * h[j]), (point[0] + c[0], point[1] + c[1]))
-    return ClosestApproach(*best)
-
-
-def _interval_slacks(h: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64]
-                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """How far each interval's Hermite cubic can stray (m), two ways, each shape (n - 1,).
-
-    ``endpoint``: from its nearer end point. Every point is within ``h/2 * max|p'|`` of one,
-    and ``max|p'| <= 1.5 |secant| + |v0| + |v1|`` (bounds of the basis derivatives on [0, 1]).
-
-    ``chord``: from its chord. In Bezier form the cubic has control points ``p0, p0 + h v0 / 3,
-    p1 - h v1 / 3, p1`` and the chord ``p0 + i (p1 - p0) / 3``, so the cubic minus the chord
-    is ``B1(s) (h v0 - dp) / 3 + B2(s) (dp - h v1) / 3`` (``B1 = 3 s (1 - s)^2``,
-    ``B2 = 3 s^2 (1 - s)``, each at most 4/9 on [0, 1]): within
-    ``4/27 h (|v0 - secant| + |v1 - secant|)``. Small where the path is smooth on the scale
-    of ``h``.
-    """
-    secant = np.diff(p, axis=0) / h[:, None]
-    speed0 = np.hypot(v[:-1, 0], v[:-1, 1])
-    speed1 = np.hypot(v[1:, 0], v[1:, 1])
-    endpoint = 0.5 * h * (1.5 * np.hypot(secant[:, 0], secant[:, 1]) + speed0 + speed1)
-    e0 = v[:-1] - secant
-    e1 = v[1:] - secant
-    chord = (4.0 / 27.0) * h * (np.hypot(e0[:, 0], e0[:, 1]) + np.hypot(e1[:, 0], e1[:, 1]))
-    return endpoint, chord
-
-
-def _chord_distance(r0x: NDArray[np.float64], r0z: NDArray[np.float64],
-                    r1x: NDArray[np.float64], r1z: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Distance from the origin to each segment ``r0 -> r1`` (any matching shapes)."""
-    ex, ez = r1x - r0x, r1z - r0z
-    ee = ex * ex + ez * ez
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(ee > 0, -(r0x * ex + r0z * ez) / np.where(ee > 0, ee, 1.0), 0.0)
-    s = np.clip(s, 0.0, 1.0)
-    return np.hypot(r0x + s * ex, r0z + s * ez)
-
-
-def _hermite_min(r0: NDArray[np.float64], r1: NDArray[np.float64], v0: NDArray[np.float64],
-                 v1: NDArray[np.float64], h: float) -> tuple[float, float, tuple[float, float]]:
-    """Minimum of |r(s)| over s in [0, 1] for the cubic Hermite r(s) (relative to the target)."""
-    a0 = r0
-    a1 = h * v0
-    a2 = 3.0 * (r1 - r0) - h * (2.0 * v0 + v1)
-    a3 = 2.0 * (r0 - r1) + h * (v0 + v1)
-    coeffs = np.stack([a0, a1, a2, a3])            # (4, 2), ascending powers
-    # |r|^2 = sum over axes of the square of each axis' polynomial: degree 6.
-    sq = np.zeros(7)
-    for axis in range(2):
-        sq += np.convolve(coeffs[:, axis], coeffs[:, axis])
-    deriv = np.polynomial.polynomial.polyder(sq)
-    candidates = [0.0, 1.0]
-    if np.any(deriv != 0):
-        roots = np.polynomial.polynomial.polyroots(np.trim_zeros(deriv, "b"))
-        for root in roots:
-            if abs(root.imag) < 1e-9 and 0.0 < root.real < 1.0:
-                candidates.append(float(root.real))
-    s = np.asarray(candidates)
-    vals = np.polynomial.polynomial.polyval(s, sq)
-    i = int(np.argmin(vals))
-    point = np.polynomial.polynomial.polyval(s[i], coeffs)  # (2,)
-    return float(s[i]), float(math.sqrt(max(vals[i], 0.0))), (float(point[0]), float(point[1]))
 
 
 def effort_sum(lam: ArrayLike) -> float:
@@ -345,94 +194,3 @@ def strike_cost(sim: Any, target: ArrayLike, settings: CostSettings = CostSettin
         lambda_rms_N=math.sqrt(effort / n),
         J_effort_dynamic=dynamic,
     )
-
-
-def closest_approaches(t: ArrayLike, tip: ArrayLike, targets: ArrayLike, *,
-                       tip_velocity: ArrayLike | None = None, n_probe: int = 17,
-                       n_newton: int = 6) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """:func:`closest_approach` for many targets at once (vectorised).
-
-    The same branch-and-bound on the Hermite interpolant; each candidate interval is probed at
-    ``n_probe`` points and the best probe polished by Newton steps on the derivative of the
-    squared distance (clamped to the interval), which agrees with the exact root solve of
-    :func:`closest_approach` to well below a micrometre on smooth paths.
-
-    Parameters
-    ----------
-    t, tip, tip_velocity
-        As in :func:`closest_approach`: (n,) s, (n, 2) m, (n, 2) m/s.
-    targets
-        Targets (m), shape (m, 2).
-
-    Returns
-    -------
-    distance, time
-        Minimum distance (m) and its time (s) per target, each shape (m,).
-    """
-    t = np.asarray(t, dtype=float)
-    p = np.asarray(tip, dtype=float)
-    c = np.atleast_2d(np.asarray(targets, dtype=float))
-    if p.shape != (t.size, 2) or c.shape[1:] != (2,):
-        raise InputError(f"tip must have shape ({t.size}, 2) and targets (m, 2), got "
-                         f"{p.shape} and {c.shape}")
-    dx = p[:, 0][:, None] - c[:, 0][None, :]
-    dz = p[:, 1][:, None] - c[:, 1][None, :]
-    d = np.hypot(dx, dz)                                   # (n, m)
-    k = np.argmin(d, axis=0)
-    cols = np.arange(c.shape[0])
-    best_d = d[k, cols].copy()
-    best_t = t[k].copy()
-    if t.size < 2:
-        return best_d, best_t
-    v = spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
-    h = np.diff(t)
-    endpoint_slack, chord_slack = _interval_slacks(h, p, v)
-    lower = np.minimum(d[:-1], d[1:]) - endpoint_slack[:, None]   # (n-1, m)
-    jj, mm = np.nonzero(lower < best_d[None, :])
-    # the tighter chord bound, only where the cheap one leaves the pair open
-    chord = (_chord_distance(dx[jj, mm], dz[jj, mm], dx[jj + 1, mm], dz[jj + 1, mm])
-             - chord_slack[jj])
-    keep = chord < best_d[mm]
-    jj, mm = jj[keep], mm[keep]
-    if jj.size == 0:
-        return best_d, best_t
-    # Hermite coefficients of each candidate (interval, target) pair, relative to the target.
-    r0 = p[jj] - c[mm]
-    r1 = p[jj + 1] - c[mm]
-    hv0 = h[jj, None] * v[jj]
-    hv1 = h[jj, None] * v[jj + 1]
-    a1 = hv0
-    a2 = 3.0 * (r1 - r0) - 2.0 * hv0 - hv1
-    a3 = 2.0 * (r0 - r1) + hv0 + hv1
-
-    def pos(s: NDArray[np.float64]) -> NDArray[np.float64]:
-        s = s[..., None]
-        return r0 + s * (a1 + s * (a2 + s * a3))
-
-    def vel(s: NDArray[np.float64]) -> NDArray[np.float64]:
-        s = s[..., None]
-        return a1 + s * (2.0 * a2 + 3.0 * s * a3)
-
-    def acc(s: NDArray[np.float64]) -> NDArray[np.float64]:
-        s = s[..., None]
-        return 2.0 * a2 + 6.0 * s * a3
-
-    probes = np.linspace(0.0, 1.0, n_probe)
-    vals = np.stack([np.sum(pos(np.full(jj.size, s)) ** 2, axis=-1) for s in probes])
-    s = probes[np.argmin(vals, axis=0)]
-    for _ in range(n_newton):
-        r, dr, ddr = pos(s), vel(s), acc(s)
-        g = np.sum(r * dr, axis=-1)
-        hess = np.sum(dr * dr + r * ddr, axis=-1)
-        step = np.where(hess > 0, g / np.where(hess > 0, hess, 1.0), 0.0)
-        s = np.clip(s - step, 0.0, 1.0)
-    dist = np.sqrt(np.sum(pos(s) ** 2, axis=-1))
-    times = t[jj] + s * h[jj]
-    order = np.lexsort((dist, mm))
-    first = np.ones(order.size, dtype=bool)
-    first[1:] = mm[order][1:] != mm[order][:-1]
-    sel = order[first]
-    better = dist[sel] < best_d[mm[sel]]
-    best_d[mm[sel][better]] = dist[sel][better]
-    best_t[mm[sel][better]] = times[sel][better]
-    return best_d, best_t

@@ -36,11 +36,12 @@ import pandas as pd
 from numpy.typing import NDArray
 
 from .._io import atomic_path, read_json, write_json
+from ..criteria import HIT_RADIUS_M
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES
 from .cost import CostSettings
 from .library import Library, load_library, sample_box, save_library, score_samples
-from .optimize import DefaultMethodSettings, METHODS, RESULT_FIELDS, StrikeResult, optimize_both
+from .optimize import METHODS, DefaultMethodSettings, optimize_both, result_row
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem
 from .repair import REPAIR_KEY_COLUMNS, merge_repairs, read_candidates, repair_candidates, \
     repair_starts, repair_target
@@ -56,8 +57,8 @@ __all__ = [
     "run_hitmap",
     "summarize",
     "plot_hitmap",
-    "result_row",
-    "default_whip",
+    "read_hitmap",
+    "HITMAP_COLUMNS",
 ]
 
 #: Default grid (m): see docs/planning.md for how it was chosen.
@@ -73,13 +74,6 @@ PRESETS: Mapping[str, Mapping[str, Any]] = {
 
 KEY_COLUMNS = ("target_x", "target_z")
 CATEGORIES = ("both", "only prepare_strike", "only strike", "neither")
-
-
-def default_whip() -> Any:
-    """The whip of the seed's hit map: 20 links of 5 cm and 10 g, k = 0.05, b = 0.005."""
-    from ..whip import WhipParams
-
-    return WhipParams(stiffness=0.05, damping=0.005)
 
 
 def grid_targets(x_range: Sequence[float], z_range: Sequence[float], step: float
@@ -101,20 +95,6 @@ def grid_targets(x_range: Sequence[float], z_range: Sequence[float], step: float
         axes.append(np.round(np.linspace(a, b, int(round(n_steps)) + 1), 9))
     xx, zz = np.meshgrid(axes[0], axes[1], indexing="ij")
     return np.column_stack([xx.ravel(), zz.ravel()])
-
-
-def result_row(result: StrikeResult) -> dict[str, Any]:
-    """One hit-map row for a result: targets, RESULT.json fields, ``p_<name>`` parameters."""
-    row: dict[str, Any] = {"target_x": result.target[0], "target_z": result.target[1]}
-    for f in RESULT_FIELDS:
-        if f not in ("target", "params"):
-            row[f] = getattr(result, f)
-    for strategy in STRATEGIES:
-        for name in PARAM_NAMES[strategy]:
-            row.setdefault(f"p_{name}", math.nan)
-    for name, value in result.params.items():
-        row[f"p_{name}"] = float(value)
-    return row
 
 
 def _solve_target(target: tuple[float, float], simulator: Simulator, method: str,
@@ -301,7 +281,8 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     out_dir
         Output folder (created).
     whip
-        :class:`mocapwhip.whip.WhipParams` or a WHIP.json path (default :func:`default_whip`).
+        :class:`mocapwhip.whip.WhipParams`, a WHIP.json path or ``None`` for the seed's whip
+        (:func:`mocapwhip.whip.resolve_whip`).
     x_range, z_range, step
         The grid (m), both ends included.
     workers, scheduler
@@ -343,10 +324,8 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         raise InputError("--out must be a folder (it is an existing file)", path=out)
     targets = grid_targets(x_range, z_range, step)
     if simulator is None:
-        from .optimize import _whip_from
-
-        whip = _whip_from(whip)
         simulator = EngineSimulator(whip)
+        whip = simulator.whip
     whip_desc = whip.to_dict() if hasattr(whip, "to_dict") else repr(simulator)
     config = {
         "x_range": [float(v) for v in x_range], "z_range": [float(v) for v in z_range],
@@ -492,7 +471,27 @@ def categories(table: pd.DataFrame) -> pd.Series:
     return pd.Series(cat, index=hs.index, name="category")
 
 
-def summarize(table: pd.DataFrame, *, hit_radius_m: float = 0.01) -> dict[str, Any]:
+#: Columns every hit map has (besides the RESULT.json fields and ``p_<name>`` parameters).
+HITMAP_COLUMNS = ("target_x", "target_z", "strategy", "hit")
+
+
+def read_hitmap(path: str | Path) -> pd.DataFrame:
+    """Read hitmap.parquet (one row per target and strategy, as :func:`run_hitmap` writes it).
+
+    Raises
+    ------
+    InputError
+        Naming the file: not a readable Parquet table, or a table without the columns
+        :data:`HITMAP_COLUMNS`.
+    """
+    table = read_table(path)
+    missing = [c for c in HITMAP_COLUMNS if c not in table.columns]
+    if missing:
+        raise InputError(f"not a hit map: lacks columns {missing}", path=path)
+    return table
+
+
+def summarize(table: pd.DataFrame, *, hit_radius_m: float = HIT_RADIUS_M) -> dict[str, Any]:
     """The seed's claims in numbers for a finished hit-map table.
 
     Returns a JSON-ready dict: targets; per strategy the number of hits, the farthest hit (largest

@@ -19,7 +19,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._io import atomic_path
 from ..errors import InputError, SimulationError
-from .cost import closest_approaches, effort_sum, error_term, spline_velocity
+from ..criteria import closest_approaches, spline_velocity
+from .cost import effort_sum, error_term
 from .problem import StrikeProblem, embed_strike
 
 __all__ = ["Library", "sample_box", "score_samples", "load_library", "save_library"]
@@ -67,14 +68,14 @@ class Library:
         settings = CostSettings(alpha=alpha, hit_radius_m=hit_radius_m)
         return alpha * error_term(self.distance, settings) + self.effort[:, None]
 
-    def as_prepare_strike(self) -> "Library":
+    def as_prepare_strike(self) -> Library:
         """A striking-only library embedded into preparing-and-striking vectors (same scores)."""
         if self.strategy != "strike":
             raise InputError("only a strike library can be embedded")
         x = np.array([embed_strike(row) for row in self.x]).reshape(-1, 9)
         return Library("prepare_strike", x, self.effort, self.distance, self.targets)
 
-    def concat(self, other: "Library") -> "Library":
+    def concat(self, other: Library) -> Library:
         if other.strategy != self.strategy or not np.array_equal(other.targets, self.targets):
             raise InputError("can only join libraries of one strategy and the same targets")
         return Library(self.strategy, np.vstack([self.x, other.x]),
@@ -159,10 +160,9 @@ def score_samples(problem: StrikeProblem, x: ArrayLike, targets: ArrayLike
 
 def save_library(path: str | Path, library: Library) -> Path:
     """Write a library to ``path`` (``.npz``, atomically)."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, strategy=np.array(library.strategy), x=library.x,
-                     effort=library.effort, distance=library.distance, targets=library.targets)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, strategy=np.array(library.strategy), x=library.x,
+                 effort=library.effort, distance=library.distance, targets=library.targets)
     return Path(path)
 
 

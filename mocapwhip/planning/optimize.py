@@ -32,6 +32,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -39,7 +40,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._io import read_json, write_json
 from ..errors import InputError
-from ..minjerk import PARAM_NAMES
+from ..minjerk import PARAM_NAMES, STRATEGIES
+from ..paths import check_output_path
 from .cost import CostSettings, StrikeCost
 from .library import Library, sample_box, score_samples
 from .patternsearch import pattern_search
@@ -128,7 +130,8 @@ class StrikeResult:
     target
         Target (x, z) (m).
     params
-        Handle-path parameters by :data:`mocapwhip.minjerk.PARAM_NAMES` name (m, s, overlap %).
+        Handle-path parameters by :data:`mocapwhip.minjerk.PARAM_NAMES` name (m, s, overlap %),
+        a read-only mapping.
     t_end_s
         Simulated horizon (s): movement end plus the cost's tail.
     hit, min_distance_m, t_hit_s, J, J_error, J_effort, lambda_rms_N
@@ -164,7 +167,8 @@ class StrikeResult:
     J_effort_dynamic: float = math.nan
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "params", {k: float(v) for k, v in self.params.items()})
+        object.__setattr__(self, "params",
+                           MappingProxyType({k: float(v) for k, v in self.params.items()}))
         object.__setattr__(self, "target", (float(self.target[0]), float(self.target[1])))
 
     @property
@@ -179,7 +183,7 @@ class StrikeResult:
         return d
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "StrikeResult":
+    def from_dict(cls, d: Mapping[str, Any]) -> StrikeResult:
         missing = [f for f in RESULT_FIELDS if f not in d and f not in OPTIONAL_FIELDS]
         if missing:
             raise InputError(f"result is missing fields {missing}")
@@ -191,6 +195,20 @@ class StrikeResult:
         values["converged"] = bool(values["converged"])
         values["evaluations"] = int(values["evaluations"])
         return cls(**values)
+
+
+def result_row(result: StrikeResult) -> dict[str, Any]:
+    """One hit-map row for a result: targets, RESULT.json fields, ``p_<name>`` parameters."""
+    row: dict[str, Any] = {"target_x": result.target[0], "target_z": result.target[1]}
+    for f in RESULT_FIELDS:
+        if f not in ("target", "params"):
+            row[f] = getattr(result, f)
+    for strategy in STRATEGIES:
+        for name in PARAM_NAMES[strategy]:
+            row.setdefault(f"p_{name}", math.nan)
+    for name, value in result.params.items():
+        row[f"p_{name}"] = float(value)
+    return row
 
 
 def write_result(path: str | Path, result: StrikeResult) -> Path:
@@ -353,13 +371,15 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
     Parameters
     ----------
     target
-        Target (x, z) (m), relative to the handle's rest position.
+        Target (x, z) (m) in the motion-plane frame (x horizontal towards the target, z up),
+        relative to the handle's rest position.
     strategy
         ``"strike"`` or ``"prepare_strike"`` (``"prepare-strike"`` accepted).
     simulator
         Runs a handle path; default the whip engine for ``whip``.
     whip
-        :class:`mocapwhip.whip.WhipParams` used when ``simulator`` is not given.
+        :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the seed's whip
+        (:func:`mocapwhip.whip.resolve_whip`), used when ``simulator`` is not given.
     method
         ``"default"`` or ``"patternsearch"``.
     bounds, settings
@@ -508,34 +528,20 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
     return strike, prep
 
 
-def _whip_from(whip: Any) -> Any:
-    """A WhipParams from ``None`` (the hit-map default whip), a WHIP.json path or WhipParams."""
-    if whip is None:
-        from .hitmap import default_whip
-
-        return default_whip()
-    if isinstance(whip, (str, Path)):
-        from ..whip import load_whip
-
-        return load_whip(whip)
-    return whip
-
-
 def optimize_to_file(out: str | Path, target: ArrayLike, /, *, strategy: str,
-                     method: str = "default", whip: Any = None, **options: Any
+                     method: str = "default", whip: Any = None,
+                     **options: Any
                      ) -> StrikeResult:
     """Optimize one target (:func:`optimize_target`) and write RESULT.json to ``out``.
 
     ``whip`` is a :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the
-    hit-map default whip (20 links, k = 0.05 N m/rad, b = 0.005 N m s/rad). With the default
+    seed's whip (20 links, k = 0.05 N m/rad, b = 0.005 N m s/rad; :func:`~mocapwhip.whip.resolve_whip`). With the default
     method, preparing and striking first solves striking only and starts from its optimum too
     (:func:`optimize_both`); ``evaluations`` and ``wall_s`` then count both.
     """
-    from ..paths import check_output_path
-
     whip_path = whip if isinstance(whip, (str, Path)) else None
     check_output_path(out, inputs=(whip_path,))  # before the work: never overwrite the whip
-    sim = EngineSimulator(_whip_from(whip))
+    sim = EngineSimulator(whip)
     if canonical_strategy(strategy) == "prepare_strike" and method == "default":
         # Striking only first: its optimum is a start point, so the result is never worse.
         strike, prep = optimize_both(target, simulator=sim, method=method, **options)

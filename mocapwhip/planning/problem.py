@@ -126,16 +126,22 @@ class EngineSimulator:
     Attributes
     ----------
     whip
-        A :class:`mocapwhip.whip.WhipParams`; ``None`` takes the engine's default whip.
+        A :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the seed's whip
+        (:func:`mocapwhip.whip.resolve_whip`).
     """
 
     whip: Any = None
 
-    def __call__(self, path: MinJerkPath, t_out: NDArray[np.float64]) -> Any:
-        from ..whip import WhipParams, simulate_tip  # lazily: the engine compiles on first use
+    def __post_init__(self) -> None:
+        # imported here (and below) so that importing planning does not load the engine (CasADi)
+        from ..whip.params import resolve_whip
 
-        whip = WhipParams() if self.whip is None else self.whip
-        sim = simulate_tip(whip, path, t_out)
+        object.__setattr__(self, "whip", resolve_whip(self.whip))
+
+    def __call__(self, path: MinJerkPath, t_out: NDArray[np.float64]) -> Any:
+        from ..whip.simulate import simulate_tip
+
+        sim = simulate_tip(self.whip, path, t_out)
         return _WithTipVelocity(sim, tip_velocity(sim, sim.handle_velocity))
 
 

@@ -25,11 +25,13 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from .._io import read_json
+from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES
 from .cost import CostSettings
-from .optimize import DefaultMethodSettings, optimize_target
+from .optimize import DefaultMethodSettings, optimize_target, result_row
 from .problem import Bounds, Simulator, embed_strike
-from .sweep import _key
+from .sweep import row_key
 
 __all__ = ["REPAIR_KEY_COLUMNS", "repair_candidates", "read_candidates", "repair_starts",
            "repair_target", "merge_repairs"]
@@ -42,7 +44,7 @@ MAX_NEIGHBOUR_STARTS = 3
 
 def _row_key(x: Any, z: Any, strategy: Any) -> tuple[Any, ...]:
     """A (target, strategy) key that tolerates float round-off (as the sweep's own keys)."""
-    return _key((float(x), float(z), strategy))
+    return row_key((float(x), float(z), strategy))
 
 
 def _grid_index(table: pd.DataFrame) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -82,9 +84,6 @@ def read_candidates(path: Any, table: pd.DataFrame) -> list[tuple[float, float, 
     Raises :class:`mocapwhip.errors.InputError` (naming the file) when the file is not a
     candidate list of this sweep.
     """
-    from .._io import read_json
-    from ..errors import InputError
-
     data = read_json(path)
     cands = data.get("candidates") if isinstance(data, dict) else None
     if not isinstance(cands, list):
@@ -143,8 +142,6 @@ def repair_target(target: tuple[float, float], strategy: str, simulator: Simulat
 
     Returns the attempt's row (``evaluations`` and ``wall_s`` of this attempt alone).
     """
-    from .hitmap import result_row
-
     retry = replace(default, n_starts=1, n_retries=max(int(starts.shape[0]) - 1, 0))
     result = optimize_target(target, strategy=strategy, simulator=simulator, bounds=bounds,
                              settings=settings, starts=starts, starts_J=starts_J,

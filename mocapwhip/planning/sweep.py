@@ -137,7 +137,8 @@ def read_table(path: str | Path) -> pd.DataFrame:
         raise InputError(f"not a readable Parquet table ({exc})", path=path) from None
 
 
-def _key(values: Sequence[Any]) -> tuple[Any, ...]:
+def row_key(values: Sequence[Any]) -> tuple[Any, ...]:
+    """A row's key values as compared between runs (floats rounded to 1e-9)."""
     return tuple(round(float(v), 9) if isinstance(v, float) else v for v in values)
 
 
@@ -194,8 +195,8 @@ def run_sweep(fn: Callable[..., list[dict[str, Any]]], items: Sequence[tuple[Any
             raise InputError(f"cannot resume: the table lacks columns {missing}", path=path)
         if len(old):
             frames.append(old)
-            done = {_key(row) for row in old[list(key_columns)].itertuples(index=False)}
-    todo = [i for i, k in enumerate(keys) if _key(k) not in done]
+            done = {row_key(row) for row in old[list(key_columns)].itertuples(index=False)}
+    todo = [i for i, k in enumerate(keys) if row_key(k) not in done]
     skipped = len(items) - len(todo)
     table = _write(path, frames, key_columns)
     computed = 0
@@ -214,7 +215,7 @@ def run_sweep(fn: Callable[..., list[dict[str, Any]]], items: Sequence[tuple[Any
                 break
     finally:
         bar.close()
-    finished = {_key(row) for row in table[list(key_columns)].itertuples(index=False)} \
+    finished = {row_key(row) for row in table[list(key_columns)].itertuples(index=False)} \
         if len(table) else set()
-    complete = all(_key(k) in finished for k in keys)
+    complete = all(row_key(k) in finished for k in keys)
     return SweepOutcome(table=table, computed=computed, skipped=skipped, complete=complete)

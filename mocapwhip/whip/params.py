@@ -7,6 +7,12 @@ the 3D-printed whip are 50 mm spheres). Joint ``j`` carries a linear torsional s
 (N m/rad, rest angle 0) and damper ``b_j`` (N m s/rad). Joint 1 is the hinge at the handle;
 ``k_1 = b_1 = 0`` makes it a free pin.
 
+The defaults are the seed's whip, the one default of the package: 20 links of 50 mm and 10 g,
+k = 0.05 N m/rad and b = 0.005 N m s/rad at every joint (:data:`SEED_STIFFNESS`,
+:data:`SEED_DAMPING`). :func:`resolve_whip` turns any whip argument the package accepts
+(``None`` for the seed's whip, a WHIP.json path, or a :class:`WhipParams`) into a
+:class:`WhipParams`.
+
 WHIP.json holds the keys of :meth:`WhipParams.to_dict`; missing keys take the defaults,
 ``link_length``, ``link_mass``, ``link_radius``, ``stiffness`` and ``damping`` may be arrays of
 length ``n_links``. Unknown keys are an error, except ``identification`` (written by
@@ -19,6 +25,9 @@ Examples
 [0.0, 0.01, 0.01]
 >>> round(p.total_mass, 3)
 0.03
+>>> w = resolve_whip(None)
+>>> w.n_links, float(w.k[0]), float(w.b[0])
+(20, 0.05, 0.005)
 """
 
 from __future__ import annotations
@@ -38,11 +47,15 @@ from .._io import write_json
 from ..errors import InputError
 from ..paths import output_errors, read_json_input
 
-__all__ = ["WhipParams", "WhipFile", "load_whip", "read_whip_file", "save_whip", "SPHERE_RADIUS_M",
-           "MAX_LINKS"]
+__all__ = ["WhipParams", "WhipFile", "load_whip", "read_whip_file", "save_whip", "resolve_whip",
+           "SPHERE_RADIUS_M", "SEED_STIFFNESS", "SEED_DAMPING", "MAX_LINKS"]
 
 #: Radius (m) of the 50 mm spherical links of the 3D-printed whip.
 SPHERE_RADIUS_M = 0.025
+#: Joint stiffness (N m/rad) of the seed's whip, the default of :class:`WhipParams`.
+SEED_STIFFNESS = 0.05
+#: Joint damping (N m s/rad) of the seed's whip, the default of :class:`WhipParams`.
+SEED_DAMPING = 0.005
 
 _FLOAT_OR_ARRAY = ("link_length", "link_mass", "link_radius", "stiffness", "damping")
 _KEYS = ("n_links",) + _FLOAT_OR_ARRAY + ("gravity",)
@@ -80,7 +93,7 @@ MAX_LINKS = 200
 
 @dataclass(frozen=True)
 class WhipParams:
-    """An N-link planar whip (immutable model description).
+    """An N-link planar whip (immutable model description); the defaults are the seed's whip.
 
     Parameters
     ----------
@@ -91,9 +104,10 @@ class WhipParams:
     link_mass
         Link mass m (kg): a scalar or N values.
     stiffness
-        Joint stiffness k (N m/rad): a scalar or N values (joint 1 at the handle first).
+        Joint stiffness k (N m/rad): a scalar or N values (joint 1 at the handle first);
+        default the seed's 0.05.
     damping
-        Joint damping b (N m s/rad): a scalar or N values.
+        Joint damping b (N m s/rad): a scalar or N values; default the seed's 0.005.
     gravity
         Gravitational acceleration g (m/s^2) along -z.
     link_radius
@@ -110,8 +124,8 @@ class WhipParams:
     n_links: int = 20
     link_length: FloatOrArray = 0.05
     link_mass: FloatOrArray = 0.010
-    stiffness: FloatOrArray = 0.0
-    damping: FloatOrArray = 0.0
+    stiffness: FloatOrArray = SEED_STIFFNESS
+    damping: FloatOrArray = SEED_DAMPING
     gravity: float = 9.81
     link_radius: FloatOrArray = SPHERE_RADIUS_M
 
@@ -302,3 +316,24 @@ def save_whip(path: str | os.PathLike[str], params: WhipParams, *,
         data["identification"] = dict(identification)
     with output_errors(path):
         write_json(path, data)
+
+
+def resolve_whip(whip: WhipParams | str | os.PathLike[str] | None) -> WhipParams:
+    """The whip a ``whip`` argument means: ``None`` -> the seed's whip (``WhipParams()``), a path
+    -> :func:`load_whip`, a :class:`WhipParams` -> itself.
+
+    Raises
+    ------
+    InputError
+        For an unreadable or invalid WHIP.json (with the path).
+    TypeError
+        For anything else.
+    """
+    if whip is None:
+        return WhipParams()
+    if isinstance(whip, WhipParams):
+        return whip
+    if isinstance(whip, (str, os.PathLike)):
+        return load_whip(whip)
+    raise TypeError(f"whip must be a WhipParams, a WHIP.json path or None, got "
+                    f"{type(whip).__name__}")

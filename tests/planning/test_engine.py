@@ -7,10 +7,9 @@ from mocapwhip.minjerk import strike_path
 from mocapwhip.planning.cost import CostSettings
 from mocapwhip.planning.optimize import optimize_both, DefaultMethodSettings
 from mocapwhip.planning.problem import EngineSimulator, StrikeProblem
+from mocapwhip.whip import WhipParams
 
-whip_mod = pytest.importorskip("mocapwhip.whip")
-WHIP = whip_mod.WhipParams(n_links=5, link_length=0.2, link_mass=0.04, stiffness=0.05,
-                           damping=0.005)
+WHIP = WhipParams(n_links=5, link_length=0.2, link_mass=0.04, stiffness=0.05, damping=0.005)
 
 
 def test_exact_tip_velocity_matches_finite_differences():
@@ -58,10 +57,9 @@ def test_default_J_at_most_pattern_search_on_the_whip(target):
     (preparing and striking after striking only), the seed's pattern search from the centre of
     the box for each strategy.
     """
-    from mocapwhip.planning.hitmap import default_whip
     from mocapwhip.planning.optimize import optimize_target
 
-    sim = EngineSimulator(default_whip())
+    sim = EngineSimulator(None)  # the seed's whip
     strike, prep = optimize_both(target, simulator=sim)
     for strategy, d in (("strike", strike), ("prepare_strike", prep)):
         ps = optimize_target(target, strategy=strategy, simulator=sim, method="patternsearch")

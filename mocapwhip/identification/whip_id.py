@@ -5,7 +5,7 @@ handle samples jointly with k and b (a quintic B-spline, :mod:`.whip_spline`), s
 state the data show at the first frame (at rest when the whip hangs still). The parameters
 minimise, by Levenberg--Marquardt (Gauss--Newton with damping; the trials' drive blocks
 eliminated by a Schur complement, so pooling many trials stays cheap) with the exact
-derivatives of the discrete model (CasADi AD, :mod:`.whip_rollout`), the squared distances
+derivatives of the discrete model (CasADi AD, :mod:`mocapwhip.whip.rollout`), the squared distances
 between the model and the **raw** recorded samples:
 
 * the handle drive against the recorded handle marker,
@@ -33,13 +33,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._arrays import readonly
+from ..criteria import TIP_ERROR_LIMIT_M
 from ..errors import InputError
 from ..ingest.trial import Trial
 from ..whip.params import WhipParams
-from ._blas import single_threaded_blas
+from .._blas import single_threaded_blas
 from .whip_data import WhipTrialData, prepare_trial
-from .whip_errors import PASS_THRESHOLD_M, TrialErrors, pooled_errors, trial_errors
-from .whip_rollout import GAMMA, WhipStructure, rollout
+from .whip_errors import TrialErrors, pooled_errors, trial_errors
+from ..whip.rollout import GAMMA, WhipStructure, rollout
 from .whip_spline import HandleSpline, SplineHandlePath, make_handle_spline
 
 __all__ = ["Identification", "TrialFit", "identify_whip", "assess_whip", "check_identify_options",
@@ -60,11 +62,6 @@ _LOG_LO, _LOG_HI = math.log(1e-6), math.log(10.0)
 
 _MASS_WORDS = ("mass", "masses", "link_mass", "mass_scale", "inertia")
 
-
-def _ro(a: Any) -> NDArray[np.float64]:
-    arr = np.array(a, dtype=float, copy=True)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True)
@@ -95,7 +92,7 @@ class TrialFit:
 
     def __post_init__(self) -> None:
         for name in ("stiffness", "damping", "handle_coefficients"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
+            object.__setattr__(self, name, readonly(getattr(self, name)))
 
     @property
     def name(self) -> str:
@@ -187,7 +184,7 @@ class Identification:
             "tip_error_rms_m": self.tip_error_rms_m,
             "tip_error_max_m": self.tip_error_max_m,
             "passes_5cm": self.passes_5cm,
-            "threshold_m": PASS_THRESHOLD_M,
+            "threshold_m": TIP_ERROR_LIMIT_M,
             "error_reference": "raw recorded tip samples in the motion plane; frames with the "
                                "tip missing are excluded, not filled",
             "free": list(self.free),
@@ -267,7 +264,7 @@ class _Shared:
         return np.array(out)
 
     def values(self, theta: NDArray[np.float64]) -> dict[str, float]:
-        return {name: math.exp(float(v)) for name, v in zip(self.names, theta)}
+        return {name: math.exp(float(v)) for name, v in zip(self.names, theta, strict=True)}
 
 
 # -- per-trial workspace -------------------------------------------------------------------------
@@ -457,7 +454,7 @@ def _solve(problems: list[_TrialProblem], shared: _Shared, *, start_grid: bool,
             NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]]:
         k, b, dk, db = shared.kb(theta)
         out = []
-        for pr, c in zip(problems, coefs):
+        for pr, c in zip(problems, coefs, strict=True):
             r, j, _, _ = pr.evaluate(k, b, c, dk=dk, db=db, jacobian=True)
             assert j is not None
             ok = np.isfinite(r)
@@ -468,7 +465,7 @@ def _solve(problems: list[_TrialProblem], shared: _Shared, *, start_grid: bool,
     def residuals(theta: NDArray[np.float64],
                   coefs: list[NDArray[np.float64]]) -> list[NDArray[np.float64]]:
         k, b, _, _ = shared.kb(theta)
-        return [_sanitize(pr.evaluate(k, b, c)[0]) for pr, c in zip(problems, coefs)]
+        return [_sanitize(pr.evaluate(k, b, c)[0]) for pr, c in zip(problems, coefs, strict=True)]
 
     def cost_of(rs: list[NDArray[np.float64]]) -> float:
         return 0.5 * float(sum(r @ r for r in rs))
@@ -531,7 +528,7 @@ def _solve(problems: list[_TrialProblem], shared: _Shared, *, start_grid: bool,
         while nfev < max_nfev:
             ds, di = step(hss, gs, per, lam)
             th_new = np.clip(theta + ds, _LOG_LO, _LOG_HI)
-            c_new = [c + d.reshape(2, -1).T for c, d in zip(coefs, di)]
+            c_new = [c + d.reshape(2, -1).T for c, d in zip(coefs, di, strict=True)]
             f_new = cost_of(residuals(th_new, c_new))
             nfev += 1
             if f_new < f:
@@ -732,7 +729,7 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
         messages.append(str(sol.message))
         nfev += int(sol.nfev)
         cost += float(sol.cost)
-        for pr, c in zip(group, coefs):
+        for pr, c in zip(group, coefs, strict=True):
             fits.append(TrialFit(errors=pr.errors(k, b, c), stiffness=k, damping=b,
                                  initial_state=pr.initial_state, handle_spline=pr.spline,
                                  handle_coefficients=c))
@@ -743,7 +740,7 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
     mean, rms, mx = pooled_errors([f.errors for f in fits])
     return Identification(
         params=out_params, trials=tuple(fits), tip_error_mean_m=mean, tip_error_rms_m=rms,
-        tip_error_max_m=mx, passes_5cm=bool(mean < PASS_THRESHOLD_M), free=free_t,
+        tip_error_max_m=mx, passes_5cm=bool(mean < TIP_ERROR_LIMIT_M), free=free_t,
         per_trial=per_trial, estimates=estimates, stderr=stderr, success=all(successes),
         message="; ".join(sorted(set(messages))), n_evaluations=nfev, cost=cost,
         notes=tuple(notes))

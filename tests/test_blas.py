@@ -1,4 +1,4 @@
-"""The single-threaded BLAS block used around the handle fits (mocapwhip.fitting._blas)."""
+"""The single-threaded BLAS block used around the handle fits (mocapwhip._blas)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import scipy.linalg
 from threadpoolctl import threadpool_info
 
-from mocapwhip.fitting._blas import single_threaded_blas
+from mocapwhip._blas import single_threaded_blas
 
 
 def _blas_threads() -> list[int]:

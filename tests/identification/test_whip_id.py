@@ -1,4 +1,4 @@
-"""Tests of the whip identification (mocapwhip.fitting.whip_id and its helper modules).
+"""Tests of the whip identification (mocapwhip.identification.whip_id and its helper modules).
 
 Synthetic trials: the whip engine (:func:`mocapwhip.whip.simulate`) driven by minimum-jerk handle
 paths (0.2 s hanging still, then a preparing-and-striking or a striking motion), sampled at
@@ -17,10 +17,10 @@ from numpy.typing import NDArray
 
 from mocapwhip.cli import main
 from mocapwhip.errors import InputError
-from mocapwhip.fitting.whip_data import link_angles, longest_gap_s, prepare_trial
-from mocapwhip.fitting.whip_id import MASS_DEGENERACY, assess_whip, identify_whip
-from mocapwhip.fitting.whip_rollout import GAMMA, WhipStructure, rollout
-from mocapwhip.fitting.whip_spline import make_handle_spline
+from mocapwhip.identification.whip_data import link_angles, longest_gap_s, prepare_trial
+from mocapwhip.identification.whip_id import MASS_DEGENERACY, assess_whip, identify_whip
+from mocapwhip.whip.rollout import GAMMA, WhipStructure, rollout
+from mocapwhip.identification.whip_spline import make_handle_spline
 from mocapwhip.ingest.pipeline import ingest_file
 from mocapwhip.ingest.trial import PlaneMapping, Trial, write_trial
 from mocapwhip.minjerk import prepare_strike_path, strike_path
@@ -117,7 +117,7 @@ def test_gap_length_and_angles() -> None:
 
 def test_single_link_small_oscillation_frequency() -> None:
     """Free single link (k = b = 0): period of small swings = 2 pi sqrt((m l^2/4 + I)/(m g l/2))."""
-    p = WhipParams(n_links=1, link_length=0.05, link_mass=0.01)
+    p = WhipParams(n_links=1, link_length=0.05, link_mass=0.01, stiffness=0.0, damping=0.0)
     h = 2e-4
     n = 5000
     s = WhipStructure.from_params(p, h)

@@ -15,16 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from .._arrays import readonly
 from ..errors import InputError
 from ..ingest.trial import Trial
 
 __all__ = ["WhipTrialData", "prepare_trial", "link_angles", "longest_gap_s"]
 
-
-def _ro(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    arr = np.array(a, dtype=float, copy=True)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True)
@@ -71,7 +67,7 @@ class WhipTrialData:
     def __post_init__(self) -> None:
         for name in ("time", "handle_raw", "links_raw", "marker_arclength_m",
                      "absolute_angles0", "absolute_rates0"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
+            object.__setattr__(self, name, readonly(getattr(self, name)))
         object.__setattr__(self, "link_names", tuple(self.link_names))
 
     @property

@@ -11,16 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["TrialErrors", "trial_errors", "pooled_errors", "PASS_THRESHOLD_M"]
+from .._arrays import readonly
+from ..criteria import TIP_ERROR_LIMIT_M
 
-#: The model is accepted for a whip when its mean tip error is below this (m).
-PASS_THRESHOLD_M = 0.05
-
-
-def _ro(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    arr = np.array(a, dtype=float, copy=True)
-    arr.setflags(write=False)
-    return arr
+__all__ = ["TrialErrors", "trial_errors", "pooled_errors"]
 
 
 @dataclass(frozen=True)
@@ -63,12 +57,12 @@ class TrialErrors:
 
     def __post_init__(self) -> None:
         for name in ("time", "tip_model", "tip_error_m", "link_error_mean_m"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
+            object.__setattr__(self, name, readonly(getattr(self, name)))
 
     @property
     def passes_5cm(self) -> bool:
         """Mean tip error below 5 cm."""
-        return bool(self.tip_error_mean_m < PASS_THRESHOLD_M)
+        return bool(self.tip_error_mean_m < TIP_ERROR_LIMIT_M)
 
 
 def trial_errors(name: str, time: NDArray[np.float64], model_points: NDArray[np.float64],

@@ -1,4 +1,5 @@
-"""A differentiable fixed-step rollout of the whip model, for identification.
+"""A differentiable fixed-step rollout of the whip model, for identification
+(:mod:`mocapwhip.identification`).
 
 The whip is the N-link planar chain of :mod:`mocapwhip.whip` (absolute link angles ``phi`` from
 straight down are integrated here; the joint angles are ``q_1 = phi_1``,
@@ -30,7 +31,9 @@ to the initial state, the handle accelerations at the stage times, k and b.
 
 The CasADi functions are built once per whip structure (N, lengths, masses, inertias, g, h) and
 cached in memory (well under a second); with ``compile=True`` the step and the stage derivatives
-are generated to C, compiled once per structure and cached on disk (see :func:`rollout`).
+are generated to C, compiled once per structure and cached on disk (see :func:`rollout`) in the
+folder ``identify`` beside the engine's libraries: the cache policy of :mod:`mocapwhip.whip.cache`
+(``MOCAPWHIP_CACHE_DIR`` when set, else the user cache folder).
 """
 
 from __future__ import annotations
@@ -52,6 +55,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
+
+from .cache import CFunction, cache_dir
 
 __all__ = ["WhipStructure", "RolloutResult", "rollout", "GAMMA"]
 
@@ -219,8 +224,6 @@ class _Compiled:
 def _compiled(s: WhipStructure) -> _Compiled | None:
     """Step and stage-derivative functions as compiled C (built once per structure and cached
     on disk beside the whip engine's libraries); ``None`` when no C compiler works."""
-    from ..whip.cache import CFunction, cache_dir
-
     n = s.n
     f = _functions(s)
     name = f"whipid_{_structure_key(s)}"
