@@ -109,8 +109,11 @@ def write_json(path: str | os.PathLike[str], obj: Any) -> Path:
     return write_text(path, json.dumps(to_jsonable(obj), indent=2, allow_nan=False) + "\n")
 
 
-def read_json(path: str | os.PathLike[str]) -> Any:
-    """Read a JSON file; a syntax error becomes an :class:`~mocapwhip.errors.InputError`."""
+def read_json(path: str | os.PathLike[str], *, what: str = "JSON file") -> Any:
+    """Read a JSON file; a syntax error becomes an :class:`~mocapwhip.errors.InputError`.
+
+    ``what`` names the expected kind of file (``"WHIP.json"``) for binary or non-UTF-8 content.
+    """
     from .errors import InputError
 
     try:
@@ -121,7 +124,7 @@ def read_json(path: str | os.PathLike[str]) -> Any:
     except IsADirectoryError:
         raise InputError("is a folder, not a file", path=path) from None
     except UnicodeDecodeError:
-        raise InputError("not a JSON file: binary or non-UTF-8 content", path=path) from None
+        raise InputError(f"not a {what}: binary or non-UTF-8 content", path=path) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON ({exc.msg})", path=path, line=exc.lineno) from None
     except OSError as exc:

@@ -61,7 +61,7 @@ def read_json_input(path: _PathLike, *, what: str = "JSON file") -> Any:
     """
     check_input_file(path)
     try:
-        return read_json(path)
+        return read_json(path, what=what)
     except UnicodeDecodeError:
         raise InputError(f"not a {what}: binary or non-UTF-8 content", path=path) from None
     except OSError as exc:

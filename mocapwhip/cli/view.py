@@ -53,12 +53,14 @@ def run(args: argparse.Namespace) -> int:
 
     from ..ingest.trial import read_trial
     from ..reports.rerun_log import write_recording
-    from ..reports.results import load_robot, load_sim, load_whip_record
+    from ..reports.results import load_robot
+    from ..whip.files import read_sim_csv
+    from ..whip.params import load_whip
 
     trial = read_trial(args.trial)
-    sim = load_sim(args.sim) if args.sim is not None else None
+    sim = read_sim_csv(args.sim) if args.sim is not None else None
     robot = load_robot(args.robot, robot_json) if args.robot is not None else None
-    lengths = load_whip_record(args.whip).link_length_m if args.whip is not None else None
+    lengths = load_whip(args.whip).lengths if args.whip is not None else None
     info = write_recording(trial, out=args.rrd, sim=sim, robot=robot, link_lengths=lengths,
                            sim_offset_m=args.sim_offset, spawn=args.spawn)
     print(f"recording: {info.path} ({info.n_frames} frames, {len(info.entities)} entities)")

@@ -68,9 +68,11 @@ from scipy.signal import find_peaks, savgol_coeffs
 from .._io import write_json
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES, MinJerkPath, Strategy, path_from_params
+from ..paths import check_output_path, output_errors, read_json_input
 from .._blas import single_threaded_blas
 
 __all__ = [
+    "MAX_T0_S",
     "ModelFit",
     "HandleFit",
     "Movement",
@@ -185,7 +187,7 @@ class HandleFit:
     Attributes
     ----------
     strike, prepare_strike
-        The two :class:`ModelFit`.
+        The two :class:`ModelFit` (a FIT.json read back may lack the model not chosen: ``None``).
     model
         The chosen strategy.
     t0
@@ -208,8 +210,8 @@ class HandleFit:
         The trial's plane mapping as a JSON-ready dict (``None`` for plain arrays).
     """
 
-    strike: ModelFit
-    prepare_strike: ModelFit
+    strike: ModelFit | None
+    prepare_strike: ModelFit | None
     model: Strategy
     t0: float
     delta_bic: float
@@ -226,7 +228,9 @@ class HandleFit:
     @property
     def chosen(self) -> ModelFit:
         """The :class:`ModelFit` of the chosen strategy."""
-        return self.strike if self.model == "strike" else self.prepare_strike
+        fit = self.strike if self.model == "strike" else self.prepare_strike
+        assert fit is not None  # the chosen model is always present (fit_from_dict checks it)
+        return fit
 
     @property
     def path(self) -> MinJerkPath:
@@ -242,7 +246,9 @@ class HandleFit:
         return self.movement.offset_s
 
     def fits(self) -> dict[str, ModelFit]:
-        return {"strike": self.strike, "prepare_strike": self.prepare_strike}
+        """The fitted models present, by strategy."""
+        return {s: f for s, f in (("strike", self.strike), ("prepare_strike", self.prepare_strike))
+                if f is not None}
 
 
 # -- the model and its Jacobian --------------------------------------------------------------
@@ -873,7 +879,7 @@ def fit_handle(trial: Any, /, *, marker: str = "handle", noise_m: float | None =
     try:
         j = trial.marker_index(marker)
     except InputError as exc:
-        raise InputError(f"{exc.problem}; choose the handle marker with --marker",
+        raise InputError(f"{exc.problem}; choose the handle marker with `marker`",
                          path=exc.path) from None
     name = trial.markers[j]
     if trial.n_frames < _MIN_SAMPLES:
@@ -900,8 +906,7 @@ def fit_to_dict(fit: HandleFit) -> dict[str, Any]:
     return {
         "model": fit.model,
         "t0": fit.t0,
-        "strike": fit.strike.to_dict(),
-        "prepare_strike": fit.prepare_strike.to_dict(),
+        **{s: f.to_dict() for s, f in fit.fits().items()},
         "delta_bic": fit.delta_bic,
         "bic_threshold": fit.bic_threshold,
         "prep_backward_m": fit.prep_backward_m,
@@ -924,32 +929,97 @@ def _num(v: Any) -> float:
     return float("nan") if v is None else float(v)
 
 
-def fit_from_dict(d: Mapping[str, Any], *, path: str | Path | None = None) -> HandleFit:
-    """Rebuild a :class:`HandleFit` from FIT.json content (missing extras get defaults)."""
+#: Largest |t0| (s) a FIT.json may hold: a movement onset on the trial's own clock. Beyond it a
+#: double cannot resolve the 1 kHz robot samples to the nanosecond.
+MAX_T0_S = 1e6
+
+
+def _fit_t0(raw: Any, path: str | Path | None) -> float:
+    number = isinstance(raw, (int, float)) and not isinstance(raw, bool)
+    if not (number and abs(raw) <= MAX_T0_S):  # NaN fails the comparison too
+        got = f"{raw:g}" if number else repr(raw)
+        raise InputError(f"t0 must be a number of seconds within +-{MAX_T0_S:g}, got {got}",
+                         path=path)
+    return float(raw)
+
+
+def _block_params(block: Any, strategy: str, path: str | Path | None) -> dict[str, float]:
+    """The strategy's parameters of a FIT.json block (extra names are ignored)."""
+    if not isinstance(block, Mapping) or not isinstance(block.get("params"), Mapping):
+        raise InputError(f"not a valid FIT.json: no '{strategy}': {{'params': {{...}}}} block",
+                         path=path)
+    params = block["params"]
+    missing = [n for n in PARAM_NAMES[strategy] if n not in params]
+    if missing:
+        raise InputError(f"{strategy} params lack {', '.join(missing)}", path=path)
+    values = {}
+    for n in PARAM_NAMES[strategy]:
+        v = params[n]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise InputError(f"{strategy} params must be numbers, got {n} = {v!r}", path=path)
+        values[n] = float(v)
+    return values
+
+
+def _model_fit_from(block: Mapping[str, Any], strategy: Strategy, t0: float,
+                    path: str | Path | None) -> ModelFit:
+    params = _block_params(block, strategy, path)
     try:
-        model = str(d["model"])
-        if model not in STRATEGIES:
-            raise InputError(f"FIT.json 'model' must be one of {STRATEGIES}, got {model!r}",
-                             path=path)
-        fits = {}
-        for s in STRATEGIES:
-            e = d[s]
-            t0 = _num(e.get("t0", d["t0"]))
-            fits[s] = ModelFit(
-                strategy=s, params={k: float(v) for k, v in e["params"].items()},
-                stderr={k: _num(v) for k, v in e.get("stderr", {}).items()},
-                t0=t0, t0_stderr_s=_num(e.get("t0_stderr_s")), rmse_m=_num(e.get("rmse_m")),
-                r2=_num(e.get("r2")), bic=_num(e.get("bic")),
-                n_samples=int(e.get("n_samples", 0)), n_params=int(e.get("n_params", 0)),
-                chi2_per_dof=_num(e.get("chi2_per_dof")), success=bool(e.get("success", True)),
-                message=str(e.get("message", "")), nfev=int(e.get("nfev", 0)),
-                n_starts=int(e.get("n_starts", 0)))
-        t0 = float(d["t0"])
-        if model in fits and not math.isclose(fits[model].t0, t0, abs_tol=1e-9):
-            fits[model] = _replace_t0(fits[model], t0)
+        return ModelFit(
+            strategy=strategy, params=params,
+            stderr={k: _num(v) for k, v in (block.get("stderr") or {}).items()},
+            t0=t0, t0_stderr_s=_num(block.get("t0_stderr_s")), rmse_m=_num(block.get("rmse_m")),
+            r2=_num(block.get("r2")), bic=_num(block.get("bic")),
+            n_samples=int(block.get("n_samples", 0)), n_params=int(block.get("n_params", 0)),
+            chi2_per_dof=_num(block.get("chi2_per_dof")),
+            success=bool(block.get("success", True)), message=str(block.get("message", "")),
+            nfev=int(block.get("nfev", 0)), n_starts=int(block.get("n_starts", 0)))
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"bad {strategy} parameters: {exc}", path=path) from None
+
+
+def fit_from_dict(d: Mapping[str, Any], *, path: str | Path | None = None) -> HandleFit:
+    """Rebuild a :class:`HandleFit` from FIT.json content (the one FIT.json reader).
+
+    What is required: ``model`` (``"strike"`` or ``"prepare_strike"``; ``"prepare-strike"`` is
+    read as ``"prepare_strike"``) and the chosen model's block ``{"params": {...}}`` with every
+    parameter of :data:`~mocapwhip.minjerk.PARAM_NAMES`. ``t0`` (s, default the chosen block's
+    ``t0``, else 0) must be a number within +-:data:`MAX_T0_S`. The other model's block may be
+    absent (its field is then ``None``); every other key takes a default (NaN for statistics).
+
+    Raises
+    ------
+    InputError
+        Naming ``path`` and the problem (an unknown model, a missing block or parameter, a bad
+        ``t0``, a parameter the path refuses such as a negative duration).
+    """
+    if not isinstance(d, Mapping):
+        raise InputError("not a valid FIT.json: expected a JSON object", path=path)
+    if "model" not in d:
+        raise InputError("not a valid FIT.json: missing key 'model'", path=path)
+    model = str(d["model"]).replace("-", "_")
+    if model not in STRATEGIES:
+        raise InputError(f"FIT.json 'model' must be one of {STRATEGIES}, got {d['model']!r}",
+                         path=path)
+    if model not in d:
+        raise InputError(f"not a valid FIT.json: missing key {model!r} (the chosen model's "
+                         "{'params': {...}} block)", path=path)
+    chosen_block = d[model]
+    raw_t0 = d.get("t0", chosen_block.get("t0", 0.0) if isinstance(chosen_block, Mapping)
+                   else 0.0)
+    t0 = _fit_t0(raw_t0, path)
+    fits: dict[str, ModelFit | None] = {}
+    for s in STRATEGIES:
+        block = d.get(s)
+        if block is None and s != model:
+            fits[s] = None
+            continue
+        block_t0 = t0 if s == model else block.get("t0", t0) if isinstance(block, Mapping) else t0
+        fits[s] = _model_fit_from(block, s, _fit_t0(block_t0, path), path)
+    try:
         win = d.get("window_s") or [_num(d.get("onset_s")), _num(d.get("offset_s"))]
         movement = Movement(_num(d.get("onset_s")), _num(d.get("offset_s")),
-                            (float(win[0]), float(win[1])), _num(d.get("peak_speed_m_s")),
+                            (_num(win[0]), _num(win[1])), _num(d.get("peak_speed_m_s")),
                             _num(d.get("peak_time_s")), float("nan"))
         return HandleFit(strike=fits["strike"], prepare_strike=fits["prepare_strike"],
                          model=model, t0=t0,  # type: ignore[arg-type]
@@ -960,9 +1030,7 @@ def fit_from_dict(d: Mapping[str, Any], *, path: str | Path | None = None) -> Ha
                          noise_m=_num(d.get("noise_m")),
                          noise_estimated=bool(d.get("noise_estimated", True)), movement=movement,
                          trial=d.get("trial"), marker=d.get("marker"), plane=d.get("plane"))
-    except InputError:
-        raise
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         what = f"missing key {exc.args[0]!r}" if isinstance(exc, KeyError) else str(exc)
         raise InputError(f"not a valid FIT.json: {what}", path=path) from None
 
@@ -982,22 +1050,16 @@ def write_fit(path: str | Path, fit: HandleFit) -> Path:
     InputError
         When ``path`` is a folder or cannot be written (nothing is left behind).
     """
-    from ..paths import check_output_path, output_errors
-
     check_output_path(path)
     with output_errors(path):
         return write_json(path, fit_to_dict(fit))
 
 
 def read_fit(path: str | Path) -> HandleFit:
-    """Read a FIT.json written by :func:`write_fit`.
+    """Read a FIT.json (written by :func:`write_fit`, or the minimal layout of
+    :func:`fit_from_dict`): the one FIT.json reader of the package.
 
     ``read_fit(p).path`` is the chosen :class:`~mocapwhip.minjerk.MinJerkPath` (absolute times),
     ``read_fit(p).t0`` its onset (s), ``read_fit(p).model`` the chosen strategy.
     """
-    from ..paths import read_json_input
-
-    data = read_json_input(path, what="FIT.json")
-    if not isinstance(data, Mapping):
-        raise InputError("not a valid FIT.json: expected a JSON object", path=path)
-    return fit_from_dict(data, path=path)
+    return fit_from_dict(read_json_input(path, what="FIT.json"), path=path)

@@ -20,14 +20,17 @@ from matplotlib.figure import Figure
 
 from .. import __version__
 from . import figures as F
-from .results import (TIP_ERROR_LIMIT_M, SessionResults, TrialResults, WhipRecord,
-                      session_trial_entry)
-from .summary import Fr3Limits, TrialSummary, fr3_limits, summarize_trial, tip_error_series
+from ..criteria import TIP_ERROR_LIMIT_M
+from ..whip.params import WhipFile
+from .results import SessionResults, TrialResults, session_trial_entry
+from .summary import TrialSummary, robot_utilisation, summarize_trial, tip_error_series
 
 __all__ = ["Table", "FigureItem", "Section", "ReportContent", "assemble", "fmt",
            "SUMMARY_COLUMNS"]
 
 NA = "n/a"
+#: Where the FR3 limits of the report come from.
+FR3_LIMITS_SOURCE = "mocapwhip.robot.fr3"
 
 SUMMARY_COLUMNS = (
     "trial", "strategy", "fit RMSE (mm)", "fit R²", "target x, z (m)", "hit", "min tip dist (cm)",
@@ -142,22 +145,23 @@ _WHIP_ROWS = (("n_links", "links", "", "d"), ("link_length", "link length", "m",
               ("gravity", "gravity", "m/s²", ".4g"), ("link_radius", "link radius", "m", ".4g"))
 
 
-def _whip_tables(whip: WhipRecord) -> tuple[Table, ...]:
-    stderr = whip.identification.get("stderr") or {}
+def _whip_tables(whip: WhipFile) -> tuple[Table, ...]:
+    ident = whip.identification or {}
+    params = whip.params.to_dict()
+    stderr = ident.get("stderr") or {}
     rows = []
     for key, label, unit, spec in _WHIP_ROWS:
-        if key not in whip.params:
+        if key not in params:
             continue
-        v = whip.params[key]
+        v = params[key]
         se = stderr.get(key) if isinstance(stderr, Mapping) else None
         rows.append((label, unit, _value_str(v, spec) if spec != "d" else str(v),
                      NA if se is None else _value_str(se, ".2g")))
-    for key, v in whip.params.items():
+    for key, v in params.items():
         if key not in {r[0] for r in _WHIP_ROWS}:
             rows.append((key, "", str(v), NA))
     tables = [Table(("parameter", "unit", "value", "std. error"), tuple(rows),
                     title="Whip model parameters")]
-    ident = whip.identification
     if ident:
         pooled = [("mean tip error", fmt(ident.get("tip_error_mean_m"), ".2f", scale=100) + " cm"),
                   ("RMS tip error", fmt(ident.get("tip_error_rms_m"), ".2f", scale=100) + " cm"),
@@ -212,7 +216,7 @@ def _fit_table(tr: TrialResults) -> Table | None:
         return None
     rows = []
     for name in ("strike", "prepare_strike"):
-        mf = tr.fit.models.get(name)
+        mf = tr.fit.fits().get(name)
         if mf is None:
             continue
         params = ", ".join(
@@ -227,16 +231,14 @@ def _fit_table(tr: TrialResults) -> Table | None:
                  note=f"movement onset t0 = {fmt(tr.fit.t0, '.3f')} s")
 
 
-def _robot_table(tr: TrialResults, limits: Fr3Limits) -> Table | None:
-    from .summary import robot_utilisation
-
+def _robot_table(tr: TrialResults) -> Table | None:
     if tr.robot is None:
         return None
     util = tr.robot.utilisation()
     src = "ROBOT.json"
     if not util:
-        util = robot_utilisation(tr.robot, limits)
-        src = f"computed from ROBOT.csv ({limits.source})"
+        util = robot_utilisation(tr.robot)
+        src = f"computed from ROBOT.csv ({FR3_LIMITS_SOURCE})"
     rows = tuple((limit, *(fmt(v, ".0f", scale=100) for v in np.asarray(vals, float)))
                  for limit, vals in util.items() if np.asarray(vals).size == 7)
     other = "; ".join(f"{limit} {fmt(np.max(np.asarray(vals, float)), '.0f', scale=100)} %"
@@ -255,14 +257,14 @@ def _robot_table(tr: TrialResults, limits: Fr3Limits) -> Table | None:
                       + "; ".join(facts))
 
 
-def _trial_section(tr: TrialResults, summary: TrialSummary, limits: Fr3Limits) -> Section:
+def _trial_section(tr: TrialResults, summary: TrialSummary) -> Section:
     figs: list[FigureItem] = []
     missing = list(tr.problems)
     slug = _slug(tr.name)
     tables = [Table(tuple(SUMMARY_COLUMNS[1:]), (_summary_row(summary)[1:],), title="Summary")]
     if (ft := _fit_table(tr)) is not None:
         tables.append(ft)
-    if (rt := _robot_table(tr, limits)) is not None:
+    if (rt := _robot_table(tr)) is not None:
         tables.append(rt)
     if tr.trial is not None:
         _draw(figs, missing, f"{slug}-coverage", "Marker coverage",
@@ -298,9 +300,9 @@ def _trial_section(tr: TrialResults, summary: TrialSummary, limits: Fr3Limits) -
                   "only) against the 5 cm line.", lambda: F.tip_figure(tr))
     if tr.robot is not None and tr.robot.has_trajectory:
         _draw(figs, missing, f"{slug}-robot", "FR3 joint trajectories",
-              f"Exported joint positions and velocities against the FR3 limits ({limits.source}); "
+              f"Exported joint positions and velocities against the FR3 limits ({FR3_LIMITS_SOURCE}); "
               "the dotted vertical line marks the start of the strategy.",
-              lambda: F.robot_figure(tr.robot, limits))
+              lambda: F.robot_figure(tr.robot))
     elif tr.robot is not None:
         missing.append("robot export refused: no joint trajectory (ROBOT.csv) to draw")
     return Section(id=f"trial-{slug}", title=f"Trial {tr.name}", tables=tuple(tables),
@@ -308,20 +310,18 @@ def _trial_section(tr: TrialResults, summary: TrialSummary, limits: Fr3Limits) -
 
 
 def _planning_hitmap(df: Any) -> tuple[Figure, bytes] | None:
-    """The planning module's own hit-map figure (PNG) and a Figure showing it, when available.
+    """The planning module's own hit-map figure (PNG) and a Figure showing it.
 
     :func:`mocapwhip.planning.hitmap.plot_hitmap` writes a file; it is drawn into a temporary
-    folder and read back. ``None`` when the module is absent or cannot draw this table (the
-    report then draws its own :func:`~mocapwhip.reports.figures.hitmap_figure` and
+    folder and read back. ``None`` when it cannot draw this table (the report then draws its
+    own :func:`~mocapwhip.reports.figures.hitmap_figure` and
     :func:`~mocapwhip.reports.figures.effort_figure`).
     """
     import tempfile
     from pathlib import Path
 
-    try:
-        from ..planning.hitmap import plot_hitmap
-    except Exception:  # planning absent or broken: the report's own figures serve
-        return None
+    from ..planning.hitmap import plot_hitmap
+
     try:
         with tempfile.TemporaryDirectory() as tmp:
             path = plot_hitmap(df, Path(tmp) / "hitmap.png")
@@ -406,10 +406,9 @@ def _hitmap_section(res: SessionResults) -> Section:
                    figures=tuple(figs), missing=tuple(missing))
 
 
-def assemble(res: SessionResults, *, limits: Fr3Limits | None = None) -> ReportContent:
+def assemble(res: SessionResults) -> ReportContent:
     """Build the report content of a loaded results folder (draws every figure)."""
-    limits = fr3_limits() if limits is None else limits
-    summaries = tuple(summarize_trial(tr, whip=res.whip, limits=limits,
+    summaries = tuple(summarize_trial(tr, whip=res.whip,
                                       session_entry=session_trial_entry(res.session, tr.name))
                       for tr in res.trials)
     summary = Table(SUMMARY_COLUMNS, tuple(_summary_row(s) for s in summaries),
@@ -425,11 +424,11 @@ def assemble(res: SessionResults, *, limits: Fr3Limits | None = None) -> ReportC
         sections.append(Section(id="whip", title="Identified whip",
                                 missing=("no whip.json: whip parameters unknown",)))
     sections.append(_hitmap_section(res))
-    for tr, s in zip(res.trials, summaries):
-        sections.append(_trial_section(tr, s, limits))
+    for tr, s in zip(res.trials, summaries, strict=True):
+        sections.append(_trial_section(tr, s))
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     meta = [("results folder", str(res.root)), ("trials", str(len(res.trials))),
-            ("generated", now), ("mocapwhip", __version__), ("FR3 limits", limits.source)]
+            ("generated", now), ("mocapwhip", __version__), ("FR3 limits", FR3_LIMITS_SOURCE)]
     for key in ("description", "input", "subject", "date"):
         if isinstance(res.session.get(key), (str, int, float)):
             meta.append((key, str(res.session[key])))

@@ -19,8 +19,11 @@ from numpy.typing import NDArray
 
 from ..ingest.trial import Trial
 from ..minjerk import path_from_params
-from .results import HIT_THRESHOLD_M, TIP_ERROR_LIMIT_M, HandleFitRecord, RobotRecord, TrialResults
-from .summary import Fr3Limits, position_dependent_velocity_limits, tip_error_series
+from ..criteria import HIT_RADIUS_M, TIP_ERROR_LIMIT_M
+from ..fitting.minjerk_fit import HandleFit
+from ..robot import fr3
+from .results import RobotRecord, TrialResults
+from .summary import tip_error_series
 
 __all__ = ["coverage_figure", "handle_figure", "tip_figure", "robot_figure", "hitmap_figure",
            "effort_figure"]
@@ -88,9 +91,9 @@ def coverage_figure(trial: Trial, *, marker: str = "tip") -> Figure:
     return fig
 
 
-def _fit_paths(fit: HandleFitRecord, t: NDArray[np.float64]) -> dict[str, tuple[NDArray, NDArray]]:
+def _fit_paths(fit: HandleFit, t: NDArray[np.float64]) -> dict[str, tuple[NDArray, NDArray]]:
     out = {}
-    for name, mf in fit.models.items():
+    for name, mf in fit.fits().items():
         try:
             path = path_from_params(name, dict(mf.params), t0=fit.t0 if math.isfinite(fit.t0) else 0.0)
         except ValueError:
@@ -99,7 +102,7 @@ def _fit_paths(fit: HandleFitRecord, t: NDArray[np.float64]) -> dict[str, tuple[
     return out
 
 
-def handle_figure(trial: Trial | None, fit: HandleFitRecord | None) -> Figure:
+def handle_figure(trial: Trial | None, fit: HandleFit | None) -> Figure:
     """The handle path in the motion plane with both minimum-jerk fits (left) and the speed
     profiles (right). Either input may be ``None`` (not both)."""
     fig = Figure(figsize=_LANDSCAPE, layout="constrained")
@@ -117,12 +120,12 @@ def handle_figure(trial: Trial | None, fit: HandleFitRecord | None) -> Figure:
         assert fit is not None
         t0 = fit.t0 if math.isfinite(fit.t0) else 0.0
         longest = max((path_from_params(n, dict(m.params), t0=t0).t_end
-                       for n, m in fit.models.items()), default=t0 + 1.0)
+                       for n, m in fit.fits().items()), default=t0 + 1.0)
         t = np.linspace(t0 - 0.2, longest + 0.3, 600)
     styles = {"strike": ("--", "#1f77b4"), "prepare_strike": ("-.", "#d62728")}
     if fit is not None:
         for name, (pos, vel) in _fit_paths(fit, t).items():
-            mf = fit.models[name]
+            mf = fit.fits()[name]
             ls, col = styles.get(name, (":", "C2"))
             chosen = " (chosen)" if name == fit.model else ""
             lab = f"{_STRATEGY_LABEL.get(name, name)}{chosen}: RMSE {1e3 * mf.rmse_m:.2f} mm"
@@ -192,23 +195,24 @@ def tip_figure(tr: TrialResults) -> Figure:
     return fig
 
 
-def robot_figure(robot: RobotRecord, limits: Fr3Limits) -> Figure:
+def robot_figure(robot: RobotRecord) -> Figure:
     """FR3 joint positions (left column) and velocities (right column) against their limits:
-    datasheet limits dashed, libfranka's position-dependent velocity limits dotted."""
+    datasheet limits dashed, libfranka's position-dependent velocity limits dotted (the limits
+    of :mod:`mocapwhip.robot.fr3`)."""
     fig = Figure(figsize=(10.0, 11.0), layout="constrained")
     axes = fig.subplots(7, 2, sharex=True)
     t = robot.t
-    lo, up = position_dependent_velocity_limits(robot.q, limits)
+    lo, up = fr3.velocity_limits(robot.q)
     start = robot.meta.get("strategy_start_s")
     for i in range(7):
         a, b = axes[i, 0], axes[i, 1]
         a.plot(t, robot.q[:, i], lw=1.0, color="k")
-        a.axhline(limits.q_min[i], color="#d62728", ls="--", lw=0.8)
-        a.axhline(limits.q_max[i], color="#d62728", ls="--", lw=0.8)
+        a.axhline(fr3.Q_MIN[i], color="#d62728", ls="--", lw=0.8)
+        a.axhline(fr3.Q_MAX[i], color="#d62728", ls="--", lw=0.8)
         a.set_ylabel(f"q{i + 1} (rad)", fontsize=8)
         b.plot(t, robot.dq[:, i], lw=1.0, color="k")
-        b.axhline(limits.dq_max[i], color="#d62728", ls="--", lw=0.8)
-        b.axhline(-limits.dq_max[i], color="#d62728", ls="--", lw=0.8)
+        b.axhline(fr3.DQ_MAX[i], color="#d62728", ls="--", lw=0.8)
+        b.axhline(-fr3.DQ_MAX[i], color="#d62728", ls="--", lw=0.8)
         b.plot(t, up[:, i], ":", color="#ff7f0e", lw=0.9)
         b.plot(t, lo[:, i], ":", color="#ff7f0e", lw=0.9)
         b.set_ylabel(f"dq{i + 1} (rad/s)", fontsize=8)
@@ -284,7 +288,7 @@ def hitmap_figure(df: pd.DataFrame) -> Figure:
     ax.set_aspect("equal")
     ax.set_xlabel("target x (m)")
     ax.set_ylabel("target z (m)")
-    ax.set_title(f"hit map: {len(wide)} targets, hit = tip within {100 * HIT_THRESHOLD_M:.0f} cm",
+    ax.set_title(f"hit map: {len(wide)} targets, hit = tip within {100 * HIT_RADIUS_M:.0f} cm",
                  fontsize=10)
     return fig
 

@@ -38,7 +38,8 @@ from .._io import atomic_path
 from ..errors import InputError
 from ..ingest.trial import Trial
 from .outputs import check_writable
-from .results import RobotRecord, SimRecord
+from ..whip.files import SimSamples
+from .results import RobotRecord, check_results_folder, load_results
 
 __all__ = ["RecordingInfo", "write_recording", "write_session_recording", "simulated_points",
            "spawn_viewer"]
@@ -56,7 +57,7 @@ class RecordingInfo:
     viewer: str = ""
 
 
-def simulated_points(sim: SimRecord, *, link_lengths: NDArray[np.float64] | None = None
+def simulated_points(sim: SimSamples, *, link_lengths: NDArray[np.float64] | None = None
                      ) -> NDArray[np.float64]:
     """Every link end of a simulated whip, (n, N+1, 2) plane coordinates (m), handle first.
 
@@ -153,7 +154,7 @@ def spawn_viewer(path: str | Path) -> str:
     return f"viewer started: rerun {path}"
 
 
-def write_recording(trial: Trial, /, *, out: str | Path, sim: SimRecord | None = None,
+def write_recording(trial: Trial, /, *, out: str | Path, sim: SimSamples | None = None,
                     robot: RobotRecord | None = None,
                     link_lengths: NDArray[np.float64] | None = None,
                     sim_offset_m: float = 0.3, spawn: bool = False) -> RecordingInfo:
@@ -210,12 +211,11 @@ def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
     import rerun as rr
 
     from .outputs import check_results_outputs
-    from .results import check_results_folder, load_results
 
     check_results_folder(results_dir)
     check_results_outputs(results_dir, [out])
     res = load_results(results_dir)
-    link_lengths = res.whip.link_length_m if res.whip is not None else None
+    link_lengths = res.whip.params.lengths if res.whip is not None else None
     trials = [tr for tr in res.trials if tr.trial is not None and tr.trial.n_frames]
     if not trials:
         raise InputError("no ingested trial to record (ingest/*.parquet)", path=results_dir)
@@ -243,7 +243,7 @@ def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
                          entities=MappingProxyType(entities), viewer=viewer)
 
 
-def _log_trial(rec: Any, rr: Any, trial: Trial, *, sim: SimRecord | None, robot: RobotRecord | None,
+def _log_trial(rec: Any, rr: Any, trial: Trial, *, sim: SimSamples | None, robot: RobotRecord | None,
                link_lengths: NDArray[np.float64] | None, offset: float, prefix: str,
                timeline_prefix: str, entities: dict[str, int]) -> None:
     """Send one trial's entities (names under ``prefix``, timelines named
@@ -317,7 +317,7 @@ def _log_trial(rec: Any, rr: Any, trial: Trial, *, sim: SimRecord | None, robot:
             entities[f"{prefix}plots/robot/dq{i + 1}"] = robot.t.size
 
 
-def _log_sim(rec: Any, rr: Any, trial: Trial, sim: SimRecord,
+def _log_sim(rec: Any, rr: Any, trial: Trial, sim: SimSamples,
              link_lengths: NDArray[np.float64] | None, offset: float,
              entities: dict[str, int], *, prefix: str = "", timeline_prefix: str = "") -> None:
     # Keep at most about one simulated sample per trial frame (the viewer scrubs by frame).

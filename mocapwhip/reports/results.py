@@ -10,7 +10,11 @@ A results folder (``mocapwhip analyze --out DIR``) may hold::
     DIR/hitmap/hitmap.parquet            hit map, one row per target and strategy
     DIR/session.json                     session summary written by ``analyze``
 
-Every part is optional: what is absent or unreadable is listed in
+Each part is read by the reader of its format, beside the object it holds: FIT.json by
+:func:`mocapwhip.fitting.read_fit`, WHIP.json by :func:`mocapwhip.whip.read_whip_file`, SIM.csv
+by :func:`mocapwhip.whip.files.read_sim_csv`, ROBOT.csv by :func:`mocapwhip.robot.read_robot_csv`,
+hitmap.parquet by :func:`mocapwhip.planning.hitmap.read_hitmap`, trials by
+:func:`mocapwhip.ingest.trial.read_trial`. Every part is optional: what is absent or unreadable is listed in
 :attr:`SessionResults.problems` (and per trial in :attr:`TrialResults.problems`) so the report
 can say what is missing instead of failing. Only a folder that does not exist, or that holds none
 of these parts, is an :class:`~mocapwhip.errors.InputError`.
@@ -32,52 +36,27 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from .._arrays import readonly
 from .._io import read_json
-from ..paths import check_input_file, read_json_input
 from ..errors import InputError
+from ..fitting.minjerk_fit import HandleFit, read_fit
 from ..ingest.trial import Trial, read_trial
+from ..paths import read_json_input
+from ..planning.hitmap import read_hitmap
+from ..robot.export import read_robot_csv
+from ..whip.files import SimSamples, read_sim_csv
+from ..whip.params import WhipFile, read_whip_file
 
 __all__ = [
-    "HIT_THRESHOLD_M",
-    "TIP_ERROR_LIMIT_M",
-    "ModelFit",
-    "HandleFitRecord",
-    "SimRecord",
     "RobotRecord",
-    "WhipRecord",
     "TrialResults",
     "SessionResults",
     "load_results",
     "check_results_folder",
-    "load_fit",
-    "load_sim",
     "load_robot",
-    "load_whip_record",
+    "trial_identification",
     "session_trial_entry",
 ]
-
-#: A hit is a minimum tip-target distance below this (m), as in the seed paper (1 cm).
-HIT_THRESHOLD_M = 0.01
-#: The model check: mean tip error below this (m) passes (the seed's "under 5 cm").
-TIP_ERROR_LIMIT_M = 0.05
-
-
-def _ro(a: Any) -> NDArray[np.float64]:
-    arr = np.array(a, dtype=float, copy=True)
-    arr.setflags(write=False)
-    return arr
-
-
-def _read_json_file(path: str | Path, what: str) -> Any:
-    """Read a JSON input, naming ``what`` (``"WHIP.json"``) when the content is not text."""
-    check_input_file(path)
-    try:
-        Path(path).read_bytes().decode("utf-8")
-    except UnicodeDecodeError:
-        raise InputError(f"not a {what}: binary or non-UTF-8 content", path=path) from None
-    except OSError as exc:
-        raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
-    return read_json_input(path, what=what)
 
 
 def _float_or_nan(v: Any) -> float:
@@ -85,116 +64,6 @@ def _float_or_nan(v: Any) -> float:
         return float(v) if v is not None else math.nan
     except (TypeError, ValueError):
         return math.nan
-
-
-# -- fits -----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ModelFit:
-    """One fitted minimum-jerk model of FIT.json (``strike`` or ``prepare_strike``).
-
-    ``params`` and ``stderr`` in m, s and % (overlap); ``rmse_m`` in m.
-    """
-
-    strategy: str
-    params: Mapping[str, float]
-    stderr: Mapping[str, float]
-    rmse_m: float
-    r2: float
-    bic: float
-
-
-@dataclass(frozen=True)
-class HandleFitRecord:
-    """A FIT.json: the chosen strategy, the movement onset ``t0`` (s) and both models."""
-
-    model: str
-    t0: float
-    models: Mapping[str, ModelFit]
-    path: Path | None = None
-
-    @property
-    def chosen(self) -> ModelFit | None:
-        """The selected model's fit, if present."""
-        return self.models.get(self.model)
-
-
-def load_fit(path: str | Path) -> HandleFitRecord:
-    """Read a FIT.json (issue 4 format)."""
-    path = Path(path)
-    d = read_json(path)
-    if not isinstance(d, Mapping) or "model" not in d:
-        raise InputError("not a FIT.json: no 'model' key", path=path)
-    models: dict[str, ModelFit] = {}
-    for name in ("strike", "prepare_strike"):
-        block = d.get(name)
-        if not isinstance(block, Mapping) or not isinstance(block.get("params"), Mapping):
-            continue
-        models[name] = ModelFit(
-            strategy=name,
-            params=MappingProxyType({k: float(v) for k, v in block["params"].items()}),
-            stderr=MappingProxyType({k: _float_or_nan(v)
-                                     for k, v in (block.get("stderr") or {}).items()}),
-            rmse_m=_float_or_nan(block.get("rmse_m")), r2=_float_or_nan(block.get("r2")),
-            bic=_float_or_nan(block.get("bic")))
-    model = str(d["model"]).replace("-", "_")
-    from ..fitting.minjerk_fit import read_fit
-
-    read_fit(path)  # the checks every other command applies (e.g. a negative duration)
-    return HandleFitRecord(model=model, t0=_float_or_nan(d.get("t0", 0.0)),
-                           models=MappingProxyType(models), path=path)
-
-
-# -- simulations ----------------------------------------------------------------------------
-@dataclass(frozen=True)
-class SimRecord:
-    """A SIM.csv: ``t`` (n,) s, ``handle``/``tip`` (n, 2) m, ``lam`` (n, 2) N, ``q`` (n, N) rad."""
-
-    t: NDArray[np.float64]
-    handle: NDArray[np.float64]
-    tip: NDArray[np.float64]
-    lam: NDArray[np.float64]
-    q: NDArray[np.float64]
-    path: Path | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("t", "handle", "tip", "lam", "q"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
-
-
-def load_sim(path: str | Path) -> SimRecord:
-    """Read a SIM.csv (issue 3 format: ``t, handle_x, handle_z, tip_x, tip_z, lambda_x,
-    lambda_z, q1..qN``)."""
-    path = check_input_file(path)
-    try:
-        df = pd.read_csv(path)
-    except UnicodeDecodeError:
-        raise InputError("not a SIM.csv: binary or non-UTF-8 content", path=path) from None
-    except Exception as exc:  # pandas raises several parser errors
-        raise InputError(f"not a readable CSV ({exc.__class__.__name__})", path=path) from None
-    df.columns = [c.strip() for c in df.columns]
-    need = ["t", "handle_x", "handle_z", "tip_x", "tip_z"]
-    missing = [c for c in need if c not in df.columns]
-    if missing:
-        raise InputError(f"not a SIM.csv: missing columns {', '.join(missing)}", path=path)
-    qcols = sorted((c for c in df.columns if c.startswith("q") and c[1:].isdigit()),
-                   key=lambda c: int(c[1:]))
-    n = len(df)
-    try:
-        values = df[need + qcols].to_numpy(float)
-    except ValueError:
-        raise InputError("not a SIM.csv: non-numeric values", path=path) from None
-    bad = ~np.isfinite(values)
-    if bad.any():  # a simulation writes every value; a gap would break the drawn whip
-        row, col = np.argwhere(bad)[0]
-        raise InputError(f"{(need + qcols)[col]} is not a finite number at data row {row + 1}",
-                         path=path)
-    if n >= 2 and not np.all(np.diff(values[:, 0]) > 0):
-        raise InputError("the times t are not strictly increasing", path=path)
-    lam = (df[["lambda_x", "lambda_z"]].to_numpy(float)
-           if {"lambda_x", "lambda_z"} <= set(df.columns) else np.full((n, 2), np.nan))
-    return SimRecord(t=df["t"].to_numpy(float), handle=df[["handle_x", "handle_z"]].to_numpy(float),
-                     tip=df[["tip_x", "tip_z"]].to_numpy(float), lam=lam,
-                     q=df[qcols].to_numpy(float) if qcols else np.zeros((n, 0)), path=path)
 
 
 # -- robot ----------------------------------------------------------------------------------
@@ -215,7 +84,7 @@ class RobotRecord:
 
     def __post_init__(self) -> None:
         for name in ("t", "q", "dq"):
-            object.__setattr__(self, name, _ro(getattr(self, name)))
+            object.__setattr__(self, name, readonly(getattr(self, name)))
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
 
     @property
@@ -227,103 +96,45 @@ class RobotRecord:
         return _float_or_nan(self.meta.get("time_scale", 1.0))
 
     def utilisation(self) -> dict[str, NDArray[np.float64]]:
-        """Per-limit, per-joint utilisation (max |value| / limit) as written in ROBOT.json.
-
-        Accepts ``{"limit": [7 values]}`` or ``{"limit": {"q1": v, ...}}`` under a key containing
-        ``utili`` (``utilisation``, ``limit_utilisation``, ``utilization``...). Empty when absent.
-        """
-        block: Any = None
-        for key, val in self.meta.items():
-            if "utili" in key.lower() and isinstance(val, Mapping):
-                block = val
-                break
+        """Per-limit, per-joint utilisation (max |value| / limit): ROBOT.json's ``utilisation``
+        (limit -> 7 values, as :func:`mocapwhip.robot.export.robot_json` writes it); empty when
+        absent."""
+        block = self.meta.get("utilisation")
+        if not isinstance(block, Mapping):
+            return {}
         out: dict[str, NDArray[np.float64]] = {}
-        if block is None:
-            return out
         for limit, vals in block.items():
-            if isinstance(vals, Mapping):
-                items = sorted(vals.items(), key=lambda kv: str(kv[0]))
-                arr = [_float_or_nan(v) for _, v in items]
-            elif isinstance(vals, Sequence) and not isinstance(vals, str):
-                arr = [_float_or_nan(v) for v in vals]
-            else:
-                arr = [_float_or_nan(vals)]
-            out[str(limit)] = np.asarray(arr, float)
+            seq = vals if isinstance(vals, Sequence) and not isinstance(vals, str) else [vals]
+            out[str(limit)] = np.asarray([_float_or_nan(v) for v in seq], float)
         return out
 
 
 def load_robot(csv_path: str | Path | None, json_path: str | Path | None) -> RobotRecord:
-    """Read ROBOT.csv (``t, q1..q7, dq1..dq7``) and/or the ROBOT.json beside it."""
+    """Read ROBOT.csv (:func:`mocapwhip.robot.read_robot_csv`) and/or the ROBOT.json beside it."""
     meta: dict[str, Any] = {}
     if json_path is not None and Path(json_path).exists():
-        d = _read_json_file(json_path, "ROBOT.json")
+        d = read_json_input(json_path, what="ROBOT.json")
         if not isinstance(d, Mapping):
             raise InputError("ROBOT.json must hold a JSON object", path=json_path)
         meta = dict(d)
-    t = np.zeros(0)
-    q = np.zeros((0, 7))
-    dq = np.zeros((0, 7))
+    t, q, dq = np.zeros(0), np.zeros((0, 7)), np.zeros((0, 7))
     if csv_path is not None and Path(csv_path).exists():
-        check_input_file(csv_path)
-        try:
-            df = pd.read_csv(csv_path)
-        except UnicodeDecodeError:
-            raise InputError("not a ROBOT.csv: binary or non-UTF-8 content",
-                             path=csv_path) from None
-        except Exception as exc:
-            raise InputError(f"not a readable CSV ({exc.__class__.__name__})",
-                             path=csv_path) from None
-        df.columns = [c.strip() for c in df.columns]
-        qc = [f"q{i}" for i in range(1, 8)]
-        dqc = [f"dq{i}" for i in range(1, 8)]
-        missing = [c for c in ["t", *qc, *dqc] if c not in df.columns]
-        if missing:
-            raise InputError(f"not a ROBOT.csv: missing columns {', '.join(missing)}",
-                             path=csv_path)
-        t = df["t"].to_numpy(float)
-        q = df[qc].to_numpy(float)
-        dq = df[dqc].to_numpy(float)
+        t, q, dq = read_robot_csv(csv_path)
     return RobotRecord(t=t, q=q, dq=dq, meta=meta,
                        csv_path=None if csv_path is None else Path(csv_path),
                        json_path=None if json_path is None else Path(json_path))
 
 
 # -- whip -----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class WhipRecord:
-    """WHIP.json: the model parameters (``n_links``, ``link_length`` m, ``link_mass`` kg,
-    ``stiffness`` N·m/rad, ``damping`` N·m·s/rad, ``gravity`` m/s², each scalar or per link) and
-    the ``identification`` block (empty mapping when the whip was not identified)."""
-
-    params: Mapping[str, Any]
-    identification: Mapping[str, Any]
-    path: Path | None = None
-
-    def trial_identification(self, trial: str) -> Mapping[str, Any] | None:
-        """The identification block's entry for one trial (matched by name or file stem)."""
-        for entry in self.identification.get("trials", []) or []:
-            if not isinstance(entry, Mapping):
-                continue
-            name = str(entry.get("trial", entry.get("name", "")))
-            if name == trial or Path(name).stem == trial:
-                return entry
-        return None
-
-    @property
-    def link_length_m(self) -> NDArray[np.float64]:
-        n = int(self.params.get("n_links", 20))
-        return np.broadcast_to(np.asarray(self.params.get("link_length", 0.05), float), (n,)).copy()
-
-
-def load_whip_record(path: str | Path) -> WhipRecord:
-    """Read a WHIP.json (issue 3 keys plus issue 5's ``identification`` block)."""
-    d = _read_json_file(path, "WHIP.json")
-    if not isinstance(d, Mapping):
-        raise InputError("WHIP.json must hold a JSON object", path=path)
-    ident = d.get("identification") or {}
-    params = {k: v for k, v in d.items() if k != "identification"}
-    return WhipRecord(params=MappingProxyType(params),
-                      identification=MappingProxyType(dict(ident)), path=Path(path))
+def trial_identification(whip: WhipFile, trial: str) -> Mapping[str, Any] | None:
+    """The WHIP.json identification block's entry for one trial (matched by name or stem)."""
+    for entry in (whip.identification or {}).get("trials", []) or []:
+        if not isinstance(entry, Mapping):
+            continue
+        name = str(entry.get("trial", entry.get("name", "")))
+        if name == trial or Path(name).stem == trial:
+            return entry
+    return None
 
 
 # -- per trial and session ------------------------------------------------------------------
@@ -337,8 +148,8 @@ class TrialResults:
 
     name: str
     trial: Trial | None = None
-    fit: HandleFitRecord | None = None
-    sim: SimRecord | None = None
+    fit: HandleFit | None = None
+    sim: SimSamples | None = None
     robot: RobotRecord | None = None
     target: tuple[float, float] | None = None
     target_source: str = ""
@@ -351,7 +162,7 @@ class SessionResults:
 
     root: Path
     trials: tuple[TrialResults, ...]
-    whip: WhipRecord | None = None
+    whip: WhipFile | None = None
     hitmap: pd.DataFrame | None = None
     session: Mapping[str, Any] = field(default_factory=dict)
     problems: tuple[str, ...] = ()
@@ -483,36 +294,12 @@ def load_results(results_dir: str | Path) -> SessionResults:
     else:
         problems.append("no session.json (session summary of `mocapwhip analyze`)")
 
-    whip: WhipRecord | None = None
-    if (root / "whip.json").exists():
-        try:
-            whip = load_whip_record(root / "whip.json")
-        except InputError as exc:
-            problems.append(f"whip.json unreadable: {exc}")
-        else:
-            from ..whip import load_whip
-
-            try:  # shown as it is, but flagged when the engine would refuse it
-                load_whip(root / "whip.json")
-            except InputError as exc:
-                problems.append(f"whip.json invalid: {exc}")
-    else:
-        problems.append("no whip.json (identified whip parameters)")
-
-    hitmap: pd.DataFrame | None = None
-    hm_path = root / "hitmap" / "hitmap.parquet"
-    if hm_path.exists():
-        try:
-            hitmap = pd.read_parquet(hm_path)
-            need = {"target_x", "target_z", "strategy", "hit"}
-            if not need <= set(hitmap.columns):
-                problems.append(f"hitmap.parquet lacks columns {sorted(need - set(hitmap.columns))}")
-                hitmap = None
-        except Exception as exc:
-            problems.append(f"hitmap.parquet unreadable ({exc.__class__.__name__})")
-            hitmap = None
-    else:
-        problems.append("no hit map (hitmap/hitmap.parquet; run with `--hitmap coarse|full`)")
+    whip = _load_part(root / "whip.json", read_whip_file, problems, unreadable="whip.json",
+                      missing="no whip.json (identified whip parameters)")
+    hitmap = _load_part(root / "hitmap" / "hitmap.parquet", read_hitmap, problems,
+                        unreadable="hitmap.parquet",
+                        missing="no hit map (hitmap/hitmap.parquet; run with "
+                                "`--hitmap coarse|full`)")
 
     names = (_stems(root / "ingest", (".parquet",)) | _stems(root / "fits", (".json",))
              | _stems(root / "sims", (".csv",)) | _stems(root / "robot", (".csv", ".json")))
@@ -523,9 +310,9 @@ def load_results(results_dir: str | Path) -> SessionResults:
         trial = _load_part(root / "ingest" / f"{name}.parquet", read_trial, tp,
                            unreadable="ingested trial",
                            missing="no ingested trial (ingest/*.parquet)")
-        fit = _load_part(root / "fits" / f"{name}.json", load_fit, tp, unreadable="fit",
+        fit = _load_part(root / "fits" / f"{name}.json", read_fit, tp, unreadable="fit",
                          missing="no handle fit (fits/*.json)")
-        sim = _load_part(root / "sims" / f"{name}.csv", load_sim, tp, unreadable="simulation",
+        sim = _load_part(root / "sims" / f"{name}.csv", read_sim_csv, tp, unreadable="simulation",
                          missing="no simulation of the identified whip (sims/*.csv)")
         rc, rj = root / "robot" / f"{name}.csv", root / "robot" / f"{name}.json"
         if rc.exists() or rj.exists():

@@ -5,7 +5,8 @@ Pure functions over the dataclasses of :mod:`mocapwhip.reports.results`. Convent
 - Speeds are the norm of the smoothed marker velocity in the motion plane (m/s).
 - The minimum tip distance to the target uses the smoothed tip path in the motion plane (gaps
   filled by the smoother count; frames left missing do not), and a hit is a minimum distance
-  below :data:`~mocapwhip.reports.results.HIT_THRESHOLD_M` (1 cm, the seed's definition).
+  below :data:`~mocapwhip.criteria.HIT_RADIUS_M` (1 cm, the seed's definition).
+- The FR3 limits are :mod:`mocapwhip.robot.fr3`'s.
 - The model tip error is the distance between the simulated tip and the *recorded* (raw) tip
   samples in the motion plane, at the trial's frames inside the simulated time span; missing
   recorded samples are excluded, not filled. When WHIP.json's identification block holds a
@@ -23,110 +24,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .results import HIT_THRESHOLD_M, TIP_ERROR_LIMIT_M, RobotRecord, TrialResults, WhipRecord
+from ..criteria import HIT_RADIUS_M, TIP_ERROR_LIMIT_M, closest_approach
+from ..robot import fr3
+from ..whip.params import WhipFile
+from .results import RobotRecord, TrialResults, trial_identification
 
-__all__ = ["Fr3Limits", "fr3_limits", "TrialSummary", "summarize_trial", "tip_error_series",
-           "robot_utilisation", "position_dependent_velocity_limits"]
-
-
-@dataclass(frozen=True)
-class Fr3Limits:
-    """FR3 joint limits (rad, rad/s, rad/s², rad/s³), each shape (7,), and where they came from.
-
-    ``vel_a``, ``vel_k``, ``vel_qu``, ``vel_ql`` are the coefficients of libfranka's
-    position-dependent joint velocity limits (see :func:`position_dependent_velocity_limits`).
-    """
-
-    q_min: NDArray[np.float64]
-    q_max: NDArray[np.float64]
-    dq_max: NDArray[np.float64]
-    ddq_max: NDArray[np.float64]
-    dddq_max: NDArray[np.float64]
-    vel_a: NDArray[np.float64]
-    vel_k: NDArray[np.float64]
-    vel_qu: NDArray[np.float64]
-    vel_ql: NDArray[np.float64]
-    source: str
+__all__ = ["TrialSummary", "summarize_trial", "tip_error_series", "robot_utilisation"]
 
 
-# Fallback table, used only while `mocapwhip.robot.fr3` is absent. Values from Franka's FR3
-# documentation (frankaemika/docs: control-parameters-joint-fr3.csv) and libfranka 0.15
-# (include/franka/rate_limiting.h) for the position-dependent velocity limits.
-_FALLBACK = {
-    "q_max": (2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159),
-    "q_min": (-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159),
-    "dq_max": (2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26),
-    "ddq_max": (10.0,) * 7,
-    "dddq_max": (5000.0,) * 7,
-    "vel_a": (-0.30, -0.20, -0.20, -0.30, -0.35, -0.35, -0.35),
-    "vel_k": (12.0, 5.17, 7.00, 8.00, 34.0, 11.0, 34.0),
-    "vel_qu": (2.7501, 1.7918, 2.9065, -0.1458, 2.8101, 4.5205, 3.0196),
-    "vel_ql": (-2.7501, -1.7918, -2.9065, -3.0481, -2.8101, 0.54092, -3.0196),
-}
-
-# Names the robot module may use for each limit (first found wins).
-_ALIASES = {
-    "q_max": ("Q_MAX", "JOINT_POSITION_MAX", "q_max"),
-    "q_min": ("Q_MIN", "JOINT_POSITION_MIN", "q_min"),
-    "dq_max": ("DQ_MAX", "JOINT_VELOCITY_MAX", "dq_max"),
-    "ddq_max": ("DDQ_MAX", "JOINT_ACCELERATION_MAX", "ddq_max"),
-    "dddq_max": ("DDDQ_MAX", "JOINT_JERK_MAX", "dddq_max"),
-    "vel_a": ("VEL_LIMIT_A", "VELOCITY_LIMIT_A", "DQ_LIMIT_A"),
-    "vel_k": ("VEL_LIMIT_K", "VELOCITY_LIMIT_K", "DQ_LIMIT_K"),
-    "vel_qu": ("VEL_LIMIT_QU", "VELOCITY_LIMIT_QU", "DQ_LIMIT_QU"),
-    "vel_ql": ("VEL_LIMIT_QL", "VELOCITY_LIMIT_QL", "DQ_LIMIT_QL"),
-}
-
-
-def fr3_limits() -> Fr3Limits:
-    """The FR3 joint limits: from :mod:`mocapwhip.robot.fr3` when it provides them, else the
-    documented fallback table of this module (``source`` says which)."""
-    values: dict[str, NDArray[np.float64]] = {}
-    source = "fallback table in mocapwhip.reports.summary (Franka FR3 datasheet, libfranka 0.15)"
-    try:
-        from ..robot import fr3 as _fr3  # type: ignore[attr-defined]
-    except Exception:  # module absent (or broken): use the fallback
-        _fr3 = None
-    used_module = False
-    for key, default in _FALLBACK.items():
-        arr = None
-        if _fr3 is not None:
-            for alias in _ALIASES[key]:
-                val = getattr(_fr3, alias, None)
-                if val is not None:
-                    try:
-                        cand = np.asarray(val, float).reshape(-1)
-                    except (TypeError, ValueError):
-                        continue
-                    if cand.shape == (7,):
-                        arr = cand
-                        used_module = True
-                        break
-        values[key] = np.asarray(default, float) if arr is None else arr
-    if used_module:
-        source = "mocapwhip.robot.fr3"
-    for v in values.values():
-        v.setflags(write=False)
-    return Fr3Limits(source=source, **values)
-
-
-def position_dependent_velocity_limits(q: NDArray[np.float64], lim: Fr3Limits
-                                       ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """libfranka's position-dependent joint velocity limits at joint positions ``q`` (n, 7) rad.
-
-    Returns ``(lower, upper)``, each (n, 7) rad/s:
-    ``upper = min(dq_max, max(0, a + sqrt(max(0, k (qu - q))))) - 0.001`` and
-    ``lower = max(-dq_max, min(0, -a - sqrt(max(0, k (q - ql))))) + 0.001``.
-    """
-    q = np.asarray(q, float)
-    up = np.minimum(lim.dq_max, np.maximum(0.0, lim.vel_a + np.sqrt(np.maximum(
-        0.0, lim.vel_k * (lim.vel_qu - q))))) - 0.001
-    lo = np.maximum(-lim.dq_max, np.minimum(0.0, -lim.vel_a - np.sqrt(np.maximum(
-        0.0, lim.vel_k * (q - lim.vel_ql))))) + 0.001
-    return lo, up
-
-
-def robot_utilisation(robot: RobotRecord, lim: Fr3Limits) -> dict[str, NDArray[np.float64]]:
+def robot_utilisation(robot: RobotRecord) -> dict[str, NDArray[np.float64]]:
     """Per-joint utilisation (7,) of each joint limit computed from the exported trajectory.
 
     Keys as :mod:`mocapwhip.robot.limits` names them. ``joint position``: how far into its
@@ -137,16 +43,16 @@ def robot_utilisation(robot: RobotRecord, lim: Fr3Limits) -> dict[str, NDArray[n
     """
     if not robot.has_trajectory or robot.t.size < 3:
         return {}
-    centre = 0.5 * (lim.q_max + lim.q_min)
-    half = 0.5 * (lim.q_max - lim.q_min)
+    centre = 0.5 * (fr3.Q_MAX + fr3.Q_MIN)
+    half = 0.5 * (fr3.Q_MAX - fr3.Q_MIN)
     dt = np.diff(robot.t)
     ddq = np.diff(robot.dq, axis=0) / dt[:, None]
     dddq = np.diff(ddq, axis=0) / dt[1:, None]
     return {
         "joint position": np.nanmax(np.abs(robot.q - centre) / half, axis=0),
-        "joint velocity": np.nanmax(np.abs(robot.dq), axis=0) / lim.dq_max,
-        "joint acceleration": np.nanmax(np.abs(ddq), axis=0) / lim.ddq_max,
-        "joint jerk": np.nanmax(np.abs(dddq), axis=0) / lim.dddq_max,
+        "joint velocity": np.nanmax(np.abs(robot.dq), axis=0) / fr3.DQ_MAX,
+        "joint acceleration": np.nanmax(np.abs(ddq), axis=0) / fr3.DDQ_MAX,
+        "joint jerk": np.nanmax(np.abs(dddq), axis=0) / fr3.DDDQ_MAX,
     }
 
 
@@ -226,15 +132,14 @@ def _min_distance(tr: TrialResults) -> float:
 
 
 def _model_distance(tr: TrialResults) -> float:
-    """Closest approach of the simulated tip, between samples too (as ``analyze`` reports it)."""
-    from ..pipeline import closest_approach
-
+    """Closest approach of the simulated tip over its continuous path
+    (:func:`mocapwhip.criteria.closest_approach`)."""
     if tr.sim is None or tr.target is None or tr.sim.t.size == 0:
         return math.nan
     ok = np.isfinite(tr.sim.t) & np.all(np.isfinite(tr.sim.tip), axis=1)
     if ok.sum() < 2:
         return math.nan
-    return closest_approach(tr.sim.t[ok], tr.sim.tip[ok], tr.target)[0]
+    return closest_approach(tr.sim.t[ok], tr.sim.tip[ok], tr.target).distance_m
 
 
 def robot_status(robot: RobotRecord | None, session_status: Any = None) -> str:
@@ -273,8 +178,7 @@ def _max_util(util: Mapping[str, NDArray[np.float64]]) -> tuple[float, str]:
     return best, what
 
 
-def summarize_trial(tr: TrialResults, *, whip: WhipRecord | None = None,
-                    limits: Fr3Limits | None = None,
+def summarize_trial(tr: TrialResults, *, whip: WhipFile | None = None,
                     session_entry: Mapping[str, Any] | None = None) -> TrialSummary:
     """Compute a trial's summary row (see the module docstring for the definitions);
     ``session_entry`` is the trial's entry of session.json, if any."""
@@ -286,17 +190,13 @@ def summarize_trial(tr: TrialResults, *, whip: WhipRecord | None = None,
         r2 = chosen.r2 if chosen is not None else math.nan
     dmin = _min_distance(tr)
     if not math.isfinite(dmin) and tr.robot is not None:
-        for key in ("min_tip_distance_m", "predicted_min_tip_distance_m", "min_distance_m"):
-            if key in tr.robot.meta:
-                try:
-                    dmin = float(tr.robot.meta[key])
-                except (TypeError, ValueError):
-                    pass
-                break
-    hit = None if not math.isfinite(dmin) else bool(dmin < HIT_THRESHOLD_M)
+        predicted = tr.robot.meta.get("predicted_min_tip_distance_m")  # as robot_json writes it
+        if isinstance(predicted, (int, float)) and not isinstance(predicted, bool):
+            dmin = float(predicted)
+    hit = None if not math.isfinite(dmin) else bool(dmin < HIT_RADIUS_M)
 
     err_mean, src = math.nan, ""
-    entry = whip.trial_identification(tr.name) if whip is not None else None
+    entry = trial_identification(whip, tr.name) if whip is not None else None
     if entry is not None and entry.get("tip_error_mean_m") is not None:
         err_mean, src = float(entry["tip_error_mean_m"]), "identification"
     else:
@@ -310,8 +210,8 @@ def summarize_trial(tr: TrialResults, *, whip: WhipRecord | None = None,
     util_value, util_of = math.nan, ""
     if tr.robot is not None:
         util: Mapping[str, Any] = tr.robot.utilisation()
-        if not util and limits is not None:
-            util = robot_utilisation(tr.robot, limits)
+        if not util:
+            util = robot_utilisation(tr.robot)
         util_value, util_of = _max_util(util)
     return TrialSummary(
         name=tr.name, strategy=strategy, rmse_m=math.nan if rmse is None else float(rmse),

@@ -4,7 +4,9 @@ HANDLE.csv
     Columns ``t, x, z`` (s, m, m); one row per sample, time strictly increasing.
 SIM.csv
     Columns ``t, handle_x, handle_z, tip_x, tip_z, lambda_x, lambda_z, q1..qN`` (s, m, N, rad),
-    world x-z coordinates (z up); ``lambda`` is the force the handle exerts on the whip.
+    world x-z coordinates (z up; for a trial, its motion plane); ``lambda`` is the force the
+    handle exerts on the whip. Written by :func:`write_sim_csv`, read by :func:`read_sim_csv`
+    (which also reads a SIM.csv without the ``lambda`` or ``q`` columns).
 """
 
 from __future__ import annotations
@@ -18,13 +20,15 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
+from .._arrays import readonly
 from .._io import atomic_path
 from ..errors import InputError
-from .params import load_whip
 from ..paths import check_input_file, check_output_path, output_errors
+from .params import load_whip
 from .simulate import WhipSimulation, simulate
 
-__all__ = ["HandleSamples", "read_handle_csv", "write_sim_csv", "sim_columns", "simulate_files"]
+__all__ = ["HandleSamples", "read_handle_csv", "SimSamples", "read_sim_csv", "write_sim_csv",
+           "sim_columns", "simulate_files"]
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,67 @@ def sim_columns(n_links: int) -> list[str]:
             + [f"q{j}" for j in range(1, n_links + 1)])
 
 
+@dataclass(frozen=True)
+class SimSamples:
+    """A SIM.csv read back: ``t`` (n,) s, ``handle``/``tip`` (n, 2) m, ``lam`` (n, 2) N (NaN
+    when the file has no ``lambda`` columns), ``q`` (n, N) rad ((n, 0) without ``q`` columns);
+    read-only arrays."""
+
+    t: NDArray[np.float64]
+    handle: NDArray[np.float64]
+    tip: NDArray[np.float64]
+    lam: NDArray[np.float64]
+    q: NDArray[np.float64]
+    path: Path | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("t", "handle", "tip", "lam", "q"):
+            object.__setattr__(self, name, readonly(getattr(self, name)))
+
+
+def read_sim_csv(path: str | os.PathLike[str]) -> SimSamples:
+    """Read SIM.csv (the columns of :func:`sim_columns`; ``lambda_*`` and ``q*`` optional).
+
+    Raises
+    ------
+    InputError
+        Missing file or columns, non-numeric or non-finite values, or times not strictly
+        increasing (naming the file).
+    """
+    path = check_input_file(path)
+    try:
+        df = pd.read_csv(path)
+    except UnicodeDecodeError:
+        raise InputError("not a SIM.csv: binary or non-UTF-8 content", path=path) from None
+    except Exception as exc:  # pandas raises several parser errors
+        raise InputError(f"not a readable CSV ({exc.__class__.__name__})", path=path) from None
+    df.columns = [c.strip() for c in df.columns]
+    need = ["t", "handle_x", "handle_z", "tip_x", "tip_z"]
+    missing = [c for c in need if c not in df.columns]
+    if missing:
+        raise InputError(f"not a SIM.csv: missing columns {', '.join(missing)}", path=path)
+    qcols = sorted((c for c in df.columns if c.startswith("q") and c[1:].isdigit()),
+                   key=lambda c: int(c[1:]))
+    n = len(df)
+    try:
+        values = df[need + qcols].to_numpy(float)
+    except ValueError:
+        raise InputError("not a SIM.csv: non-numeric values", path=path) from None
+    bad = ~np.isfinite(values)
+    if bad.any():  # a simulation writes every value; a gap would break the drawn whip
+        row, col = np.argwhere(bad)[0]
+        raise InputError(f"{(need + qcols)[col]} is not a finite number at data row {row + 1}",
+                         path=path)
+    if n >= 2 and not np.all(np.diff(values[:, 0]) > 0):
+        raise InputError("the times t are not strictly increasing", path=path)
+    lam = (df[["lambda_x", "lambda_z"]].to_numpy(float)
+           if {"lambda_x", "lambda_z"} <= set(df.columns) else np.full((n, 2), np.nan))
+    return SimSamples(t=df["t"].to_numpy(float),
+                      handle=df[["handle_x", "handle_z"]].to_numpy(float),
+                      tip=df[["tip_x", "tip_z"]].to_numpy(float), lam=lam,
+                      q=df[qcols].to_numpy(float) if qcols else np.zeros((n, 0)), path=path)
+
+
 def write_sim_csv(path: str | os.PathLike[str], sim: WhipSimulation) -> Path:
     """Write SIM.csv atomically and return its path."""
     data = np.column_stack([sim.t, sim.handle, sim.tip, sim.lam, sim.q])
@@ -118,20 +183,20 @@ def simulate_files(handle_csv: str | os.PathLike[str], whip_json: str | os.PathL
         Last output time (s); default the last handle sample. It must not exceed it.
     """
     if not (math.isfinite(dt) and dt > 0):
-        raise InputError(f"--dt must be a positive number of seconds, got {dt!r}")
+        raise InputError(f"`dt` must be a positive number of seconds, got {dt!r}")
     check_output_path(out_csv, inputs=(handle_csv, whip_json))
     params = load_whip(whip_json)
     samples = read_handle_csv(handle_csv)
     t0, t_last = float(samples.t[0]), float(samples.t[-1])
     end = t_last if t_end is None else float(t_end)
     if not math.isfinite(end) or end <= t0:
-        raise InputError(f"--t-end must be after the first handle sample ({t0:g} s), got {end!r}")
+        raise InputError(f"`t_end` must be after the first handle sample ({t0:g} s), got {end!r}")
     if end > t_last + 1e-9 * max(1.0, abs(t_last)):
-        raise InputError(f"--t-end {end:g} s is after the last handle sample ({t_last:g} s)",
+        raise InputError(f"`t_end` {end:g} s is after the last handle sample ({t_last:g} s)",
                          path=handle_csv)
     n_out = int(math.floor((end - t0) / dt + 1e-9)) + 1
     if n_out < 2:
-        raise InputError(f"--dt {dt:g} s leaves fewer than 2 output samples before {end:g} s")
+        raise InputError(f"`dt` {dt:g} s leaves fewer than 2 output samples before {end:g} s")
     t_out = t0 + dt * np.arange(n_out)
     try:
         sim = simulate(params, samples.as_tuple(), t_out)

@@ -8,6 +8,7 @@ after the movement. The preparation moves backwards (-x), the strike forwards (+
 from __future__ import annotations
 
 import json
+import re
 import math
 
 import numpy as np
@@ -350,6 +351,43 @@ def test_read_fit_rejects_bad_files(tmp_path):
     bad.write_text('{"model": "wave"}')
     with pytest.raises(InputError, match="model"):
         read_fit(bad)
+
+
+def test_read_fit_reads_what_the_robot_export_read(tmp_path):
+    """The chosen model's block alone, ``prepare-strike`` for ``prepare_strike``, extra names."""
+    pp = dict(x1_i=0.0, z1_i=0.0, x1_f=-0.1, z1_f=0.05, t1_f=0.7, x2_f=0.3, z2_f=0.1,
+              t2_f=0.8, overlap=20.0)
+    f = tmp_path / "fit.json"
+    f.write_text(json.dumps({"model": "prepare-strike", "t0": 0.5,
+                             "prepare_strike": {"params": {**pp, "note": 1.0}}}))
+    fit = read_fit(f)
+    assert fit.model == "prepare_strike" and fit.strike is None and fit.t0 == 0.5
+    assert set(fit.fits()) == {"prepare_strike"} and dict(fit.chosen.params) == pp
+    t = np.linspace(0.0, 3.0, 61)
+    np.testing.assert_array_equal(fit.path.position(t),
+                                  prepare_strike_path(**pp, t0=0.5).position(t))
+    out = write_fit(tmp_path / "again.json", fit)  # written back without the absent model
+    assert "strike" not in json.loads(out.read_text())
+    assert read_fit(out).chosen.params == fit.chosen.params
+
+
+@pytest.mark.parametrize(("t0", "shown"), [("null", "None"), ("1e12", "1e+12"), ("NaN", "nan"),
+                                           ("true", "True"), ('"0"', "'0'")])
+def test_read_fit_checks_t0(tmp_path, t0, shown):
+    f = tmp_path / "fit.json"
+    f.write_text('{"model": "strike", "t0": ' + t0 + ', "strike": {"params": {"x_i": 0, '
+                 '"z_i": 0, "x_f": 0.05, "z_f": 0, "t_f": 0.8}}}')
+    with pytest.raises(InputError, match=r"t0 must be a number of seconds within \+-1e\+06, "
+                                         f"got {re.escape(shown)}$"):
+        read_fit(f)
+
+
+def test_read_fit_names_a_missing_parameter(tmp_path):
+    f = tmp_path / "fit.json"
+    f.write_text(json.dumps({"model": "strike", "strike": {"params": {"x_i": 0.0}}}))
+    with pytest.raises(InputError, match="strike params lack z_i, x_f, z_f, t_f") as info:
+        read_fit(f)
+    assert str(f) in str(info.value)
 
 
 # -- bad input -------------------------------------------------------------------------------

@@ -6,7 +6,6 @@ import re
 
 from mocapwhip.reports import figures as F
 from mocapwhip.reports.results import load_results
-from mocapwhip.reports.summary import fr3_limits
 
 UNIT = re.compile(r"\([^)]+\)")
 
@@ -39,7 +38,7 @@ def test_all_figures_have_unit_labels(results_dir):
     res = load_results(root)
     tr = {t.name: t for t in res.trials}["strike01"]
     figs = [F.coverage_figure(tr.trial), F.handle_figure(tr.trial, tr.fit), F.tip_figure(tr),
-            F.robot_figure(tr.robot, fr3_limits()), F.hitmap_figure(res.hitmap),
+            F.robot_figure(tr.robot), F.hitmap_figure(res.hitmap),
             F.effort_figure(res.hitmap), F.handle_figure(None, tr.fit)]
     for fig in figs:
         _check_axes(fig)

@@ -51,8 +51,8 @@ def test_html_is_self_contained_and_embeds_every_figure(built_report):
     trial_keys = {k for k in out.figure_keys if k.startswith(("strike01-", "prep01-"))}
     assert trial_keys == {f"{t}-{k}" for t in ("strike01", "prep01")
                           for k in ("coverage", "handle", "tip")} | {"strike01-robot"}
-    # the hit map: the planning module's figure, or the report's own two when it is absent
-    assert set(out.figure_keys) - trial_keys in ({"hitmap"}, {"hitmap", "effort"})
+    # the hit map: the planning module's figure
+    assert set(out.figure_keys) - trial_keys == {"hitmap"}
     for src in p.imgs:
         assert src.startswith("data:image/png;base64,")
         png = base64.b64decode(src.split(",", 1)[1], validate=True)
@@ -76,15 +76,16 @@ def test_html_contains_the_summary_numbers(built_report):
     assert {"1.23", "0.9987", "0.59", "hit", "pass", "exported"} <= cells
 
 
-def test_hitmap_figures_with_and_without_the_planning_module(results_dir, monkeypatch):
+def test_hitmap_figures_of_the_planning_module_and_the_reports_own(results_dir, monkeypatch):
     from mocapwhip.reports import content as C
     from mocapwhip.reports.results import load_results
 
     res = load_results(results_dir[0])
     planning = C._planning_hitmap(res.hitmap)
-    if planning is not None:  # the planning module's PNG is embedded as it is
-        fig, png = planning
-        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(fig.axes) == 1
+    assert planning is not None  # the planning module's PNG is embedded as it is
+    fig, png = planning
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(fig.axes) == 1
+    # when plot_hitmap cannot draw a table, the report draws its own two figures
     monkeypatch.setattr(C, "_planning_hitmap", lambda df: None)
     sec = C._hitmap_section(res)
     assert [f.key for f in sec.figures] == ["hitmap", "effort"]

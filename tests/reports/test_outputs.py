@@ -10,8 +10,9 @@ import pytest
 from mocapwhip.errors import InputError
 from mocapwhip.reports.outputs import (check_outputs, check_results_outputs, check_writable,
                                        results_inputs)
-from mocapwhip.reports.results import (check_results_folder, load_robot, load_sim,
-                                       load_whip_record)
+from mocapwhip.reports.results import check_results_folder, load_robot
+from mocapwhip.whip import read_whip_file as load_whip_record
+from mocapwhip.whip.files import read_sim_csv as load_sim
 
 from reports_synthetic import build_results
 

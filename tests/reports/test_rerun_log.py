@@ -7,7 +7,8 @@ from rerun.chunk import RrdReader
 
 from mocapwhip.reports.rerun_log import (simulated_points, write_recording,
                                          write_session_recording)
-from mocapwhip.reports.results import SimRecord, load_results
+from mocapwhip.reports.results import load_results
+from mocapwhip.whip.files import SimSamples as SimRecord
 
 from reports_synthetic import LINK, N_FRAMES, N_LINKS
 

@@ -18,10 +18,10 @@ def test_full_folder_reads_every_part(results_dir):
     s = {t.name: t for t in res.trials}["strike01"]
     assert s.trial is not None and s.trial.n_frames == N_FRAMES
     assert s.fit is not None and s.fit.model == "strike" and s.fit.t0 == T0
-    assert dict(s.fit.models["strike"].params) == STRIKE
+    assert dict(s.fit.fits()["strike"].params) == STRIKE
     assert s.sim is not None and s.sim.q.shape == (1501, 5)
     assert s.robot is not None and s.robot.q.shape == (4001, 7)
-    assert res.whip is not None and res.whip.params["stiffness"] == 0.0523
+    assert res.whip is not None and res.whip.params.stiffness == 0.0523
     assert res.whip.identification["passes_5cm"] is True
     assert res.hitmap is not None and len(res.hitmap) == 40
     assert res.problems == ()
@@ -74,7 +74,9 @@ def test_a_session_json_alone_that_cannot_be_read_is_named(tmp_path):
         assert problem in str(info.value) and "holds no results" not in str(info.value)
 
 
-def test_parts_the_engine_would_refuse_are_flagged(tmp_path, rng):
+def test_parts_the_engine_would_refuse_are_unreadable(tmp_path, rng):
+    """The report reads each file with the reader every command uses: what they refuse, the
+    report lists as unreadable."""
     import json
 
     root = tmp_path / "r"
@@ -86,8 +88,9 @@ def test_parts_the_engine_would_refuse_are_flagged(tmp_path, rng):
     fit["strike"]["params"]["t_f"] = -1.0
     (root / "fits" / "strike01.json").write_text(json.dumps(fit))
     res = load_results(root)
-    assert res.whip is not None and res.whip.params["stiffness"] == -0.1  # still shown
-    assert any(m.startswith("whip.json invalid:") and "stiffness" in m for m in res.problems)
+    assert res.whip is None
+    assert any(m.startswith("whip.json unreadable:") and "stiffness must be non-negative" in m
+               for m in res.problems)
     s = {t.name: t for t in res.trials}["strike01"]
     assert s.fit is None and any("fit unreadable" in m for m in s.problems)
     assert {t.name: t for t in res.trials}["prep01"].fit is not None
@@ -96,7 +99,7 @@ def test_parts_the_engine_would_refuse_are_flagged(tmp_path, rng):
 def test_a_sim_csv_with_a_gap_or_going_back_in_time_is_refused(tmp_path, rng):
     import pandas as pd
 
-    from mocapwhip.reports.results import load_sim
+    from mocapwhip.whip.files import read_sim_csv as load_sim
 
     root = tmp_path / "r"
     build_results(root, rng, parts=("ingest", "fits", "sims"))

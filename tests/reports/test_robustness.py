@@ -29,7 +29,8 @@ def test_odd_parts_are_reported(tmp_path, rng):
     res = load_results(root)
     assert res.whip is None and res.hitmap is None
     joined = " ".join(res.problems)
-    assert "whip.json unreadable" in joined and "hitmap.parquet lacks columns" in joined
+    assert "whip.json unreadable" in joined and "hitmap.parquet unreadable" in joined
+    assert "not a hit map: lacks columns" in joined
     by = {t.name: t for t in res.trials}
     s = summarize_trial(by["strike01"])
     assert np.isnan(s.tip_error_mean_m) and s.passes_5cm is None  # nothing to compare

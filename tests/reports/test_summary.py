@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from mocapwhip.reports.results import load_results
-from mocapwhip.reports.summary import (fr3_limits, position_dependent_velocity_limits,
-                                       robot_utilisation, summarize_trial, tip_error_series)
+from mocapwhip.reports.summary import robot_utilisation, summarize_trial, tip_error_series
+from mocapwhip.robot import fr3
 
 from reports_synthetic import (PREP_TIP_ERROR, sim_frame, ROBOT_A, ROBOT_MOVE, SIM_OFFSET_X, STRIKE, TARGET_OFFSET,
                       TIP_GAP)
@@ -20,7 +20,7 @@ def test_peak_speeds_and_target_distance(results_dir):
     root, truth = results_dir
     res = load_results(root)
     tr = _by_name(res)["strike01"]
-    s = summarize_trial(tr, whip=res.whip, limits=fr3_limits())
+    s = summarize_trial(tr, whip=res.whip)
     d = np.hypot(STRIKE["x_f"] - STRIKE["x_i"], STRIKE["z_f"] - STRIKE["z_i"])
     # minimum-jerk peak speed 1.875 D / t_f, sampled exactly at tau = 0.5 (t = 1.0 s)
     assert abs(s.peak_handle_speed_mps - 1.875 * d / STRIKE["t_f"]) < 1e-9
@@ -92,24 +92,11 @@ def test_identification_value_preferred_and_robot_status(results_dir):
 def test_robot_utilisation_closed_form(results_dir):
     root, _ = results_dir
     robot = _by_name(load_results(root))["strike01"].robot
-    lim = fr3_limits()
-    u = robot_utilisation(robot, lim)
+    u = robot_utilisation(robot)
     dur = ROBOT_MOVE[1]
     # minimum-jerk joint motion: peak velocity 1.875 A / T (sampled at tau = 0.5 exactly)
-    np.testing.assert_allclose(u["joint velocity"], 1.875 * ROBOT_A / dur / lim.dq_max, rtol=1e-9)
+    np.testing.assert_allclose(u["joint velocity"], 1.875 * ROBOT_A / dur / fr3.DQ_MAX, rtol=1e-9)
     assert abs(u["joint velocity"][3] - 0.25) < 1e-9
     # peak acceleration (10 / sqrt(3)) A / T^2, from 1 kHz backward differences: within 0.1 %
-    np.testing.assert_allclose(u["joint acceleration"], 10 / np.sqrt(3) * ROBOT_A / dur**2 / lim.ddq_max,
+    np.testing.assert_allclose(u["joint acceleration"], 10 / np.sqrt(3) * ROBOT_A / dur**2 / fr3.DDQ_MAX,
                                rtol=1e-3, atol=1e-12)
-
-
-def test_position_dependent_velocity_limits():
-    lim = fr3_limits()
-    mid = 0.5 * (lim.q_min + lim.q_max)
-    lo, up = position_dependent_velocity_limits(mid[None, :], lim)
-    # far from the limits the datasheet velocity limit (minus libfranka's 1 mm/s margin) holds
-    np.testing.assert_allclose(up[0], lim.dq_max - 0.001)
-    np.testing.assert_allclose(lo[0], -lim.dq_max + 0.001)
-    # at the upper position bound qu the upward limit is max(0, a) - 0.001 = -0.001
-    lo, up = position_dependent_velocity_limits(lim.vel_qu[None, :], lim)
-    np.testing.assert_allclose(up[0], -0.001)
