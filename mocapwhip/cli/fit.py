@@ -47,8 +47,11 @@ def run(args: argparse.Namespace) -> int:
     options: dict[str, Any] = {"bic_threshold": args.bic_threshold}
     if args.noise_m is not None:
         options["noise_m"] = args.noise_m
+    from .flags import as_flags
+
     try:
-        fit = fit_handle(trial, marker=args.marker, **options)
+        with as_flags(marker="--marker"):
+            fit = fit_handle(trial, marker=args.marker, **options)
     except InputError as exc:
         if exc.path is None:
             raise InputError(exc.problem, path=args.trial) from None

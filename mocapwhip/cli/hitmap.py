@@ -59,9 +59,12 @@ def run(args: argparse.Namespace) -> int:
     for key in ("x_range", "z_range", "step"):
         if getattr(args, key) is not None:
             grid[key] = getattr(args, key)
-    out = run_hitmap(args.out, whip=args.whip, workers=args.workers, scheduler=args.scheduler,
-                     resume=args.resume, method=args.method, figure_formats=args.formats,
-                     repair=args.repair, **grid)
+    from .flags import as_flags
+
+    with as_flags(out_dir="--out", resume="--resume", scheduler="--scheduler"):
+        out = run_hitmap(args.out, whip=args.whip, workers=args.workers,
+                         scheduler=args.scheduler, resume=args.resume, method=args.method,
+                         figure_formats=args.formats, repair=args.repair, **grid)
     print(format_summary(out.summary))
     print(f"{out.computed} targets and {out.edge_attempts} edge-pass attempts computed, "
           f"{out.skipped} targets already done, {out.wall_s:.1f} s "

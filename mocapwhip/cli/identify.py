@@ -95,8 +95,11 @@ def run(args: argparse.Namespace) -> int:
     _check_writable(args.out)
     params = load_whip(args.whip) if args.whip is not None else None
     trials = [read_trial(p) for p in args.trials]
-    result = identify_whip(trials, params=params, free=free, per_trial=bool(args.per_trial),
-                           link_weight=link_weight)
+    from .flags import as_flags
+
+    with as_flags(per_trial="--per-trial"):
+        result = identify_whip(trials, params=params, free=free,
+                               per_trial=bool(args.per_trial), link_weight=link_weight)
     save_whip(args.out, result.params, identification=result.to_dict())
     verdict = "passes" if result.passes_5cm else "FAILS"
     est = ", ".join(f"{k} = {v:.4g} +- {result.stderr.get(k, float('nan')):.2g} {_unit(k)}"

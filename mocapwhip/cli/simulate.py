@@ -34,8 +34,10 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     from ..whip.files import simulate_files
+    from .flags import as_flags
 
-    sim = simulate_files(args.handle, args.whip, args.out, dt=args.dt, t_end=args.t_end)
+    with as_flags(dt="--dt", t_end="--t-end"):
+        sim = simulate_files(args.handle, args.whip, args.out, dt=args.dt, t_end=args.t_end)
     for note in _unit_warnings(sim.t, sim.handle):
         print(f"warning: {args.handle}: {note}", file=sys.stderr)
     peak = float(abs(sim.lam).max()) if sim.lam.size else 0.0

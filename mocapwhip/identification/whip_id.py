@@ -37,7 +37,7 @@ from .._arrays import readonly
 from ..criteria import TIP_ERROR_LIMIT_M
 from ..errors import InputError
 from ..ingest.trial import Trial
-from ..whip.params import WhipParams
+from ..whip.params import WhipParams, resolve_whip
 from .._blas import single_threaded_blas
 from .whip_data import WhipTrialData, prepare_trial
 from .whip_errors import TrialErrors, pooled_errors, trial_errors
@@ -414,14 +414,14 @@ def _check_same_whip(data: Sequence[WhipTrialData], *, length_tol: float) -> Non
         if d.n_link_markers != ref.n_link_markers:
             raise InputError(f"trials {ref.name!r} and {d.name!r} have different whips "
                              f"({ref.n_link_markers} and {d.n_link_markers} link markers); "
-                             "pool only trials of one whip or use --per-trial")
+                             "pool only trials of one whip or use `per_trial`")
         a, b = ref.marker_arclength_m, d.marker_arclength_m
         rel = np.abs(a - b) / np.maximum(a, 1e-9)
         if rel.max() > length_tol:
             j = int(np.argmax(rel))
             raise InputError(f"trials {ref.name!r} and {d.name!r} have different whips: the "
                              f"whip length up to marker {j + 1} is {a[j]:.3f} m and {b[j]:.3f} m; "
-                             "pool only trials of one whip or use --per-trial")
+                             "pool only trials of one whip or use `per_trial`")
 
 
 @dataclass(frozen=True)
@@ -682,8 +682,7 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
                                     max_duration_s=max_duration_s, allow_no_free=_allow_fixed)
     if not trials:
         raise InputError("no trials given")
-    if params is None:
-        params = WhipParams(stiffness=0.1, damping=0.01)
+    params = resolve_whip(params)  # None: start from the seed's whip
     data = [t if isinstance(t, WhipTrialData)
             else prepare_trial(t, max_handle_gap_s=max_handle_gap_s) for t in trials]
     if not per_trial:

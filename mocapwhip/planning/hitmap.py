@@ -321,7 +321,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     if workers is not None and int(workers) < 1:
         raise InputError(f"workers must be >= 1, got {workers}")
     if out.exists() and not out.is_dir():
-        raise InputError("--out must be a folder (it is an existing file)", path=out)
+        raise InputError("`out_dir` must be a folder (it is an existing file)", path=out)
     targets = grid_targets(x_range, z_range, step)
     if simulator is None:
         simulator = EngineSimulator(whip)
@@ -356,7 +356,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         for existing in (table_path, repair_path, repair_json,
                          *(out / f"library_{s}.partial.npz" for s in STRATEGIES)):
             if existing.exists():
-                raise InputError("already exists; pass --resume to continue it, or choose "
+                raise InputError("already exists; pass `resume` to continue it, or choose "
                                  "another output folder", path=existing)
     write_json(config_path, config)
 

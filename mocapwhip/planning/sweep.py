@@ -88,7 +88,7 @@ def _dask_map(fn: Callable[..., Any], args: Sequence[tuple[Any, ...]], scheduler
     try:
         from distributed import Client, as_completed
     except ImportError as exc:  # pragma: no cover - dask is a dependency
-        raise InputError(f"--scheduler needs dask.distributed ({exc})") from None
+        raise InputError(f"`scheduler` needs dask.distributed ({exc})") from None
     own = not isinstance(scheduler, Client)
     try:
         client = Client(scheduler, timeout=30) if own else scheduler
@@ -187,7 +187,7 @@ def run_sweep(fn: Callable[..., list[dict[str, Any]]], items: Sequence[tuple[Any
     done: set[tuple[Any, ...]] = set()
     if path.exists():
         if not resume:
-            raise InputError("already exists; pass --resume to continue it, or choose another "
+            raise InputError("already exists; pass `resume` to continue it, or choose another "
                              "output folder", path=path)
         old = read_table(path)
         missing = [c for c in key_columns if c not in old.columns]

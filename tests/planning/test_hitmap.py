@@ -57,7 +57,7 @@ def test_full_sweep_writes_table_summary_and_figure(tmp_path):
         "wall_s_total_targets": summary["wall_s_total_targets"]}
     assert sum(summary["categories"].values()) == 6
     assert (tmp_path / "hm" / "hitmap.png").read_bytes()[:4] == b"\x89PNG"
-    with pytest.raises(InputError, match="pass --resume"):
+    with pytest.raises(InputError, match="pass `resume`"):
         _run(tmp_path / "hm")
 
 
@@ -149,7 +149,7 @@ def test_library_build_interrupted_and_resumed_simulates_each_sample_once(tmp_pa
     assert partial.exists()
     with np.load(partial) as p:
         assert p["done"].sum() == 2            # two whole chunks of 16 (the third was cut)
-    with pytest.raises(InputError, match="pass --resume"):
+    with pytest.raises(InputError, match="pass `resume`"):
         _run(tmp_path / "b", **opts)
     more: list = []
     resumed = _run(tmp_path / "b", simulator=_Counting(more), resume=True, **opts)

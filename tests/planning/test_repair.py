@@ -172,7 +172,7 @@ def test_left_over_edge_pass_files_need_resume_and_overwrite_removes_them(tmp_pa
     out = tmp_path / "e"
     out.mkdir()
     (out / "repair.json").write_text('{"candidates": []}\n')
-    with pytest.raises(InputError, match="pass --resume") as err:
+    with pytest.raises(InputError, match="pass `resume`") as err:
         _run(out)
     assert Path(err.value.path).name == "repair.json"
     done = _run(out, overwrite=True)
