@@ -245,5 +245,5 @@ def path_from_params(strategy: str, params: Mapping[str, float] | ArrayLike, *,
         names = PARAM_NAMES[strategy]
         if vec.size != len(names):
             raise ValueError(f"{strategy} takes {len(names)} parameters, got {vec.size}")
-        params = dict(zip(names, vec.tolist()))
+        params = dict(zip(names, vec.tolist(), strict=False))
     return MinJerkPath(strategy, dict(params), t0)  # type: ignore[arg-type]

@@ -12,10 +12,9 @@ from mocapwhip.errors import InputError
 def test_atomic_write_leaves_old_file_when_writer_fails(tmp_path):
     target = tmp_path / "out.txt"
     target.write_text("old")
-    with pytest.raises(RuntimeError):
-        with atomic_path(target) as tmp:
-            tmp.write_text("half")
-            raise RuntimeError("boom")
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("boom")
     assert target.read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["out.txt"]
 
@@ -48,14 +47,14 @@ def test_read_json_errors_name_file_and_line(tmp_path):
 def test_atomic_path_errors_name_the_target_not_the_temp_file(tmp_path):
     folder = tmp_path / "adir"
     folder.mkdir()
-    with pytest.raises(InputError, match=r"adir: is a folder; give an output file name"):
-        with atomic_path(folder):
-            pass
+    with (pytest.raises(InputError, match=r"adir: is a folder; give an output file name"),
+          atomic_path(folder)):
+        pass
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    with pytest.raises(InputError, match=r"file/x\.csv: cannot write") as info:
-        with atomic_path(blocker / "x.csv"):
-            pass
+    with (pytest.raises(InputError, match=r"file/x\.csv: cannot write") as info,
+          atomic_path(blocker / "x.csv")):
+        pass
     assert ".tmp" not in str(info.value)
 
 
@@ -64,16 +63,16 @@ def test_a_writer_failing_inside_the_block_names_the_output(tmp_path):
 
     target = tmp_path / "out.parquet"
     target.write_text("old")
-    with pytest.raises(InputError) as info:  # pyarrow on a full disk: an OSError, no file name
-        with atomic_path(target) as tmp:
-            tmp.write_text("half")
-            raise OSError(errno.ENOSPC, "No space left on device")
+    # pyarrow on a full disk: an OSError, no file name
+    with pytest.raises(InputError) as info, atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise OSError(errno.ENOSPC, "No space left on device")
     assert str(info.value) == f"{target}: cannot write (No space left on device)"
     assert target.read_text() == "old" and [q.name for q in tmp_path.iterdir()] == ["out.parquet"]
     other = tmp_path / "input.tsv"
-    with pytest.raises(FileNotFoundError) as err:  # about another file: passed on as it is
-        with atomic_path(tmp_path / "b.txt"):
-            open(other)
+    # about another file: passed on as it is
+    with pytest.raises(FileNotFoundError) as err, atomic_path(tmp_path / "b.txt"), open(other):
+        pass
     assert err.value.filename == str(other)
 
 

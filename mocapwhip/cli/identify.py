@@ -74,7 +74,7 @@ def _check_writable(out: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import InputError
-    from ..identification import check_identify_options, identify_whip
+    from ..identification.whip_id import check_identify_options, identify_whip
     from ..ingest.trial import read_trial
     from ..whip import load_whip, save_whip
     from ..paths import check_input_file, check_not_qtm_export, check_output_path

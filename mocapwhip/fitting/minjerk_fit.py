@@ -413,7 +413,7 @@ def _spans(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     starts = np.flatnonzero(d == 1)
     ends = np.flatnonzero(d == -1) - 1
-    return list(zip(starts.tolist(), ends.tolist()))
+    return list(zip(starts.tolist(), ends.tolist(), strict=False))
 
 
 def detect_movement(t: ArrayLike, xz_smooth: ArrayLike, *, noise_m: float,
@@ -577,7 +577,7 @@ def _prepare_guesses(d: _Data, strike_theta: NDArray[np.float64] | None) -> list
     if sel.size:
         junctions.append(float(d.ts[sel[int(np.argmin(d.ys[sel, 0]))]]))
     speed = np.hypot(d.v[:, 0], d.v[:, 1])
-    for i1, i2 in zip(sorted(peaks[:3]), sorted(peaks[:3])[1:]):
+    for i1, i2 in zip(sorted(peaks[:3]), sorted(peaks[:3])[1:], strict=False):
         junctions.append(float(d.ts[i1 + int(np.argmin(speed[i1:i2 + 1]))]))
     seen: list[float] = []
     for t_j in junctions:
@@ -679,8 +679,8 @@ def _model_fit(strategy: Strategy, d: _Data, res: Any, n_starts: int, noise_m: f
     bic = n_res * math.log(2.0 * math.pi * sigma2) + rss / sigma2 + k * math.log(n_res)
     return ModelFit(
         strategy=strategy,
-        params=dict(zip(names, theta[1:].tolist())),
-        stderr=dict(zip(names, se[1:].tolist())),
+        params=dict(zip(names, theta[1:].tolist(), strict=False)),
+        stderr=dict(zip(names, se[1:].tolist(), strict=False)),
         t0=float(theta[0]), t0_stderr_s=float(se[0]),
         rmse_m=math.sqrt(rss / n_res), r2=1.0 - rss / tss if tss > 0 else float("nan"),
         bic=bic, n_samples=n_res // 2, n_params=k, chi2_per_dof=rss / (sigma2 * dof),

@@ -45,7 +45,7 @@ from .optimize import METHODS, DefaultMethodSettings, optimize_both, result_row
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem
 from .repair import REPAIR_KEY_COLUMNS, merge_repairs, read_candidates, repair_candidates, \
     repair_starts, repair_target
-from .sweep import SweepOutcome, parallel_map, read_table, run_sweep
+from .sweep import parallel_map, read_table, run_sweep
 
 __all__ = [
     "DEFAULT_X_RANGE",
@@ -155,11 +155,10 @@ def _library(out_dir: Path, problem: StrikeProblem, targets: NDArray[np.float64]
 
     def save_partial() -> None:
         finished = np.repeat(done, chunk)[:xs.shape[0]]   # per sample; unfinished ones as NaN
-        with atomic_path(partial) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, x=xs, targets=targets, chunk=np.array(chunk), done=done,
-                         effort=np.where(finished, effort, np.nan),
-                         distance=np.where(finished[:, None], distance, np.nan))
+        with atomic_path(partial) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, x=xs, targets=targets, chunk=np.array(chunk), done=done,
+                     effort=np.where(finished, effort, np.nan),
+                     distance=np.where(finished[:, None], distance, np.nan))
 
     todo = [i for i in range(len(starts)) if not done[i]]
     from ..progress import progress_bar
@@ -313,15 +312,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
     """
     t_start = time.perf_counter()
     out = Path(out_dir)
-    if method not in METHODS:
-        raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
-    bad = [f for f in figure_formats if f not in ("png", "svg", "pdf")]
-    if bad:
-        raise InputError(f"unknown figure formats {bad}; use png, svg or pdf")
-    if workers is not None and int(workers) < 1:
-        raise InputError(f"workers must be >= 1, got {workers}")
-    if out.exists() and not out.is_dir():
-        raise InputError("`out_dir` must be a folder (it is an existing file)", path=out)
+    _check_options(out, method=method, figure_formats=figure_formats, workers=workers)
     targets = grid_targets(x_range, z_range, step)
     if simulator is None:
         simulator = EngineSimulator(whip)
@@ -334,6 +325,70 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         "n_library": int(n_library), "repair": bool(repair and method == "default"),
     }
     repair = bool(config["repair"])
+    _prepare_folder(out, config, resume=resume, overwrite=overwrite)
+    table_path = out / "hitmap.parquet"
+    repair_path = out / "repair.parquet"
+
+    done_keys: set[tuple[float, float]] = set()
+    if resume and table_path.exists():
+        old_table = read_table(table_path)
+        if len(old_table):
+            done_keys = {(round(float(a), 9), round(float(b), 9))
+                         for a, b in zip(old_table["target_x"], old_table["target_z"],
+                                         strict=True)}
+    remaining = [tuple(t) not in done_keys for t in np.round(targets, 9)]
+    libraries: dict[str, Library] = {}
+    if method == "default" and any(remaining):
+        libraries = {
+            s: _library(out, StrikeProblem(s, simulator, bounds, settings), targets,
+                        n_samples=n_library, seed=default.seed, resume=resume,
+                        workers=workers, scheduler=scheduler)
+            for s in STRATEGIES
+        }
+    run = _Run(out=out, simulator=simulator, method=method, bounds=bounds, settings=settings,
+               default=default, workers=workers, scheduler=scheduler, resume=resume,
+               stop_after=stop_after)
+    keys = [(float(t[0]), float(t[1])) for t in targets]
+    computed, skipped = _waves(run, targets, keys, remaining, libraries)
+    final = read_table(table_path)
+    done = {(round(float(a), 9), round(float(b), 9))
+            for a, b in zip(final["target_x"], final["target_z"], strict=True)} if len(final) \
+        else set()
+    complete = all((round(k[0], 9), round(k[1], 9)) in done for k in keys)
+    attempts = 0
+    if complete and repair and "repaired" not in final.columns:
+        final, attempts, complete = _edge_pass(run, final, computed)
+    files: dict[str, Path] = {"table": table_path, "config": out / "hitmap.json"}
+    if repair and repair_path.exists():
+        files["edge_pass"] = repair_path
+    summary: dict[str, Any] = {}
+    if complete:
+        summary = summarize(final, hit_radius_m=settings.hit_radius_m)
+        summary["wall_s_total_targets"] = float(final["wall_s"].sum())
+        files["summary"] = write_json(out / "summary.json", summary)
+        for fmt in figure_formats:
+            files[f"figure_{fmt}"] = plot_hitmap(final, out / f"hitmap.{fmt}")
+    return HitmapOutcome(table=final, summary=summary, complete=complete, computed=computed,
+                         skipped=skipped, wall_s=time.perf_counter() - t_start, files=files,
+                         edge_attempts=attempts)
+
+
+def _check_options(out: Path, *, method: str, figure_formats: Sequence[str],
+                   workers: int | None) -> None:
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    bad = [f for f in figure_formats if f not in ("png", "svg", "pdf")]
+    if bad:
+        raise InputError(f"unknown figure formats {bad}; use png, svg or pdf")
+    if workers is not None and int(workers) < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    if out.exists() and not out.is_dir():
+        raise InputError("`out_dir` must be a folder (it is an existing file)", path=out)
+
+
+def _prepare_folder(out: Path, config: dict[str, Any], *, resume: bool, overwrite: bool) -> None:
+    """Clear (``overwrite``), check (``resume``: the same settings) or refuse an existing sweep,
+    then write its settings (hitmap.json)."""
     config_path = out / "hitmap.json"
     table_path = out / "hitmap.parquet"
     repair_json = out / "repair.json"
@@ -360,31 +415,37 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
                                  "another output folder", path=existing)
     write_json(config_path, config)
 
-    done_keys: set[tuple[float, float]] = set()
-    if resume and table_path.exists():
-        old_table = read_table(table_path)
-        if len(old_table):
-            done_keys = {(round(float(a), 9), round(float(b), 9))
-                         for a, b in zip(old_table["target_x"], old_table["target_z"])}
-    remaining = [tuple(t) not in done_keys for t in np.round(targets, 9)]
-    libraries: dict[str, Library] = {}
-    if method == "default" and any(remaining):
-        libraries = {
-            s: _library(out, StrikeProblem(s, simulator, bounds, settings), targets,
-                        n_samples=n_library, seed=default.seed, resume=resume,
-                        workers=workers, scheduler=scheduler)
-            for s in STRATEGIES
-        }
-    # Two waves over a checkerboard: the second wave's targets also start from the optima that
-    # the first wave found for their four neighbours (warm starts; deterministic, so a resumed
-    # sweep gives the same table).
+
+@dataclass(frozen=True)
+class _Run:
+    """The settings every sweep of one hit map shares."""
+
+    out: Path
+    simulator: Simulator
+    method: str
+    bounds: Bounds
+    settings: CostSettings
+    default: DefaultMethodSettings
+    workers: int | None
+    scheduler: Any
+    resume: bool
+    stop_after: int | None
+
+
+def _waves(run: _Run, targets: NDArray[np.float64], keys: list[tuple[float, float]],
+           remaining: list[bool], libraries: Mapping[str, Library]) -> tuple[int, int]:
+    """The two waves over a checkerboard; returns the targets computed and skipped.
+
+    The second wave's targets also start from the optima that the first wave found for their
+    four neighbours (warm starts; deterministic, so a resumed sweep gives the same table).
+    """
+    table_path = run.out / "hitmap.parquet"
+    default = run.default
     xs_axis = np.unique(targets[:, 0])
     zs_axis = np.unique(targets[:, 1])
     ix = np.searchsorted(xs_axis, targets[:, 0])
     iz = np.searchsorted(zs_axis, targets[:, 1])
-    keys = [(float(t[0]), float(t[1])) for t in targets]
     computed = skipped = 0
-    outcome = None
     for wave in (0, 1):
         members = [j for j in range(len(targets)) if (ix[j] + iz[j]) % 2 == wave]
         table = read_table(table_path) if table_path.exists() else None
@@ -392,61 +453,50 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         for j in members:
             starts = None
             if libraries and remaining[j]:
-                starts = _starts(libraries, j, default.n_starts + default.n_retries, settings)
+                starts = _starts(libraries, j, default.n_starts + default.n_retries,
+                                 run.settings)
                 if wave == 1 and table is not None and len(table):
                     starts = _with_neighbours(starts, table, ix, iz, j, xs_axis, zs_axis)
-            items.append((keys[j], simulator, method, bounds, settings, default, starts))
-        left = None if stop_after is None else stop_after - computed
+            items.append((keys[j], run.simulator, run.method, run.bounds, run.settings, default,
+                          starts))
+        left = None if run.stop_after is None else run.stop_after - computed
         outcome = run_sweep(_solve_target, items, keys=[keys[j] for j in members],
-                            key_columns=KEY_COLUMNS, out_path=table_path, workers=workers,
-                            scheduler=scheduler, resume=resume or wave == 1, stop_after=left,
-                            desc=f"hit map ({wave + 1}/2)")
+                            key_columns=KEY_COLUMNS, out_path=table_path, workers=run.workers,
+                            scheduler=run.scheduler, resume=run.resume or wave == 1,
+                            stop_after=left, desc=f"hit map ({wave + 1}/2)")
         computed += outcome.computed
         skipped += outcome.skipped
         if not outcome.complete:
             break
-    assert outcome is not None
-    final = read_table(table_path)
-    done = {(round(float(a), 9), round(float(b), 9))
-            for a, b in zip(final["target_x"], final["target_z"])} if len(final) else set()
-    complete = all((round(k[0], 9), round(k[1], 9)) in done for k in keys)
-    attempts = 0
-    if complete and repair and "repaired" not in final.columns:
-        # The edge pass: candidates fixed from the waves' table (kept for a resumed sweep).
-        if repair_json.exists():
-            cands = read_candidates(repair_json, final)
-        else:
-            cands = repair_candidates(final)
-            write_json(repair_json, {"candidates": [list(c) for c in cands]})
-        items = []
-        for x, z, s in cands:
-            st, sj = repair_starts(final, (x, z), s)
-            items.append(((x, z), s, simulator, bounds, settings, default, st, sj))
-        left = None if stop_after is None else stop_after - computed
-        pass_out = run_sweep(repair_target, items, keys=cands, key_columns=REPAIR_KEY_COLUMNS,
-                             out_path=repair_path, workers=workers, scheduler=scheduler,
-                             resume=True, stop_after=left, desc="hit map (edge pass)")
-        attempts = pass_out.computed
-        complete = pass_out.complete
-        if complete:
-            final = merge_repairs(final, pass_out.table, bounds)
-            with atomic_path(table_path) as tmp:
-                final.to_parquet(tmp, index=False)
-    outcome = SweepOutcome(table=final, computed=computed, skipped=skipped, complete=complete)
-    files: dict[str, Path] = {"table": table_path, "config": config_path}
-    if repair and repair_path.exists():
-        files["edge_pass"] = repair_path
-    summary: dict[str, Any] = {}
-    if outcome.complete:
-        summary = summarize(outcome.table, hit_radius_m=settings.hit_radius_m)
-        summary["wall_s_total_targets"] = float(outcome.table["wall_s"].sum())
-        files["summary"] = write_json(out / "summary.json", summary)
-        for fmt in figure_formats:
-            files[f"figure_{fmt}"] = plot_hitmap(outcome.table, out / f"hitmap.{fmt}")
-    return HitmapOutcome(table=outcome.table, summary=summary, complete=outcome.complete,
-                         computed=outcome.computed, skipped=outcome.skipped,
-                         wall_s=time.perf_counter() - t_start, files=files,
-                         edge_attempts=attempts)
+    return computed, skipped
+
+
+def _edge_pass(run: _Run, final: pd.DataFrame, computed: int) -> tuple[pd.DataFrame, int, bool]:
+    """The edge pass: candidates fixed from the waves' table (kept for a resumed sweep).
+
+    Returns the table (with the repairs merged when the pass is complete), the attempts
+    computed and whether the pass is complete.
+    """
+    repair_json = run.out / "repair.json"
+    if repair_json.exists():
+        cands = read_candidates(repair_json, final)
+    else:
+        cands = repair_candidates(final)
+        write_json(repair_json, {"candidates": [list(c) for c in cands]})
+    items = []
+    for x, z, s in cands:
+        st, sj = repair_starts(final, (x, z), s)
+        items.append(((x, z), s, run.simulator, run.bounds, run.settings, run.default, st, sj))
+    left = None if run.stop_after is None else run.stop_after - computed
+    pass_out = run_sweep(repair_target, items, keys=cands, key_columns=REPAIR_KEY_COLUMNS,
+                         out_path=run.out / "repair.parquet", workers=run.workers,
+                         scheduler=run.scheduler, resume=True, stop_after=left,
+                         desc="hit map (edge pass)")
+    if pass_out.complete:
+        final = merge_repairs(final, pass_out.table, run.bounds)
+        with atomic_path(run.out / "hitmap.parquet") as tmp:
+            final.to_parquet(tmp, index=False)
+    return final, pass_out.computed, pass_out.complete
 
 
 def _jsonish(obj: Any) -> Any:

@@ -215,7 +215,7 @@ class StrikeProblem:
 
     def params(self, x: ArrayLike) -> dict[str, float]:
         """``x`` as a name -> value mapping."""
-        return dict(zip(self.names, np.asarray(x, dtype=float).tolist()))
+        return dict(zip(self.names, np.asarray(x, dtype=float).tolist(), strict=False))
 
     def simulate(self, x: ArrayLike) -> Any:
         """Simulate ``x`` from t = 0 to the horizon at the cost's sample rate."""

@@ -89,7 +89,7 @@ def read_candidates(path: Any, table: pd.DataFrame) -> list[tuple[float, float, 
     if not isinstance(cands, list):
         raise InputError("not an edge-pass candidate list (no 'candidates' list)", path=path)
     keys = {_row_key(x, z, s)
-            for x, z, s in zip(table["target_x"], table["target_z"], table["strategy"])}
+            for x, z, s in zip(table["target_x"], table["target_z"], table["strategy"], strict=False)}
     out = []
     for c in cands:
         try:
@@ -166,7 +166,7 @@ def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
         return out
     index = {_row_key(x, z, s): i
              for i, (x, z, s) in enumerate(zip(out["target_x"], out["target_z"],
-                                               out["strategy"]))}
+                                               out["strategy"], strict=False))}
     for _, att in attempts.iterrows():
         i = index[_row_key(att["target_x"], att["target_z"], att["strategy"])]
         label = out.index[i]
@@ -200,7 +200,7 @@ def _prepare_not_worse(table: pd.DataFrame, bounds: Bounds) -> None:
     lo, hi = bounds.arrays("prepare_strike")
     keyed = {_row_key(x, z, s): label
              for label, x, z, s in zip(table.index, table["target_x"], table["target_z"],
-                                       table["strategy"])}
+                                       table["strategy"], strict=False)}
     for (x, z, s), label in keyed.items():
         if s != "strike" or not bool(table.at[label, "repaired"]):
             continue
@@ -215,6 +215,6 @@ def _prepare_not_worse(table: pd.DataFrame, bounds: Bounds) -> None:
                                                "evaluations", "wall_s"):
                 continue
             table.at[other, col] = table.at[label, col]
-        for col, value in zip(prep_cols, embedded):
+        for col, value in zip(prep_cols, embedded, strict=False):
             table.at[other, col] = float(value)
         table.at[other, "repaired"] = True

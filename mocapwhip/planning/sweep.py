@@ -204,7 +204,7 @@ def run_sweep(fn: Callable[..., list[dict[str, Any]]], items: Sequence[tuple[Any
     try:
         if stop_after is not None and stop_after <= 0:
             todo = []
-        for j, rows in parallel_map(fn, [items[i] for i in todo], workers=workers,
+        for _j, rows in parallel_map(fn, [items[i] for i in todo], workers=workers,
                                     scheduler=scheduler):
             frames.append(pd.DataFrame(rows))
             table = _write(path, frames, key_columns)

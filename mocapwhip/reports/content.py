@@ -426,7 +426,7 @@ def assemble(res: SessionResults) -> ReportContent:
     sections.append(_hitmap_section(res))
     for tr, s in zip(res.trials, summaries, strict=True):
         sections.append(_trial_section(tr, s))
-    now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     meta = [("results folder", str(res.root)), ("trials", str(len(res.trials))),
             ("generated", now), ("mocapwhip", __version__), ("FR3 limits", FR3_LIMITS_SOURCE)]
     for key in ("description", "input", "subject", "date"):

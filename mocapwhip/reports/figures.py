@@ -36,7 +36,7 @@ def _spans(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
     """Runs of True in a 1-D mask as (start, stop) index pairs (stop exclusive)."""
     m = np.concatenate([[False], np.asarray(mask, bool), [False]])
     d = np.diff(m.astype(np.int8))
-    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=False))
 
 
 def coverage_figure(trial: Trial, *, marker: str = "tip") -> Figure:
@@ -283,7 +283,7 @@ def hitmap_figure(df: pd.DataFrame) -> Figure:
     ax.pcolormesh(_edges(xs), _edges(zs), grid, cmap=ListedColormap(colours), vmin=-0.5,
                   vmax=3.5, edgecolors="white", linewidth=0.3)
     counts = [int((cat == k).sum()) for k in range(4)]
-    ax.legend(handles=[Patch(color=c, label=f"{n} ({k})") for c, n, k in zip(colours, names, counts)],
+    ax.legend(handles=[Patch(color=c, label=f"{n} ({k})") for c, n, k in zip(colours, names, counts, strict=False)],
               fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_aspect("equal")
     ax.set_xlabel("target x (m)")
@@ -315,7 +315,7 @@ def effort_figure(df: pd.DataFrame) -> Figure:
     finite = finite[np.isfinite(finite)]
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     mesh = None
-    for ax, s in zip(axes, ("strike", "prepare_strike")):
+    for ax, s in zip(axes, ("strike", "prepare_strike"), strict=False):
         xs, zs, grid = _grid(wide, vals[s])
         mesh = ax.pcolormesh(_edges(xs), _edges(zs), np.ma.masked_invalid(grid), cmap="viridis",
                              vmin=vmin, vmax=vmax, edgecolors="white", linewidth=0.3)

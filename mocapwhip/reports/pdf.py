@@ -132,7 +132,7 @@ class _Flow:
 
     def _put_row(self, cells: list[list[str]], widths: Sequence[float], weight: str) -> None:
         x = _MARGIN
-        for lines, w in zip(cells, widths):
+        for lines, w in zip(cells, widths, strict=False):
             for k, line in enumerate(lines):
                 self.pages[-1].ops.append(
                     _Op("text", x + 0.04, self.y + 0.03 + k * _LINE_H, line, _FONT, weight))
@@ -157,14 +157,14 @@ def _column_widths(t: Table, avail: float) -> list[float]:
     body = [max((len(str(r[k])) for r in t.rows), default=0) for k in range(len(t.columns))]
     head_full = [len(str(c)) for c in t.columns]
     head_word = [max((len(w) for w in str(c).split()), default=1) for c in t.columns]
-    full = [(max(b, h, 3) + 1) * _CHAR_W + pad for b, h in zip(body, head_full)]
+    full = [(max(b, h, 3) + 1) * _CHAR_W + pad for b, h in zip(body, head_full, strict=False)]
     if sum(full) <= avail:
         return full
-    least = [(max(b, h, 3) + 1) * _CHAR_W + pad for b, h in zip(body, head_word)]
+    least = [(max(b, h, 3) + 1) * _CHAR_W + pad for b, h in zip(body, head_word, strict=False)]
     if sum(least) <= avail:
-        grow = [f - m for f, m in zip(full, least)]
+        grow = [f - m for f, m in zip(full, least, strict=False)]
         frac = (avail - sum(least)) / sum(grow)
-        return [m + frac * g for m, g in zip(least, grow)]
+        return [m + frac * g for m, g in zip(least, grow, strict=False)]
     caps = sorted(least)
     remaining, n = avail, len(least)
     cap = avail / n
@@ -180,7 +180,7 @@ def _column_widths(t: Table, avail: float) -> list[float]:
 
 def _wrap_row(row: Sequence[str], widths: Sequence[float]) -> list[list[str]]:
     out = []
-    for cell, w in zip(row, widths):
+    for cell, w in zip(row, widths, strict=False):
         chars = max(3, int((w - 0.1) / _CHAR_W + 1e-6))
         out.append(textwrap.wrap(str(cell), chars, break_long_words=True) or [""])
     return out
@@ -297,12 +297,12 @@ def write_pdf(content: ReportContent, path: str | Path) -> tuple[Path, int]:
     """Write the PDF report atomically; return its path and the number of pages."""
     pages = page_plan(content)
     n = len(pages)
-    with matplotlib.rc_context({"pdf.fonttype": 42, "pdf.compression": 6}):
-        with atomic_path(path) as tmp:
-            with PdfPages(tmp, metadata={"Title": content.title, "Creator": "mocapwhip"}) as pdf:
-                for i, page in enumerate(pages, start=1):
-                    if page.figure is None:
-                        pdf.savefig(_draw_text_page(page, content.title, i, n))
-                    else:
-                        _save_figure_page(pdf, page, content.title, i, n)
+    meta = {"Title": content.title, "Creator": "mocapwhip"}
+    with (matplotlib.rc_context({"pdf.fonttype": 42, "pdf.compression": 6}),
+          atomic_path(path) as tmp, PdfPages(tmp, metadata=meta) as pdf):
+        for i, page in enumerate(pages, start=1):
+            if page.figure is None:
+                pdf.savefig(_draw_text_page(page, content.title, i, n))
+            else:
+                _save_figure_page(pdf, page, content.title, i, n)
     return Path(path), n

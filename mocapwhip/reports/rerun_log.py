@@ -40,6 +40,7 @@ from ..ingest.trial import Trial
 from .outputs import check_writable
 from ..whip.files import SimSamples
 from .results import RobotRecord, check_results_folder, load_results
+import contextlib
 
 __all__ = ["RecordingInfo", "write_recording", "write_session_recording", "simulated_points",
            "spawn_viewer"]
@@ -99,7 +100,7 @@ def _blueprint(prefixes: list[str], *, robot: list[bool]) -> Any:
     import rerun.blueprint as rrb
 
     tabs = []
-    for prefix, has_robot in zip(prefixes, robot):
+    for prefix, has_robot in zip(prefixes, robot, strict=False):
         series = [rrb.TimeSeriesView(origin=f"{prefix}plots/speed", name="speed (m/s)"),
                   rrb.TimeSeriesView(origin=f"{prefix}plots/lambda", name="handle force (N)")]
         if has_robot:
@@ -266,10 +267,8 @@ def _log_trial(rec: Any, rr: Any, trial: Trial, *, sim: SimSamples | None, robot
     entities[f"{prefix}world/markers"] = n
 
     chain = []
-    try:
+    with contextlib.suppress(InputError):
         chain.append(trial.marker_index("handle"))
-    except InputError:
-        pass
     chain += [trial.markers.index(mk) for mk in trial.link_markers()]
     if len(chain) >= 2:
         strips = [pos[i, chain][np.isfinite(pos[i, chain]).all(axis=1)] for i in range(n)]

@@ -107,7 +107,7 @@ def test_jacobian_matches_finite_differences(strategy, rng):
         if strategy == "prepare_strike":
             theta[-1] = overlap
         pos, jac = model_jacobian(strategy, theta, t)
-        ref = MinJerkPath(strategy, dict(zip(PARAM_NAMES[strategy], theta[1:])), theta[0])
+        ref = MinJerkPath(strategy, dict(zip(PARAM_NAMES[strategy], theta[1:], strict=False)), theta[0])
         np.testing.assert_allclose(pos, ref.position(t), atol=1e-12)
         for k in range(theta.size):
             h = 1e-6 * max(1.0, abs(theta[k]))

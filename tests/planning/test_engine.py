@@ -44,7 +44,7 @@ def test_prepare_strike_never_worse_on_the_engine():
         # the reported cost is the cost of the reported parameters
         again = StrikeProblem("prepare_strike", EngineSimulator(WHIP), settings=settings).cost(
             prep.x, target)
-        assert again.J == pytest.approx(prep.J, rel=1e-12)
+        assert pytest.approx(prep.J, rel=1e-12) == again.J
 
 
 @pytest.mark.slow

@@ -33,7 +33,7 @@ def test_embedded_strike_is_the_same_handle_path(rng):
         np.testing.assert_allclose(p.path(xp).position(t), s.path(x).position(t), atol=1e-12)
         assert p.path(xp).t_end == pytest.approx(s.path(x).t_end)
         target = [0.5, -0.7]
-        assert p.cost(xp, target).J == pytest.approx(s.cost(x, target).J, rel=1e-12)
+        assert pytest.approx(s.cost(x, target).J, rel=1e-12) == p.cost(xp, target).J
 
 
 @pytest.mark.parametrize("method", ["default", "patternsearch"])
@@ -59,7 +59,7 @@ def test_result_json_round_trip(tmp_path):
     # horizon = movement end + tail; J parts add up
     assert res.t_end_s == pytest.approx(
         StrikeProblem("prepare_strike", ToySimulator()).path(res.x).t_end + FAST.t_after_s)
-    assert res.J == pytest.approx(FAST.alpha * res.J_error + res.J_effort)
+    assert pytest.approx(FAST.alpha * res.J_error + res.J_effort) == res.J
     assert res.hit == (res.min_distance_m < 0.01) == (res.J_error == 0.0)
 
 
@@ -172,3 +172,14 @@ def test_result_json_without_the_dynamic_effort_still_reads(tmp_path):
     (tmp_path / "bad.json").write_text(json.dumps(data))
     with pytest.raises(InputError, match=r"missing fields \['J'\]"):
         read_result(tmp_path / "bad.json")
+
+
+def test_a_result_is_immutable_and_its_json_round_trips(tmp_path):
+    res = optimize_target([0.5, -0.8], strategy="strike", simulator=ToySimulator(),
+                          settings=FAST, default=SMALL)
+    with pytest.raises(TypeError):
+        res.params["x_f"] = 0.0  # type: ignore[index]
+    path = write_result(tmp_path / "RESULT.json", res)
+    data = json.loads(path.read_text())
+    assert data["params"] == dict(res.params) and list(data["params"]) == list(PARAM_NAMES["strike"])
+    assert read_result(path) == res

@@ -65,7 +65,7 @@ def test_merge_keeps_the_lower_J_adds_costs_and_keeps_prepare_never_worse():
     t = _table({"strike": set(), "prepare_strike": set()}, nx=2, nz=1)
     better = t.iloc[[0]].copy()                                 # strike at (0.5, -0.8)
     better["J"], better["hit"], better["evaluations"], better["wall_s"] = 5.0, True, 7, 0.5
-    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0)):   # in the box
+    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0), strict=False):   # in the box
         better[f"p_{name}"] = value
     worse = t.iloc[[2]].copy()                                  # strike at (0.6, -0.8)
     worse["J"], worse["evaluations"], worse["wall_s"] = 2e7, 3, 0.25
@@ -100,7 +100,7 @@ def test_new_hits_count_only_misses_that_became_hits():
     t.loc[1, "J"] = 3.0                                          # prepare hit at (0.5, -0.8)
     att = t.iloc[[0]].copy()
     att["J"], att["hit"] = 2.0, True
-    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0)):
+    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0), strict=False):
         att[f"p_{name}"] = value
     merged = merge_repairs(t, att)
     assert merged.iloc[1]["repaired"] and merged.iloc[1]["J"] == 2.0   # embedded, a hit before
@@ -115,7 +115,7 @@ def test_a_nan_J_is_replaced_by_a_finite_one():
     t.loc[1, "J"] = np.nan                                       # prepare_strike
     att = t.iloc[[0]].copy()
     att["J"] = 7.0
-    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0)):
+    for name, value in zip(PARAM_NAMES["strike"], (0.1, -0.1, 0.2, 0.0, 1.0), strict=False):
         att[f"p_{name}"] = value
     merged = merge_repairs(t, att)
     assert merged.iloc[0]["J"] == 7.0 and merged.iloc[1]["J"] == 7.0
@@ -146,7 +146,7 @@ def test_edge_pass_only_improves_and_its_rows_are_their_own_cost(tmp_path):
     for (x, z, s), row in b[b["repaired"]].iterrows():
         problem = StrikeProblem(s, ToySimulator(), settings=FAST)
         x_vec = row[[f"p_{n}" for n in PARAM_NAMES[s]]].to_numpy(dtype=float)
-        assert problem.cost(x_vec, [x, z]).J == pytest.approx(row["J"], rel=1e-9)
+        assert pytest.approx(row["J"], rel=1e-9) == problem.cost(x_vec, [x, z]).J
 
 
 def test_interrupted_in_the_edge_pass_and_resumed_equals_uninterrupted(tmp_path):
