@@ -1,10 +1,10 @@
 """mocapwhip: from motion capture of whip cracking to whip models and robot trajectories.
 
 Units are SI everywhere inside the package (m, s, rad, N, kg). The planar analyses use the
-motion-plane frame: x horizontal (positive towards the target), z up, in m. Targets given to
-:func:`optimize_target`, :func:`run_hitmap` and :func:`retarget` are in that frame, relative to
-the handle's rest position; fits, simulations and identification work in the trial's own
-motion-plane coordinates.
+motion-plane frame: x horizontal (positive towards the target), z up, in m. Fits, simulations,
+identification and the handle paths given to ``retarget`` are in a trial's motion-plane
+coordinates; the targets of ``optimize_target`` and ``run_hitmap`` are in the same frame,
+relative to the handle's rest position.
 
 The functions a notebook needs, as ``import mocapwhip as mw``:
 

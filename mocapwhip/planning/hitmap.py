@@ -281,7 +281,7 @@ def run_hitmap(out_dir: str | Path, *, whip: Any = None,
         Output folder (created).
     whip
         :class:`mocapwhip.whip.WhipParams`, a WHIP.json path or ``None`` for the seed's whip
-        (:func:`mocapwhip.whip.resolve_whip`).
+        (:func:`mocapwhip.whip.params.resolve_whip`).
     x_range, z_range, step
         The grid (m), both ends included.
     workers, scheduler

@@ -379,7 +379,7 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         Runs a handle path; default the whip engine for ``whip``.
     whip
         :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the seed's whip
-        (:func:`mocapwhip.whip.resolve_whip`), used when ``simulator`` is not given.
+        (:func:`mocapwhip.whip.params.resolve_whip`), used when ``simulator`` is not given.
     method
         ``"default"`` or ``"patternsearch"``.
     bounds, settings
@@ -535,9 +535,10 @@ def optimize_to_file(out: str | Path, target: ArrayLike, /, *, strategy: str,
     """Optimize one target (:func:`optimize_target`) and write RESULT.json to ``out``.
 
     ``whip`` is a :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the
-    seed's whip (20 links, k = 0.05 N m/rad, b = 0.005 N m s/rad; :func:`~mocapwhip.whip.resolve_whip`). With the default
-    method, preparing and striking first solves striking only and starts from its optimum too
-    (:func:`optimize_both`); ``evaluations`` and ``wall_s`` then count both.
+    seed's whip (20 links, k = 0.05 N m/rad, b = 0.005 N m s/rad;
+    :func:`mocapwhip.whip.params.resolve_whip`). With the default method, preparing and striking
+    first solves striking only and starts from its optimum too (:func:`optimize_both`);
+    ``evaluations`` and ``wall_s`` then count both.
     """
     whip_path = whip if isinstance(whip, (str, Path)) else None
     check_output_path(out, inputs=(whip_path,))  # before the work: never overwrite the whip

@@ -127,7 +127,7 @@ class EngineSimulator:
     ----------
     whip
         A :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the seed's whip
-        (:func:`mocapwhip.whip.resolve_whip`).
+        (:func:`mocapwhip.whip.params.resolve_whip`).
     """
 
     whip: Any = None
