@@ -126,16 +126,22 @@ class EngineSimulator:
     Attributes
     ----------
     whip
-        A :class:`mocapwhip.whip.WhipParams`; ``None`` takes the engine's default whip.
+        A :class:`mocapwhip.whip.WhipParams`, a WHIP.json path, or ``None`` for the seed's whip
+        (:func:`mocapwhip.whip.params.resolve_whip`).
     """
 
     whip: Any = None
 
-    def __call__(self, path: MinJerkPath, t_out: NDArray[np.float64]) -> Any:
-        from ..whip import WhipParams, simulate_tip  # lazily: the engine compiles on first use
+    def __post_init__(self) -> None:
+        # imported here (and below) so that importing planning does not load the engine (CasADi)
+        from ..whip.params import resolve_whip
 
-        whip = WhipParams() if self.whip is None else self.whip
-        sim = simulate_tip(whip, path, t_out)
+        object.__setattr__(self, "whip", resolve_whip(self.whip))
+
+    def __call__(self, path: MinJerkPath, t_out: NDArray[np.float64]) -> Any:
+        from ..whip.simulate import simulate_tip
+
+        sim = simulate_tip(self.whip, path, t_out)
         return _WithTipVelocity(sim, tip_velocity(sim, sim.handle_velocity))
 
 
@@ -209,7 +215,7 @@ class StrikeProblem:
 
     def params(self, x: ArrayLike) -> dict[str, float]:
         """``x`` as a name -> value mapping."""
-        return dict(zip(self.names, np.asarray(x, dtype=float).tolist()))
+        return dict(zip(self.names, np.asarray(x, dtype=float).tolist(), strict=False))
 
     def simulate(self, x: ArrayLike) -> Any:
         """Simulate ``x`` from t = 0 to the horizon at the cost's sample rate."""
