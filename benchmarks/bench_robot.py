@@ -42,11 +42,11 @@ from mocapwhip.minjerk import prepare_strike_path  # noqa: E402
 from mocapwhip.robot import dynamics  # noqa: E402
 from mocapwhip.robot.export import export_trajectory  # noqa: E402
 from mocapwhip.robot.limits import check_limits  # noqa: E402
+from mocapwhip.whip.params import WhipParams  # noqa: E402
 from mocapwhip.robot.retarget import (  # noqa: E402
     DEFAULT_ANCHOR,
     retarget,
     retarget_within_limits,
-    seed_whip,
 )
 
 
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     t_ret, traj = median_time(lambda: retarget(path, **opts), args.repeats)
     assert traj.strategy_end_s - traj.strategy_start_s == 5.0
     t_chk, _ = median_time(lambda: check_limits(traj.t, traj.q, traj.dq), args.repeats)
-    whip = seed_whip()
+    whip = WhipParams()
     tool = dynamics.fr3.tool_pose(traj.q, tool_offset=traj.tool_offset_m)[:, :3, 3]
     dynamics.whip_load(traj.t, tool, whip)        # the whip's compiled integrator, built once
     t_whip, _ = median_time(lambda: dynamics.whip_load(traj.t, tool, whip), args.repeats)

@@ -4,17 +4,16 @@ Kept so that ``from mocapwhip.pipeline import analyze`` goes on working; the cod
 :mod:`mocapwhip.analysis`.
 """
 
-from .analysis import (COARSE_HITMAP_STEP_M, HIT_THRESHOLD_M, STAGE_TABLE, STAGES,
-                       TIP_ERROR_LIMIT_M, AnalyzeOptions, CaptureOutcome, HitmapMode,
+from .analysis import (COARSE_HITMAP_STEP_M, STAGE_TABLE, STAGES, AnalyzeOptions, CaptureOutcome, HitmapMode,
                        SessionContext, SessionDescription, SessionSummary, SplitMode, Stage,
-                       StageOutcome, TrialOutcome, analyze, closest_approach,
+                       StageOutcome, TrialOutcome, analyze,
                        default_session_dir, find_session_files, load_session_description,
                        replace_stage, run_stages, session_description)
 
 __all__ = [
     "analyze", "run_stages", "session_description", "AnalyzeOptions", "HitmapMode",
     "SplitMode", "SessionContext", "SessionSummary", "StageOutcome", "TrialOutcome",
-    "CaptureOutcome", "closest_approach", "HIT_THRESHOLD_M", "TIP_ERROR_LIMIT_M",
+    "CaptureOutcome",
     "SessionDescription", "default_session_dir", "find_session_files",
     "load_session_description", "STAGE_TABLE", "STAGES", "Stage", "replace_stage",
     "COARSE_HITMAP_STEP_M",

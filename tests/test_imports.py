@@ -17,10 +17,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "mocapwhip"
 #: the cycle check ...
 ALLOWED_EDGES: set[tuple[str, str]] = set()
 #: ... and (importer, module, name) private imports.
-ALLOWED_PRIVATE: set[tuple[str, str, str]] = {
-    # the role resolution of ingest, used by `mocapwhip inspect` (to be made public in ingest)
-    ("mocapwhip.ingest.inspect", "mocapwhip.ingest.pipeline", "_resolve_roles"),
-}
+ALLOWED_PRIVATE: set[tuple[str, str, str]] = set()
 
 
 def _modules() -> dict[str, Path]:

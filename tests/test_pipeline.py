@@ -110,13 +110,6 @@ def test_find_session_files_rejects_bad_input(tmp_path: Path) -> None:
         P.find_session_files(tmp_path / "notes.txt")
 
 
-def test_closest_approach_closed_form() -> None:
-    t = np.linspace(0.0, 2.0, 21)
-    tip = np.stack([np.full_like(t, 0.5), -0.5 * t], axis=1)     # falling along x = 0.5
-    d, tm = P.closest_approach(t, tip, (0.47, -0.6123))
-    assert d == pytest.approx(0.03, abs=1e-12) and tm == pytest.approx(1.2246, abs=1e-12)
-
-
 def test_bad_options(tmp_path: Path) -> None:
     src = _copy(tmp_path, ["trial01"])
     with pytest.raises(InputError, match="hitmap must be"):

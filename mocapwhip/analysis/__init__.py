@@ -7,8 +7,7 @@ a :class:`SessionSummary` (:mod:`.results`). A session folder may describe itsel
 """
 
 from .context import AnalyzeOptions, HitmapMode, SessionContext, SplitMode
-from .results import (HIT_THRESHOLD_M, TIP_ERROR_LIMIT_M, CaptureOutcome, SessionSummary,
-                      StageOutcome, TrialOutcome, closest_approach)
+from .results import CaptureOutcome, SessionSummary, StageOutcome, TrialOutcome
 from .runner import analyze, run_stages, session_description
 from .session_file import (SessionDescription, default_session_dir, find_session_files,
                            load_session_description)
@@ -17,7 +16,7 @@ from .stages import COARSE_HITMAP_STEP_M, STAGE_TABLE, STAGES, Stage, replace_st
 __all__ = [
     "analyze", "run_stages", "session_description", "AnalyzeOptions", "HitmapMode",
     "SplitMode", "SessionContext", "SessionSummary", "StageOutcome", "TrialOutcome",
-    "CaptureOutcome", "closest_approach", "HIT_THRESHOLD_M", "TIP_ERROR_LIMIT_M",
+    "CaptureOutcome",
     "SessionDescription", "default_session_dir", "find_session_files",
     "load_session_description", "STAGE_TABLE", "STAGES", "Stage", "replace_stage",
     "COARSE_HITMAP_STEP_M",

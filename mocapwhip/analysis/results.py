@@ -1,12 +1,12 @@
 """What ``mocapwhip analyze`` reports: per-stage and per-trial outcomes and the session summary.
 
 The summary is also written as ``DIR/session.json`` (:meth:`SessionSummary.to_dict` plus the
-resume ledger). :func:`closest_approach` is the hit check's distance.
+resume ledger). The hit check and the 5 cm check are :mod:`mocapwhip.criteria`'s.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -14,10 +14,9 @@ from typing import Any, Literal
 import numpy as np
 
 from .. import __version__
-from ..reports.results import HIT_THRESHOLD_M, TIP_ERROR_LIMIT_M
 
 __all__ = ["StageStatus", "StageOutcome", "TrialOutcome", "CaptureOutcome", "SessionSummary",
-           "closest_approach", "scalar_or_list", "HIT_THRESHOLD_M", "TIP_ERROR_LIMIT_M"]
+           "scalar_or_list"]
 
 StageStatus = Literal["done", "reused", "skipped", "failed"]
 
@@ -197,31 +196,6 @@ class SessionSummary:
             data["split"] = self.split
             data["captures"] = [c.to_dict() for c in self.captures]
         return data
-
-
-def closest_approach(t: np.ndarray, tip: np.ndarray, target: Sequence[float]
-                     ) -> tuple[float, float]:
-    """Minimum distance (m) of a densely sampled tip path ``(n, 2)`` to a target, and its time.
-
-    Between samples the path is taken as straight (exact at 1 kHz to well under a millimetre).
-
-    Parameters
-    ----------
-    t
-        (n,) sample times (s).
-    tip
-        (n, 2) tip positions (m).
-    target
-        (x, z) of the target (m).
-    """
-    p = np.asarray(tip, dtype=float)
-    c = np.asarray(target, dtype=float)
-    a, ab = p[:-1], np.diff(p, axis=0)
-    den = np.einsum("ij,ij->i", ab, ab)
-    s = np.clip(np.einsum("ij,ij->i", c - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
-    d = np.linalg.norm(a + s[:, None] * ab - c, axis=1)
-    i = int(np.argmin(d))
-    return float(d[i]), float(t[i] + s[i] * (t[i + 1] - t[i]))
 
 
 def scalar_or_list(v: Any) -> Any:

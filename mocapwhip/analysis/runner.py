@@ -7,7 +7,7 @@ reads)::
     DIR/ingest/<trial>.parquet|json   ingest: smoothed, SI-unit trials (mocapwhip.ingest)
     DIR/fits/<trial>.json             fit: minimum-jerk handle fits and the strategy (FIT.json)
     DIR/whip.json                     identify: k and b against the recorded tips, with the
-                                      5 cm check (mocapwhip.fitting.whip_id)
+                                      5 cm check (mocapwhip.identification.whip_id)
     DIR/sims/<trial>.csv              simulate: the identified whip driven by the fitted handle
                                       path of each trial (SIM.csv), and the hit check
     DIR/robot/<trial>.csv|json        retarget: FR3 joint trajectory of each fit (mocapwhip.robot)

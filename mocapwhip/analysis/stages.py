@@ -32,9 +32,10 @@ import numpy as np
 
 from .._io import read_json
 from ..errors import InputError, RobotLimitError
+from ..criteria import HIT_RADIUS_M, closest_approach
 from ..fitting.minjerk_fit import fit_handle, read_fit, write_fit
-from ..fitting.whip_data import WhipTrialData, prepare_trial
-from ..fitting.whip_id import identify_whip
+from ..identification.whip_data import WhipTrialData, prepare_trial
+from ..identification.whip_id import identify_whip
 from ..ingest.pipeline import MissingMarkerWarning, ingest_file
 from ..ingest.strikes import StrikeWindow, find_strikes
 from ..ingest.trial import Trial, read_trial, write_trial
@@ -47,8 +48,7 @@ from ..whip.params import WhipParams, load_whip, save_whip
 from ..whip.simulate import simulate
 from .context import SessionContext
 from .ledger import fingerprint
-from .results import (HIT_THRESHOLD_M, CaptureOutcome, StageOutcome, StageStatus, closest_approach,
-                      scalar_or_list)
+from .results import CaptureOutcome, StageOutcome, StageStatus, scalar_or_list
 
 __all__ = ["Stage", "STAGE_TABLE", "STAGES", "replace_stage", "strikes_of", "run_ingest", "run_fit",
            "run_identify", "run_simulate", "run_retarget", "run_hitmap_stage", "run_report",
@@ -276,7 +276,7 @@ def run_identify(ctx: SessionContext, *,
     whip's markers at its first frame) is left out with its problem, and the others are used.
     ``identify(trials, params=...)`` returns an object with ``params`` (the whip) and
     ``to_dict()`` (the identification block); the default is
-    :func:`~mocapwhip.fitting.whip_id.identify_whip`.
+    :func:`~mocapwhip.identification.whip_id.identify_whip`.
     """
     ctx.announce("identify: whip stiffness and damping against the recorded tips")
     if not ctx.trials:
@@ -387,15 +387,15 @@ def run_simulate(ctx: SessionContext) -> StageOutcome:
             write_sim_csv(sp, sim)
             if target is None:
                 return [sp], {}
-            d, tm = closest_approach(sim.t, sim.tip, target)
-            return [sp], {"min_distance_m": d, "t_min_s": tm}
+            ca = closest_approach(sim.t, sim.tip, target)
+            return [sp], {"min_distance_m": ca.distance_m, "t_min_s": ca.t_s}
 
         info, computed = ctx.unit(f"simulate/{name}", fingerprint(deps, opts), compute)
         if "min_distance_m" in info:
             d = float(info["min_distance_m"])
-            ctx.rows[name].update(min_distance_m=d, hit=bool(d < HIT_THRESHOLD_M))
+            ctx.rows[name].update(min_distance_m=d, hit=bool(d < HIT_RADIUS_M))
             ctx.say(f"  {name}: tip passes {100 * d:.1f} cm from the target "
-                    f"({'hit' if d < HIT_THRESHOLD_M else 'miss'})")
+                    f"({'hit' if d < HIT_RADIUS_M else 'miss'})")
         return computed
 
     n_new, n_old = ctx.each_trial("simulate", sorted(ctx.fits), step, failed="simulation")

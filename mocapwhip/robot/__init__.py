@@ -58,7 +58,6 @@ from .retarget import (
     executed_handle_path,
     predict_tip_distance,
     retarget_within_limits,
-    seed_whip,
 )
 
 __all__ = [
@@ -68,7 +67,7 @@ __all__ = [
     "planar_ik", "planar_fk", "ik_dls", "IKResult",
     "retarget_within_limits", "predict_tip_distance", "executed_handle_path",
     "RobotTrajectory", "SampledHandlePath",
-    "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD", "seed_whip",
+    "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD",
     "export_trajectory", "retarget_file", "read_robot_csv", "write_robot_csv", "load_handle",
     "check_robot_csv",
     "ExportResult", "LoadedHandle", "RobotSamples",

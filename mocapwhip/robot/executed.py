@@ -48,11 +48,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._io import atomic_path, to_jsonable
+from ..criteria import HIT_RADIUS_M
 from ..errors import InputError
 from ..paths import check_input_file, output_errors, read_json_input
 from . import fr3
 from .limits import LimitReport
-from .retarget import HIT_DISTANCE_M, RobotTrajectory, predict_tip_distance
+from .retarget import RobotTrajectory, predict_tip_distance
 
 __all__ = ["EXECUTED_COLUMNS", "ExecutedRecord", "TrackingError", "WhipOutcome",
            "executed_json_path", "write_executed", "read_executed", "tracking_error",
@@ -263,12 +264,12 @@ class WhipOutcome:
     @property
     def target_hit(self) -> bool | None:
         d = self.min_tip_distance_m
-        return None if d is None else bool(d < HIT_DISTANCE_M)
+        return None if d is None else bool(d < HIT_RADIUS_M)
 
     def to_dict(self) -> dict[str, Any]:
         return {"target": None if self.target is None else list(self.target),
                 "min_tip_distance_m": self.min_tip_distance_m, "target_hit": self.target_hit,
-                "hit_distance_m": HIT_DISTANCE_M,
+                "hit_distance_m": HIT_RADIUS_M,
                 "predicted_min_tip_distance_m": self.predicted_min_tip_distance_m,
                 "notes": list(self.notes)}
 

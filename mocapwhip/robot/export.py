@@ -38,9 +38,11 @@ import dataclasses
 
 from .._io import atomic_path, to_jsonable, write_text
 from ..errors import InputError
+from ..fitting.minjerk_fit import fit_from_dict
 from ..minjerk import PARAM_NAMES, path_from_params
 from ..paths import (check_input_file, check_not_qtm_export, check_output_path,
                           output_errors, read_json_input)
+from ..whip.params import resolve_whip
 from . import fr3, inertia
 from .limits import DEFAULT_POSITION_MARGIN_RAD, LimitReport, check_limits
 from .retarget import (
@@ -53,16 +55,12 @@ from .retarget import (
     SampledHandlePath,
     predict_tip_distance,
     retarget_within_limits,
-    seed_whip,
 )
 
-__all__ = ["CSV_COLUMNS", "CSV_COLUMNS_WITHOUT_TORQUES", "RobotSamples", "LoadedHandle", "ExportResult", "write_robot_csv", "read_robot_csv",
-           "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for",
+__all__ = ["CSV_COLUMNS", "CSV_COLUMNS_WITHOUT_TORQUES", "RobotSamples", "LoadedHandle",
+           "ExportResult", "write_robot_csv", "read_robot_csv", "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for",
            "check_robot_outputs", "check_robot_csv"]
 
-#: Largest |t0| (s) of a FIT.json: a movement onset on the trial's own clock. Beyond it a
-#: double cannot resolve the 1 kHz samples to the nanosecond.
-MAX_T0_S = 1e6
 #: ROBOT.csv's columns before the joint torques were added; :func:`read_robot_csv` still reads
 #: such files.
 CSV_COLUMNS_WITHOUT_TORQUES = (("t",) + tuple(f"q{i}" for i in range(1, 8))
@@ -419,26 +417,13 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
     if not isinstance(doc, dict):
         raise InputError("expected a JSON object", path=path)
     if "model" in doc:
-        model = str(doc["model"]).replace("-", "_")
-        if model not in PARAM_NAMES:
-            raise InputError(f"model must be 'strike' or 'prepare_strike', got {doc['model']!r}",
-                             path=path)
-        params = _params_of(doc.get(model), model, path)
-        raw_t0 = doc.get("t0", 0.0)
-        number = isinstance(raw_t0, (int, float)) and not isinstance(raw_t0, bool)
-        if not (number and abs(raw_t0) <= MAX_T0_S):  # NaN fails the comparison too
-            got = f"{raw_t0:g}" if number else repr(raw_t0)
-            raise InputError(f"t0 must be a number of seconds within +-{MAX_T0_S:g}, got {got}",
-                             path=path)
-        t0 = float(raw_t0)
-        try:
-            hp = path_from_params(model, params, t0=t0)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"bad {model} parameters: {exc}", path=path) from None
+        fit = fit_from_dict(doc, path=path)
+        hp = fit.path
         start = hp.start_point
         return LoadedHandle(hp, (float(start[0]), float(start[1])), None,
-                            {"file": str(path), "kind": "fit", "strategy": model,
-                             "params": params, "t0": t0})
+                            {"file": str(path), "kind": "fit", "strategy": fit.model,
+                             "params": {k: float(v) for k, v in fit.chosen.params.items()},
+                             "t0": float(fit.t0)})
     if "strategy" in doc and "params" in doc:
         model = str(doc["strategy"]).replace("-", "_")
         if model not in PARAM_NAMES:
@@ -494,8 +479,8 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
         Export even if a limit is violated (with a warning).
     whip
         :class:`mocapwhip.whip.WhipParams` hanging from the tool point: its load enters the
-        joint torques and it is the whip re-simulated for a target. Default
-        :func:`~mocapwhip.robot.retarget.seed_whip`.
+        joint torques and it is the whip re-simulated for a target. Default: the seed's whip
+        (:func:`mocapwhip.whip.params.resolve_whip`).
     whip_source
         Where ``whip`` came from (e.g. its WHIP.json), recorded in ROBOT.json.
     tool_mass
@@ -521,8 +506,7 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
     loaded = load_handle(input_path, marker=marker)
     whip_label = (str(whip_source) if whip_source is not None
                   else "default: the seed's whip" if whip is None else "given by the caller")
-    if whip is None:
-        whip = seed_whip()
+    whip = resolve_whip(whip)
     opts = dict(anchor=anchor, tool_offset=tool_offset, tool_pitch=tool_pitch, scale=scale,
                 rest_point=loaded.rest_point, tool_mass=tool_mass, whip=whip, client=client)
     try:

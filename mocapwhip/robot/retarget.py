@@ -51,17 +51,20 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..criteria import HIT_RADIUS_M, closest_approach
 from ..errors import InputError, SimulationError
 from ..minjerk import PathDerivatives, shape
 from . import fr3, ik
 from .dynamics import TorqueProfile, joint_torques
 from .inertia import DEFAULT_TOOL_MASS_KG
+from ..whip.params import resolve_whip
+from ..whip.simulate import simulate
 from .limits import DEFAULT_POSITION_MARGIN_RAD, LimitReport, check_limits
 
 __all__ = [
-    "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD", "HIT_DISTANCE_M",
+    "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD",
     "HandlePath", "SampledHandlePath", "RobotTrajectory", "retarget", "retarget_within_limits",
-    "predict_tip_distance", "executed_handle_path", "seed_whip",
+    "predict_tip_distance", "executed_handle_path",
 ]
 
 #: Where the handle's rest position sits in the robot base frame (m).
@@ -71,7 +74,6 @@ DEFAULT_TOOL_OFFSET_M = 0.10
 #: Fixed end-plate pitch: tool axis tilted from straight down towards +x (rad), about 43 deg.
 DEFAULT_TOOL_PITCH_RAD = 0.75
 #: A tip closer than this to the target is a hit (seed paper, section II.D).
-HIT_DISTANCE_M = 0.01
 
 _LEAD_IN_FRACTION = 0.3
 #: Largest allowed distance (m) between the forward kinematics and the intended handle path.
@@ -303,7 +305,7 @@ class RobotTrajectory:
     @property
     def target_hit(self) -> bool | None:
         d = self.predicted_min_tip_distance_m
-        return None if d is None else bool(d < HIT_DISTANCE_M)
+        return None if d is None else bool(d < HIT_RADIUS_M)
 
 
 def _lead_in_duration(dq_total: NDArray[np.float64]) -> float:
@@ -348,15 +350,6 @@ def _dls_path(points: NDArray[np.float64], R: NDArray[np.float64], seed: NDArray
         prev_pt = p
         q[i] = cur
     return q
-
-
-def seed_whip() -> Any:
-    """The whip the torques assume when none is given: the seed's hit-map whip (20 links of
-    5 cm and 10 g, k = 0.05 N·m/rad, b = 0.005 N·m·s/rad, 0.2 kg), as
-    :func:`mocapwhip.planning.hitmap.default_whip` builds it."""
-    from ..planning.hitmap import default_whip
-
-    return default_whip()
 
 
 def _check_options(anchor: ArrayLike, rest_point: ArrayLike, home_q: ArrayLike,
@@ -435,7 +428,7 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         Point mass (kg) at the tool point: end-plate, adapter and clamp.
     whip
         :class:`mocapwhip.whip.WhipParams` hanging from the tool point, for the torques; default
-        :func:`seed_whip`.
+        the seed's whip (:func:`mocapwhip.whip.params.resolve_whip`).
     client
         The client that will play the trajectory (:data:`mocapwhip.robot.fr3.CLIENTS`); its
         joint velocity ceilings are checked.
@@ -531,7 +524,7 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         i = int(np.argmax(fk_dist)) + n_lead
         raise InputError(f"inverse kinematics check failed: forward kinematics is {fk_err:.3g} m "
                          f"off the handle path at t = {t[i]:.3f} s")
-    whip = seed_whip() if whip is None else whip
+    whip = resolve_whip(whip)
     profile = (joint_torques(t, q, dq, ddq, tool_offset=tool_offset, tool_mass=tool_mass,
                              whip=whip) if torques else None)
     report = check_limits(t, q, dq, tau=None if profile is None else profile.tau, client=client,
@@ -655,18 +648,6 @@ def executed_handle_path(traj: RobotTrajectory) -> NDArray[np.float64]:
     return fr3.tool_pose(traj.q, tool_offset=traj.tool_offset_m)[:, :3, 3]
 
 
-def _min_distance_polyline(points: NDArray[np.float64], target: NDArray[np.float64]) -> float:
-    """Smallest distance (m) from ``target`` (2,) to the polyline through ``points`` (n, 2)."""
-    a, b = points[:-1], points[1:]
-    ab = b - a
-    denom = np.einsum("ij,ij->i", ab, ab)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(denom > 0, np.einsum("ij,ij->i", target - a, ab) / denom, 0.0)
-    s = np.clip(s, 0.0, 1.0)
-    closest = a + s[:, None] * ab
-    return float(np.min(np.linalg.norm(closest - target, axis=1)))
-
-
 def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any = None,
                          human_timing: RobotTrajectory | None = None) -> RobotTrajectory:
     """Re-simulate the whip under the executed handle path and record the tip's closest approach.
@@ -677,7 +658,7 @@ def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any 
     trajectory, in the whip plane relative to the anchor (divided by nothing: the whip is
     physical, so ``target`` is relative to the handle's rest position as the robot executes it;
     with ``scale = 1`` this is the planner's frame). The closest approach is taken on the tip's
-    1 kHz polyline, not only at its samples.
+    continuous path (:func:`mocapwhip.criteria.closest_approach`), not only at its samples.
 
     Parameters
     ----------
@@ -687,7 +668,7 @@ def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any 
         (2,) target (x, z) in m.
     whip
         :class:`mocapwhip.whip.WhipParams`; default the engine's default whip
-        (``WhipParams()``, no spring); ``retarget_file`` passes :func:`seed_whip`.
+        (``WhipParams()``, no spring); ``retarget_file`` passes the seed's whip (:func:`mocapwhip.whip.params.resolve_whip`).
     human_timing
         The same strategy retargeted at ``time_scale = 1`` (limits need not hold); when given,
         its closest approach is recorded too, so a slowed-down export says whether the target
@@ -697,26 +678,21 @@ def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any 
     -------
     RobotTrajectory
         ``traj`` with ``target`` and ``predicted_min_tip_distance_m`` set, or with a note when
-        the whip engine is not available or its simulation fails (the robot trajectory does
+        the whip simulation fails (the robot trajectory does
         not depend on the prediction, so that is not an error).
     """
     tgt = np.asarray(target, dtype=float)
     if tgt.shape != (2,) or not np.all(np.isfinite(tgt)):
         raise InputError(f"target: expected (x, z) in m, got {target!r}")
     target_t = (float(tgt[0]), float(tgt[1]))
-    try:
-        from ..whip import WhipParams, simulate
-    except ImportError as exc:
-        return replace(traj, target=target_t, notes=traj.notes + (
-            f"whip engine not available ({exc}); no tip prediction",))
-    params = WhipParams() if whip is None else whip
+    params = resolve_whip(whip)
 
     def closest(tr: RobotTrajectory) -> float:
         k0 = int(round(tr.strategy_start_s * fr3.SAMPLE_RATE_HZ))
         h = executed_handle_path(tr)[k0:]
         t_rel = tr.t[k0:] - tr.t[k0]
         sim = simulate(params, (t_rel, h[:, 0] - tr.anchor[0], h[:, 2] - tr.anchor[2]), t_rel)
-        return _min_distance_polyline(np.asarray(sim.tip), tgt)
+        return closest_approach(sim.t, sim.tip, tgt).distance_m
 
     notes = list(traj.notes)
     d = d_human = None
