@@ -7,7 +7,11 @@ Command::
 A 20-link whip (k = 0.02 N m/rad, b = 0.005 N m s/rad) follows a 2 s preparing-and-striking
 minimum-jerk path, output at 1 kHz. Printed: the first-call build time in a fresh cache
 folder (code generation + C compilation) and the load time from that cache; the median warm
-simulation time; the time of the straightforward implementation (absolute angles, numpy,
+simulation time; the old step policy (1 ms steps tied to the 1 kHz outputs, no error control)
+against the default one (steps chosen by the error estimate, dense output), timed alternately
+in the same run, and both policies' accuracy on hard paths against a 0.25 ms run (tip, handle
+force, the planning effort sum |lambda|^2 dt, the closest approach to a target); the time of
+the straightforward implementation (absolute angles, numpy,
 ``scipy.integrate.solve_ivp`` Radau at rtol 1e-6) measured in the same run and the ratio; the
 tip and handle-force error against a tight-tolerance reference (Radau, rtol 1e-10); the
 throughput of a batch of simulations with different handle paths on ``--workers`` threads
@@ -72,6 +76,9 @@ def main(argv: list[str] | None = None) -> int:
           f"take) over {args.repeats} runs ({sim.n_steps} steps, refined chunks "
           f"{sim.refined_chunks})")
 
+    policies(params, path, t_out, args.repeats)
+    accuracy(params)
+
     acc = lambda s: path.acceleration([s])[0]  # noqa: E731
     t0, c0 = time.perf_counter(), time.process_time()
     base = reference_simulate(params, path.position, acc, t_out, rtol=1e-6, atol=1e-8)
@@ -111,6 +118,75 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.workers} threads {par_s:.2f} s ({args.batch / par_s:.0f} sims/s, "
           f"speed-up {serial_s / par_s:.2f})")
     return 0
+
+
+OLD_POLICY = {"max_step": 1e-3, "tolerance_m": None}
+
+
+def policies(params, path, t_out, repeats: int) -> None:
+    """CPU medians of the old step policy and the default one, timed alternately."""
+    from mocapwhip.whip import simulate, simulate_tip
+
+    runs = {"old policy simulate": lambda: simulate(params, path, t_out, **OLD_POLICY),
+            "new policy simulate": lambda: simulate(params, path, t_out),
+            "old policy simulate_tip": lambda: simulate_tip(params, path, t_out, **OLD_POLICY),
+            "new policy simulate_tip": lambda: simulate_tip(params, path, t_out)}
+    cpu: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(max(repeats, 5)):
+        for name, fn in runs.items():
+            c0 = time.process_time()
+            fn()
+            cpu[name].append(time.process_time() - c0)
+    med = {name: statistics.median(v) for name, v in cpu.items()}
+    for name in runs:
+        print(f"{name:24s} CPU median {med[name] * 1e3:6.2f} ms")
+    sim = simulate(params, path, t_out)
+    print(f"new policy: {sim.n_steps} steps (base step {sim.step_s * 1e3:.1f} ms, refined "
+          f"chunks {sim.refined_chunks}); speed-up simulate "
+          f"{med['old policy simulate'] / med['new policy simulate']:.2f}x, simulate_tip "
+          f"{med['old policy simulate_tip'] / med['new policy simulate_tip']:.2f}x")
+
+
+def accuracy(params) -> None:
+    """Both policies against a 0.25 ms run on hard paths (1 kHz outputs, as planning)."""
+    from mocapwhip.minjerk import prepare_strike_path, strike_path
+    from mocapwhip.planning.cost import closest_approach
+    from mocapwhip.planning.problem import tip_velocity
+    from mocapwhip.whip import simulate_tip
+
+    paths = {
+        "bench prepare-strike": prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=0.15,
+                                                    t1_f=1.0, x2_f=0.2, z2_f=0.05, t2_f=1.0,
+                                                    overlap=25.0),
+        "prepare-strike": prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.15, z1_f=0.12,
+                                              t1_f=0.9, x2_f=0.2, z2_f=0.05, t2_f=0.8,
+                                              overlap=30.0),
+        "hard prepare-strike": prepare_strike_path(x1_i=0.2, z1_i=-0.2, x1_f=-0.2, z1_f=0.2,
+                                                   t1_f=1.0, x2_f=0.2, z2_f=-0.2, t2_f=1.0,
+                                                   overlap=80.0),
+        "2.8 s prepare-strike": prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=-0.2,
+                                                    t1_f=1.3, x2_f=0.2, z2_f=0.2, t2_f=1.0,
+                                                    overlap=0.0),
+        "hard strike": strike_path(x_i=-0.2, z_i=-0.2, x_f=0.2, z_f=0.2, t_f=1.0),
+    }
+    target = np.array([0.5, -0.5])
+    print("accuracy against a 0.25 ms run (tip max error; lambda max error; relative change "
+          "of sum |lambda|^2 dt; change of the closest approach to (0.5, -0.5) m):")
+    for name, path in paths.items():
+        t = np.arange(int(round((path.t_end + 0.5) * 1000)) + 1) / 1000.0
+        fine = simulate_tip(params, path, t, max_step=2.5e-4, tolerance_m=None)
+        d_fine = closest_approach(t, fine.tip, target,
+                                  tip_velocity=tip_velocity(fine, fine.handle_velocity))
+        for label, kw in (("old", OLD_POLICY), ("new", {})):
+            sim = simulate_tip(params, path, t, **kw)
+            d = closest_approach(t, sim.tip, target,
+                                 tip_velocity=tip_velocity(sim, sim.handle_velocity))
+            tip = np.max(np.linalg.norm(sim.tip - fine.tip, axis=1))
+            lam = np.max(np.abs(sim.lam - fine.lam))
+            effort = np.sum(sim.lam**2) / np.sum(fine.lam**2) - 1.0
+            print(f"  {name:21s} {label} ({sim.n_steps:4d} steps): tip {tip * 1e3:.4f} mm, "
+                  f"lambda {lam:.1e} N, effort {effort:+.1e}, closest approach "
+                  f"{(d.distance_m - d_fine.distance_m) * 1e3:+.4f} mm")
 
 
 if __name__ == "__main__":

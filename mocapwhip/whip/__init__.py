@@ -9,15 +9,11 @@ Public names
     Simulation on output times, with the handle force ``lam`` (:mod:`mocapwhip.whip.simulate`).
 :func:`simulate_tip` -> :class:`TipSimulation`
     The same simulation keeping only the tip, the joint states and ``lam`` (for planning).
-:func:`rollout_function`, :func:`stage_times`, :func:`rollout_outputs`
-    A differentiable CasADi roll-out for identification and planning
-    (:mod:`mocapwhip.whip.model`; see ``docs/whip.md``).
 
 Nothing is compiled at import; the compiled integrator is built on the first simulation of a
 whip structure and cached on disk (:mod:`mocapwhip.whip.cache`).
 """
 
-from .model import RolloutOutputs, rollout_function, rollout_outputs, stage_times
 from .params import WhipFile, WhipParams, load_whip, read_whip_file, save_whip
 from .simulate import TipSimulation, WhipSimulation, simulate, simulate_tip
 
@@ -31,8 +27,4 @@ __all__ = [
     "load_whip",
     "save_whip",
     "read_whip_file",
-    "rollout_function",
-    "rollout_outputs",
-    "stage_times",
-    "RolloutOutputs",
 ]

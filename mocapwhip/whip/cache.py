@@ -1,11 +1,14 @@
 """Compiled whip integrators, cached on disk and in memory.
 
-The integrator functions of :mod:`mocapwhip.whip.model` are generated to C by CasADi's
-``CodeGenerator``, compiled with the system C compiler (``$CC``, default ``gcc``) into a shared
-library and loaded with ``casadi.external``. Libraries live in
-``platformdirs.user_cache_dir("mocapwhip")/whip`` (override the folder with the environment
-variable ``MOCAPWHIP_CACHE_DIR``), named by a hash of the model structure (N, lengths, masses,
-inertias, gravity), the scheme, the chunk length, the compiler flags and the CasADi version.
+The integrator functions of :mod:`mocapwhip.whip.model` (a chunk of steps, the initial
+acceleration and the dense output) are generated to C by CasADi's ``CodeGenerator``, compiled
+with the system C compiler (``$CC``, default ``gcc``) into a shared library and loaded with
+``casadi.external``. Libraries live in :func:`cache_dir` (``whip`` under
+``platformdirs.user_cache_dir("mocapwhip")``, or under ``$MOCAPWHIP_CACHE_DIR`` when that is
+set), named by a hash of the model structure (N, lengths, masses, inertias, gravity), the
+scheme, the chunk length, the compiler flags and the CasADi version. :func:`cache_dir` is the
+one place that decides where compiled code of the package is cached; other packages pass it
+the name of their own sub-folder (e.g. ``cache_dir("numba")``).
 Only the first call with a new structure pays for the build; concurrent builders are safe
 (build in a temporary folder, then an atomic rename).
 
@@ -23,6 +26,7 @@ import subprocess
 import tempfile
 import threading
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,10 +37,15 @@ from numpy.typing import NDArray
 from . import model
 from .params import WhipParams
 
-__all__ = ["Integrator", "CFunction", "get_integrator", "cache_dir", "CHUNK_STEPS"]
+__all__ = ["Integrator", "CFunction", "get_integrator", "cache_dir", "CHUNK_STEPS",
+           "SHORT_CHUNK_STEPS", "DENSE_BATCH"]
 
 #: Steps per call of the compiled roll-out (longer runs call it repeatedly).
-CHUNK_STEPS = 512
+CHUNK_STEPS = 128
+#: Steps per call of the compiled roll-out where the step is refined.
+SHORT_CHUNK_STEPS = 16
+#: Output times per call of the compiled dense output.
+DENSE_BATCH = 256
 _CFLAGS = ("-O2", "-fPIC", "-shared")
 _lock = threading.Lock()
 _memory: dict[str, Integrator] = {}
@@ -66,6 +75,7 @@ class CFunction:
         size_fun = getattr(self._lib, f"{library.stem}_casadi_int_size", None)
         if size_fun is not None and int(size_fun()) != ctypes.sizeof(ctypes.c_longlong):
             raise RuntimeError("unexpected casadi_int size in the compiled library")
+        self._local = threading.local()
         self._fun = getattr(self._lib, name)
         self._fun.restype = ctypes.c_int
         self._fun.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p),
@@ -73,24 +83,40 @@ class CFunction:
 
     def __call__(self, args: list[NDArray[np.float64]],
                  results: list[NDArray[np.float64]]) -> None:
-        for arr, size in zip(args, self.sizes_in):
+        self.bind(args, results)()
+
+    def bind(self, args: list[NDArray[np.float64]],
+             results: list[NDArray[np.float64]]) -> Callable[[], None]:
+        """A call of the function on these arrays, checked once: calling it again evaluates the
+        function on the arrays' current contents (for loops that refill the same buffers). The
+        callable uses this thread's work arrays: call it from this thread only."""
+        for arr, size in zip(args, self.sizes_in, strict=True):
             if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size:
                 raise ValueError(f"{self.name}: bad input array (need {size} contiguous float64)")
-        for arr, size in zip(results, self.sizes_out):
+        for arr, size in zip(results, self.sizes_out, strict=True):
             if (arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size
                     or not arr.flags.writeable):
                 raise ValueError(f"{self.name}: bad output array (need {size} contiguous float64)")
         arg = (ctypes.c_void_p * max(self._sz_arg, 1))()
         res = (ctypes.c_void_p * max(self._sz_res, 1))()
         for i, arr in enumerate(args):
-            arg[i] = arr.ctypes.data
+            arg[i] = arr.__array_interface__["data"][0]
         for i, arr in enumerate(results):
-            res[i] = arr.ctypes.data
-        iw = np.zeros(max(self._sz_iw, 1), dtype=np.int64)
-        w = np.zeros(max(self._sz_w, 1), dtype=np.float64)
-        status = self._fun(arg, res, iw.ctypes.data, w.ctypes.data, 0)
-        if status != 0:
-            raise RuntimeError(f"{self.name} returned status {status}")
+            res[i] = arr.__array_interface__["data"][0]
+        work = getattr(self._local, "work", None)
+        if work is None:  # per-thread work arrays, so that threads can call in parallel
+            work = (np.zeros(max(self._sz_iw, 1), dtype=np.int64),
+                    np.zeros(max(self._sz_w, 1), dtype=np.float64))
+            self._local.work = work
+        iw, w = (a.__array_interface__["data"][0] for a in work)
+        fun, name = self._fun, self.name
+
+        def call(_keep=(args, results, work)) -> None:  # the arrays outlive the binding
+            status = fun(arg, res, iw, w, 0)
+            if status != 0:
+                raise RuntimeError(f"{name} returned status {status}")
+
+        return call
 
 
 @dataclass(frozen=True)
@@ -100,10 +126,16 @@ class Integrator:
     Attributes
     ----------
     chunk
-        ``(x0, acc, h, k, b) -> (X, lam, res)`` over :data:`CHUNK_STEPS` steps
+        ``(x0, acc, h, k, b) -> (X, lam, res, aux)`` over :data:`CHUNK_STEPS` steps
         (see :func:`mocapwhip.whip.model.chunk_function`).
+    short_chunk
+        The same over :data:`SHORT_CHUNK_STEPS` steps (where the step is refined).
     accel
         ``(q, dq, acc, k, b) -> (ddq, lam)`` (see :func:`mocapwhip.whip.model.accel_function`).
+    dense, dense_tip
+        ``(ya, yb, sh, acc, k, b) -> (y, lam, aux)`` on :data:`DENSE_BATCH` output times, with
+        the full geometry or the tip only (see
+        :func:`mocapwhip.whip.model.dense_batch_function`).
     chunk_steps
         Steps per ``chunk`` call.
     compiled
@@ -113,18 +145,47 @@ class Integrator:
     """
 
     chunk: ca.Function
+    short_chunk: ca.Function
     accel: ca.Function
+    dense: ca.Function
+    dense_tip: ca.Function
     chunk_steps: int
     compiled: bool
     library: Path | None
     chunk_c: CFunction | None = None
+    short_chunk_c: CFunction | None = None
+    accel_c: CFunction | None = None
+    dense_c: CFunction | None = None
+    dense_tip_c: CFunction | None = None
+
+    def bind_chunk(self, x0: NDArray[np.float64], acc: NDArray[np.float64],
+                   h: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],
+                   states: NDArray[np.float64], lam: NDArray[np.float64],
+                   res: NDArray[np.float64], aux: NDArray[np.float64], *,
+                   short: bool = False) -> Callable[[], None]:
+        """One chunk (:data:`CHUNK_STEPS`, or :data:`SHORT_CHUNK_STEPS` with ``short``) on
+        fixed buffers shaped as in :meth:`run_chunk` (``h`` a (1,) array): a callable that runs
+        it on their current contents."""
+        fun_c = self.short_chunk_c if short else self.chunk_c
+        if fun_c is not None:
+            return fun_c.bind([x0, acc, h, k, b], [states, lam, res, aux])
+        fun = self.short_chunk if short else self.chunk
+
+        def call() -> None:
+            xs, ls, rs, au = fun(x0, acc.T, float(h[0]), k, b)
+            states[...] = np.asarray(xs).T
+            lam[...] = np.asarray(ls).T
+            res[...] = np.asarray(rs).T
+            aux[...] = np.asarray(au).T
+
+        return call
 
     def run_chunk(self, x0: NDArray[np.float64], acc: NDArray[np.float64], h: float,
                   k: NDArray[np.float64], b: NDArray[np.float64], states: NDArray[np.float64],
                   lam: NDArray[np.float64], res: NDArray[np.float64],
                   aux: NDArray[np.float64]) -> None:
         """One chunk in place: ``acc`` (chunk_steps, 6) -> ``states`` (chunk_steps, 4N),
-        ``lam`` (chunk_steps, 2), ``res`` (chunk_steps, 2), ``aux`` (chunk_steps, 2N + 3)
+        ``lam`` (chunk_steps, 2), ``res`` (chunk_steps, 3), ``aux`` (chunk_steps, 2N + 3)
         (C-ordered, time on axis 0)."""
         if self.chunk_c is not None:
             self.chunk_c([np.ascontiguousarray(x0, dtype=float),
@@ -138,9 +199,46 @@ class Integrator:
         res[...] = np.asarray(rs).T
         aux[...] = np.asarray(au).T
 
+    def initial(self, q: NDArray[np.float64], dq: NDArray[np.float64],
+                acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The accelerations ``ddq`` (N,) and handle force ``lam`` (2,) of one state."""
+        if self.accel_c is not None:
+            ddq = np.empty(q.size)
+            lam = np.empty(2)
+            self.accel_c([np.ascontiguousarray(v, dtype=float) for v in (q, dq, acc, k, b)],
+                         [ddq, lam])
+            return ddq, lam
+        ddq, lam = self.accel(q, dq, acc, k, b)
+        return np.asarray(ddq, dtype=float).ravel(), np.asarray(lam, dtype=float).ravel()
 
-def cache_dir() -> Path:
-    """The folder holding compiled whip libraries (created on demand)."""
+    def run_dense(self, coef: NDArray[np.float64], sh: NDArray[np.float64],
+                  acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],
+                  y: NDArray[np.float64], lam: NDArray[np.float64], aux: NDArray[np.float64],
+                  *, geometry: bool) -> None:
+        """Dense output of :data:`DENSE_BATCH` times in place: ``coef`` (batch, 6N),
+        ``sh`` (batch, 2), ``acc`` (batch, 2) -> ``y`` (batch, 2N), ``lam`` (batch, 2),
+        ``aux`` (batch, 2N + 3) with ``geometry``, else (batch, 2) (C-ordered)."""
+        fun_c = self.dense_c if geometry else self.dense_tip_c
+        if fun_c is not None:
+            fun_c([coef, sh, acc, np.ascontiguousarray(k, dtype=float),
+                   np.ascontiguousarray(b, dtype=float)], [y, lam, aux])
+            return
+        fun = self.dense if geometry else self.dense_tip
+        ys, ls, au = fun(coef.T, sh.T, acc.T, k, b)
+        y[...] = np.asarray(ys).T
+        lam[...] = np.asarray(ls).T
+        aux[...] = np.asarray(au).T
+
+
+def cache_dir(kind: str = "whip") -> Path:
+    """The folder for the package's compiled code of one ``kind`` (not created here).
+
+    ``$MOCAPWHIP_CACHE_DIR/<kind>`` when that variable is set, else
+    ``platformdirs.user_cache_dir("mocapwhip")/<kind>``. ``"whip"`` holds the whip engine's
+    libraries; other compiled code (identification's roll-out, numba kernels) takes its own
+    ``kind``.
+    """
     env = os.environ.get("MOCAPWHIP_CACHE_DIR")
     if env:
         base = Path(env)
@@ -148,13 +246,14 @@ def cache_dir() -> Path:
         import platformdirs
 
         base = Path(platformdirs.user_cache_dir("mocapwhip"))
-    return base / "whip"
+    return base / kind
 
 
 def _key(params: WhipParams, chunk_steps: int) -> str:
     cc = os.environ.get("CC", "gcc")
     payload = "|".join([params.structure_key(), model.MODEL_VERSION, str(model.N_NEWTON),
-                        str(chunk_steps), cc, " ".join(_CFLAGS), ca.__version__])
+                        str(chunk_steps), str(SHORT_CHUNK_STEPS), str(DENSE_BATCH), cc,
+                        " ".join(_CFLAGS), ca.__version__])
     return hashlib.sha256(payload.encode()).hexdigest()[:20]
 
 
@@ -178,13 +277,31 @@ def _build(functions: list[ca.Function], target: Path, name: str) -> None:
         shutil.rmtree(tmpdir, ignore_errors=True)
 
 
+def _functions(params: WhipParams) -> list[ca.Function]:
+    """The CasADi functions of one library: chunks, accel, dense (geometry), dense (tip)."""
+    return [model.chunk_function(params, CHUNK_STEPS),
+            model.chunk_function(params, SHORT_CHUNK_STEPS), model.accel_function(params),
+            model.dense_batch_function(params, DENSE_BATCH, geometry=True),
+            model.dense_batch_function(params, DENSE_BATCH, geometry=False)]
+
+
+def _c_function(lib: Path, fun: ca.Function) -> CFunction:
+    return CFunction(lib, fun.name(), [fun.nnz_in(i) for i in range(fun.n_in())],
+                     [fun.nnz_out(i) for i in range(fun.n_out())])
+
+
 def _load(lib: Path) -> Integrator:
     chunk = ca.external(f"whip_chunk{CHUNK_STEPS}", str(lib))
+    short = ca.external(f"whip_chunk{SHORT_CHUNK_STEPS}", str(lib))
     accel = ca.external("whip_accel", str(lib))
-    sizes_in = [chunk.nnz_in(i) for i in range(chunk.n_in())]
-    sizes_out = [chunk.nnz_out(i) for i in range(chunk.n_out())]
-    return Integrator(chunk=chunk, accel=accel, chunk_steps=CHUNK_STEPS, compiled=True,
-                      library=lib, chunk_c=CFunction(lib, chunk.name(), sizes_in, sizes_out))
+    dense = ca.external(f"whip_dense{DENSE_BATCH}", str(lib))
+    dense_tip = ca.external(f"whip_dense_tip{DENSE_BATCH}", str(lib))
+    return Integrator(chunk=chunk, short_chunk=short, accel=accel, dense=dense,
+                      dense_tip=dense_tip, chunk_steps=CHUNK_STEPS, compiled=True, library=lib,
+                      chunk_c=_c_function(lib, chunk), short_chunk_c=_c_function(lib, short),
+                      accel_c=_c_function(lib, accel),
+                      dense_c=_c_function(lib, dense),
+                      dense_tip_c=_c_function(lib, dense_tip))
 
 
 def _load_or_build(params: WhipParams, key: str) -> Integrator:
@@ -196,7 +313,7 @@ def _load_or_build(params: WhipParams, key: str) -> Integrator:
             return _load(lib)
         except Exception:  # noqa: BLE001 - a damaged cache file: build it again
             lib.unlink(missing_ok=True)
-    _build([model.chunk_function(params, CHUNK_STEPS), model.accel_function(params)], lib, name)
+    _build(_functions(params), lib, name)
     return _load(lib)
 
 
@@ -223,8 +340,9 @@ def get_integrator(params: WhipParams, *, compile: bool = True) -> Integrator:
             except Exception as exc:  # noqa: BLE001 - any build problem falls back to the VM
                 warnings.warn(f"whip model compilation failed, using CasADi's virtual machine "
                               f"(slower): {exc}", RuntimeWarning, stacklevel=2)
-        integ = Integrator(chunk=model.chunk_function(params, CHUNK_STEPS),
-                           accel=model.accel_function(params), chunk_steps=CHUNK_STEPS,
-                           compiled=False, library=None)
+        chunk, short, accel, dense, dense_tip = _functions(params)
+        integ = Integrator(chunk=chunk, short_chunk=short, accel=accel, dense=dense,
+                           dense_tip=dense_tip,
+                           chunk_steps=CHUNK_STEPS, compiled=False, library=None)
         _memory[key] = integ
         return integ

@@ -43,12 +43,26 @@ carried along to predict the next step's first stage (later stages extrapolate l
 the earlier ones), so one Newton iteration per stage suffices. The handle acceleration is
 needed at the three stage times ``t_n + c_s h`` of every step (:func:`stage_times`).
 
-Differentiable rollout
-----------------------
-:func:`rollout_function` returns a CasADi ``Function`` ``(x0, acc0, acc, pos, k, b) ->
-(X, tip, lam)`` over ``n_steps`` steps, built from SX expressions (no compiled code), so its
-Jacobians with respect to ``k``, ``b`` and the handle path come from CasADi's AD. See its
-docstring and ``docs/whip.md``.
+Error estimate
+--------------
+Every step also returns a local error estimate: the difference between the third-order
+solution and the embedded second-order one ``b_hat = (1 - b2_hat, b2_hat, 0)``,
+``b2_hat = (1 - 2 gamma) / (1 - gamma)`` (the unique second-order weights on the first two
+stages), applied to the stage velocities: ``e_q = h sum_j (b_j - b_hat_j) V_j``. It is reported
+as the bound ``sum_i l_i |e_theta_i|`` (m) of the displacement it makes at the tip
+(``e_theta = cumsum(e_q)``, absolute angles). It estimates the error of the lower-order
+solution, so it over-estimates the third-order step's own error (which is O(h^4) against the
+estimate's O(h^3)); :mod:`mocapwhip.whip.simulate` halves the step where it exceeds an
+absolute tolerance. The tolerance is absolute (metres at the tip), as the model's accuracy
+target is: a motion of micrometres (a stiff pendulum swinging by 1 mrad) is not resolved to a
+relative accuracy unless ``max_step`` is lowered.
+
+Dense output
+------------
+:func:`dense_function` evaluates the motion between two step ends: the quintic Hermite
+polynomial through ``(q, q', q'')`` at both ends gives ``q``, ``q'`` and ``q''`` at a fraction
+``s`` of the step; the handle force follows from them in closed form (:func:`handle_force`),
+and the link end points and energy parts with them.
 """
 
 from __future__ import annotations
@@ -57,7 +71,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from .params import WhipParams
 
@@ -72,10 +86,9 @@ __all__ = [
     "step_function",
     "accel_function",
     "chunk_function",
-    "rollout_function",
+    "dense_function",
     "stage_times",
-    "rollout_outputs",
-    "RolloutOutputs",
+    "error_weights",
 ]
 
 #: SDIRK diagonal coefficient (root of x^3 - 3x^2 + 3x/2 - 1/6 in (1/6, 1/2)).
@@ -88,12 +101,24 @@ BUTCHER_A = ((GAMMA, 0.0, 0.0),
              (_B1, _B2, GAMMA))
 #: Stage times as fractions of the step.
 STAGE_C = (GAMMA, (1.0 + GAMMA) / 2.0, 1.0)
+#: Weights of the embedded second-order solution (see "Error estimate" above).
+_BHAT2 = (1.0 - 2.0 * GAMMA) / (1.0 - GAMMA)
+BUTCHER_BHAT = (1.0 - _BHAT2, _BHAT2, 0.0)
+
+
+def error_weights() -> tuple[float, float, float]:
+    """``b - b_hat``: the stage weights of the local error estimate (sum 0, sum with c 0)."""
+    return tuple(BUTCHER_A[2][j] - BUTCHER_BHAT[j] for j in range(3))
+
+
 #: Simplified Newton iterations per stage (the stage predictors extrapolate linearly in time).
 N_NEWTON = 1
+#: Entries of the step's ``res`` output: Newton defect, rotation, local error estimate.
+RES_SIZE = 3
 #: The integrator state is (q, dq, ddq, jerk estimate): 4 blocks of N.
 STATE_BLOCKS = 4
 #: Version of the generated equations (part of the compiled-code cache key).
-MODEL_VERSION = "sdirk3-aba-v7"
+MODEL_VERSION = "sdirk3-aba-v8-err-qv"
 
 
 def _consts(params: WhipParams) -> tuple[list[float], list[float], list[float], float]:
@@ -302,9 +327,10 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
     stage; start it at zero),
     ``acc`` (6,) the handle accelerations (m/s^2) at the three stage times stacked
     ``(ax1, az1, ax2, az2, ax3, az3)``, ``h`` the step (s), ``k``, ``b`` (N,). Outputs: the state
-    at ``t_n + h``, the handle force ``lam`` (2,) (N) there, ``res`` (2,): the Newton
+    at ``t_n + h``, the handle force ``lam`` (2,) (N) there, ``res`` (RES_SIZE,): the Newton
     defect, the largest joint-rate change (rad/s) that one more Newton iteration on the last
-    stage would make (``gamma h |S^-1 R|``), and the largest link rotation (rad) in the step;
+    stage would make (``gamma h |S^-1 R|``), the largest link rotation (rad) in the step and
+    the local error estimate (m, see the module docstring);
     ``aux`` (2N + 3,): link end points relative to the handle and the energy parts of
     ``_relative_geometry``.
     """
@@ -350,7 +376,15 @@ def step_function(params: WhipParams, *, n_newton: int = N_NEWTON) -> ca.Functio
     # velocity change (rad/s) one more Newton iteration would make: the convergence defect
     defect = ca.vertcat(*newton_solve(factor, [r[i] for i in range(n)]))
     rotation = ca.mmax(ca.fabs(ca.cumsum(qs - q)))  # largest link rotation in the step (rad)
-    res = ca.vertcat((GAMMA * h) * ca.mmax(ca.fabs(defect)), rotation)
+    ew = error_weights()
+    lengths = ca.DM(params.lengths.tolist())
+    e_theta = ca.cumsum(h * (ew[0] * vel_stages[0] + ew[1] * vel_stages[1]
+                             + ew[2] * vel_stages[2]))
+    e_omega = ca.cumsum(h * (ew[0] * acc_stages[0] + ew[1] * acc_stages[1]
+                             + ew[2] * acc_stages[2]))
+    # tip displacement bounds (m) of the angle error and of the rate error over one step
+    err = ca.dot(lengths, ca.fabs(e_theta)) + h * ca.dot(lengths, ca.fabs(e_omega))
+    res = ca.vertcat((GAMMA * h) * ca.mmax(ca.fabs(defect)), rotation, err)
     jerk = (kv - acc_stages[1]) / ((1.0 - STAGE_C[1]) * h)
     x_next = ca.vertcat(qs, vs, kv, jerk)
     aux = _relative_geometry(params, qs, vs, k, trig)
@@ -382,7 +416,7 @@ def _relative_geometry(params: WhipParams, q, dq, k, trig):
     for i in range(n):
         w = w + dq[i]
         half = 0.5 * lengths[i]
-        cx, cz = px + half * s[i], pz - half * c[i]
+        cz = pz - half * c[i]
         ux, uz = vx + half * w * c[i], vz + half * w * s[i]
         e_rel = (e_rel + 0.5 * masses[i] * (ux * ux + uz * uz) + 0.5 * inertias[i] * w * w
                  + masses[i] * g * cz + 0.5 * k[i] * q[i] * q[i])
@@ -392,6 +426,45 @@ def _relative_geometry(params: WhipParams, q, dq, k, trig):
         vx, vz = vx + lengths[i] * w * c[i], vz + lengths[i] * w * s[i]
         pts += [px, pz]
     return ca.vertcat(*pts, e_rel, mom_x, mom_z)
+
+
+def handle_force(params: WhipParams, dq, ddq, acc, trig):
+    """The handle force ``lam`` (2,) (N) from joint rates and accelerations, in closed form.
+
+    ``lam = sum_i m_i (a_ci - g_vec) = M (a_H - g_vec) + sum_j c_j t_j`` with the tangential
+    acceleration ``t_j = alpha_j e'_j - omega_j^2 e_j`` of link ``j`` and
+    ``c_j = m_j l_j / 2 + l_j (m_{j+1} + ... + m_N)``: the same value as :func:`residual`'s
+    ``lam`` without the moments.
+    """
+    lengths, masses, _, g = _consts(params)
+    n = params.n_links
+    s, c = trig
+    beyond = 0.0
+    coef = [0.0] * n
+    for j in reversed(range(n)):
+        coef[j] = masses[j] * 0.5 * lengths[j] + lengths[j] * beyond
+        beyond += masses[j]
+    w = al = 0
+    fx = fz = 0
+    for j in range(n):
+        w = w + dq[j]
+        al = al + ddq[j]
+        w2 = w * w
+        fx = fx + coef[j] * (al * c[j] - w2 * s[j])
+        fz = fz + coef[j] * (al * s[j] + w2 * c[j])
+    total = float(sum(masses))
+    return ca.vertcat(total * acc[0] + fx, total * (acc[1] + g) + fz)
+
+
+def _tip_relative(params: WhipParams, trig):
+    """The tip relative to the handle (2,) (m): the last end point of
+    :func:`_relative_geometry` by the same operations."""
+    lengths = params.lengths.tolist()
+    s, c = trig
+    px = pz = 0
+    for i in range(params.n_links):
+        px, pz = px + lengths[i] * s[i], pz - lengths[i] * c[i]
+    return ca.vertcat(px, pz)
 
 
 def accel_function(params: WhipParams) -> ca.Function:
@@ -418,7 +491,7 @@ def chunk_function(params: WhipParams, n_steps: int, *,
     """``n_steps`` steps rolled with ``mapaccum``: ``(x0, acc, h, k, b) -> (X, lam, res, aux)``.
 
     ``x0`` (4N,), ``acc`` (6, n_steps), ``h`` scalar (s), ``k``, ``b`` (N,); outputs ``X``
-    (4N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (2, n_steps),
+    (4N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (3, n_steps),
     ``aux`` (2N + 3, n_steps) (see ``_relative_geometry``).
     """
     n = params.n_links
@@ -445,75 +518,73 @@ def stage_times(t0: float, dt: float, n_steps: int) -> NDArray[np.float64]:
     return base + dt * np.asarray(STAGE_C)[None, :]
 
 
-def rollout_function(params: WhipParams, n_steps: int, dt: float, *,
-                     n_newton: int = N_NEWTON) -> ca.Function:
-    """A differentiable rollout over ``n_steps`` fixed steps of ``dt`` seconds.
+def hermite_coefficients(y0, dy0, ddy0, y1, dy1, ddy1, h):
+    """Coefficients ``c_0..c_5`` of the quintic Hermite polynomial ``sum_k c_k s^k``, ``s`` in
+    [0, 1] across a step ``h``, through values, first and second time derivatives at both
+    ends. Works elementwise on numpy arrays (or CasADi expressions); returns a list of six.
+    """
+    d0, d1 = h * dy0, h * dy1
+    a0, a1 = h * h * ddy0, h * h * ddy1
+    dy = y1 - y0
+    return [y0, d0, 0.5 * a0,
+            10.0 * dy - 6.0 * d0 - 4.0 * d1 - 1.5 * a0 + 0.5 * a1,
+            -15.0 * dy + 8.0 * d0 + 7.0 * d1 + 1.5 * a0 - a1,
+            6.0 * dy - 3.0 * d0 - 3.0 * d1 - 0.5 * a0 + 0.5 * a1]
 
-    ``rollout(x0, acc0, acc, pos, k, b) -> (X, tip, lam)``
 
-    Inputs
-        ``x0`` (2N,): initial ``(q, dq)`` (rad, rad/s) at ``t0``;
-        ``acc0`` (2,): handle acceleration (m/s^2) at ``t0``;
-        ``acc`` (6, n_steps): handle accelerations at :func:`stage_times` ``(t0, dt, n_steps)``,
-        column ``n`` = ``(ax, az)`` at stage 1, 2, 3 of step ``n`` stacked;
-        ``pos`` (2, n_steps): handle position (m) at ``t0 + (n + 1) dt``;
-        ``k``, ``b`` (N,): joint stiffness (N m/rad) and damping (N m s/rad).
-    Outputs
-        ``X`` (2N, n_steps): ``(q, dq)`` at ``t0 + (n + 1) dt``;
-        ``tip`` (2, n_steps): tip position (m); ``lam`` (2, n_steps): handle force (N).
+def dense_function(params: WhipParams, *, geometry: bool = True,
+                   exact_lam: bool = False) -> ca.Function:
+    """Dense output inside one step: ``dense(coef, sh, acc, k, b) -> (y, lam, aux)``.
 
-    The function is built from SX expressions and evaluated by CasADi's virtual machine, so
-    ``ca.jacobian`` / ``jtimes`` of an expression in it (k, b, or handle-path parameters that
-    ``acc``/``pos`` depend on) works; compile it yourself (``jit``) if you call it very often.
+    ``coef`` (6N,): the :func:`hermite_coefficients` ``c_0..c_5`` (N each, stacked) of the
+    joint angles across the step (from ``q, dq, ddq`` at both ends); ``sh`` (2,): the fraction
+    ``s`` of the step and the step ``h`` (s); ``acc`` (2,): the handle acceleration (m/s^2) at
+    the output time; ``k``, ``b`` (N,). Outputs: ``y`` (2N,) the interpolated ``(q, dq)``,
+    ``lam`` (2,) the handle force (N) from that state (:func:`handle_force`), ``aux``: with
+    ``geometry`` the (2N + 3,) link end points and energy parts of ``_relative_geometry``,
+    else the (2,) tip relative to the handle (the same operations).
+
+    The accelerations in ``lam`` are the polynomial's second derivative, or, with
+    ``exact_lam``, recomputed from the interpolated ``(q, dq)`` by an articulated-body solve.
     """
     n = params.n_links
-    n_steps = int(n_steps)
-    if n_steps < 1:
-        raise ValueError(f"n_steps must be >= 1, got {n_steps}")
-    accel = accel_function(params)
-    step = step_function(params, n_newton=n_newton)
-    roll = step.mapaccum("whip_roll", n_steps, 1)
-    x0 = ca.MX.sym("x0", 2 * n)
-    acc0 = ca.MX.sym("acc0", 2)
-    acc = ca.MX.sym("acc", 6, n_steps)
-    pos = ca.MX.sym("pos", 2, n_steps)
+    coef = ca.SX.sym("coef", 6 * n)
+    sh = ca.SX.sym("sh", 2)
+    acc = ca.SX.sym("acc", 2)
+    k = ca.SX.sym("k", n)
+    b = ca.SX.sym("b", n)
+    s, h = sh[0], sh[1]
+    c = [coef[j * n:(j + 1) * n] for j in range(6)]
+    # Horner: value, first and second derivative with respect to s
+    q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+    dq = (c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * (5.0 * c[5]))))) / h
+    d2 = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * (20.0 * c[5])))
+    trig = _abs_trig(q, n)
+    if exact_lam:
+        factor = newton_factor(params, q, [0.0] * n, trig)
+        r0, _ = residual(params, q, dq, ca.SX.zeros(n), acc, k, b, trig)
+        ddq = -ca.vertcat(*newton_solve(factor, [r0[i] for i in range(n)]))
+    else:
+        ddq = d2 / (h * h)
+    lam = handle_force(params, dq, ddq, acc, trig)
+    aux = _relative_geometry(params, q, dq, k, trig) if geometry else _tip_relative(params, trig)
+    name = "whip_dense" + ("" if geometry else "_tip")
+    return ca.Function(name, [coef, sh, acc, k, b], [ca.vertcat(q, dq), lam, aux],
+                       ["coef", "sh", "acc", "k", "b"], ["y", "lam", "aux"])
+
+
+def dense_batch_function(params: WhipParams, n_out: int, *, geometry: bool = True,
+                         exact_lam: bool = False) -> ca.Function:
+    """:func:`dense_function` on ``n_out`` outputs at once (inputs stacked column-wise; ``k``,
+    ``b`` shared): ``(COEF (6N, n), SH (2, n), ACC (2, n), k, b) -> (Y, LAM, AUX)``."""
+    n = params.n_links
+    one = dense_function(params, geometry=geometry, exact_lam=exact_lam)
+    mapped = one.map(n_out, "serial")
+    coef = ca.MX.sym("coef", 6 * n, n_out)
+    sh = ca.MX.sym("sh", 2, n_out)
+    acc = ca.MX.sym("acc", 2, n_out)
     k = ca.MX.sym("k", n)
     b = ca.MX.sym("b", n)
-    ddq0, _ = accel(x0[:n], x0[n:], acc0, k, b)
-    xs, lam, _res, _aux = roll(ca.vertcat(x0, ddq0, ca.DM.zeros(n)), acc,
-                               ca.repmat(float(dt), 1, n_steps),
-                         ca.repmat(k, 1, n_steps), ca.repmat(b, 1, n_steps))
-    qs = xs[:n, :]
-    th = ca.cumsum(qs, 0)
-    lengths = ca.DM(params.lengths.tolist())
-    tip_x = pos[0, :] + ca.mtimes(lengths.T, ca.sin(th))
-    tip_z = pos[1, :] - ca.mtimes(lengths.T, ca.cos(th))
-    return ca.Function(f"whip_rollout{n_steps}", [x0, acc0, acc, pos, k, b],
-                       [xs[:2 * n, :], ca.vertcat(tip_x, tip_z), lam],
-                       ["x0", "acc0", "acc", "pos", "k", "b"], ["X", "tip", "lam"])
-
-
-@dataclass(frozen=True)
-class RolloutOutputs:
-    """Numeric rollout outputs with time on axis 0.
-
-    Attributes
-    ----------
-    q, dq : (n_steps, N) joint angles (rad) and rates (rad/s).
-    tip : (n_steps, 2) tip position (m).
-    lam : (n_steps, 2) handle force (N).
-    """
-
-    q: NDArray[np.float64]
-    dq: NDArray[np.float64]
-    tip: NDArray[np.float64]
-    lam: NDArray[np.float64]
-
-
-def rollout_outputs(X: ArrayLike, tip: ArrayLike, lam: ArrayLike) -> RolloutOutputs:
-    """Turn the (numeric) outputs of a :func:`rollout_function` call into time-major arrays."""
-    X = np.asarray(X, dtype=float)
-    n = X.shape[0] // 2
-    return RolloutOutputs(q=X[:n].T.copy(), dq=X[n:].T.copy(),
-                          tip=np.asarray(tip, dtype=float).T.copy(),
-                          lam=np.asarray(lam, dtype=float).T.copy())
+    y, lam, aux = mapped(coef, sh, acc, ca.repmat(k, 1, n_out), ca.repmat(b, 1, n_out))
+    return ca.Function(f"{one.name()}{n_out}", [coef, sh, acc, k, b], [y, lam, aux],
+                       ["coef", "sh", "acc", "k", "b"], ["y", "lam", "aux"])

@@ -116,6 +116,6 @@ def reference_simulate(params: WhipParams, handle_pos: Callable[[NDArray], NDArr
     pos = np.asarray(handle_pos(t_out), dtype=float)
     l_ = params.lengths
     tip = pos + np.stack([np.sin(th) @ l_, -np.cos(th) @ l_], axis=1)
-    lams = np.array([lam(t, y) for t, y in zip(sol.t, sol.y.T)])
+    lams = np.array([lam(t, y) for t, y in zip(sol.t, sol.y.T, strict=True)])
     return ReferenceSolution(t=sol.t, q=np.diff(th, axis=1, prepend=0.0), tip=tip, lam=lams,
                              nfev=int(sol.nfev))

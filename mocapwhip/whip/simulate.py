@@ -3,12 +3,16 @@
 The equations and the integrator are described in :mod:`mocapwhip.whip.model`; the compiled
 code and its cache in :mod:`mocapwhip.whip.cache`.
 
-Time grid: the integrator takes fixed steps ``h <= max_step`` from ``t_out[0]``. When ``t_out``
-is uniformly spaced (the usual case, e.g. 1 kHz), ``h`` divides the spacing and the outputs are
-the integrator's own states. Otherwise the integrator runs on a uniform grid covering
-``t_out`` and the states are interpolated with quintic Hermite polynomials (angles, rates and
-accelerations at both ends of the step), then the accelerations and the handle force are
-recomputed exactly from the interpolated state.
+Time grid: the step is chosen by accuracy, not by the output spacing. The integrator takes
+base steps ``h <= max_step`` (default 8 ms) from ``t_out[0]`` to ``t_out[-1]`` and halves them
+locally wherever a step's local error estimate (:mod:`mocapwhip.whip.model`, "Error estimate")
+exceeds ``tolerance_m``, its Newton defect or link rotation is too large, or it goes
+non-finite (:func:`_integrate`). An output at a step end takes the step's own state and
+handle force; any other output is dense output: the quintic Hermite polynomial through the
+angles, rates and accelerations at both ends of its step gives ``q``, ``dq`` and ``ddq``
+there, and the handle force, tip and link points follow exactly from them
+(:func:`mocapwhip.whip.model.dense_function`). Uniform outputs spaced ``max_step`` or more
+apart are all step ends (``h`` divides the spacing), as before this scheme.
 """
 
 from __future__ import annotations
@@ -24,14 +28,17 @@ from scipy.interpolate import make_interp_spline
 
 from ..errors import InputError, SimulationError
 from . import model
-from .cache import get_integrator
+from .cache import DENSE_BATCH, SHORT_CHUNK_STEPS, get_integrator
 from .params import WhipParams
 
 __all__ = ["WhipSimulation", "TipSimulation", "HandlePath", "simulate", "simulate_tip",
-           "handle_motion", "whip_points", "whip_energy", "DEFAULT_MAX_STEP_S"]
+           "handle_motion", "whip_points", "whip_energy", "step_grid", "DEFAULT_MAX_STEP_S",
+           "DEFAULT_TOLERANCE_M"]
 
-#: Default largest integrator step (s).
-DEFAULT_MAX_STEP_S = 1e-3
+#: Default largest integrator step (s); the error estimate refines it where needed.
+DEFAULT_MAX_STEP_S = 8e-3
+#: Default tolerance (m) of a step's local error estimate (tip displacement bound).
+DEFAULT_TOLERANCE_M = 3e-6
 _UNIFORM_RTOL = 1e-9
 
 
@@ -70,6 +77,8 @@ class TipSimulation:
     n_steps : integrator steps taken.
     max_defect : largest Newton defect (rad/s): the joint-rate change one more Newton
         iteration would have made in any step.
+    max_error_estimate_m : largest local error estimate of an accepted step (m; see
+        :mod:`mocapwhip.whip.model`).
     refined_chunks : how many chunks were redone with a halved step.
     compiled : whether compiled code was used (``False``: CasADi virtual machine).
     """
@@ -85,6 +94,7 @@ class TipSimulation:
     step_s: float
     n_steps: int
     max_defect: float
+    max_error_estimate_m: float
     refined_chunks: int
     compiled: bool
 
@@ -234,36 +244,11 @@ def _initial(name: str, value: ArrayLike | None, n: int) -> NDArray[np.float64]:
     return arr
 
 
-def _hermite5(t: NDArray[np.float64], grid_t0: float, h: float, y: NDArray[np.float64],
-              dy: NDArray[np.float64], ddy: NDArray[np.float64]):
-    """Quintic Hermite interpolation of y (and its first derivative) at times t."""
-    n_steps = y.shape[0] - 1
-    idx = np.clip(np.floor((t - grid_t0) / h).astype(int), 0, n_steps - 1)
-    s = ((t - grid_t0) / h - idx)[:, None]
-    y0, y1 = y[idx], y[idx + 1]
-    d0, d1 = dy[idx] * h, dy[idx + 1] * h
-    a0, a1 = ddy[idx] * h * h, ddy[idx + 1] * h * h
-    s2, s3 = s * s, s * s * s
-    h00 = 1 - 10 * s3 + 15 * s3 * s - 6 * s3 * s2
-    h10 = s - 6 * s3 + 8 * s3 * s - 3 * s3 * s2
-    h20 = 0.5 * s2 - 1.5 * s3 + 1.5 * s3 * s - 0.5 * s3 * s2
-    h01 = 10 * s3 - 15 * s3 * s + 6 * s3 * s2
-    h11 = -4 * s3 + 7 * s3 * s - 3 * s3 * s2
-    h21 = 0.5 * s3 - s3 * s + 0.5 * s3 * s2
-    val = h00 * y0 + h10 * d0 + h20 * a0 + h01 * y1 + h11 * d1 + h21 * a1
-    g00 = -30 * s2 + 60 * s3 - 30 * s2 * s2
-    g10 = 1 - 18 * s2 + 32 * s3 - 15 * s2 * s2
-    g20 = s - 4.5 * s2 + 6 * s3 - 2.5 * s2 * s2
-    g01 = 30 * s2 - 60 * s3 + 30 * s2 * s2
-    g11 = -12 * s2 + 28 * s3 - 15 * s2 * s2
-    g21 = 1.5 * s2 - 4 * s3 + 2.5 * s2 * s2
-    der = (g00 * y0 + g10 * d0 + g20 * a0 + g01 * y1 + g11 * d1 + g21 * a1) / h
-    return val, der
-
-
 def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
              q0: ArrayLike | None = None, dq0: ArrayLike | None = None,
-             max_step: float = DEFAULT_MAX_STEP_S, compile: bool = True) -> WhipSimulation:
+             max_step: float = DEFAULT_MAX_STEP_S,
+             tolerance_m: float | None = DEFAULT_TOLERANCE_M,
+             compile: bool = True) -> WhipSimulation:
     """Simulate the whip from ``t_out[0]`` to ``t_out[-1]`` with the handle moving along ``handle``.
 
     Parameters
@@ -280,8 +265,13 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
         Initial joint angles (rad) and rates (rad/s) at ``t_out[0]``, (N,); default hanging at
         rest (zeros).
     max_step
-        Largest integrator step (s). 1 ms keeps the tip within micrometres of a tight-tolerance
-        reference on handle motions of 1-2 s (see ``docs/whip.md``).
+        Largest integrator step (s); the error estimate refines it where needed. With the
+        default tolerance the tip stays within 0.06 mm of a 0.25 ms run on hard 1.5-2.8 s
+        strikes (see ``docs/whip.md``).
+    tolerance_m
+        Largest local error estimate of a step (m, a bound of the tip displacement it makes);
+        ``None`` turns the error control off (fixed steps of ``max_step``, refined only by the
+        Newton defect and rotation checks).
     compile
         Use compiled C code (built and cached on first use); ``False`` uses CasADi's virtual
         machine.
@@ -293,7 +283,7 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     Raises
     ------
     InputError
-        Bad times, handle data, initial state or ``max_step``.
+        Bad times, handle data, initial state, ``max_step`` or ``tolerance_m``.
     SimulationError
         The integration diverged (non-finite or runaway state, or Newton iterations that did
         not converge); try a smaller ``max_step``.
@@ -307,47 +297,41 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     >>> np.allclose(sim.lam[:, 1], p.total_mass * p.gravity)
     True
     """
-    core, aux, sel = _run(params, handle, t_out, q0, dq0, max_step, compile)
+    core, aux = _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, True)
     n = params.n_links
-    pos, vel, q, dq = core.handle, core.handle_velocity, core.q, core.dq
-    if sel is not None:
-        # link end points and energy from the compiled step (row 0: the initial state)
-        rel = aux[sel, :2 * n].reshape(-1, n, 2)
-        rel[0] = whip_points(params, np.zeros((1, 2)), q[:1])[0, 1:]
-        points = np.concatenate([pos[:, None, :], pos[:, None, :] + rel], axis=1)
-        e_rel, mom = aux[sel, 2 * n], aux[sel, 2 * n + 1:2 * n + 3]
-        mtot = params.total_mass
-        energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
-                  + mtot * params.gravity * pos[:, 1])
-        energy[0] = whip_energy(params, pos[:1], vel[:1], q[:1], dq[:1])[0]
-    else:
-        trig = _trig(q)
-        points = whip_points(params, pos, q, _trig_cache=trig)
-        energy = whip_energy(params, pos, vel, q, dq, _trig_cache=trig)
+    pos, vel = core.handle, core.handle_velocity
+    rel = aux[:, :2 * n].reshape(-1, n, 2)
+    points = np.concatenate([pos[:, None, :], pos[:, None, :] + rel], axis=1)
+    e_rel, mom = aux[:, 2 * n], aux[:, 2 * n + 1:2 * n + 3]
+    mtot = params.total_mass
+    energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
+              + mtot * params.gravity * pos[:, 1])
     common = {f.name: getattr(core, f.name) for f in fields(TipSimulation)}
     return WhipSimulation(**common, points=_readonly(points), energy=_readonly(energy))
 
 
 def simulate_tip(params: WhipParams, handle: Any, t_out: ArrayLike, *,
                  q0: ArrayLike | None = None, dq0: ArrayLike | None = None,
-                 max_step: float = DEFAULT_MAX_STEP_S, compile: bool = True) -> TipSimulation:
+                 max_step: float = DEFAULT_MAX_STEP_S,
+                 tolerance_m: float | None = DEFAULT_TOLERANCE_M,
+                 compile: bool = True) -> TipSimulation:
     """:func:`simulate`, keeping only the tip, the joint states and the handle force.
 
     Same parameters, errors and integration as :func:`simulate`, and the same ``tip``, ``q``,
     ``dq`` and ``lam`` to the bit; it skips the inner link end points and the energy, which
     scoring a strike does not need (about 5 % of a planning simulation's time).
     """
-    return _run(params, handle, t_out, q0, dq0, max_step, compile)[0]
+    return _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, False)[0]
 
 
 def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None,
-         dq0: ArrayLike | None, max_step: float, compile: bool
-         ) -> tuple[TipSimulation, NDArray[np.float64], NDArray[np.intp] | None]:
+         dq0: ArrayLike | None, max_step: float, tolerance_m: float | None, compile: bool,
+         geometry: bool) -> tuple[TipSimulation, NDArray[np.float64]]:
     """Check the inputs, integrate, and sample the motion at ``t_out``.
 
-    Returns the :class:`TipSimulation`, the compiled step's geometry output ``aux`` (one row
-    per integrator step) and ``sel``, the steps that are the output times (``None`` when the
-    outputs were interpolated between steps).
+    Returns the :class:`TipSimulation` and the geometry ``aux`` at the output times (the link
+    end points relative to the handle and the energy parts, (n, 2N + 3), with ``geometry``;
+    else the tip relative to the handle, (n, 2)).
     """
     if not isinstance(params, WhipParams):
         raise InputError(f"params must be a WhipParams, got {type(params).__name__}")
@@ -357,6 +341,10 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
     _check_increasing("t_out", t_out)
     if not (isinstance(max_step, (int, float)) and math.isfinite(max_step) and max_step > 0):
         raise InputError(f"max_step must be a positive number of seconds, got {max_step!r}")
+    if tolerance_m is not None and not (isinstance(tolerance_m, (int, float))
+                                        and math.isfinite(tolerance_m) and tolerance_m > 0):
+        raise InputError(f"tolerance_m must be a positive number of metres or None, got "
+                         f"{tolerance_m!r}")
     motion = handle_motion(handle)
     if isinstance(motion, _SplineHandle):
         tol = _UNIFORM_RTOL * max(1.0, abs(motion.t_max - motion.t_min))
@@ -367,52 +355,50 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
     q0 = _initial("q0", q0, n)
     dq0 = _initial("dq0", dq0, n)
 
-    # time grid
     t_start = float(t_out[0])
-    span = float(t_out[-1] - t_start)
-    spacing = np.diff(t_out)
-    uniform = bool(np.all(np.abs(spacing - span / spacing.size)
-                          <= _UNIFORM_RTOL * max(1.0, span)))
-    if uniform:
-        sub = max(1, int(math.ceil(span / spacing.size / max_step - 1e-9)))
-        n_steps = spacing.size * sub
-    else:
-        n_steps = max(1, int(math.ceil(span / max_step - 1e-9)))
-        sub = 0
-    h = span / n_steps
-
+    h, n_steps = step_grid(t_out, max_step)
     integ = get_integrator(params, compile=compile)
     k, b = params.k, params.b
-    acc0 = _handle_eval(motion.acceleration, np.array([t_start]), "acceleration")[0]
-    ddq0, lam0 = (np.asarray(v, dtype=float).ravel() for v in integ.accel(q0, dq0, acc0, k, b))
+    # one evaluation of the handle acceleration: the stage times of the base steps, the outputs
+    stage_t = model.stage_times(t_start, h, n_steps).ravel()
+    acc_all = _handle_eval(motion.acceleration, np.concatenate([stage_t, t_out]), "acceleration")
+    base_acc = acc_all[:stage_t.size].reshape(n_steps, 6)
+    acc_out = acc_all[stage_t.size:]
+    ddq0, lam0 = integ.initial(q0, dq0, acc_out[0], k, b)
     x0 = np.concatenate([q0, dq0, ddq0, np.zeros(n)])
-    states, lams, aux, defect, refined = _integrate(integ, motion, params, t_start, h,
-                                                    n_steps, x0, lam0)
+    run = _integrate(integ, motion, params, t_start, h, base_acc, x0, lam0, tolerance_m)
 
     pos = _handle_eval(motion.position, t_out, "position")
     vel = _handle_eval(motion.velocity, t_out, "velocity")
-    if uniform:
-        sel = np.arange(0, n_steps + 1, sub)
-        q, dq, lam = states[sel, :n], states[sel, n:2 * n], lams[sel]
-    else:
-        sel = None
-        q, dq = _hermite5(t_out, t_start, h, states[:, :n], states[:, n:2 * n],
-                          states[:, 2 * n:3 * n])
-        acc_out = _handle_eval(motion.acceleration, t_out, "acceleration")
-        lam = np.asarray(integ.accel.map(t_out.size)(q.T, dq.T, acc_out.T, k, b)[1]).T
-    if sel is not None:
-        rel_tip = aux[sel, 2 * n - 2:2 * n]
-        rel_tip[0] = whip_points(params, np.zeros((1, 2)), q[:1])[0, -1]
-        tip = pos + rel_tip
-    else:
-        tip = whip_points(params, pos, q)[:, -1, :]
+    q, dq, lam, aux = _sample(integ, run, params, t_out, acc_out, geometry)
+    rel_tip = aux[:, 2 * n - 2:2 * n] if geometry else aux
     core = TipSimulation(
         t=_readonly(t_out), handle=_readonly(pos), handle_velocity=_readonly(vel),
-        tip=_readonly(tip), q=_readonly(q), dq=_readonly(dq), lam=_readonly(lam),
-        params=params, step_s=h, n_steps=n_steps,
-        max_defect=float(np.max(defect)) if defect.size else 0.0, refined_chunks=refined,
-        compiled=integ.compiled)
-    return core, aux, sel
+        tip=_readonly(pos + rel_tip), q=_readonly(q), dq=_readonly(dq), lam=_readonly(lam),
+        params=params, step_s=h, n_steps=run.t.size - 1,
+        max_defect=float(np.max(run.defect)) if run.defect.size else 0.0,
+        max_error_estimate_m=float(np.max(run.error)) if run.error.size else 0.0,
+        refined_chunks=run.refined, compiled=integ.compiled)
+    return core, aux
+
+
+def step_grid(t_out: NDArray[np.float64], max_step: float) -> tuple[float, int]:
+    """The base step ``h`` (s) and the number of base steps from ``t_out[0]`` to ``t_out[-1]``.
+
+    Uniform outputs spaced at least ``max_step`` apart: ``h`` divides the spacing, so every
+    output is a step end (the integrator's own state and handle force). Otherwise the fewest
+    equal steps of at most ``max_step`` over the span; outputs between step ends are dense
+    output.
+    """
+    span = float(t_out[-1] - t_out[0])
+    spacing = np.diff(t_out)
+    uniform = bool(np.all(np.abs(spacing - span / spacing.size)
+                          <= _UNIFORM_RTOL * max(1.0, span)))
+    if uniform and span / spacing.size >= max_step * (1.0 - 1e-9):
+        n_steps = spacing.size * max(1, int(math.ceil(span / spacing.size / max_step - 1e-9)))
+    else:
+        n_steps = max(1, int(math.ceil(span / max_step - 1e-9)))
+    return span / n_steps, n_steps
 
 
 #: Largest Newton defect accepted (rad/s joint-rate change of one more iteration).
@@ -422,58 +408,104 @@ MAX_DEFECT = 1e-4
 MAX_ROTATION_PER_STEP = 0.25
 #: Deepest step refinement: the step is divided by at most 2**MAX_REFINE.
 MAX_REFINE = 6
+#: Base steps whose refined handle accelerations are evaluated at once.
+_REFINE_WINDOW = 32
+
+
+@dataclass(frozen=True)
+class _Run:
+    """The integrator's accepted steps: times (m + 1,), states (m + 1, 4N) as (q, dq, ddq, jerk
+    estimate), handle forces (m + 1, 2), the step's ``aux`` (m + 1, 2N + 3; row 0 NaN), Newton
+    defects and error estimates (m,), and the number of refined chunks."""
+
+    t: NDArray[np.float64]
+    states: NDArray[np.float64]
+    lams: NDArray[np.float64]
+    aux: NDArray[np.float64]
+    defect: NDArray[np.float64]
+    error: NDArray[np.float64]
+    refined: int
 
 
 def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h: float,
-               n_steps: int, x0: NDArray[np.float64], lam0: NDArray[np.float64]):
-    """Run the compiled chunks over ``n_steps`` steps of ``h`` with local step refinement.
+               base_acc: NDArray[np.float64], x0: NDArray[np.float64],
+               lam0: NDArray[np.float64], tolerance_m: float | None) -> _Run:
+    """Run the compiled chunks over ``n_steps`` base steps of ``h`` with local step refinement.
 
-    Where a step leaves a Newton defect above :data:`MAX_DEFECT`, turns a link by more than
-    :data:`MAX_ROTATION_PER_STEP` or goes non-finite, the steps before it are kept and the
-    integration goes on from there with the step halved (down to ``h / 2**MAX_REFINE``); after
-    each accepted chunk the step is doubled again, back up to ``h``.
+    ``base_acc`` (n_steps, 6) holds the handle accelerations at the stage times of the base
+    steps (:func:`mocapwhip.whip.model.stage_times`); refined steps evaluate ``motion``.
 
-    Returns states (n_steps + 1, 4N) as (q, dq, ddq, jerk estimate), handle forces
-    (n_steps + 1, 2), the step function's ``aux`` output (n_steps + 1, 2N + 3; row 0 is NaN),
-    the Newton defect per step (n_steps,), and the number of refined chunks.
+    Where a step's error estimate exceeds ``tolerance_m`` (m; ``None``: no error control), its
+    Newton defect exceeds :data:`MAX_DEFECT`, a link turns by more than
+    :data:`MAX_ROTATION_PER_STEP` or the state goes non-finite, the base steps before it are
+    kept and the integration goes on from there with the step halved (or divided by the power
+    of two that the estimate, O(h^3), asks for; down to ``h / 2**MAX_REFINE``, where the error
+    estimate is no longer enforced). After an accepted chunk the step is doubled again, back
+    up to ``h``, where the doubled step's predicted estimate (8 times the chunk's largest) is
+    below half the tolerance. Every accepted step is kept,
+    so the dense output interpolates within the refined steps.
     """
     n = params.n_links
     cs = integ.chunk_steps
-    states = np.empty((n_steps + 1, model.STATE_BLOCKS * n))
-    lams = np.empty((n_steps + 1, 2))
-    defect = np.empty(n_steps)
-    aux = np.empty((n_steps + 1, 2 * n + model.AUX_ENERGY))
-    states[0] = x0
-    lams[0] = lam0
-    aux[0] = np.nan  # filled by the caller from the initial state
+    naux = 2 * n + model.AUX_ENERGY
     buf_x = np.empty((cs, model.STATE_BLOCKS * n))
     buf_lam = np.empty((cs, 2))
-    buf_res = np.empty((cs, 2))
-    buf_aux = np.empty((cs, 2 * n + model.AUX_ENERGY))
+    buf_res = np.empty((cs, model.RES_SIZE))
+    buf_aux = np.empty((cs, naux))
     acc = np.empty((cs, 6))
-    k, b = params.k, params.b
-    i = 0
-    level = 0
-    refined = 0
+    n_steps = base_acc.shape[0]
     x = x0.copy()
+    h_buf = np.empty(1)
+    k = np.ascontiguousarray(params.k, dtype=float)
+    b = np.ascontiguousarray(params.b, dtype=float)
+    cs_short = SHORT_CHUNK_STEPS
+    runs = (integ.bind_chunk(x, acc, h_buf, k, b, buf_x, buf_lam, buf_res, buf_aux),
+            integ.bind_chunk(x, acc[:cs_short], h_buf, k, b, buf_x[:cs_short],
+                             buf_lam[:cs_short], buf_res[:cs_short], buf_aux[:cs_short],
+                             short=True))
+    tol = math.inf if tolerance_m is None else float(tolerance_m)  # None: no error control
+    blocks: list[tuple[NDArray[np.float64], ...]] = []
+    windows: dict[int, tuple[int, NDArray[np.float64]]] = {}
+
+    def refined_acc(level: int, i: int, n_orig: int) -> NDArray[np.float64]:
+        """Handle accelerations at the stage times of base steps i.. at ``level``, evaluated
+        for a window of :data:`_REFINE_WINDOW` base steps at a time."""
+        m = 2**level
+        win = windows.get(level)
+        if win is None or i < win[0] or (i + n_orig - win[0]) * m > win[1].shape[0]:
+            width = min(max(n_orig, _REFINE_WINDOW), n_steps - i)
+            stage_t = model.stage_times(t_start + i * h, h / m, width * m).ravel()
+            win = (i, _handle_eval(motion.acceleration, stage_t,
+                                   "acceleration").reshape(width * m, 6))
+            windows[level] = win
+        start = (i - win[0]) * m
+        return win[1][start:start + n_orig * m]
+
+    i = level = refined = 0
     while i < n_steps:
         m = 2**level
+        short = 0 < m <= cs_short // 2  # refined steps in short chunks (at least 2 base steps)
+        cs = cs_short if short else integ.chunk_steps
         n_orig = min(max(cs // m, 1), n_steps - i)
         n_sub = n_orig * m
         hs = h / m
         t_i = t_start + i * h
-        stage_t = model.stage_times(t_i, hs, n_sub).ravel()
-        acc[:n_sub] = _handle_eval(motion.acceleration, stage_t, "acceleration").reshape(n_sub, 6)
-        acc[n_sub:] = acc[n_sub - 1]
+        acc[:n_sub] = base_acc[i:i + n_sub] if m == 1 else refined_acc(level, i, n_orig)
+        acc[n_sub:cs] = acc[n_sub - 1]
         with np.errstate(all="ignore"):
-            integ.run_chunk(x, acc, hs, k, b, buf_x, buf_lam, buf_res, buf_aux)
-            sub_x = buf_x[:n_sub]
-            ok = (np.isfinite(sub_x.sum(axis=1)) & (buf_res[:n_sub, 0] <= MAX_DEFECT)
-                  & (buf_res[:n_sub, 1] <= MAX_ROTATION_PER_STEP))
-        next_level = max(level - 1, 0)
+            h_buf[0] = hs
+            runs[short]()
+            res = buf_res[:n_sub]
+            ok = (np.isfinite(buf_x[:n_sub].sum(axis=1)) & (res[:, 0] <= MAX_DEFECT)
+                  & (res[:, 1] <= MAX_ROTATION_PER_STEP))
+            if level < MAX_REFINE and tolerance_m is not None:
+                ok &= res[:, 2] <= tol
+        # coarsen only where the doubled step is predicted (error ~ h^3) to pass comfortably
+        coarse_ok = 8.0 * float(np.max(res[:, 2])) <= 0.5 * tol if tolerance_m is not None else True
+        next_level = max(level - 1, 0) if coarse_ok else level
         if not np.all(ok):
             bad = int(np.flatnonzero(~ok)[0])
-            n_good = bad // m  # original steps completed before the first bad sub-step
+            n_good = bad // m  # base steps completed before the first bad sub-step
             if n_good == 0 and level >= MAX_REFINE:
                 raise SimulationError(
                     f"the whip simulation diverged at t = {t_i + (bad + 1) * hs:.4f} s even "
@@ -481,18 +513,86 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
                     "(a very violent handle motion or a whip without damping may need a "
                     "smaller max_step)")
             refined += 1
-            next_level = min(level + 1, MAX_REFINE)
+            # halve, or more where the error estimate (~ h^3) asks for it
+            need = 1
+            if math.isfinite(res[bad, 2]) and res[bad, 2] > tol:
+                need = max(1, math.ceil(math.log2(res[bad, 2] / tol) / 3.0))
+            next_level = min(level + need, MAX_REFINE)
             if n_good == 0:
                 level = next_level
                 continue
             n_orig, n_sub = n_good, n_good * m  # keep the good part, refine from there
-            sub_x = sub_x[:n_sub]
-        sel = slice(m - 1, n_sub, m)
-        states[i + 1:i + 1 + n_orig] = sub_x[sel]
-        lams[i + 1:i + 1 + n_orig] = buf_lam[:n_sub][sel]
-        aux[i + 1:i + 1 + n_orig] = buf_aux[:n_sub][sel]
-        defect[i:i + n_orig] = buf_res[:n_sub, 0].reshape(n_orig, m).max(axis=1)
-        x = sub_x[n_sub - 1].copy()
+        times = t_i + hs * np.arange(1, n_sub + 1)
+        times[-1] = t_start + (i + n_orig) * h  # base grid points exactly
+        blocks.append((times, buf_x[:n_sub].copy(), buf_lam[:n_sub].copy(),
+                       buf_aux[:n_sub].copy(), buf_res[:n_sub, 0].copy(),
+                       buf_res[:n_sub, 2].copy()))
+        x[:] = buf_x[n_sub - 1]
         i += n_orig
         level = next_level
-    return states, lams, aux, defect, refined
+    first = (np.array([t_start]), x0[None, :], lam0[None, :], np.full((1, naux), np.nan),
+             np.empty(0), np.empty(0))
+    parts = [np.concatenate([blk[j] for blk in [first, *blocks]]) for j in range(6)]
+    return _Run(*parts, refined=refined)
+
+
+#: Output times within this fraction of a step of a step end take the step end's values.
+_ON_GRID = 1e-9
+
+
+def _sample(integ, run: _Run, params: WhipParams, t_out: NDArray[np.float64],
+            acc_out: NDArray[np.float64], geometry: bool):
+    """``q``, ``dq``, ``lam`` and the geometry ``aux`` at the output times (``acc_out`` (n, 2):
+    the handle acceleration there).
+
+    An output at a step end (other than the initial state) takes the step's own values;
+    any other output is dense output (:func:`mocapwhip.whip.model.dense_function`).
+    """
+    n = params.n_links
+    tg = run.t
+    idx = np.clip(np.searchsorted(tg, t_out, side="right") - 1, 0, tg.size - 2)
+    hs = tg[idx + 1] - tg[idx]
+    s = (t_out - tg[idx]) / hs
+    at_end = s >= 1.0 - _ON_GRID
+    node = np.where(at_end, idx + 1, idx)
+    on = (at_end | (s <= _ON_GRID)) & (node > 0)
+    naux = 2 * n + model.AUX_ENERGY if geometry else 2
+    q = np.empty((t_out.size, n))
+    dq = np.empty((t_out.size, n))
+    lam = np.empty((t_out.size, 2))
+    aux = np.empty((t_out.size, naux))
+    rows = node[on]
+    q[on] = run.states[rows, :n]
+    dq[on] = run.states[rows, n:2 * n]
+    lam[on] = run.lams[rows]
+    aux[on] = run.aux[rows] if geometry else run.aux[rows, 2 * n - 2:2 * n]
+    off = np.flatnonzero(~on)
+    if off.size == 0:
+        return q, dq, lam, aux
+    nb = DENSE_BATCH
+    pad = np.concatenate([off, np.full(-off.size % nb, off[-1])])  # whole batches
+    ia = idx[pad]
+    st = run.states
+    used = np.unique(ia)
+    hu = (run.t[used + 1] - run.t[used])[:, None]
+    a, z = st[used], st[used + 1]
+    coef_used = np.concatenate(model.hermite_coefficients(
+        a[:, :n], a[:, n:2 * n], a[:, 2 * n:3 * n], z[:, :n], z[:, n:2 * n], z[:, 2 * n:3 * n],
+        hu), axis=1)
+    coef = np.take(coef_used, np.searchsorted(used, ia), axis=0)
+    sh = np.stack([np.clip(s[pad], 0.0, 1.0), hs[pad]], axis=1)
+    acc = np.take(acc_out, pad, axis=0)
+    y = np.empty((pad.size, 2 * n))
+    lam_d = np.empty((pad.size, 2))
+    aux_d = np.empty((pad.size, naux))
+    k, b = params.k, params.b
+    for j in range(0, pad.size, nb):
+        part = slice(j, j + nb)
+        integ.run_dense(coef[part], sh[part], acc[part], k, b, y[part], lam_d[part],
+                        aux_d[part], geometry=geometry)
+    m = off.size
+    q[off] = y[:m, :n]
+    dq[off] = y[:m, n:]
+    lam[off] = lam_d[:m]
+    aux[off] = aux_d[:m]
+    return q, dq, lam, aux

@@ -10,6 +10,7 @@ from mocapwhip.errors import InputError, SimulationError
 from mocapwhip.minjerk import prepare_strike_path, strike_path
 from mocapwhip.whip import WhipParams, simulate, simulate_tip
 from mocapwhip.whip.reference import reference_simulate
+from mocapwhip.whip.simulate import DEFAULT_MAX_STEP_S, DEFAULT_TOLERANCE_M
 
 FIXED = strike_path(x_i=0.0, z_i=0.0, x_f=0.0, z_f=0.0, t_f=1.0)  # a handle that never moves
 MOTION = dict(x1_i=0.0, z1_i=0.0, x1_f=-0.15, z1_f=0.12, t1_f=0.9, x2_f=0.2, z2_f=0.05,
@@ -49,6 +50,24 @@ def test_energy_is_conserved_without_springs_and_dampers() -> None:
     assert 6.0 < drift(5e-4) / drift(2.5e-4) < 10.0
 
 
+def test_energy_error_follows_the_error_tolerance() -> None:
+    # the default step (8 ms, refined by the error estimate) on a violent 3-link swing, and a
+    # tighter tolerance: the energy error is the integrator's and the estimate controls it
+    p = WhipParams(n_links=3)
+    t = np.linspace(0.0, 5.0, 5001)
+
+    def drift(**kw) -> tuple[float, int]:
+        sim = simulate(p, FIXED, t, q0=[0.8, -0.5, 0.4], dq0=[1.0, 0.0, -2.0], **kw)
+        return float(np.max(np.abs(sim.energy - sim.energy[0])) / abs(sim.energy[0])), sim
+
+    loose, sim = drift()
+    assert sim.refined_chunks > 0 and sim.max_error_estimate_m <= DEFAULT_TOLERANCE_M
+    assert loose < 2e-3
+    tight, sim = drift(tolerance_m=1e-8)
+    assert sim.max_error_estimate_m <= 1e-8
+    assert tight < 0.05 * loose
+
+
 def test_energy_decreases_with_damping() -> None:
     p = WhipParams(n_links=3, stiffness=0.05, damping=0.01)
     sim = simulate(p, FIXED, np.linspace(0.0, 2.0, 2001), q0=[0.5, -0.5, 0.5])
@@ -69,7 +88,9 @@ def test_single_link_is_a_compound_pendulum(k: float) -> None:
     m, l_, i_c = 0.01, 0.05, 0.4 * 0.01 * 0.025**2
     omega = np.sqrt((m * p.gravity * l_ / 2 + k) / (i_c + m * l_**2 / 4))
     t = np.linspace(0.0, 3.0, 3001)
-    sim = simulate(p, FIXED, t, q0=[1e-3])
+    # 1 ms steps: with k = 0.3 the pendulum swings at 186 rad/s by 50 um at its tip, a motion
+    # the default (absolute, 10 um per step) error tolerance is not meant to resolve to 1e-4
+    sim = simulate(p, FIXED, t, q0=[1e-3], max_step=1e-3)
     assert _frequency(t, sim.q[:, 0]) == pytest.approx(omega, rel=1e-4)
 
 
@@ -149,21 +170,68 @@ def test_sampled_handle_matches_analytic_path(whip20: WhipParams) -> None:
     assert np.allclose(b.handle, a.handle, atol=1e-6)
 
 
-def test_non_uniform_output_times_are_interpolated_consistently(whip20, rng) -> None:
+def test_non_uniform_output_times_are_dense_output(whip20, rng) -> None:
     path = prepare_strike_path(**MOTION)
-    t = np.linspace(0.0, 2.0, 2001)
-    a = simulate(whip20, path, t)
     t_irr = np.sort(np.concatenate([[0.0, 2.0], rng.uniform(0.0, 2.0, 300)]))
     b = simulate(whip20, path, t_irr)
-    # compare with the uniform run at its own grid points, via a run on a grid through them
-    assert b.n_steps == 2000
-    for field in ("tip", "lam"):
-        ua = getattr(a, field)
-        ub = getattr(b, field)
-        interp = np.stack([np.interp(t_irr, t, ua[:, j]) for j in range(2)], axis=1)
-        scale = np.max(np.abs(np.diff(ua, axis=0)))  # largest change per 1 ms
-        assert np.max(np.abs(ub - interp)) < scale
-    assert np.allclose(b.lam[0], a.lam[0], rtol=1e-12)
+    fine = simulate(whip20, path, t_irr, max_step=2.5e-4, tolerance_m=None)
+    assert b.n_steps < 600 and fine.n_steps == 8000  # the step does not follow the outputs
+    assert np.max(np.linalg.norm(b.tip - fine.tip, axis=1)) < 1e-4
+    assert np.max(np.abs(b.lam - fine.lam)) < 0.01 * whip20.total_mass * whip20.gravity
+    assert np.allclose(b.lam[0], fine.lam[0], rtol=1e-12)
+
+
+def test_outputs_at_the_step_ends_are_the_steps_own(whip20) -> None:
+    # 1 kHz outputs between 8 ms steps: every 8th output is a step end and takes the step's own
+    # state and handle force, exactly as a run with outputs only there
+    path = prepare_strike_path(**MOTION)
+    dense = simulate(whip20, path, np.linspace(0.0, 2.0, 2001))
+    ends = simulate(whip20, path, np.linspace(0.0, 2.0, 251))
+    assert dense.n_steps == ends.n_steps < 600
+    for field in ("tip", "q", "dq", "lam", "energy"):
+        np.testing.assert_array_equal(getattr(dense, field)[::8], getattr(ends, field),
+                                      err_msg=field)
+
+
+HARD = {  # handle paths at the edges of the planning box (+-0.2 m, 1 s segments)
+    "prepare-strike": dict(MOTION, x1_i=0.2, z1_i=-0.2, x1_f=-0.2, z1_f=0.2, t1_f=1.0,
+                           x2_f=0.2, z2_f=-0.2, t2_f=1.0, overlap=80.0),
+    "prepare-strike-2.8s": dict(MOTION, x1_f=-0.2, z1_f=-0.2, t1_f=1.3, x2_f=0.2, z2_f=0.2,
+                                t2_f=1.0, overlap=0.0),
+    "strike": dict(x_i=-0.2, z_i=-0.2, x_f=0.2, z_f=0.2, t_f=1.0),
+}
+
+
+@pytest.mark.parametrize("name", list(HARD))
+def test_default_step_is_within_a_tenth_of_a_millimetre_of_a_fine_run(whip20, name) -> None:
+    kw = HARD[name]
+    path = strike_path(**kw) if "x_i" in kw else prepare_strike_path(**kw)
+    t = np.arange(int(round((path.t_end + 0.5) * 1000)) + 1) / 1000.0  # 1 kHz, as planning
+    sim = simulate_tip(whip20, path, t)
+    fine = simulate_tip(whip20, path, t, max_step=2.5e-4, tolerance_m=None)
+    assert sim.step_s > 4e-3  # the step is not the output spacing
+    assert np.max(np.linalg.norm(sim.tip - fine.tip, axis=1)) < 1e-4
+    # the handle force and the planning effort sum_i |lambda_i|^2
+    mg = whip20.total_mass * whip20.gravity
+    assert np.max(np.abs(sim.lam - fine.lam)) < 0.01 * mg
+    rms = np.sqrt(np.mean(np.sum((sim.lam - fine.lam) ** 2, axis=1)))
+    assert rms < 1e-3 * np.sqrt(np.mean(np.sum(fine.lam**2, axis=1)))
+    assert np.sum(sim.lam**2) == pytest.approx(np.sum(fine.lam**2), rel=1e-4)
+    assert np.ptp(fine.tip[:, 0]) > 0.5  # the whip really is thrown
+
+
+def test_a_tighter_tolerance_refines_the_steps(whip20) -> None:
+    path = strike_path(**HARD["strike"])
+    t = np.linspace(0.0, 1.5, 1501)
+    fine = simulate_tip(whip20, path, t, max_step=2.5e-4, tolerance_m=None)
+    loose = simulate_tip(whip20, path, t)
+    tight = simulate_tip(whip20, path, t, tolerance_m=1e-7)
+    assert tight.n_steps > loose.n_steps
+    assert tight.max_error_estimate_m <= 1e-7 < loose.max_error_estimate_m
+    err = [np.max(np.linalg.norm(s.tip - fine.tip, axis=1)) for s in (loose, tight)]
+    assert err[1] < 0.5 * err[0]
+    with pytest.raises(InputError, match="tolerance_m"):
+        simulate_tip(whip20, path, t, tolerance_m=0.0)
 
 
 @pytest.mark.parametrize("grid", ["uniform", "irregular"])
@@ -197,7 +265,7 @@ def test_virtual_machine_fallback_gives_the_same_result() -> None:
     assert np.allclose(a.q, b.q, rtol=0, atol=1e-10)
 
 
-def test_stiff_damping_is_stable_at_one_millisecond() -> None:
+def test_stiff_damping_is_stable_at_the_default_step() -> None:
     # explicit RK4 would need steps below ~1e-5 s here
     p = WhipParams(n_links=20, stiffness=0.5, damping=0.05)
     path = prepare_strike_path(**MOTION)
@@ -205,6 +273,7 @@ def test_stiff_damping_is_stable_at_one_millisecond() -> None:
     assert np.all(np.isfinite(sim.q))
     assert np.max(np.abs(sim.q)) < 0.5
     assert np.all(np.abs(sim.lam) < 10.0)
+    assert sim.step_s == DEFAULT_MAX_STEP_S
 
 
 @pytest.mark.parametrize(("t_out", "match"), [
@@ -254,7 +323,7 @@ def test_failed_compilation_falls_back_to_the_virtual_machine(monkeypatch, tmp_p
 
 
 def test_steps_are_refined_where_the_whip_moves_fast() -> None:
-    # an undamped whip and a hard, fast strike: the tip outruns 1 ms steps around the crack
+    # an undamped whip and a hard, fast strike: the tip outruns 8 ms steps around the crack
     p = WhipParams(n_links=20)
     path = strike_path(x_i=-0.3, z_i=0.0, x_f=0.3, z_f=0.1, t_f=0.5)
     t = np.linspace(0.0, 0.8, 801)
