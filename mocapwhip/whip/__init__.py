@@ -9,12 +9,16 @@ Public names
     Simulation on output times, with the handle force ``lam`` (:mod:`mocapwhip.whip.simulate`).
 :func:`simulate_tip` -> :class:`TipSimulation`
     The same simulation keeping only the tip, the joint states and ``lam`` (for planning).
+:func:`simulate_tip_sensitivities` -> :class:`TipSensitivities`, :func:`minjerk_derivative`
+    The same with the exact derivatives of the tip and ``lam`` with respect to the handle
+    path's parameters (:mod:`mocapwhip.whip.sensitivity`).
 
 Nothing is compiled at import; the compiled integrator is built on the first simulation of a
 whip structure and cached on disk (:mod:`mocapwhip.whip.cache`).
 """
 
 from .params import WhipFile, WhipParams, load_whip, read_whip_file, save_whip
+from .sensitivity import TipSensitivities, minjerk_derivative, simulate_tip_sensitivities
 from .simulate import TipSimulation, WhipSimulation, simulate, simulate_tip
 
 __all__ = [
@@ -24,6 +28,9 @@ __all__ = [
     "TipSimulation",
     "simulate",
     "simulate_tip",
+    "simulate_tip_sensitivities",
+    "minjerk_derivative",
+    "TipSensitivities",
     "load_whip",
     "save_whip",
     "read_whip_file",

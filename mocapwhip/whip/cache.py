@@ -37,8 +37,8 @@ from numpy.typing import NDArray
 from . import model
 from .params import WhipParams
 
-__all__ = ["Integrator", "CFunction", "get_integrator", "cache_dir", "CHUNK_STEPS",
-           "SHORT_CHUNK_STEPS", "DENSE_BATCH"]
+__all__ = ["Integrator", "CFunction", "Sensitivity", "get_integrator", "get_sensitivity",
+           "cache_dir", "CHUNK_STEPS", "SHORT_CHUNK_STEPS", "DENSE_BATCH", "SENS_CHUNK_STEPS"]
 
 #: Steps per call of the compiled roll-out (longer runs call it repeatedly).
 CHUNK_STEPS = 128
@@ -46,9 +46,11 @@ CHUNK_STEPS = 128
 SHORT_CHUNK_STEPS = 16
 #: Output times per call of the compiled dense output.
 DENSE_BATCH = 256
+#: Steps per call of the compiled roll-out with sensitivities.
+SENS_CHUNK_STEPS = 16
 _CFLAGS = ("-O2", "-fPIC", "-shared")
 _lock = threading.Lock()
-_memory: dict[str, Integrator] = {}
+_memory: dict[str, Integrator | Sensitivity] = {}
 
 
 class CFunction:
@@ -346,3 +348,64 @@ def get_integrator(params: WhipParams, *, compile: bool = True) -> Integrator:
                            chunk_steps=CHUNK_STEPS, compiled=False, library=None)
         _memory[key] = integ
         return integ
+
+
+@dataclass(frozen=True)
+class Sensitivity:
+    """Compiled functions with forward sensitivities in ``n_dir`` directions.
+
+    ``chunk`` (:data:`SENS_CHUNK_STEPS` steps, :func:`mocapwhip.whip.model.
+    sensitivity_chunk_function`), ``accel`` (:func:`~mocapwhip.whip.model.
+    sensitivity_accel_function`) and ``dense`` (:data:`DENSE_BATCH` outputs,
+    :func:`~mocapwhip.whip.model.dense_sensitivity_batch_function`): each a callable
+    ``(args, results)`` on C-ordered float64 arrays, as :class:`CFunction`.
+    """
+
+    n_dir: int
+    chunk: Callable[[list, list], None]
+    accel: Callable[[list, list], None]
+    dense: Callable[[list, list], None]
+    compiled: bool
+
+
+def _vm_call(fun: ca.Function) -> Callable[[list, list], None]:
+    """A CasADi function called like a :class:`CFunction` (on flat C-ordered arrays)."""
+
+    def call(args: list, results: list) -> None:
+        ins = [np.asarray(a, dtype=float).reshape(fun.size2_in(i), fun.size1_in(i)).T
+               for i, a in enumerate(args)]
+        outs = fun(*ins)
+        outs = outs if isinstance(outs, (list, tuple)) else [outs]
+        for arr, val in zip(results, outs, strict=True):
+            arr[...] = np.asarray(val, dtype=float).T.reshape(arr.shape)
+
+    return call
+
+
+def get_sensitivity(params: WhipParams, n_dir: int, *, compile: bool = True) -> Sensitivity:
+    """The sensitivity functions for ``params``' structure and ``n_dir`` directions (built
+    and cached on first use, like :func:`get_integrator`)."""
+    funs = [model.sensitivity_chunk_function(params, SENS_CHUNK_STEPS, n_dir),
+            model.sensitivity_accel_function(params, n_dir),
+            model.dense_sensitivity_batch_function(params, DENSE_BATCH, n_dir)]
+    key = f"{_key(params, CHUNK_STEPS)}-sens{n_dir}" + ("" if compile else "-vm")
+    with _lock:
+        found = _memory.get(key)
+        if found is not None:
+            return found
+        calls = None
+        if compile:
+            try:
+                lib = cache_dir() / f"whip_{key}.so"
+                if not lib.exists():
+                    _build(funs, lib, f"whip_{key}".replace("-", "_"))
+                calls = [_c_function(lib, f) for f in funs]
+            except Exception as exc:  # noqa: BLE001 - any build problem falls back to the VM
+                warnings.warn(f"whip sensitivity compilation failed, using CasADi's virtual "
+                              f"machine (slower): {exc}", RuntimeWarning, stacklevel=2)
+        compiled = calls is not None
+        if calls is None:
+            calls = [_vm_call(f) for f in funs]
+        sens = Sensitivity(n_dir, *calls, compiled=compiled)
+        _memory[key] = sens
+        return sens

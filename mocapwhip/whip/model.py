@@ -87,6 +87,9 @@ __all__ = [
     "accel_function",
     "chunk_function",
     "dense_function",
+    "sensitivity_chunk_function",
+    "sensitivity_accel_function",
+    "dense_sensitivity_batch_function",
     "stage_times",
     "error_weights",
 ]
@@ -588,3 +591,96 @@ def dense_batch_function(params: WhipParams, n_out: int, *, geometry: bool = Tru
     y, lam, aux = mapped(coef, sh, acc, ca.repmat(k, 1, n_out), ca.repmat(b, 1, n_out))
     return ca.Function(f"{one.name()}{n_out}", [coef, sh, acc, k, b], [y, lam, aux],
                        ["coef", "sh", "acc", "k", "b"], ["y", "lam", "aux"])
+
+
+def sensitivity_chunk_function(params: WhipParams, n_steps: int, n_dir: int) -> ca.Function:
+    """``n_steps`` steps with forward sensitivities in ``n_dir`` directions.
+
+    ``(x0 (4N + 4N P,), acc (6, n), dacc (6 P, n), h, k, b) -> (X (4N + 4N P, n), lam (2, n),
+    dlam (2 P, n), tip (2, n), dtip (2 P, n))``: the state and its tangents (``dx``, 4N x P
+    column-major) are carried together; ``dacc`` holds the tangents of the handle
+    accelerations at the stage times (6 x P column-major per step); ``tip`` is the tip
+    relative to the handle. The tangents are the exact derivatives of the discrete step
+    (forward-mode AD through the Newton iteration and the factorisation it uses).
+    """
+    n = params.n_links
+    nx = STATE_BLOCKS * n
+    step = step_function(params)
+    xx = ca.SX.sym("xx", nx * (1 + n_dir))
+    acc = ca.SX.sym("acc", 6)
+    dacc = ca.SX.sym("dacc", 6 * n_dir)
+    h = ca.SX.sym("h")
+    k = ca.SX.sym("k", n)
+    b = ca.SX.sym("b", n)
+    x = xx[:nx]
+    dx = ca.reshape(xx[nx:], nx, n_dir)
+    x_next, lam, _res, aux = step(x, acc, h, k, b)
+    tip = aux[2 * n - 2:2 * n]
+    outs = ca.vertcat(x_next, lam, tip)
+    seeds = ca.vertcat(dx, ca.reshape(dacc, 6, n_dir))
+    d = ca.jtimes(outs, ca.vertcat(x, acc), seeds)
+    one = ca.Function("whip_sens_step", [xx, acc, dacc, h, k, b],
+                      [ca.vertcat(x_next, ca.vec(d[:nx, :])), lam, ca.vec(d[nx:nx + 2, :]), tip,
+                       ca.vec(d[nx + 2:, :])])
+    roll = one.mapaccum("whip_sens_roll", n_steps, 1)
+    xx0 = ca.MX.sym("xx0", nx * (1 + n_dir))
+    acc_m = ca.MX.sym("acc", 6, n_steps)
+    dacc_m = ca.MX.sym("dacc", 6 * n_dir, n_steps)
+    h_m = ca.MX.sym("h")
+    k_m = ca.MX.sym("k", n)
+    b_m = ca.MX.sym("b", n)
+    outs_m = roll(xx0, acc_m, dacc_m, ca.repmat(h_m, 1, n_steps), ca.repmat(k_m, 1, n_steps),
+                  ca.repmat(b_m, 1, n_steps))
+    return ca.Function(f"whip_sens{n_dir}_chunk{n_steps}", [xx0, acc_m, dacc_m, h_m, k_m, b_m],
+                       list(outs_m), ["xx0", "acc", "dacc", "h", "k", "b"],
+                       ["X", "lam", "dlam", "tip", "dtip"])
+
+
+def sensitivity_accel_function(params: WhipParams, n_dir: int) -> ca.Function:
+    """:func:`accel_function` with tangents along ``n_dir`` handle-acceleration directions:
+    ``(q, dq, acc, dacc (2 P,), k, b) -> (ddq, dddq (N P,), lam, dlam (2 P,))``."""
+    n = params.n_links
+    accel = accel_function(params)
+    q = ca.SX.sym("q", n)
+    dq = ca.SX.sym("dq", n)
+    acc = ca.SX.sym("acc", 2)
+    dacc = ca.SX.sym("dacc", 2 * n_dir)
+    k = ca.SX.sym("k", n)
+    b = ca.SX.sym("b", n)
+    ddq, lam = accel(q, dq, acc, k, b)
+    d = ca.jtimes(ca.vertcat(ddq, lam), acc, ca.reshape(dacc, 2, n_dir))
+    return ca.Function(f"whip_sens{n_dir}_accel", [q, dq, acc, dacc, k, b],
+                       [ddq, ca.vec(d[:n, :]), lam, ca.vec(d[n:, :])],
+                       ["q", "dq", "acc", "dacc", "k", "b"], ["ddq", "dddq", "lam", "dlam"])
+
+
+def dense_sensitivity_batch_function(params: WhipParams, n_out: int,
+                                     n_dir: int) -> ca.Function:
+    """Tip-only :func:`dense_function` with tangents, on ``n_out`` outputs:
+    ``(COEF (6N, n), DCOEF (6N P, n), SH (2, n), ACC (2, n), DACC (2 P, n), k, b) ->
+    (Y (2N, n), LAM (2, n), DLAM (2 P, n), TIP (2, n), DTIP (2 P, n))``; the tangents of the
+    Hermite coefficients ``DCOEF`` (6N x P column-major) follow linearly from the step ends'."""
+    n = params.n_links
+    dense = dense_function(params, geometry=False)
+    coef = ca.SX.sym("coef", 6 * n)
+    dcoef = ca.SX.sym("dcoef", 6 * n * n_dir)
+    sh = ca.SX.sym("sh", 2)
+    acc = ca.SX.sym("acc", 2)
+    dacc = ca.SX.sym("dacc", 2 * n_dir)
+    k = ca.SX.sym("k", n)
+    b = ca.SX.sym("b", n)
+    y, lam, tip = dense(coef, sh, acc, k, b)
+    seeds = ca.vertcat(ca.reshape(dcoef, 6 * n, n_dir), ca.reshape(dacc, 2, n_dir))
+    d = ca.jtimes(ca.vertcat(lam, tip), ca.vertcat(coef, acc), seeds)
+    one = ca.Function("whip_sens_dense", [coef, dcoef, sh, acc, dacc, k, b],
+                      [y, lam, ca.vec(d[:2, :]), tip, ca.vec(d[2:, :])])
+    mapped = one.map(n_out, "serial")
+    ins = [ca.MX.sym("coef", 6 * n, n_out), ca.MX.sym("dcoef", 6 * n * n_dir, n_out),
+           ca.MX.sym("sh", 2, n_out), ca.MX.sym("acc", 2, n_out),
+           ca.MX.sym("dacc", 2 * n_dir, n_out)]
+    k_m = ca.MX.sym("k", n)
+    b_m = ca.MX.sym("b", n)
+    outs = mapped(*ins, ca.repmat(k_m, 1, n_out), ca.repmat(b_m, 1, n_out))
+    return ca.Function(f"whip_sens{n_dir}_dense{n_out}", [*ins, k_m, b_m], list(outs),
+                       ["coef", "dcoef", "sh", "acc", "dacc", "k", "b"],
+                       ["y", "lam", "dlam", "tip", "dtip"])

@@ -32,7 +32,8 @@ from .cache import DENSE_BATCH, SHORT_CHUNK_STEPS, get_integrator
 from .params import WhipParams
 
 __all__ = ["WhipSimulation", "TipSimulation", "HandlePath", "simulate", "simulate_tip",
-           "handle_motion", "whip_points", "whip_energy", "step_grid", "DEFAULT_MAX_STEP_S",
+           "handle_motion", "whip_points", "whip_energy", "step_grid", "simulate_steps", "Steps",
+           "DEFAULT_MAX_STEP_S",
            "DEFAULT_TOLERANCE_M"]
 
 #: Default largest integrator step (s); the error estimate refines it where needed.
@@ -297,7 +298,7 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     >>> np.allclose(sim.lam[:, 1], p.total_mass * p.gravity)
     True
     """
-    core, aux = _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, True)
+    core, aux, _ = _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, True)
     n = params.n_links
     pos, vel = core.handle, core.handle_velocity
     rel = aux[:, :2 * n].reshape(-1, n, 2)
@@ -326,12 +327,12 @@ def simulate_tip(params: WhipParams, handle: Any, t_out: ArrayLike, *,
 
 def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None,
          dq0: ArrayLike | None, max_step: float, tolerance_m: float | None, compile: bool,
-         geometry: bool) -> tuple[TipSimulation, NDArray[np.float64]]:
+         geometry: bool) -> tuple[TipSimulation, NDArray[np.float64], Steps]:
     """Check the inputs, integrate, and sample the motion at ``t_out``.
 
-    Returns the :class:`TipSimulation` and the geometry ``aux`` at the output times (the link
+    Returns the :class:`TipSimulation`, the geometry ``aux`` at the output times (the link
     end points relative to the handle and the energy parts, (n, 2N + 3), with ``geometry``;
-    else the tip relative to the handle, (n, 2)).
+    else the tip relative to the handle, (n, 2)) and the integrator's accepted steps.
     """
     if not isinstance(params, WhipParams):
         raise InputError(f"params must be a WhipParams, got {type(params).__name__}")
@@ -379,7 +380,17 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
         max_defect=float(np.max(run.defect)) if run.defect.size else 0.0,
         max_error_estimate_m=float(np.max(run.error)) if run.error.size else 0.0,
         refined_chunks=run.refined, compiled=integ.compiled)
-    return core, aux
+    return core, aux, run
+
+
+def simulate_steps(params: WhipParams, handle: Any, t_out: ArrayLike, *,
+                   q0: ArrayLike | None = None, dq0: ArrayLike | None = None,
+                   max_step: float = DEFAULT_MAX_STEP_S,
+                   tolerance_m: float | None = DEFAULT_TOLERANCE_M,
+                   compile: bool = True) -> tuple[TipSimulation, Steps]:
+    """:func:`simulate_tip` and the integrator's accepted steps (the time grid it chose)."""
+    core, _, run = _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, False)
+    return core, run
 
 
 def step_grid(t_out: NDArray[np.float64], max_step: float) -> tuple[float, int]:
@@ -413,10 +424,18 @@ _REFINE_WINDOW = 32
 
 
 @dataclass(frozen=True)
-class _Run:
-    """The integrator's accepted steps: times (m + 1,), states (m + 1, 4N) as (q, dq, ddq, jerk
-    estimate), handle forces (m + 1, 2), the step's ``aux`` (m + 1, 2N + 3; row 0 NaN), Newton
-    defects and error estimates (m,), and the number of refined chunks."""
+class Steps:
+    """The integrator's accepted steps (returned by :func:`simulate_steps`).
+
+    Attributes
+    ----------
+    t : (m + 1,) step ends (s), from ``t_out[0]``.
+    states : (m + 1, 4N) states ``(q, dq, ddq, jerk estimate)`` there.
+    lams : (m + 1, 2) handle forces (N).
+    aux : (m + 1, 2N + 3) the step's link end points and energy parts (row 0 NaN).
+    defect, error : (m,) Newton defects (rad/s) and local error estimates (m).
+    refined : number of refined chunks.
+    """
 
     t: NDArray[np.float64]
     states: NDArray[np.float64]
@@ -429,7 +448,7 @@ class _Run:
 
 def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h: float,
                base_acc: NDArray[np.float64], x0: NDArray[np.float64],
-               lam0: NDArray[np.float64], tolerance_m: float | None) -> _Run:
+               lam0: NDArray[np.float64], tolerance_m: float | None) -> Steps:
     """Run the compiled chunks over ``n_steps`` base steps of ``h`` with local step refinement.
 
     ``base_acc`` (n_steps, 6) holds the handle accelerations at the stage times of the base
@@ -533,14 +552,14 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
     first = (np.array([t_start]), x0[None, :], lam0[None, :], np.full((1, naux), np.nan),
              np.empty(0), np.empty(0))
     parts = [np.concatenate([blk[j] for blk in [first, *blocks]]) for j in range(6)]
-    return _Run(*parts, refined=refined)
+    return Steps(*parts, refined=refined)
 
 
 #: Output times within this fraction of a step of a step end take the step end's values.
 _ON_GRID = 1e-9
 
 
-def _sample(integ, run: _Run, params: WhipParams, t_out: NDArray[np.float64],
+def _sample(integ, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
             acc_out: NDArray[np.float64], geometry: bool):
     """``q``, ``dq``, ``lam`` and the geometry ``aux`` at the output times (``acc_out`` (n, 2):
     the handle acceleration there).

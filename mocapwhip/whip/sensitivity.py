@@ -1,0 +1,330 @@
+"""Forward sensitivities of a simulated strike with respect to the handle path's parameters.
+
+For a handle path ``H(t; p)`` with ``P`` parameters, :func:`simulate_tip_sensitivities` returns
+the derivatives of the tip and of the handle force at the output times with respect to ``p``,
+``dtip`` and ``dlam`` (n, 2, P). They are the exact derivatives of what the engine computes:
+the state's tangents ``dx = dx/dp`` (4N x P) are carried through every SDIRK step by
+forward-mode differentiation of the compiled step (the Newton iteration, the articulated-body
+factorisation and solve it uses), driven by the tangents of the handle accelerations at the
+stage times; the outputs between step ends differentiate the dense output (the Hermite
+coefficients are linear in the step ends' states, so their tangents follow from ``dx``). The
+time grid is the one the error control chose for ``p`` (it is piecewise constant in ``p``, and
+the derivative is taken on it, as finite differences with a small step see it).
+
+The handle path's own derivatives come from ``handle_derivative``, an object with
+``position/velocity/acceleration(t) -> (n, 2, P)``; :func:`minjerk_derivative` gives them in
+closed form for a :class:`mocapwhip.minjerk.MinJerkPath` with respect to its parameters in
+:data:`mocapwhip.minjerk.PARAM_NAMES` order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import InputError
+from ..minjerk import PARAM_NAMES, MinJerkPath, shape
+from . import model
+from .cache import DENSE_BATCH, SENS_CHUNK_STEPS, get_sensitivity
+from .params import WhipParams
+from .simulate import (DEFAULT_MAX_STEP_S, DEFAULT_TOLERANCE_M, Steps, TipSimulation,
+                       handle_motion, simulate_steps)
+
+__all__ = ["TipSensitivities", "HandlePathDerivative", "MinJerkDerivative",
+           "minjerk_derivative", "simulate_tip_sensitivities"]
+
+
+@runtime_checkable
+class HandlePathDerivative(Protocol):
+    """Derivatives of a handle path with respect to its P parameters at times ``t``."""
+
+    def position(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2, P) m/[p]
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2, P)
+    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2, P)
+
+
+def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a = np.ascontiguousarray(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class TipSensitivities:
+    """A simulated strike and its derivatives with respect to the handle path's parameters.
+
+    Attributes
+    ----------
+    sim : the simulation (:func:`mocapwhip.whip.simulate_tip`'s result).
+    dtip : (n, 2, P) derivative of the tip position (m per unit of each parameter).
+    dlam : (n, 2, P) derivative of the handle force (N per unit of each parameter).
+    """
+
+    sim: TipSimulation
+    dtip: NDArray[np.float64]
+    dlam: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MinJerkDerivative:
+    """Closed-form derivatives of a :class:`~mocapwhip.minjerk.MinJerkPath` with respect to its
+    parameters (in :data:`~mocapwhip.minjerk.PARAM_NAMES` order; m, s, %).
+
+    The path is ``start + sum_j D_j s(tau_j)`` with ``tau_j = (t - t_j) / T_j``; the
+    ``k``-th time derivative of a segment, ``D s^(k)(tau) / T^k``, has the derivatives
+    ``-D s^(k+1) / T^(k+1)`` with respect to its start ``t_j`` and
+    ``-D (tau s^(k+1) + k s^(k)) / T^(k+1)`` with respect to its duration ``T_j``; the chain
+    rule through ``start``, ``D_j``, ``t_j``, ``T_j`` as functions of the parameters gives the
+    rest.
+    """
+
+    path: MinJerkPath
+
+    def _segments(self) -> tuple[NDArray[np.float64], list[tuple]]:
+        """``dstart/dp`` (2, P) and per segment ``(D, dD/dp (2, P), t_j, dt_j/dp (P,), T_j,
+        dT_j/dp (P,))``."""
+        p = self.path.params
+        names = PARAM_NAMES[self.path.strategy]
+        idx = {name: i for i, name in enumerate(names)}
+        n_p = len(names)
+
+        def unit(*pairs: tuple[str, float]) -> NDArray[np.float64]:
+            v = np.zeros(n_p)
+            for name, val in pairs:
+                v[idx[name]] += val
+            return v
+
+        t0 = self.path.t0
+        if self.path.strategy == "strike":
+            start = np.stack([unit(("x_i", 1.0)), unit(("z_i", 1.0))])
+            seg = (np.array([p["x_f"] - p["x_i"], p["z_f"] - p["z_i"]]),
+                   np.stack([unit(("x_f", 1.0), ("x_i", -1.0)),
+                             unit(("z_f", 1.0), ("z_i", -1.0))]),
+                   t0, np.zeros(n_p), p["t_f"], unit(("t_f", 1.0)))
+            return start, [seg]
+        start = np.stack([unit(("x1_i", 1.0)), unit(("z1_i", 1.0))])
+        ov = p["overlap"] / 100.0
+        seg1 = (np.array([p["x1_f"] - p["x1_i"], p["z1_f"] - p["z1_i"]]),
+                np.stack([unit(("x1_f", 1.0), ("x1_i", -1.0)),
+                          unit(("z1_f", 1.0), ("z1_i", -1.0))]),
+                t0, np.zeros(n_p), p["t1_f"], unit(("t1_f", 1.0)))
+        seg2 = (np.array([p["x2_f"] - p["x1_f"], p["z2_f"] - p["z1_f"]]),
+                np.stack([unit(("x2_f", 1.0), ("x1_f", -1.0)),
+                          unit(("z2_f", 1.0), ("z1_f", -1.0))]),
+                t0 + (1.0 - ov) * p["t1_f"], unit(("t1_f", 1.0 - ov), ("overlap", -p["t1_f"] / 100)),
+                p["t2_f"], unit(("t2_f", 1.0)))
+        return start, [seg1, seg2]
+
+    def derivative(self, t: ArrayLike, order: int) -> NDArray[np.float64]:
+        """d/dp of the ``order``-th time derivative (0-2) at times ``t`` (s): (n, 2, P)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        dstart, segs = self._segments()
+        out = np.zeros((t.size, 2, dstart.shape[1]))
+        if order == 0:
+            out += dstart[None, :, :]
+        for d_vec, d_dp, t_j, dt_dp, big_t, dbig_t in segs:
+            tau = (t - t_j) / big_t
+            f = shape(tau, order) / big_t**order
+            g = shape(tau, order + 1) / big_t**(order + 1)
+            df_dt = -g
+            df_dbig = -(np.clip(tau, 0.0, 1.0) * g + order * f / big_t)
+            out += f[:, None, None] * d_dp[None, :, :]
+            out += d_vec[None, :, None] * (df_dt[:, None] * dt_dp[None, :]
+                                           + df_dbig[:, None] * dbig_t[None, :])[:, None, :]
+        return out
+
+    def position(self, t: ArrayLike) -> NDArray[np.float64]:
+        return self.derivative(t, 0)
+
+    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
+        return self.derivative(t, 1)
+
+    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
+        return self.derivative(t, 2)
+
+
+def minjerk_derivative(path: MinJerkPath) -> MinJerkDerivative:
+    """The closed-form parameter derivatives of a minimum-jerk handle path."""
+    if not isinstance(path, MinJerkPath):
+        raise InputError(f"path must be a MinJerkPath, got {type(path).__name__}")
+    return MinJerkDerivative(path)
+
+
+def _eval(fn: Any, t: NDArray[np.float64], n_p: int, what: str) -> NDArray[np.float64]:
+    out = np.asarray(fn(t), dtype=float)
+    if out.shape != (t.size, 2, n_p):
+        raise InputError(f"handle_derivative {what}(t) must return shape ({t.size}, 2, {n_p}), "
+                         f"got {out.shape}")
+    return out
+
+
+def simulate_tip_sensitivities(params: WhipParams, handle: Any, t_out: ArrayLike, *,
+                               handle_derivative: HandlePathDerivative,
+                               q0: ArrayLike | None = None, dq0: ArrayLike | None = None,
+                               max_step: float = DEFAULT_MAX_STEP_S,
+                               tolerance_m: float | None = DEFAULT_TOLERANCE_M,
+                               compile: bool = True) -> TipSensitivities:
+    """:func:`mocapwhip.whip.simulate_tip` and the derivatives of its tip and handle force.
+
+    Parameters
+    ----------
+    params, handle, t_out, q0, dq0, max_step, tolerance_m, compile
+        As for :func:`mocapwhip.whip.simulate_tip` (``q0``, ``dq0`` do not depend on p).
+    handle_derivative
+        The handle path's derivatives with respect to its P parameters:
+        ``position/velocity/acceleration(t) -> (n, 2, P)``, e.g. :func:`minjerk_derivative`.
+
+    Returns
+    -------
+    TipSensitivities
+        ``dtip`` and ``dlam`` (n, 2, P) at ``t_out``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocapwhip.minjerk import strike_path
+    >>> path = strike_path(x_i=0.0, z_i=0.0, x_f=0.1, z_f=0.0, t_f=0.5)
+    >>> out = simulate_tip_sensitivities(WhipParams(n_links=2), path, np.linspace(0, 0.5, 51),
+    ...                                  handle_derivative=minjerk_derivative(path))
+    >>> out.dtip.shape  # tip moves with the start point x_i by 1 m/m at t = 0
+    (51, 2, 5)
+    >>> float(out.dtip[0, 0, 0])
+    1.0
+    """
+    sim, steps = simulate_steps(params, handle, t_out, q0=q0, dq0=dq0, max_step=max_step,
+                                tolerance_m=tolerance_m, compile=compile)
+    if not isinstance(handle_derivative, HandlePathDerivative):
+        raise InputError("handle_derivative must have position/velocity/acceleration(t) "
+                         "methods returning (n, 2, P) arrays")
+    motion = handle_motion(handle)
+    t = sim.t
+    n_p = int(np.asarray(handle_derivative.acceleration(t[:1])).shape[-1])
+    sens = get_sensitivity(params, n_p, compile=compile)
+    states, dstates, lams, dlams, tips, dtips = _replay(sens, params, motion,
+                                                        handle_derivative, steps, n_p)
+    dpos = _eval(handle_derivative.position, t, n_p, "position")
+    dlam, dtip_rel = _sample(sens, params, steps.t, states, dstates, lams, dlams, tips, dtips,
+                             motion, handle_derivative, t, n_p)
+    return TipSensitivities(sim=sim, dtip=_readonly(dpos + dtip_rel), dlam=_readonly(dlam))
+
+
+def _replay(sens, params: WhipParams, motion, hd, steps: Steps, n_p: int):
+    """Run the steps of ``steps`` again with tangents: states (m + 1, 4N), dstates
+    (m + 1, P, 4N), handle forces (m + 1, 2) and (m + 1, P, 2), tip relative to the handle and
+    its tangent (m + 1, 2), (m + 1, P, 2)."""
+    n = params.n_links
+    nx = model.STATE_BLOCKS * n
+    tg = steps.t
+    m = tg.size - 1
+    k = np.ascontiguousarray(params.k, dtype=float)
+    b = np.ascontiguousarray(params.b, dtype=float)
+    states = np.empty((m + 1, nx))
+    dstates = np.zeros((m + 1, n_p, nx))
+    lams = np.empty((m + 1, 2))
+    dlams = np.empty((m + 1, n_p, 2))
+    tips = np.empty((m + 1, 2))
+    dtips = np.empty((m + 1, n_p, 2))
+    # the initial state: (q0, dq0) fixed, the acceleration follows the handle's
+    x0 = steps.states[0]
+    acc0 = np.asarray(motion.acceleration(tg[:1]), dtype=float)[0]
+    dacc0 = _eval(hd.acceleration, tg[:1], n_p, "acceleration")[0]  # (2, P)
+    ddq = np.empty(n)
+    dddq = np.empty((n_p, n))
+    sens.accel([np.ascontiguousarray(x0[:n]), np.ascontiguousarray(x0[n:2 * n]), acc0,
+                np.ascontiguousarray(dacc0.T), k, b], [ddq, dddq, lams[0], dlams[0]])
+    states[0] = x0
+    dstates[0, :, 2 * n:3 * n] = dddq
+    q_rel = np.cumsum(x0[:n])
+    tips[0] = [np.sum(params.lengths * np.sin(q_rel)), -np.sum(params.lengths * np.cos(q_rel))]
+    dtips[0] = 0.0  # q0 does not depend on p
+    hs = np.diff(tg)
+    cs = SENS_CHUNK_STEPS
+    acc = np.empty((cs, 6))
+    dacc = np.empty((cs, n_p * 6))
+    xx = np.empty(nx * (1 + n_p))
+    h_buf = np.empty(1)
+    out_x = np.empty((cs, nx * (1 + n_p)))
+    out_lam = np.empty((cs, 2))
+    out_dlam = np.empty((cs, n_p * 2))
+    out_tip = np.empty((cs, 2))
+    out_dtip = np.empty((cs, n_p * 2))
+    i = 0
+    while i < m:
+        h = hs[i]
+        j = i + 1  # a run of equal steps, at most one chunk
+        while j < m and j - i < cs and abs(hs[j] - h) <= 1e-9 * h:
+            j += 1
+        c = j - i
+        stage_t = model.stage_times(tg[i], h, c).ravel()
+        acc[:c] = np.asarray(motion.acceleration(stage_t), dtype=float).reshape(c, 6)
+        da = _eval(hd.acceleration, stage_t, n_p, "acceleration").reshape(c, 3, 2, n_p)
+        dacc[:c] = da.transpose(0, 3, 1, 2).reshape(c, n_p * 6)
+        acc[c:] = acc[c - 1]
+        dacc[c:] = dacc[c - 1]
+        xx[:nx] = states[i]
+        xx[nx:] = dstates[i].ravel()
+        h_buf[0] = h
+        sens.chunk([xx, acc, dacc, h_buf, k, b], [out_x, out_lam, out_dlam, out_tip, out_dtip])
+        states[i + 1:j + 1] = out_x[:c, :nx]
+        dstates[i + 1:j + 1] = out_x[:c, nx:].reshape(c, n_p, nx)
+        lams[i + 1:j + 1] = out_lam[:c]
+        dlams[i + 1:j + 1] = out_dlam[:c].reshape(c, n_p, 2)
+        tips[i + 1:j + 1] = out_tip[:c]
+        dtips[i + 1:j + 1] = out_dtip[:c].reshape(c, n_p, 2)
+        i = j
+    return states, dstates, lams, dlams, tips, dtips
+
+
+def _sample(sens, params: WhipParams, tg, states, dstates, lams, dlams, tips, dtips, motion,
+            hd, t_out, n_p: int):
+    """``dlam`` and the tip's tangent relative to the handle, (n, 2, P), at the outputs: step
+    ends take the steps' own, other outputs differentiate the dense output."""
+    n = params.n_links
+    idx = np.clip(np.searchsorted(tg, t_out, side="right") - 1, 0, tg.size - 2)
+    hs = tg[idx + 1] - tg[idx]
+    s = (t_out - tg[idx]) / hs
+    at_end = s >= 1.0 - 1e-9
+    node = np.where(at_end, idx + 1, idx)
+    on = (at_end | (s <= 1e-9)) & (node > 0)
+    dlam = np.empty((t_out.size, 2, n_p))
+    dtip = np.empty((t_out.size, 2, n_p))
+    dlam[on] = dlams[node[on]].transpose(0, 2, 1)
+    dtip[on] = dtips[node[on]].transpose(0, 2, 1)
+    off = np.flatnonzero(~on)
+    if off.size == 0:
+        return dlam, dtip
+    nb = DENSE_BATCH
+    pad = np.concatenate([off, np.full(-off.size % nb, off[-1])])
+    ia = idx[pad]
+    hcol = hs[pad][:, None]
+    a, z = states[ia], states[ia + 1]
+    coef = np.concatenate(model.hermite_coefficients(
+        a[:, :n], a[:, n:2 * n], a[:, 2 * n:3 * n], z[:, :n], z[:, n:2 * n], z[:, 2 * n:3 * n],
+        hcol), axis=1)
+    da, dz = dstates[ia], dstates[ia + 1]  # (M, P, 4N)
+    h3 = hcol[:, :, None]
+    dcoef = np.concatenate(model.hermite_coefficients(
+        da[..., :n], da[..., n:2 * n], da[..., 2 * n:3 * n], dz[..., :n], dz[..., n:2 * n],
+        dz[..., 2 * n:3 * n], h3), axis=2).reshape(pad.size, n_p * 6 * n)
+    sh = np.stack([np.clip(s[pad], 0.0, 1.0), hs[pad]], axis=1)
+    acc = np.asarray(motion.acceleration(t_out[pad]), dtype=float)
+    dacc = _eval(hd.acceleration, t_out[pad], n_p, "acceleration").transpose(0, 2, 1)
+    dacc = np.ascontiguousarray(dacc.reshape(pad.size, n_p * 2))
+    y = np.empty((pad.size, 2 * n))
+    lam = np.empty((pad.size, 2))
+    dl = np.empty((pad.size, n_p * 2))
+    tip = np.empty((pad.size, 2))
+    dt = np.empty((pad.size, n_p * 2))
+    k = np.ascontiguousarray(params.k, dtype=float)
+    b = np.ascontiguousarray(params.b, dtype=float)
+    for j in range(0, pad.size, nb):
+        part = slice(j, j + nb)
+        sens.dense([coef[part], dcoef[part], sh[part], acc[part], dacc[part], k, b],
+                   [y[part], lam[part], dl[part], tip[part], dt[part]])
+    mm = off.size
+    dlam[off] = dl[:mm].reshape(mm, n_p, 2).transpose(0, 2, 1)
+    dtip[off] = dt[:mm].reshape(mm, n_p, 2).transpose(0, 2, 1)
+    return dlam, dtip
