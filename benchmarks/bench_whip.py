@@ -78,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
 
     policies(params, path, t_out, args.repeats)
     accuracy(params)
+    sensitivities(params, path, t_out, args.repeats)
 
     acc = lambda s: path.acceleration([s])[0]  # noqa: E731
     t0, c0 = time.perf_counter(), time.process_time()
@@ -187,6 +188,51 @@ def accuracy(params) -> None:
             print(f"  {name:21s} {label} ({sim.n_steps:4d} steps): tip {tip * 1e3:.4f} mm, "
                   f"lambda {lam:.1e} N, effort {effort:+.1e}, closest approach "
                   f"{(d.distance_m - d_fine.distance_m) * 1e3:+.4f} mm")
+
+
+def sensitivities(params, path, t_out, repeats: int) -> None:
+    """A gradient in 9 directions (the preparing-and-striking parameters) against a plain
+    simulation, timed alternately, with the parts of its time."""
+    from mocapwhip.whip import simulate_tip
+    from mocapwhip.whip import sensitivity as sens_mod
+    from mocapwhip.whip.sensitivity import minjerk_derivative, simulate_tip_sensitivities
+
+    deriv = minjerk_derivative(path)
+    t0 = time.perf_counter()
+    simulate_tip_sensitivities(params, path, t_out, handle_derivative=deriv)
+    print(f"sensitivities, first call (generate + compile 9 directions): "
+          f"{time.perf_counter() - t0:.1f} s")
+    parts: dict[str, float] = {}
+    originals = {name: getattr(sens_mod, name)
+                 for name in ("simulate_steps", "_replay", "_sample")}
+
+    def timed(name):
+        def call(*a, **kw):
+            c0 = time.process_time()
+            out = originals[name](*a, **kw)
+            parts[name] = parts.get(name, 0.0) + time.process_time() - c0
+            return out
+        return call
+
+    plain, grad = [], []
+    for _ in range(max(repeats, 5)):
+        c0 = time.process_time()
+        simulate_tip(params, path, t_out)
+        plain.append(time.process_time() - c0)
+        for name in originals:
+            setattr(sens_mod, name, timed(name))
+        c0 = time.process_time()
+        simulate_tip_sensitivities(params, path, t_out, handle_derivative=deriv)
+        grad.append(time.process_time() - c0)
+        for name, fn in originals.items():
+            setattr(sens_mod, name, fn)
+    n = len(grad)
+    p, g = statistics.median(plain), statistics.median(grad)
+    print(f"simulate_tip CPU median {p * 1e3:.2f} ms; with sensitivities in 9 directions "
+          f"{g * 1e3:.2f} ms = {g / p:.2f} simulations; of which (means) the simulation that "
+          f"chooses the steps {parts['simulate_steps'] / n * 1e3:.2f} ms, the steps again with "
+          f"tangents {parts['_replay'] / n * 1e3:.2f} ms, the dense output's tangents "
+          f"{parts['_sample'] / n * 1e3:.2f} ms")
 
 
 if __name__ == "__main__":

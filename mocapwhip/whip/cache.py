@@ -385,14 +385,14 @@ def _vm_call(fun: ca.Function) -> Callable[[list, list], None]:
 def get_sensitivity(params: WhipParams, n_dir: int, *, compile: bool = True) -> Sensitivity:
     """The sensitivity functions for ``params``' structure and ``n_dir`` directions (built
     and cached on first use, like :func:`get_integrator`)."""
-    funs = [model.sensitivity_chunk_function(params, SENS_CHUNK_STEPS, n_dir),
-            model.sensitivity_accel_function(params, n_dir),
-            model.dense_sensitivity_batch_function(params, DENSE_BATCH, n_dir)]
     key = f"{_key(params, CHUNK_STEPS)}-sens{n_dir}" + ("" if compile else "-vm")
     with _lock:
         found = _memory.get(key)
         if found is not None:
             return found
+        funs = [model.sensitivity_chunk_function(params, SENS_CHUNK_STEPS, n_dir),
+                model.sensitivity_accel_function(params, n_dir),
+                model.dense_sensitivity_batch_function(params, DENSE_BATCH, n_dir)]
         calls = None
         if compile:
             try:

@@ -114,7 +114,8 @@ class MinJerkDerivative:
         seg2 = (np.array([p["x2_f"] - p["x1_f"], p["z2_f"] - p["z1_f"]]),
                 np.stack([unit(("x2_f", 1.0), ("x1_f", -1.0)),
                           unit(("z2_f", 1.0), ("z1_f", -1.0))]),
-                t0 + (1.0 - ov) * p["t1_f"], unit(("t1_f", 1.0 - ov), ("overlap", -p["t1_f"] / 100)),
+                t0 + (1.0 - ov) * p["t1_f"],
+                unit(("t1_f", 1.0 - ov), ("overlap", -p["t1_f"] / 100.0)),
                 p["t2_f"], unit(("t2_f", 1.0)))
         return start, [seg1, seg2]
 
@@ -251,22 +252,29 @@ def _replay(sens, params: WhipParams, motion, hd, steps: Steps, n_p: int):
     out_dlam = np.empty((cs, n_p * 2))
     out_tip = np.empty((cs, 2))
     out_dtip = np.empty((cs, n_p * 2))
+    # runs of equal steps (at most one chunk each), and their stage times, evaluated at once
+    groups = []
     i = 0
     while i < m:
-        h = hs[i]
-        j = i + 1  # a run of equal steps, at most one chunk
-        while j < m and j - i < cs and abs(hs[j] - h) <= 1e-9 * h:
+        j = i + 1
+        while j < m and j - i < cs and abs(hs[j] - hs[i]) <= 1e-9 * hs[i]:
             j += 1
+        groups.append((i, j))
+        i = j
+    stage_t = np.concatenate([model.stage_times(tg[i], hs[i], j - i).ravel()
+                              for i, j in groups])
+    acc_all = np.asarray(motion.acceleration(stage_t), dtype=float).reshape(m, 6)
+    dacc_all = _eval(hd.acceleration, stage_t, n_p, "acceleration").reshape(m, 3, 2, n_p)
+    dacc_all = dacc_all.transpose(0, 3, 1, 2).reshape(m, n_p * 6)
+    for i, j in groups:
         c = j - i
-        stage_t = model.stage_times(tg[i], h, c).ravel()
-        acc[:c] = np.asarray(motion.acceleration(stage_t), dtype=float).reshape(c, 6)
-        da = _eval(hd.acceleration, stage_t, n_p, "acceleration").reshape(c, 3, 2, n_p)
-        dacc[:c] = da.transpose(0, 3, 1, 2).reshape(c, n_p * 6)
+        acc[:c] = acc_all[i:j]
+        dacc[:c] = dacc_all[i:j]
         acc[c:] = acc[c - 1]
         dacc[c:] = dacc[c - 1]
         xx[:nx] = states[i]
         xx[nx:] = dstates[i].ravel()
-        h_buf[0] = h
+        h_buf[0] = hs[i]
         sens.chunk([xx, acc, dacc, h_buf, k, b], [out_x, out_lam, out_dlam, out_tip, out_dtip])
         states[i + 1:j + 1] = out_x[:c, :nx]
         dstates[i + 1:j + 1] = out_x[:c, nx:].reshape(c, n_p, nx)
@@ -274,7 +282,6 @@ def _replay(sens, params: WhipParams, motion, hd, steps: Steps, n_p: int):
         dlams[i + 1:j + 1] = out_dlam[:c].reshape(c, n_p, 2)
         tips[i + 1:j + 1] = out_tip[:c]
         dtips[i + 1:j + 1] = out_dtip[:c].reshape(c, n_p, 2)
-        i = j
     return states, dstates, lams, dlams, tips, dtips
 
 
@@ -299,16 +306,19 @@ def _sample(sens, params: WhipParams, tg, states, dstates, lams, dlams, tips, dt
     nb = DENSE_BATCH
     pad = np.concatenate([off, np.full(-off.size % nb, off[-1])])
     ia = idx[pad]
-    hcol = hs[pad][:, None]
-    a, z = states[ia], states[ia + 1]
-    coef = np.concatenate(model.hermite_coefficients(
+    used = np.unique(ia)  # coefficients per step, then per output
+    hu = (tg[used + 1] - tg[used])[:, None]
+    a, z = states[used], states[used + 1]
+    coef_u = np.concatenate(model.hermite_coefficients(
         a[:, :n], a[:, n:2 * n], a[:, 2 * n:3 * n], z[:, :n], z[:, n:2 * n], z[:, 2 * n:3 * n],
-        hcol), axis=1)
-    da, dz = dstates[ia], dstates[ia + 1]  # (M, P, 4N)
-    h3 = hcol[:, :, None]
-    dcoef = np.concatenate(model.hermite_coefficients(
+        hu), axis=1)
+    da, dz = dstates[used], dstates[used + 1]  # (u, P, 4N)
+    dcoef_u = np.concatenate(model.hermite_coefficients(
         da[..., :n], da[..., n:2 * n], da[..., 2 * n:3 * n], dz[..., :n], dz[..., n:2 * n],
-        dz[..., 2 * n:3 * n], h3), axis=2).reshape(pad.size, n_p * 6 * n)
+        dz[..., 2 * n:3 * n], hu[:, :, None]), axis=2).reshape(used.size, n_p * 6 * n)
+    row = np.searchsorted(used, ia)
+    coef = np.take(coef_u, row, axis=0)
+    dcoef = np.take(dcoef_u, row, axis=0)
     sh = np.stack([np.clip(s[pad], 0.0, 1.0), hs[pad]], axis=1)
     acc = np.asarray(motion.acceleration(t_out[pad]), dtype=float)
     dacc = _eval(hd.acceleration, t_out[pad], n_p, "acceleration").transpose(0, 2, 1)
