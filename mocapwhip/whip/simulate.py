@@ -503,7 +503,8 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
     i = level = refined = 0
     while i < n_steps:
         m = 2**level
-        short = 0 < m <= cs_short // 2  # refined steps in short chunks (at least 2 base steps)
+        # refined steps (at least 2 base steps per chunk) and the last few in short chunks
+        short = (2 <= m <= cs_short // 2) or (m == 1 and n_steps - i <= integ.chunk_steps // 2)
         cs = cs_short if short else integ.chunk_steps
         n_orig = min(max(cs // m, 1), n_steps - i)
         n_sub = n_orig * m
@@ -592,13 +593,14 @@ def _sample(integ, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
     pad = np.concatenate([off, np.full(-off.size % nb, off[-1])])  # whole batches
     ia = idx[pad]
     st = run.states
-    used = np.unique(ia)
+    first = np.concatenate([[True], ia[1:] != ia[:-1]])  # ia is sorted: its distinct steps
+    used = ia[first]
     hu = (run.t[used + 1] - run.t[used])[:, None]
     a, z = st[used], st[used + 1]
     coef_used = np.concatenate(model.hermite_coefficients(
         a[:, :n], a[:, n:2 * n], a[:, 2 * n:3 * n], z[:, :n], z[:, n:2 * n], z[:, 2 * n:3 * n],
         hu), axis=1)
-    coef = np.take(coef_used, np.searchsorted(used, ia), axis=0)
+    coef = np.take(coef_used, np.cumsum(first) - 1, axis=0)
     sh = np.stack([np.clip(s[pad], 0.0, 1.0), hs[pad]], axis=1)
     acc = np.take(acc_out, pad, axis=0)
     y = np.empty((pad.size, 2 * n))
