@@ -1,4 +1,4 @@
-"""The whip's equations of motion and the fixed-step integrator, as CasADi functions.
+"""The whip's equations of motion and the SDIRK integrator, as CasADi functions.
 
 Coordinates
 -----------
@@ -31,8 +31,8 @@ cos(theta_a - theta_b) + I_a delta_ab`` as ``M_q = L^T M_theta L``) for checks.
 
 Integrator
 ----------
-Alexander's three-stage, third-order, L-stable, stiffly accurate SDIRK method with a fixed step
-``h``. The stage unknowns are the accelerations; each stage is solved by ``N_NEWTON`` (one)
+Alexander's three-stage, third-order, L-stable, stiffly accurate SDIRK method with a step
+``h`` per call (:mod:`mocapwhip.whip.simulate` chooses it by the error estimate). The stage unknowns are the accelerations; each stage is solved by ``N_NEWTON`` (one)
 simplified Newton iteration with the matrix ``S = M_q(q_n) + gamma h B + (gamma h)^2 K``
 (the stiff linear joint forces exactly, the mildly nonlinear rest neglected), factored once per
 step by the articulated-body recursion. The joint forces are therefore treated implicitly and the
