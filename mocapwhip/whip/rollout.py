@@ -227,7 +227,7 @@ def _compiled(s: WhipStructure) -> _Compiled | None:
     n = s.n
     f = _functions(s)
     name = f"whipid_{_structure_key(s)}"
-    folder = cache_dir().parent / "identify"
+    folder = cache_dir("identify")
     lib = folder / f"{name}.so"
     der = f["derivs"].map(_DERIV_CHUNK)
     try:

@@ -36,7 +36,7 @@ def test_static_handle_force_is_the_weight(whip20: WhipParams) -> None:
 
 
 def test_energy_is_conserved_without_springs_and_dampers() -> None:
-    p = WhipParams(n_links=3)
+    p = WhipParams(n_links=3, stiffness=0.0, damping=0.0)
     t = np.linspace(0.0, 5.0, 5001)
 
     def drift(max_step: float) -> float:
@@ -53,7 +53,7 @@ def test_energy_is_conserved_without_springs_and_dampers() -> None:
 def test_energy_error_follows_the_error_tolerance() -> None:
     # the default step (8 ms, refined by the error estimate) on a violent 3-link swing, and a
     # tighter tolerance: the energy error is the integrator's and the estimate controls it
-    p = WhipParams(n_links=3)
+    p = WhipParams(n_links=3, stiffness=0.0, damping=0.0)
     t = np.linspace(0.0, 5.0, 5001)
 
     def drift(**kw) -> tuple[float, int]:
@@ -84,7 +84,7 @@ def _frequency(t: np.ndarray, y: np.ndarray) -> float:
 
 @pytest.mark.parametrize("k", [0.0, 0.3])
 def test_single_link_is_a_compound_pendulum(k: float) -> None:
-    p = WhipParams(n_links=1, link_length=0.05, link_mass=0.01, stiffness=k)
+    p = WhipParams(n_links=1, link_length=0.05, link_mass=0.01, stiffness=k, damping=0.0)
     m, l_, i_c = 0.01, 0.05, 0.4 * 0.01 * 0.025**2
     omega = np.sqrt((m * p.gravity * l_ / 2 + k) / (i_c + m * l_**2 / 4))
     t = np.linspace(0.0, 3.0, 3001)
@@ -111,7 +111,7 @@ def _two_link_modes(p: WhipParams) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("mode", [0, 1])
 def test_two_link_small_oscillation_frequencies(mode: int) -> None:
     p = WhipParams(n_links=2, link_length=[0.06, 0.04], link_mass=[0.012, 0.008],
-                   stiffness=[0.0, 0.02])
+                   stiffness=[0.0, 0.02], damping=0.0)
     omegas, vecs = _two_link_modes(p)
     theta0 = 1e-3 * vecs[:, mode] / np.max(np.abs(vecs[:, mode]))
     q0 = np.array([theta0[0], theta0[1] - theta0[0]])
@@ -324,7 +324,7 @@ def test_failed_compilation_falls_back_to_the_virtual_machine(monkeypatch, tmp_p
 
 def test_steps_are_refined_where_the_whip_moves_fast() -> None:
     # an undamped whip and a hard, fast strike: the tip outruns 8 ms steps around the crack
-    p = WhipParams(n_links=20)
+    p = WhipParams(n_links=20, stiffness=0.0, damping=0.0)
     path = strike_path(x_i=-0.3, z_i=0.0, x_f=0.3, z_f=0.1, t_f=0.5)
     t = np.linspace(0.0, 0.8, 801)
     coarse = simulate(p, path, t)
