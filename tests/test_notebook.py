@@ -1,4 +1,4 @@
-"""The notebook example of docs/notebook.md runs on the bundled sample session."""
+"""The README's "In a notebook" example runs on the bundled sample session."""
 
 from __future__ import annotations
 
@@ -12,11 +12,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 @pytest.mark.slow
 def test_the_notebook_example_runs(capsys):
-    text = (REPO / "docs" / "notebook.md").read_text(encoding="utf-8")
-    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    section = text.split("## In a notebook", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
     assert len(blocks) == 1
     namespace: dict = {}
-    exec(compile(blocks[0], "docs/notebook.md", "exec"), namespace)  # noqa: S102
+    exec(compile(blocks[0], "README.md", "exec"), namespace)  # noqa: S102
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith("prepare_strike fit RMSE")  # the sample's trial 02 prepares
     assert "passes: True" in out[1]
