@@ -26,10 +26,11 @@ from .results import RobotRecord, TrialResults
 from .summary import tip_error_series
 
 __all__ = ["coverage_figure", "handle_figure", "tip_figure", "robot_figure", "hitmap_figure",
-           "effort_figure"]
+           "effort_figure", "draw_coverage_map", "draw_handle", "draw_tip", "per_target",
+           "target_grid", "cell_edges", "STRATEGY_LABEL"]
 
 _LANDSCAPE = (10.0, 5.2)
-_STRATEGY_LABEL = {"strike": "striking only", "prepare_strike": "preparing and striking"}
+STRATEGY_LABEL = {"strike": "striking only", "prepare_strike": "preparing and striking"}
 
 
 def _spans(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
@@ -45,6 +46,13 @@ def coverage_figure(trial: Trial, *, marker: str = "tip") -> Figure:
     shaded (bottom; the tip by default, else the handle, else the first marker)."""
     fig = Figure(figsize=(10.0, 6.4), layout="constrained")
     ax0, ax1 = fig.subplots(2, 1, height_ratios=[1.3, 1.0])
+    draw_coverage_map(ax0, trial)
+    _draw_marker_trace(ax1, trial, marker)
+    return fig
+
+
+def draw_coverage_map(ax0, trial: Trial, *, small: bool = False) -> None:
+    """Per marker and frame: recorded, filled by the smoother, or left missing."""
     t = trial.time
     recorded = np.isfinite(trial.raw).all(axis=2) & ~trial.filled
     smoothed_ok = np.isfinite(trial.positions).all(axis=2)
@@ -55,17 +63,21 @@ def coverage_figure(trial: Trial, *, marker: str = "tip") -> Figure:
     ax0.imshow(state.T, aspect="auto", interpolation="nearest", cmap=cmap, vmin=0, vmax=2,
                extent=(float(t[0]) - dt / 2, float(t[-1]) + dt / 2, m - 0.5, -0.5))
     ax0.set_yticks(range(m))
-    ax0.set_yticklabels(trial.markers, fontsize=6 if m > 12 else 8)
+    ax0.set_yticklabels(trial.markers, fontsize=(4 if small else 6) if m > 12 else 8)
     ax0.set_xlabel("time (s)")
     ax0.set_ylabel("marker (name)")
     ax0.set_title(f"marker coverage: {100 * recorded.mean():.1f} % recorded, "
                   f"{100 * (state == 1).mean():.1f} % filled, {100 * (state == 2).mean():.1f} % missing",
-                  fontsize=10)
+                  fontsize=8 if small else 10)
     ax0.legend(handles=[Patch(color=cmap(0), label="recorded"),
                         Patch(color=cmap(1), label="filled by smoother"),
                         Patch(color=cmap(2), label="missing (gap too long)")],
-               loc="upper right", fontsize=7, framealpha=0.9)
+               loc="upper right", fontsize=5 if small else 7, framealpha=0.9)
 
+
+def _draw_marker_trace(ax1, trial: Trial, marker: str) -> None:
+    t = trial.time
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
     for cand in (marker, "handle", trial.markers[0] if trial.markers else ""):
         try:
             j = trial.marker_index(cand)
@@ -74,7 +86,7 @@ def coverage_figure(trial: Trial, *, marker: str = "tip") -> Figure:
         except (ValueError, KeyError):
             continue
     else:  # pragma: no cover - a trial always has markers
-        return fig
+        return
     raw = trial.plane.to_plane(trial.raw[:, j, :])
     smo = trial.plane.to_plane(trial.positions[:, j, :])
     for k, (axis, colour) in enumerate((("x", "#1f77b4"), ("z", "#2ca02c"))):
@@ -88,7 +100,6 @@ def coverage_figure(trial: Trial, *, marker: str = "tip") -> Figure:
     ax1.set_title(f"{label} marker ({trial.markers[j]}): recorded vs smoothed, "
                   f"{int(trial.filled[:, j].sum())} frames filled", fontsize=10)
     ax1.legend(fontsize=7, ncols=5, loc="best")
-    return fig
 
 
 def _fit_paths(fit: HandleFit, t: NDArray[np.float64]) -> dict[str, tuple[NDArray, NDArray]]:
@@ -107,6 +118,14 @@ def handle_figure(trial: Trial | None, fit: HandleFit | None) -> Figure:
     profiles (right). Either input may be ``None`` (not both)."""
     fig = Figure(figsize=_LANDSCAPE, layout="constrained")
     ax0, ax1 = fig.subplots(1, 2, width_ratios=[1.0, 1.3])
+    draw_handle(ax0, ax1, trial, fit)
+    return fig
+
+
+def draw_handle(ax0, ax1, trial: Trial | None, fit: HandleFit | None, *,
+                small: bool = False) -> None:
+    """The handle path with both fits on ``ax0`` and the speed profiles on ``ax1``."""
+    fs = 5.5 if small else 7
     if trial is not None:
         t = trial.time
         j = trial.marker_index("handle")
@@ -128,7 +147,7 @@ def handle_figure(trial: Trial | None, fit: HandleFit | None) -> Figure:
             mf = fit.fits()[name]
             ls, col = styles.get(name, (":", "C2"))
             chosen = " (chosen)" if name == fit.model else ""
-            lab = f"{_STRATEGY_LABEL.get(name, name)}{chosen}: RMSE {1e3 * mf.rmse_m:.2f} mm"
+            lab = f"{STRATEGY_LABEL.get(name, name)}{chosen}: RMSE {1e3 * mf.rmse_m:.2f} mm"
             ax0.plot(pos[:, 0], pos[:, 1], ls, lw=1.4, color=col, label=lab)
             ax1.plot(t, np.hypot(vel[:, 0], vel[:, 1]), ls, lw=1.4, color=col, label=lab)
         if math.isfinite(fit.t0):
@@ -136,14 +155,13 @@ def handle_figure(trial: Trial | None, fit: HandleFit | None) -> Figure:
     ax0.set_aspect("equal", adjustable="datalim")
     ax0.set_xlabel("x (m)")
     ax0.set_ylabel("z (m)")
-    ax0.set_title("handle path in the motion plane", fontsize=10)
-    ax0.legend(fontsize=7, loc="best")
+    ax0.set_title("handle path in the motion plane", fontsize=8 if small else 10)
+    ax0.legend(fontsize=fs, loc="best")
     ax1.set_xlabel("time (s)")
     ax1.set_ylabel("handle speed (m/s)")
     ax1.set_title("handle speed profiles" + (" (dotted line: fitted onset)" if fit else ""),
-                  fontsize=10)
-    ax1.legend(fontsize=7, loc="best")
-    return fig
+                  fontsize=8 if small else 10)
+    ax1.legend(fontsize=fs, loc="best")
 
 
 def tip_figure(tr: TrialResults) -> Figure:
@@ -152,6 +170,14 @@ def tip_figure(tr: TrialResults) -> Figure:
     assert tr.trial is not None and tr.sim is not None
     fig = Figure(figsize=_LANDSCAPE, layout="constrained")
     ax0, ax1 = fig.subplots(1, 2, width_ratios=[1.0, 1.3])
+    draw_tip(ax0, ax1, tr)
+    return fig
+
+
+def draw_tip(ax0, ax1, tr: TrialResults, *, small: bool = False) -> None:
+    """Recorded versus simulated tip paths on ``ax0``, the tip error over time on ``ax1``."""
+    assert tr.trial is not None and tr.sim is not None
+    fs = 5.5 if small else 7
     rec = tr.trial.plane_positions("tip", raw=True)
     sim = tr.sim
     ax0.plot(rec[:, 0], rec[:, 1], ".", ms=2.5, color="k", label="recorded tip")
@@ -163,8 +189,8 @@ def tip_figure(tr: TrialResults) -> Figure:
     ax0.set_aspect("equal", adjustable="datalim")
     ax0.set_xlabel("x (m)")
     ax0.set_ylabel("z (m)")
-    ax0.set_title("tip paths in the motion plane", fontsize=10)
-    ax0.legend(fontsize=7, loc="best")
+    ax0.set_title("tip paths in the motion plane", fontsize=8 if small else 10)
+    ax0.legend(fontsize=fs, loc="best")
     series = tip_error_series(tr)
     if series is not None and series[1].size:
         ts, err = series
@@ -190,9 +216,8 @@ def tip_figure(tr: TrialResults) -> Figure:
         ax1.set_ylim(bottom=0)
     ax1.set_xlabel("time (s)")
     ax1.set_ylabel(ylabel)
-    ax1.set_title("simulated vs recorded tip distance", fontsize=10)
-    ax1.legend(fontsize=7, loc="best")
-    return fig
+    ax1.set_title("simulated vs recorded tip distance", fontsize=8 if small else 10)
+    ax1.legend(fontsize=fs, loc="best")
 
 
 def robot_figure(robot: RobotRecord) -> Figure:
@@ -234,7 +259,7 @@ def robot_figure(robot: RobotRecord) -> Figure:
     return fig
 
 
-def _grid(df: pd.DataFrame, values: pd.Series) -> tuple[NDArray, NDArray, NDArray]:
+def target_grid(df: pd.DataFrame, values: pd.Series) -> tuple[NDArray, NDArray, NDArray]:
     """Pivot per-target values onto the (z, x) grid of targets; NaN where no target."""
     xs = np.unique(df["target_x"].to_numpy(float))
     zs = np.unique(df["target_z"].to_numpy(float))
@@ -245,14 +270,14 @@ def _grid(df: pd.DataFrame, values: pd.Series) -> tuple[NDArray, NDArray, NDArra
     return xs, zs, grid
 
 
-def _edges(v: NDArray[np.float64]) -> NDArray[np.float64]:
+def cell_edges(v: NDArray[np.float64]) -> NDArray[np.float64]:
     if v.size == 1:
         return np.array([v[0] - 0.5 * 0.05, v[0] + 0.5 * 0.05])
     mid = 0.5 * (v[1:] + v[:-1])
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
 
 
-def _per_target(df: pd.DataFrame) -> pd.DataFrame:
+def per_target(df: pd.DataFrame) -> pd.DataFrame:
     """One row per target with ``hit_strike``, ``hit_prepare_strike`` and the effort columns."""
     d = df.copy()
     d["strategy"] = d["strategy"].astype(str).str.replace("-", "_")
@@ -272,15 +297,15 @@ def _per_target(df: pd.DataFrame) -> pd.DataFrame:
 def hitmap_figure(df: pd.DataFrame) -> Figure:
     """The binary hit map (the seed's Fig. 2 A): per target, hit by both strategies, only by
     preparing and striking, only by striking, or by neither (hit = minimum distance < 1 cm)."""
-    wide = _per_target(df)
+    wide = per_target(df)
     cat = np.where(wide["hit_strike"] & wide["hit_prepare_strike"], 3,
                    np.where(wide["hit_prepare_strike"], 2, np.where(wide["hit_strike"], 1, 0)))
-    xs, zs, grid = _grid(wide, pd.Series(cat))
+    xs, zs, grid = target_grid(wide, pd.Series(cat))
     colours = ["#e8e8e8", "#f0a030", "#5fb3f0", "#1f4e9c"]
     names = ["neither", "striking only", "preparing and striking only", "both strategies"]
     fig = Figure(figsize=(8.0, 4.8), layout="constrained")
     ax = fig.subplots()
-    ax.pcolormesh(_edges(xs), _edges(zs), grid, cmap=ListedColormap(colours), vmin=-0.5,
+    ax.pcolormesh(cell_edges(xs), cell_edges(zs), grid, cmap=ListedColormap(colours), vmin=-0.5,
                   vmax=3.5, edgecolors="white", linewidth=0.3)
     counts = [int((cat == k).sum()) for k in range(4)]
     ax.legend(handles=[Patch(color=c, label=f"{n} ({k})") for c, n, k in zip(colours, names, counts, strict=False)],
@@ -298,7 +323,7 @@ def effort_figure(df: pd.DataFrame) -> Figure:
     both strategies hit, on one colour scale: the handle force RMS ``lambda_rms_N`` (N) as the
     planning module plots it, or ``J_effort`` (sum of |lambda|^2, N^2) when that is all the table
     holds."""
-    wide = _per_target(df)
+    wide = per_target(df)
     both = wide["hit_strike"] & wide["hit_prepare_strike"]
     fig = Figure(figsize=(10.0, 4.8), layout="constrained")
     axes = fig.subplots(1, 2, sharey=True)
@@ -316,14 +341,14 @@ def effort_figure(df: pd.DataFrame) -> Figure:
     vmin, vmax = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     mesh = None
     for ax, s in zip(axes, ("strike", "prepare_strike"), strict=False):
-        xs, zs, grid = _grid(wide, vals[s])
-        mesh = ax.pcolormesh(_edges(xs), _edges(zs), np.ma.masked_invalid(grid), cmap="viridis",
+        xs, zs, grid = target_grid(wide, vals[s])
+        mesh = ax.pcolormesh(cell_edges(xs), cell_edges(zs), np.ma.masked_invalid(grid), cmap="viridis",
                              vmin=vmin, vmax=vmax, edgecolors="white", linewidth=0.3)
         ax.set_facecolor("#f2f2f2")
         ax.set_aspect("equal")
         ax.set_xlabel("target x (m)")
         ax.set_ylabel("target z (m)")
-        ax.set_title(f"effort, {_STRATEGY_LABEL[s]} ({int(both.sum())} targets hit by both)",
+        ax.set_title(f"effort, {STRATEGY_LABEL[s]} ({int(both.sum())} targets hit by both)",
                      fontsize=9)
     if mesh is not None:
         cb = fig.colorbar(mesh, ax=list(axes), shrink=0.9)

@@ -17,17 +17,36 @@ from .. import __version__
 from .._io import write_text
 from .content import ReportContent
 
-__all__ = ["render_html", "write_html", "figure_png"]
+__all__ = ["render_html", "write_html", "figure_png", "render_png", "HTML_DPI", "PNG_COLOURS"]
 
 #: Resolution of the embedded PNG figures (dots per inch).
 HTML_DPI = 110
 
 
-def figure_png(fig: Figure, *, dpi: int = HTML_DPI) -> bytes:
-    """A figure as PNG bytes."""
+#: Colours of the embedded PNGs (a palette image is about a third of the size of full colour).
+PNG_COLOURS = 128
+
+
+def figure_png(fig: Figure, *, dpi: int = HTML_DPI, colours: int | None = PNG_COLOURS) -> bytes:
+    """A figure as PNG bytes; with ``colours``, reduced to a palette of that many colours."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
+    if colours is None:
+        return buf.getvalue()
+    from PIL import Image
+
+    buf.seek(0)
+    with Image.open(buf) as img:
+        small = img.convert("RGB").quantize(colors=colours, method=Image.Quantize.MEDIANCUT,
+                                            dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    small.save(out, format="PNG", optimize=True)
+    return out.getvalue()
+
+
+def render_png(fig: Figure, dpi: int) -> bytes:
+    """The renderer the report uses for its embedded images (:func:`figure_png`)."""
+    return figure_png(fig, dpi=dpi)
 
 
 def _cellclass(cell: str) -> str:
@@ -52,17 +71,19 @@ def _environment() -> jinja2.Environment:
     return env
 
 
-def render_html(content: ReportContent, *, dpi: int = HTML_DPI) -> str:
-    """The report as an HTML string (figures rendered to PNG and embedded)."""
-    images = {f.key: base64.b64encode(f.png if f.png is not None
-                                      else figure_png(f.figure, dpi=dpi)).decode("ascii")
-              for f in content.figures}
+def render_html(content: ReportContent) -> str:
+    """The report as an HTML string (figures rendered to PNG, at each figure's ``dpi``, and
+    embedded; a figure already rendered, e.g. while writing the PDF, is not drawn again)."""
+    images = {}
+    for f in content.figures:
+        images[f.key] = base64.b64encode(f.png_bytes(render_png)).decode("ascii")
+        f.release()
     template = _environment().get_template("report.html.j2")
     return template.render(c=content, images=images, missing=list(content.missing),
                            version=__version__)
 
 
-def write_html(content: ReportContent, path: str | Path, *, dpi: int = HTML_DPI) -> Path:
+def write_html(content: ReportContent, path: str | Path) -> Path:
     """Write the HTML report atomically; return its path."""
-    return write_text(path, render_html(content, dpi=dpi))
+    return write_text(path, render_html(content))
 

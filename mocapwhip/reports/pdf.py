@@ -9,7 +9,7 @@ caption. Every page carries a footer ``<title> · page i of N``.
 from __future__ import annotations
 
 import textwrap
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,6 +55,7 @@ class _Page:
     ops: list[_Op] = field(default_factory=list)
     figure: FigureItem | None = None
     header: str = ""
+    band: float = 0.0       # in: height of the text lines above the figure (dense pages)
 
 
 class _Flow:
@@ -195,33 +196,63 @@ def _flow_section(flow: _Flow, s: Section) -> None:
         flow.table(t)
 
 
+#: Text size of a dense page's lines (pt).
+_DENSE_FONT = 7.0
+
+
+def _dense_page(s: Section) -> _Page:
+    """A strike on one page: its text lines (and what is missing) above its one figure."""
+    page = _Page(figure=s.figures[0], header=s.title)
+    width = LANDSCAPE[0] - 2 * _MARGIN
+    chars = max(20, int(width / (0.56 * _DENSE_FONT / 72.0)))
+    lh = 1.4 * _DENSE_FONT / 72.0
+    y = _TOP + 0.3
+    lines = [(t, "#222222") for t in s.text]
+    if s.missing:
+        lines.append(("missing: " + "; ".join(s.missing), "#8a5a00"))
+    for text, colour in lines:
+        for k, line in enumerate(textwrap.wrap(text, chars) or [""]):
+            page.ops.append(_Op("text", _MARGIN + (0.15 if k else 0.0), y, line, _DENSE_FONT,
+                                colour=colour))
+            y += lh
+    page.band = y - (_TOP + 0.3) + 0.05
+    return page
+
+
 def page_plan(content: ReportContent) -> list[_Page]:
-    """The report's pages in order (text pages laid out, figure pages referenced)."""
+    """The report's pages in the order of the sections (the HTML's order): text flows on from
+    section to section until a figure page; a dense section (a strike) is one page."""
     pages: list[_Page] = []
-    front = _Flow(content.title)
-    front.heading(content.title, size=16.0)
+    flow: _Flow | None = _Flow(content.title)
+    assert flow is not None
+    flow.heading(content.title, size=16.0)
     for k, v in content.meta:
-        front.paragraph(f"{k}: {v}", size=8.5)
-    front.bullets("Not in this results folder", content.missing)
-    front.heading("Session summary", size=13.0)
-    front.table(content.summary)
-    figure_sections = []
+        flow.paragraph(f"{k}: {v}", size=8.5)
+    flow.bullets("Not in this results folder", content.missing)
+
+    def close_flow() -> None:
+        nonlocal flow
+        if flow is not None:
+            pages.extend(flow.pages)
+            flow = None
+
     for s in content.sections:
-        if s.id in ("whip", "hitmap"):
-            _flow_section(front, s)
-            figure_sections.append(s)
-    pages.extend(front.pages)
-    for s in figure_sections:
-        for f in s.figures:
-            pages.append(_Page(figure=f, header=f"{s.title}: {f.title}"))
-    for s in content.sections:
-        if s.id in ("whip", "hitmap"):
+        if s.dense and len(s.figures) == 1:
+            close_flow()
+            pages.append(_dense_page(s))
             continue
-        flow = _Flow(content.title)
+        figure_pages = [_Page(figure=f, header=f"{s.title}: {f.title}") for f in s.figures]
+        if s.figures_first and figure_pages:
+            close_flow()
+            pages.extend(figure_pages)
+            figure_pages = []
+        if flow is None:
+            flow = _Flow(content.title)
         _flow_section(flow, s)
-        pages.extend(flow.pages)
-        for f in s.figures:
-            pages.append(_Page(figure=f, header=f"{s.title}: {f.title}"))
+        if figure_pages:
+            close_flow()
+            pages.extend(figure_pages)
+    close_flow()
     return pages
 
 
@@ -262,7 +293,7 @@ def _save_figure_page(pdf: PdfPages, page: _Page, title: str, i: int, n: int) ->
     engine = fig.get_layout_engine()
     caption_lines = textwrap.wrap(item.caption, int((w - 2 * _MARGIN) / (0.56 * 8 / 72)))
     bottom = (_BOTTOM + 0.15 + len(caption_lines) * 1.45 * 8 / 72) / h
-    top = 1 - (_TOP + 0.3) / h
+    top = 1 - (_TOP + 0.3 + page.band) / h
     old_rect = None
     old_positions = []
     if engine is not None and hasattr(engine, "set"):
@@ -281,6 +312,10 @@ def _save_figure_page(pdf: PdfPages, page: _Page, title: str, i: int, n: int) ->
                           "\n".join(caption_lines), fontsize=8, color="#333333", va="top",
                           linespacing=1.3, **_NOLIGA))
     added += _footer(fig, size, title, i, n)
+    for op in page.ops:
+        added.append(fig.text(op.x / w, 1 - op.y / h, op.text, fontsize=op.size,
+                              fontweight=op.weight, color=op.colour, va="top", ha="left",
+                              **_NOLIGA))
     try:
         pdf.savefig(fig)
     finally:
@@ -293,8 +328,14 @@ def _save_figure_page(pdf: PdfPages, page: _Page, title: str, i: int, n: int) ->
             ax.set_position(pos)
 
 
-def write_pdf(content: ReportContent, path: str | Path) -> tuple[Path, int]:
-    """Write the PDF report atomically; return its path and the number of pages."""
+def write_pdf(content: ReportContent, path: str | Path, *,
+              png: Callable[[Figure, int], bytes] | None = None) -> tuple[Path, int]:
+    """Write the PDF report atomically; return its path and the number of pages.
+
+    Each figure is drawn when its page is written and released after it; with ``png`` (a
+    renderer ``png(figure, dpi)``) its PNG for the HTML is made from the same drawing first, so
+    a report with both outputs draws every figure once.
+    """
     pages = page_plan(content)
     n = len(pages)
     meta = {"Title": content.title, "Creator": "mocapwhip"}
@@ -304,5 +345,9 @@ def write_pdf(content: ReportContent, path: str | Path) -> tuple[Path, int]:
             if page.figure is None:
                 pdf.savefig(_draw_text_page(page, content.title, i, n))
             else:
+                assert page.figure is not None
+                if png is not None:
+                    page.figure.png_bytes(png)
                 _save_figure_page(pdf, page, content.title, i, n)
+                page.figure.release()
     return Path(path), n

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .content import all_missing, assemble
-from .html import write_html
+from .html import render_png, write_html
 from .outputs import check_results_outputs
 from .pdf import write_pdf
 from .results import check_results_folder, load_results
@@ -26,8 +26,8 @@ class ReportOutput:
     pdf_pages
         Number of PDF pages (0 without a PDF).
     n_figures, figure_keys
-        Figures in the report, and their keys (``<trial>-coverage``, ``<trial>-handle``,
-        ``<trial>-tip``, ``<trial>-robot``, ``hitmap``, ``effort``).
+        Figures in the report, and their keys (``overview``, ``hitmap`` (or ``hitmap`` and
+        ``effort``), ``effort-dynamic``, ``segmentation-<k>``, ``<trial>-strike``).
     missing
         What the results folder lacked, one line each (the report lists the same).
     summaries
@@ -79,11 +79,12 @@ def build_report(results_dir: str | Path, /, *, html: str | Path | bool | None =
     res = load_results(root)
     content = assemble(res)
     try:
+        pages = 0
+        if pdf_path is not None:  # draws each figure once, its PNG made for the HTML too
+            _, pages = write_pdf(content, pdf_path,
+                                 png=render_png if html_path is not None else None)
         if html_path is not None:
             write_html(content, html_path)
-        pages = 0
-        if pdf_path is not None:
-            _, pages = write_pdf(content, pdf_path)
         return ReportOutput(html=html_path, pdf=pdf_path, pdf_pages=pages,
                             n_figures=len(content.figures),
                             figure_keys=tuple(f.key for f in content.figures), missing=tuple(all_missing(content)),

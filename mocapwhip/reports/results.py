@@ -7,12 +7,15 @@ A results folder (``mocapwhip analyze --out DIR``) may hold::
     DIR/whip.json                        whip parameters, with the ``identification`` block
     DIR/sims/<trial>.csv                 the identified whip driven like the trial (SIM.csv)
     DIR/robot/<trial>.csv + .json        FR3 joint trajectory and its export record
+    DIR/robot/<trial>.executed.parquet   what the robot did when it played the trial (+ .json;
+                                         ``mocapwhip play ROBOT.csv --record ...``)
     DIR/hitmap/hitmap.parquet            hit map, one row per target and strategy
     DIR/session.json                     session summary written by ``analyze``
 
 Each part is read by the reader of its format, beside the object it holds: FIT.json by
 :func:`mocapwhip.fitting.read_fit`, WHIP.json by :func:`mocapwhip.whip.read_whip_file`, SIM.csv
 by :func:`mocapwhip.whip.files.read_sim_csv`, ROBOT.csv by :func:`mocapwhip.robot.read_robot_csv`,
+executed records by :func:`mocapwhip.robot.read_executed`,
 hitmap.parquet by :func:`mocapwhip.planning.hitmap.read_hitmap`, trials by
 :func:`mocapwhip.ingest.trial.read_trial`. Every part is optional: what is absent or unreadable is listed in
 :attr:`SessionResults.problems` (and per trial in :attr:`TrialResults.problems`) so the report
@@ -43,6 +46,7 @@ from ..fitting.minjerk_fit import HandleFit, read_fit
 from ..ingest.trial import Trial, read_trial
 from ..paths import read_json_input
 from ..planning.hitmap import read_hitmap
+from ..robot.executed import ExecutedRecord, read_executed
 from ..robot.export import read_robot_csv
 from ..whip.files import SimSamples, read_sim_csv
 from ..whip.params import WhipFile, read_whip_file
@@ -56,7 +60,12 @@ __all__ = [
     "load_robot",
     "trial_identification",
     "session_trial_entry",
+    "EXECUTED_SUFFIX",
+    "session_captures",
 ]
+
+#: An executed record of trial ``T`` is ``DIR/robot/T`` + this (with its ``.json`` beside it).
+EXECUTED_SUFFIX = ".executed.parquet"
 
 
 def _float_or_nan(v: Any) -> float:
@@ -69,10 +78,12 @@ def _float_or_nan(v: Any) -> float:
 # -- robot ----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class RobotRecord:
-    """An FR3 export: ROBOT.csv (``t`` (n,) s, ``q``/``dq`` (n, 7) rad, rad/s) and ROBOT.json.
+    """An FR3 export: ROBOT.csv (``t`` (n,) s, ``q``/``dq`` (n, 7) rad, rad/s, ``tau`` (n, 7)
+    N·m) and ROBOT.json.
 
     ``t``, ``q`` and ``dq`` are empty (shape (0,), (0, 7)) when only the JSON exists (a refused
-    export writes no CSV). ``meta`` is the JSON as written by ``mocapwhip retarget``.
+    export writes no CSV); ``tau`` is empty too when the CSV has no torque columns (written
+    before they were exported). ``meta`` is the JSON as written by ``mocapwhip retarget``.
     """
 
     t: NDArray[np.float64]
@@ -81,15 +92,20 @@ class RobotRecord:
     meta: Mapping[str, Any] = field(default_factory=dict)
     csv_path: Path | None = None
     json_path: Path | None = None
+    tau: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 7)))
 
     def __post_init__(self) -> None:
-        for name in ("t", "q", "dq"):
+        for name in ("t", "q", "dq", "tau"):
             object.__setattr__(self, name, readonly(getattr(self, name)))
         object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
 
     @property
     def has_trajectory(self) -> bool:
         return self.t.size > 0
+
+    @property
+    def has_torques(self) -> bool:
+        return self.tau.shape[0] > 0 and self.tau.shape[0] == self.t.shape[0]
 
     @property
     def time_scale(self) -> float:
@@ -117,10 +133,13 @@ def load_robot(csv_path: str | Path | None, json_path: str | Path | None) -> Rob
         if not isinstance(d, Mapping):
             raise InputError("ROBOT.json must hold a JSON object", path=json_path)
         meta = dict(d)
-    t, q, dq = np.zeros(0), np.zeros((0, 7)), np.zeros((0, 7))
+    t, q, dq, tau = np.zeros(0), np.zeros((0, 7)), np.zeros((0, 7)), np.zeros((0, 7))
     if csv_path is not None and Path(csv_path).exists():
-        t, q, dq = read_robot_csv(csv_path)
-    return RobotRecord(t=t, q=q, dq=dq, meta=meta,
+        samples = read_robot_csv(csv_path)
+        t, q, dq = samples.t, samples.q, samples.dq
+        if samples.tau is not None:
+            tau = samples.tau
+    return RobotRecord(t=t, q=q, dq=dq, tau=tau, meta=meta,
                        csv_path=None if csv_path is None else Path(csv_path),
                        json_path=None if json_path is None else Path(json_path))
 
@@ -143,7 +162,8 @@ class TrialResults:
     """Everything the results folder holds about one trial (each part may be ``None``).
 
     ``target`` is the target position (x, z) in the motion plane (m) when known, with
-    ``target_source`` saying where it came from.
+    ``target_source`` saying where it came from. ``executed`` is the record of the trial's
+    ROBOT.csv played on the robot (``DIR/robot/<trial>.executed.parquet``), when there is one.
     """
 
     name: str
@@ -154,6 +174,7 @@ class TrialResults:
     target: tuple[float, float] | None = None
     target_source: str = ""
     problems: tuple[str, ...] = ()
+    executed: ExecutedRecord | None = None
 
 
 @dataclass(frozen=True)
@@ -230,11 +251,28 @@ def _find_target(name: str, trial: Trial | None, session: Mapping[str, Any],
     return None, ""
 
 
+def session_captures(session: Mapping[str, Any]) -> list[tuple[str, list[tuple[float, float]],
+                                                                list[str]]]:
+    """session.json's ``captures`` as ``(name, windows (start, end) s, trial names)``, only the
+    captures split into two or more strikes (``CaptureOutcome`` of :mod:`mocapwhip.analysis`)."""
+    out = []
+    for c in session.get("captures") or []:
+        if not isinstance(c, Mapping):
+            continue
+        wins = [(float(w[0]), float(w[1])) for w in c.get("windows_s") or []
+                if isinstance(w, Sequence) and len(w) == 2]
+        names = [str(n) for n in c.get("trials") or []]
+        if len(names) >= 2 and len(wins) == len(names):
+            out.append((str(c.get("name", "")), wins, names))
+    return out
+
+
 def _stems(folder: Path, suffixes: tuple[str, ...]) -> set[str]:
     if not folder.is_dir():
         return set()
     return {p.stem for p in folder.iterdir()
-            if p.is_file() and p.suffix in suffixes and not p.name.startswith(".")}
+            if p.is_file() and p.suffix in suffixes and not p.name.startswith(".")
+            and not p.stem.endswith(".executed")}
 
 
 def check_results_folder(results_dir: str | Path) -> Path:
@@ -322,9 +360,17 @@ def load_results(results_dir: str | Path) -> SessionResults:
                 tp.append(f"robot export unreadable: {exc}")
         else:
             tp.append("no robot export (robot/*.csv)")
+        executed = None
+        ep = root / "robot" / f"{name}{EXECUTED_SUFFIX}"
+        if ep.exists():
+            try:
+                executed = read_executed(ep)
+            except (InputError, ValueError) as exc:
+                tp.append(f"executed record unreadable: {exc}")
         target, source = _find_target(name, trial, session, robot)
         trials.append(TrialResults(name=name, trial=trial, fit=fit, sim=sim, robot=robot,
-                                   target=target, target_source=source, problems=tuple(tp)))
+                                   target=target, target_source=source, problems=tuple(tp),
+                                   executed=executed))
     if not trials and whip is None and hitmap is None and not session:
         if session_error is not None:  # the one part there is cannot be read: say so
             raise session_error

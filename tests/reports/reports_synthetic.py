@@ -13,7 +13,14 @@ Two trials in a tilted motion plane (x axis 30 deg from lab x):
     Handle: preparing and striking; the target comes from session.json; no robot export; the
     identification block of whip.json holds its tip error (3.1 cm, a FAIL of nothing: passes).
 
-Hit map: 5 x 4 targets, striking hits x <= 0.5 m, preparing and striking x <= 0.6 m.
+Hit map: 5 x 4 targets, striking hits x <= 0.5 m, preparing and striking x <= 0.6 m;
+``J_effort_dynamic`` = (5 + x) for striking only and (4 + x) for preparing and striking (N²).
+
+ROBOT.csv's torques: ``tau_i(t) = TAU_PEAK_i sin(pi t / ROBOT_T)`` (N·m), so joint 5 uses
+exactly half of its 12 N·m at t = 2 s. The executed record of strike01
+(``robot/strike01.executed.parquet``): the commanded path one cycle late plus 1 mrad on joint 2.
+session.json says the capture ``cap`` was split into ``strike01`` and ``prep01`` (windows
+0.0-3.0 s each, as both trials span 0-3 s).
 """
 
 from __future__ import annotations
@@ -51,7 +58,9 @@ ROBOT_MOVE = (1.0, 3.0)  # s: start, duration of the joint-space minimum-jerk mo
 #: joint amplitudes (rad); joint 4's peak velocity is a quarter of its 2.62 rad/s limit
 ROBOT_A = np.array([0.2, 0.3, 0.0, 0.25 * 2.62 * ROBOT_MOVE[1] / 1.875, 0.0, 0.4, 0.1])
 ROBOT_HOME = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
-ALL_PARTS = ("ingest", "fits", "whip", "sims", "robot", "hitmap", "session")
+TAU_PEAK = np.array([40.0, 60.0, 10.0, 30.0, 6.0, 3.0, 1.0])
+EXEC_OFFSET_RAD = 0.001
+ALL_PARTS = ("ingest", "fits", "whip", "sims", "robot", "hitmap", "session", "executed")
 
 
 def phi(t: np.ndarray) -> np.ndarray:
@@ -173,8 +182,42 @@ def robot_frame() -> pd.DataFrame:
     tau = (t - start) / dur
     q = ROBOT_HOME + np.outer(shape(tau, 0), ROBOT_A)
     dq = np.outer(shape(tau, 1) / dur, ROBOT_A)
+    tau = np.outer(np.sin(np.pi * t / ROBOT_T), TAU_PEAK)
     return pd.DataFrame({"t": t, **{f"q{i + 1}": q[:, i] for i in range(7)},
-                         **{f"dq{i + 1}": dq[:, i] for i in range(7)}})
+                         **{f"dq{i + 1}": dq[:, i] for i in range(7)},
+                         **{f"tau{i + 1}": tau[:, i] for i in range(7)}})
+
+
+def torque_block() -> dict:
+    """ROBOT.json's ``torque`` block for :func:`robot_frame`."""
+    return {"peak_abs_tau_nm": TAU_PEAK.tolist(), "peak_abs_dtau_nm_s": [40.0] * 7,
+            "tau_max_nm": [87.0] * 4 + [12.0] * 3, "dtau_max_nm_s": [1000.0] * 7,
+            "utilisation": {"joint torque": (TAU_PEAK / np.array([87.0] * 4 + [12.0] * 3)).tolist(),
+                            "joint torque rate": [0.04] * 7},
+            "load": {"tool_mass_kg": 0.35, "tool_offset_m": 0.1,
+                     "whip": {"source": "whip.json", "params": {}, "mass_kg": 0.05},
+                     "whip_force_included": True, "whip_force": "simulated",
+                     "payload_kg": 0.4, "payload_max_kg": 3.0, "note": ""}}
+
+
+def executed_record():
+    """strike01 played: the command one cycle late, joint 2 off by 1 mrad, 20 approach cycles."""
+    from mocapwhip.robot.executed import ExecutedRecord
+
+    r = robot_frame()
+    q = r[[f"q{i + 1}" for i in range(7)]].to_numpy()
+    dq = r[[f"dq{i + 1}" for i in range(7)]].to_numpy()
+    n = q.shape[0]
+    t = (np.arange(-20, n)) / 1000.0
+    k = np.clip(np.arange(-20, n) - 1, 0, n - 1)
+    qe = q[k].copy()
+    qe[:, 1] += EXEC_OFFSET_RAD
+    meta = {"robot_csv": "robot/strike01.csv", "host": "sim", "completed": True, "errors": [],
+            "n_cycles": int(t.size), "skipped_cycles": 0,
+            "whip": {"target": [0.5, -0.6], "min_tip_distance_m": 0.0061, "target_hit": True,
+                     "hit_distance_m": 0.01, "predicted_min_tip_distance_m": 0.0052,
+                     "notes": []}}
+    return ExecutedRecord(t, qe, q[k], dq[k], np.zeros_like(qe), meta=meta)
 
 
 def hitmap_frame() -> pd.DataFrame:
@@ -189,7 +232,8 @@ def hitmap_frame() -> pd.DataFrame:
                              "t_hit_s": 1.2, "J": eff, "J_error": 0.0 if hit else 0.01,
                              "J_effort": eff, "lambda_rms_N": np.sqrt(eff / 2000.0),
                              "evaluations": 50, "wall_s": 0.1, "method": "default",
-                             "converged": True, "t_end_s": 3.0, "p_t_f": 1.5})
+                             "converged": True, "t_end_s": 3.0, "p_t_f": 1.5,
+                             "J_effort_dynamic": (5.0 if s == "strike" else 4.0) + x})
     return pd.DataFrame(rows)
 
 
@@ -231,14 +275,23 @@ def build_results(root: Path, rng: np.random.Generator, parts: Iterable[str] = A
                             "joint acceleration": [0.1, 0.1, 0.0, 0.73, 0.0, 0.1, 0.02],
                             "joint jerk": [0.01, 0.01, 0.0, 0.02, 0.0, 0.01, 0.0],
                             "cartesian translation velocity": [0.42]},
-            "limits_passed": True, "exported_with_violations": False})
+            "limits_passed": True, "exported_with_violations": False,
+            "torque": torque_block()})
+    if "executed" in parts and "robot" in parts:
+        from mocapwhip.robot.executed import write_executed
+
+        write_executed(root / "robot" / "strike01.executed.parquet", executed_record())
     if "hitmap" in parts:
         (root / "hitmap").mkdir(parents=True, exist_ok=True)
         hitmap_frame().to_parquet(root / "hitmap" / "hitmap.parquet", index=False)
     if "session" in parts:
         write_json(root / "session.json", {"name": "synthetic session",
                                            "trials": [{"trial": "prep01",
-                                                       "target": list(PREP_TARGET)}]})
+                                                       "target": list(PREP_TARGET)}],
+                                           "split": "auto",
+                                           "captures": [{"name": "cap", "source": "cap.tsv",
+                                                         "windows_s": [[0.0, 3.0], [0.0, 3.0]],
+                                                         "trials": ["strike01", "prep01"]}]})
     return {"strike01": t1, "prep01": t2}
 
 

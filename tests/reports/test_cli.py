@@ -16,7 +16,8 @@ def test_report_cli_defaults_inside_results(tmp_path, rng, capsys):
     assert "HTML report" in out and "strike01: strike" in out and "no hit map" in out
     html = (root / "report.html").read_text(encoding="utf-8")
     assert "no simulation of the identified whip" in html and "no robot export" in html
-    assert "no ingested trial" in html and html.count("<img ") == 2
+    # the strikes compared, and one figure per strike
+    assert "no ingested trial" in html and html.count("<img ") == 3
 
 
 def test_report_cli_paths_and_bad_folder(tmp_path, rng, capsys):
@@ -26,9 +27,10 @@ def test_report_cli_paths_and_bad_folder(tmp_path, rng, capsys):
     assert main(["report", str(root), "--html", str(html), "--no-pdf"]) == 0
     assert html.exists() and not (root / "report.pdf").exists()
     text = html.read_text(encoding="utf-8")
-    # missing parts are listed, not fatal; coverage and handle path (no fit) are still drawn
+    # missing parts are listed, not fatal; each strike's page (coverage and handle path without
+    # a fit) is still drawn, after the strikes compared
     assert "no hit map" in text and "no whip.json" in text and "no handle fit" in text
-    assert text.count("<img ") == 4
+    assert text.count("<img ") == 3
     capsys.readouterr()
     assert main(["report", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()

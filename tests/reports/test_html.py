@@ -48,11 +48,10 @@ def test_html_is_self_contained_and_embeds_every_figure(built_report):
     p.close()
     assert p.external == [] and p.scripts == 0
     assert len(p.imgs) == out.n_figures == len(out.figure_keys)
-    trial_keys = {k for k in out.figure_keys if k.startswith(("strike01-", "prep01-"))}
-    assert trial_keys == {f"{t}-{k}" for t in ("strike01", "prep01")
-                          for k in ("coverage", "handle", "tip")} | {"strike01-robot"}
-    # the hit map: the planning module's figure
-    assert set(out.figure_keys) - trial_keys == {"hitmap"}
+    # one figure per strike, after the session's: the strikes compared, the planning module's
+    # hit map, the effort beyond holding the whip still and the split capture
+    assert out.figure_keys == ("overview", "hitmap", "effort-dynamic", "segmentation-1",
+                               "prep01-strike", "strike01-strike")
     for src in p.imgs:
         assert src.startswith("data:image/png;base64,")
         png = base64.b64decode(src.split(",", 1)[1], validate=True)
@@ -88,7 +87,7 @@ def test_hitmap_figures_of_the_planning_module_and_the_reports_own(results_dir, 
     # when plot_hitmap cannot draw a table, the report draws its own two figures
     monkeypatch.setattr(C, "_planning_hitmap", lambda df: None)
     sec = C._hitmap_section(res)
-    assert [f.key for f in sec.figures] == ["hitmap", "effort"]
+    assert [f.key for f in sec.figures] == ["hitmap", "effort", "effort-dynamic"]
     rows = {r[0]: r for r in sec.tables[0].rows}
     assert rows["strike"][1:5] == ("20", "12", "0.500", "-0.600")
     assert rows["prepare_strike"][1:5] == ("20", "16", "0.600", "-0.600")
@@ -97,3 +96,6 @@ def test_hitmap_figures_of_the_planning_module_and_the_reports_own(results_dir, 
     x, z = np.meshgrid([0.3, 0.4, 0.5], [-0.9, -0.8, -0.7, -0.6])
     ratio = np.median(np.sqrt((15 + 10 * x - 5 * z) / (20 + 10 * x - 5 * z)))
     assert f"ratio (preparing and striking / striking only) {ratio:.5g}" in sec.text[0]
+    # the effort beyond holding the whip still: (4 + x) / (5 + x) on the 12 common hits
+    assert (f"needs less on 12 of 12 common hits; ratio median {4.4 / 5.4:.4g}, range "
+            f"{4.3 / 5.3:.4g}-{4.5 / 5.5:.4g}") in sec.text[1]

@@ -22,18 +22,26 @@ def test_pdf_pages_are_numbered_and_counted(built_report):
         assert f"page {i} of {n}" in texts
 
 
-def test_pdf_has_one_page_per_figure_plus_text_pages(built_report):
+def test_pdf_has_one_page_per_strike_after_the_session(built_report):
     root, _, out = built_report
     pages = pdf_pages_text(out.pdf)
-    titles = [t for texts in pages for t in texts if t.startswith("Trial ") and ": " in t]
-    # 4 figures of strike01 (coverage, handle, tip, robot) + 3 of prep01 (no robot)
-    assert sum(t.startswith("Trial strike01: ") for t in titles) == 4
-    assert sum(t.startswith("Trial prep01: ") for t in titles) == 3
-    assert any(t.startswith("Hit map and effort maps: Hit map") for texts in pages for t in texts)
-    figure_pages = [texts for texts in pages if any(": " in t and t.split(": ")[0] in
-                                                    ("Trial strike01", "Trial prep01",
-                                                     "Hit map and effort maps") for t in texts)]
-    assert len(figure_pages) == out.n_figures
+    strike_pages = {name: [i for i, texts in enumerate(pages) if f"Trial {name}" in texts]
+                    for name in ("strike01", "prep01")}
+    # each strike: one page, its numbers and its figure together
+    assert all(len(p) == 1 for p in strike_pages.values()), strike_pages
+    first_strike = min(p[0] for p in strike_pages.values())
+    overview = [i for i, texts in enumerate(pages) if "Session summary: Strikes compared" in texts]
+    hitmap = [i for i, texts in enumerate(pages)
+              if any(t.startswith("Hit map and effort maps: Hit map") for t in texts)]
+    assert len(overview) == 1 and len(hitmap) == 1
+    # the session first: the strikes compared, the summary table, the hit map, then the strikes
+    assert overview[0] < hitmap[0] < first_strike
+    assert strike_pages["prep01"][0] == len(pages) - 2 and strike_pages["strike01"][0] == len(pages) - 1
+    # figure pages: one per figure (the strike pages hold their figure)
+    headed = [texts for texts in pages if any(t.split(": ")[0] in (
+        "Session summary", "Hit map and effort maps", "Segmentation into strikes")
+        and ": " in t for t in texts)]
+    assert len(headed) + 2 == out.n_figures
 
 
 def test_pdf_contains_the_summary_numbers(built_report):
@@ -50,14 +58,17 @@ def test_pdf_contains_the_summary_numbers(built_report):
 
 
 def test_page_plan_paginates_long_tables(built_report):
-    from mocapwhip.reports.content import SUMMARY_COLUMNS, ReportContent, Table
+    from mocapwhip.reports.content import SUMMARY_COLUMNS, ReportContent, Section, Table
 
     _, _, out = built_report
     rows = tuple(_summary_row(s) for s in out.summaries)
-    short = ReportContent(title="t", meta=(), summary=Table(SUMMARY_COLUMNS, rows),
-                          summaries=(), sections=())
-    long = ReportContent(title="t", meta=(), summary=Table(SUMMARY_COLUMNS, rows * 40),
-                         summaries=(), sections=())
+
+    def content(table: Table) -> ReportContent:
+        return ReportContent(title="t", meta=(), summary=table, summaries=(),
+                             sections=(Section(id="summary", title="s", tables=(table,)),))
+
+    short = content(Table(SUMMARY_COLUMNS, rows))
+    long = content(Table(SUMMARY_COLUMNS, rows * 40))
     assert len(page_plan(short)) == 1
     pages = page_plan(long)
     # 80 single-line rows of ~0.15 in on 7 in of usable landscape height: 2-3 pages

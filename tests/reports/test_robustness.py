@@ -42,7 +42,7 @@ def test_odd_parts_are_reported(tmp_path, rng):
         assert "robot export refused" in notes
         assert "has no recorded tip sample in its span" in notes
         keys = [f.key for f in content.figures]
-        assert "prep01-robot" not in keys and "strike01-tip" in keys
+        assert keys == ["overview", "prep01-strike", "strike01-strike"]
         assert not any("could not be drawn" in m for m in all_missing(content))
     finally:
         content.close()
