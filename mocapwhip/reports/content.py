@@ -313,8 +313,8 @@ def _robot_lines(tr: TrialResults) -> list[str]:
     if isinstance(torque, Mapping) and isinstance(torque.get("utilisation"), Mapping):
         for limit, vals in torque["utilisation"].items():
             util.setdefault(str(limit), np.asarray(vals, float))
-    per_joint = "; ".join(f"{limit} " + " ".join(fmt(v, ".0f", scale=100)
-                                                 for v in np.asarray(vals, float))
+    per_joint = "; ".join(f"{limit} [" + " ".join(fmt(v, ".0f", scale=100)
+                                                  for v in np.asarray(vals, float)) + "]"
                           for limit, vals in util.items() if np.asarray(vals).size == 7)
     other = "; ".join(f"{limit} {fmt(np.max(np.asarray(vals, float)), '.0f', scale=100)} %"
                       for limit, vals in util.items() if np.asarray(vals).size != 7)
@@ -375,7 +375,7 @@ def _trial_section(tr: TrialResults, summary: TrialSummary) -> Section:
     text = [_summary_line(summary), *_fit_lines(tr), *_robot_lines(tr)]
     if (ex := executed_line(tr)) is not None:
         text.append(ex)
-    if tr.trial is not None and "handle" not in tr.trial.roles:
+    if tr.trial is not None and not P.has_marker(tr.trial, "handle"):
         missing.append("no handle marker in the trial: handle path not drawn")
     if tr.trial is not None and tr.sim is not None:
         series = tip_error_series(tr)

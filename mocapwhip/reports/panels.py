@@ -28,7 +28,7 @@ from . import figures as F
 from .results import RobotRecord, TrialResults
 from .summary import TrialSummary
 
-__all__ = ["MAX_POINTS", "envelope", "utilisation_series", "overview_figure", "strike_figure",
+__all__ = ["MAX_POINTS", "envelope", "has_marker", "utilisation_series", "overview_figure", "strike_figure",
            "segmentation_figure", "dynamic_effort_figure", "STRIKE_FIGSIZE"]
 
 #: Points per drawn line at most (bins of a longer series keep their largest value).
@@ -82,6 +82,15 @@ def utilisation_series(robot: RobotRecord) -> dict[str, tuple[NDArray[np.float64
         out["joint torque"] = (t, np.abs(robot.tau) / fr3.TAU_MAX)
         out["joint torque rate"] = (t[1:], np.abs(np.diff(robot.tau, axis=0) / dt) / fr3.DTAU_MAX)
     return out
+
+
+def has_marker(trial: Trial, role: str) -> bool:
+    """Whether ``trial`` resolves ``role`` (a role, e.g. the tip as the last link, or a name)."""
+    try:
+        trial.marker_index(role)
+    except (ValueError, KeyError):
+        return False
+    return True
 
 
 # -- the session at a glance ------------------------------------------------------------------
@@ -255,13 +264,13 @@ def strike_figure(tr: TrialResults) -> Figure:
     for row in ax:
         for a in row:
             a.tick_params(labelsize=6)
-    has_handle = tr.trial is not None and "handle" in tr.trial.roles
+    has_handle = tr.trial is not None and has_marker(tr.trial, "handle")
     if has_handle or (tr.trial is None and tr.fit is not None):
         F.draw_handle(ax[0][0], ax[0][1], tr.trial if has_handle else None, tr.fit, small=True)
     else:
         _absent(ax[0][0], "no handle path")
         _absent(ax[0][1], "no handle speed")
-    if tr.trial is not None and tr.sim is not None and "tip" in tr.trial.roles:
+    if tr.trial is not None and tr.sim is not None and has_marker(tr.trial, "tip"):
         F.draw_tip(ax[0][2], ax[0][3], tr, small=True)
     else:
         _absent(ax[0][2], "no recorded or simulated tip")
@@ -322,7 +331,7 @@ def segmentation_figure(captures: Sequence[tuple[str, Sequence[tuple[float, floa
         for k, ((a, b), tname) in enumerate(zip(windows, names, strict=True)):
             ax.axvspan(a, b, color="#4c72b0" if k % 2 == 0 else "#f0a030", alpha=0.15, lw=0)
             trial = trials.get(tname)
-            if trial is None or "handle" not in trial.roles:
+            if trial is None or not has_marker(trial, "handle"):
                 ax.text(0.5 * (a + b), 0.0, "not in ingest/", ha="center", fontsize=6,
                         color="0.4")
                 continue
