@@ -249,7 +249,7 @@ def _executed_panels(ax_q, ax_e, robot: RobotRecord, rec: ExecutedRecord) -> Non
     else:
         ax_e.set_title("tracking error: no played cycle", fontsize=7.5)
     ax_e.set_xlabel("robot time (s)", fontsize=7)
-    ax_e.set_ylabel("|q executed - q commanded| (mrad)", fontsize=7)
+    ax_e.set_ylabel("|q exec. - q cmd.| (mrad)", fontsize=7)
 
 
 def strike_figure(tr: TrialResults) -> Figure:
@@ -258,8 +258,10 @@ def strike_figure(tr: TrialResults) -> Figure:
     time (position, velocity, torque, torque rate; acceleration and jerk when ROBOT.csv has no
     torques); with an executed record, the commanded and executed joint paths and the tracking
     error replace the last two panels."""
-    fig = Figure(figsize=STRIKE_FIGSIZE, layout="constrained")
-    gs = fig.add_gridspec(3, 4)
+    # fixed margins (the same on every strike): a layout engine would cost more than drawing
+    fig = Figure(figsize=STRIKE_FIGSIZE)
+    gs = fig.add_gridspec(3, 4, left=0.07, right=0.99, bottom=0.075, top=0.955, wspace=0.32,
+                          hspace=0.62)
     ax = [[fig.add_subplot(gs[r, c]) for c in range(4)] for r in range(3)]
     for row in ax:
         for a in row:
