@@ -44,6 +44,22 @@ def test_all_figures_have_unit_labels(results_dir):
         _check_axes(fig)
 
 
+def test_dense_figures_have_unit_labels(results_dir):
+    from mocapwhip.reports import panels as P
+    from mocapwhip.reports.results import session_captures
+    from mocapwhip.reports.summary import summarize_trial
+
+    res = load_results(results_dir[0])
+    by = {t.name: t for t in res.trials}
+    figs = [P.overview_figure([summarize_trial(t) for t in res.trials]),
+            P.strike_figure(by["strike01"]), P.strike_figure(by["prep01"]),
+            P.segmentation_figure(session_captures(res.session),
+                                  {n: t.trial for n, t in by.items()}),
+            P.dynamic_effort_figure(res.hitmap)]
+    for fig in figs:
+        _check_axes(fig)
+
+
 def test_hitmap_categories_counted(results_dir):
     root, _ = results_dir
     res = load_results(root)
