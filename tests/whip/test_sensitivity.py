@@ -79,3 +79,15 @@ def test_bad_handle_derivative() -> None:
     path = path_from_params("strike", STRIKE)
     with pytest.raises(InputError, match="handle_derivative"):
         simulate_tip_sensitivities(whip, path, np.linspace(0.0, 1.0, 11), handle_derivative=3)
+
+
+def test_virtual_machine_fallback_gives_the_same_derivatives() -> None:
+    whip = WhipParams(n_links=3, stiffness=0.02, damping=0.005)
+    path = path_from_params("strike", STRIKE)
+    t = np.linspace(0.0, 0.9, 901)
+    deriv = minjerk_derivative(path)
+    a = simulate_tip_sensitivities(whip, path, t, handle_derivative=deriv)
+    b = simulate_tip_sensitivities(whip, path, t, handle_derivative=deriv, compile=False)
+    assert a.sim.compiled and not b.sim.compiled
+    np.testing.assert_allclose(b.dtip, a.dtip, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(b.dlam, a.dlam, rtol=0, atol=1e-10)
