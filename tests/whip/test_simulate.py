@@ -33,6 +33,12 @@ def test_static_handle_force_is_the_weight(whip20: WhipParams) -> None:
     assert np.allclose(sim.tip, [[0.0, -whip20.total_length]], atol=1e-12)
     assert sim.points.shape == (101, 21, 2)
     assert sim.compiled
+    # the same at 1 kHz, where most outputs are dense output between 8 ms steps
+    dense = simulate(whip20, FIXED, np.linspace(0.0, 1.0, 1001))
+    assert dense.step_s == 8e-3
+    assert np.all(np.abs(dense.lam[:, 0]) <= 1e-9 * mg)
+    assert np.allclose(dense.lam[:, 1], mg, rtol=1e-9, atol=0.0)
+    assert np.allclose(dense.tip, [[0.0, -whip20.total_length]], atol=1e-12)
 
 
 def test_energy_is_conserved_without_springs_and_dampers() -> None:
