@@ -82,7 +82,10 @@ def run(args: argparse.Namespace) -> int:
     # every check before any work: options, input files, the output
     free = [f for f in str(args.free).split(",") if f.strip()]
     link_weight = float(args.link_weight)
-    check_identify_options(free=free, link_weight=link_weight)
+    from .flags import as_flags
+
+    with as_flags(link_weight="--link-weight"):
+        check_identify_options(free=free, link_weight=link_weight)
     seen: dict[Path, Path] = {}
     for p in args.trials:
         check_input_file(p)

@@ -596,7 +596,7 @@ def check_identify_options(*, free: Iterable[str] = ("stiffness", "damping"),
         that is not a finite positive number, ``max_nfev < 1``, or a bad ``free`` list.
     """
     free_t = _check_free(free, allow_none=allow_no_free)
-    for label, v in (("--link-weight", link_weight), ("handle weight", handle_weight)):
+    for label, v in (("`link_weight`", link_weight), ("handle weight", handle_weight)):
         if not (isinstance(v, _REAL) and math.isfinite(v) and v >= 0):
             raise InputError(f"{label} must be a finite number >= 0, got {_num(v)}")
     for label, v, unit in (("knot spacing", knot_spacing_s, " s"),
