@@ -7,7 +7,7 @@ Run::
 Trials: the 20-link default whip (k = 0.15 N m/rad, b = 0.012 N m s/rad) simulated by the whip
 engine over 3 s at 100 Hz (0.2 s hanging still, a preparing-and-striking handle motion with a
 different amplitude per trial), 2 mm marker noise, a tip occlusion. Prints the median wall time
-of :func:`mocapwhip.fitting.whip_id.identify_whip` on one trial (target: <= 30 s on 2 cores) and
+of :func:`mocapwhip.identification.whip_id.identify_whip` on one trial (target: <= 30 s on 2 cores) and
 on ``--pooled`` trials pooled into one parameter set (target for 10: <= 3 min), the recovered
 k and b, and, as the baseline measured in the same run, the median time of one model evaluation
 with its full Jacobian on one trial; the ratio is the number of such evaluations the
@@ -20,8 +20,8 @@ import argparse
 
 import numpy as np
 
-from mocapwhip.fitting.whip_data import prepare_trial
-from mocapwhip.fitting.whip_id import _Shared, _TrialProblem, identify_whip
+from mocapwhip.identification.whip_data import prepare_trial
+from mocapwhip.identification.whip_id import _Shared, _TrialProblem, identify_whip
 from mocapwhip.ingest.trial import PlaneMapping, Trial
 from mocapwhip.minjerk import prepare_strike_path
 from mocapwhip.whip import WhipParams, simulate

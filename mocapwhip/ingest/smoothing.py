@@ -30,9 +30,9 @@ the group's series), the mean recursion of every series and the smoother pass; t
 likelihood is the same kernel without the smoother pass, and the third differences and activity
 window of the noise estimation are a second small kernel. numba is imported and the kernels
 compiled on their first call, not at import. The machine code is cached on disk: in
-``NUMBA_CACHE_DIR`` when that is set (and writable), else in ``__pycache__`` next to this file,
-else (read-only install) in numba's user cache folder; with no writable location the kernels
-are compiled in every process. The kernels release the GIL.
+``NUMBA_CACHE_DIR`` when that is set, else in the package's cache folder
+(:func:`mocapwhip.cachedir.cache_dir` ``("numba")``, which ``MOCAPWHIP_CACHE_DIR`` moves); with
+no writable location the kernels are compiled in every process. The kernels release the GIL.
 
 Noise estimation (defaults)
 ---------------------------
@@ -46,12 +46,15 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ..cachedir import cache_dir
 
 __all__ = [
     "SmoothedSeries", "motion_model", "estimate_noise", "estimate_jerk_ml", "noise_likelihood",
@@ -613,6 +616,9 @@ def _compiled(fn: Any) -> Any:
     same name in this module.
     """
     import numba
+
+    if not os.environ.get("NUMBA_CACHE_DIR"):  # the package's cache policy, unless numba's is set
+        numba.config.CACHE_DIR = str(cache_dir("numba"))
 
     def jit(f: Any) -> Any:
         try:

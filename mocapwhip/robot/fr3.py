@@ -52,6 +52,7 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._arrays import readonly
 __all__ = [
     "N_JOINTS", "SAMPLE_RATE_HZ", "DT_S",
     "DH_A", "DH_D", "DH_ALPHA", "FLANGE_D",
@@ -67,12 +68,6 @@ __all__ = [
 ]
 
 
-def _ro(values: ArrayLike) -> NDArray[np.float64]:
-    arr = np.array(values, dtype=float)
-    arr.setflags(write=False)
-    return arr
-
-
 N_JOINTS = 7
 
 #: Control rate of libfranka's real-time loop (Hz) and its period (s). [docs], [libfranka]
@@ -81,40 +76,40 @@ DT_S = 1.0 / SAMPLE_RATE_HZ
 
 # -- kinematics: [docs] control_parameters.rst (DH table), [description] kinematics.yaml --------
 #: ``a_{i-1}`` (m) for joints 1-7 and the flange (shape (8,)).
-DH_A = _ro([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088, 0.0])
+DH_A = readonly([0.0, 0.0, 0.0, 0.0825, -0.0825, 0.0, 0.088, 0.0])
 #: ``d_i`` (m) for joints 1-7 and the flange (shape (8,)).
-DH_D = _ro([0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0, 0.107])
+DH_D = readonly([0.333, 0.0, 0.316, 0.0, 0.384, 0.0, 0.0, 0.107])
 #: ``alpha_{i-1}`` (rad) for joints 1-7 and the flange (shape (8,)).
-DH_ALPHA = _ro([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2, 0.0])
+DH_ALPHA = readonly([0.0, -np.pi / 2, np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, np.pi / 2, 0.0])
 #: Flange distance beyond joint 7's frame along its axis (m). [docs]
 FLANGE_D = 0.107
 
 # -- joint limits: [docs] control-parameters-joint-fr3.csv, [description] joint_limits.yaml ------
-Q_MAX = _ro([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])       # rad
-Q_MIN = _ro([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])  # rad
-DQ_MAX = _ro([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])                      # rad/s
-DDQ_MAX = _ro([10.0] * 7)                                                     # rad/s^2
-DDDQ_MAX = _ro([5000.0] * 7)                                                  # rad/s^3
+Q_MAX = readonly([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])       # rad
+Q_MIN = readonly([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])  # rad
+DQ_MAX = readonly([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])                      # rad/s
+DDQ_MAX = readonly([10.0] * 7)                                                     # rad/s^2
+DDDQ_MAX = readonly([5000.0] * 7)                                                  # rad/s^3
 #: Torque and torque-rate limits (N·m, N·m/s): recommended conditions of [docs] (the robot
 #: smooths a command beyond them rather than abort), checked by :mod:`mocapwhip.robot.limits`
 #: against the inverse dynamics of :mod:`mocapwhip.robot.dynamics`. [docs]
-TAU_MAX = _ro([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
-DTAU_MAX = _ro([1000.0] * 7)
+TAU_MAX = readonly([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+DTAU_MAX = readonly([1000.0] * 7)
 
 # -- the suggested tighter "rectangular" set: [docs] control-parameters-joint-fr3-rectangular.csv
-Q_MAX_RECT = _ro([2.3093, 1.5133, 2.4937, -0.4461, 2.4800, 4.2094, 2.6895])
-Q_MIN_RECT = _ro([-2.3093, -1.5133, -2.4937, -2.7478, -2.4800, 0.8521, -2.6895])
-DQ_MAX_RECT = _ro([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0])
+Q_MAX_RECT = readonly([2.3093, 1.5133, 2.4937, -0.4461, 2.4800, 4.2094, 2.6895])
+Q_MIN_RECT = readonly([-2.3093, -1.5133, -2.4937, -2.7478, -2.4800, 0.8521, -2.6895])
+DQ_MAX_RECT = readonly([2.0, 1.0, 1.5, 1.25, 3.0, 1.5, 3.0])
 
 # -- position-dependent velocity limits: [libfranka] rate_limiting.h ----------------------------
 #: Offset ``a_i`` (rad/s) of libfranka's velocity limit formula.
-VEL_LIMIT_A = _ro([-0.30, -0.20, -0.20, -0.30, -0.35, -0.35, -0.35])
+VEL_LIMIT_A = readonly([-0.30, -0.20, -0.20, -0.30, -0.35, -0.35, -0.35])
 #: Gain ``k_i`` (rad/s^2) of the square-root term.
-VEL_LIMIT_K = _ro([12.0, 5.17, 7.00, 8.00, 34.0, 11.0, 34.0])
+VEL_LIMIT_K = readonly([12.0, 5.17, 7.00, 8.00, 34.0, 11.0, 34.0])
 #: Upper position ``qu_i`` (rad) the formula counts from.
-VEL_LIMIT_QU = _ro([2.7501, 1.7918, 2.9065, -0.1458, 2.8101, 4.5205, 3.0196])
+VEL_LIMIT_QU = readonly([2.7501, 1.7918, 2.9065, -0.1458, 2.8101, 4.5205, 3.0196])
 #: Lower position ``ql_i`` (rad) the formula counts from.
-VEL_LIMIT_QL = _ro([-2.7501, -1.7918, -2.9065, -3.0481, -2.8101, 0.54092, -3.0196])
+VEL_LIMIT_QL = readonly([-2.7501, -1.7918, -2.9065, -3.0481, -2.8101, 0.54092, -3.0196])
 #: Safety epsilon (rad/s) libfranka subtracts from the upper and adds to the lower bound.
 VEL_LIMIT_EPS = 0.001
 
@@ -139,12 +134,12 @@ DEFAULT_CLIENT = "pylibfranka"
 #: the FR3's own limits; franky-control 2.0.0 refuses more than the Panda's maxima. [franky]
 CLIENT_DQ_MAX = MappingProxyType({
     "pylibfranka": DQ_MAX,
-    "franky": _ro([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]),
+    "franky": readonly([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]),
 })
 
 #: Home ("ready") configuration (rad): the documentation's check pose, flange at
 #: (0.3069, 0, 0.5903) m pointing straight down.
-HOME_Q = _ro([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+HOME_Q = readonly([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 
 
 def _as_q(q: ArrayLike) -> tuple[NDArray[np.float64], bool]:

@@ -31,17 +31,10 @@ All values are SI (kg, m, kg·m²); arrays are read-only.
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import ArrayLike, NDArray
 
+from .._arrays import readonly
 __all__ = ["GRAVITY_M_S2", "LINK_MASS_KG", "LINK_COM_M", "LINK_INERTIA_KG_M2",
            "PAYLOAD_MAX_KG", "DEFAULT_TOOL_MASS_KG"]
-
-
-def _ro(values: ArrayLike) -> NDArray[np.float64]:
-    arr = np.array(values, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 def _sym(ixx: float, ixy: float, ixz: float, iyy: float, iyz: float,
@@ -54,11 +47,11 @@ def _sym(ixx: float, ixy: float, ixz: float, iyy: float, iyz: float,
 GRAVITY_M_S2 = 9.81
 
 #: Masses of links 1-7 (kg), shape (7,). [description]
-LINK_MASS_KG = _ro([2.9274653454, 2.9355370338, 2.2449013699, 2.6155955791, 2.3271207594,
+LINK_MASS_KG = readonly([2.9274653454, 2.9355370338, 2.2449013699, 2.6155955791, 2.3271207594,
                     1.8170376524, 0.6271432862])
 
 #: Centres of mass of links 1-7 in their own frames (m), shape (7, 3). [description]
-LINK_COM_M = _ro([
+LINK_COM_M = readonly([
     [0.0000004128, -0.0181251324, -0.0386035970],
     [0.0031828864, -0.0743221644, 0.0088146084],
     [0.0407015686, -0.0048200565, -0.0289730823],
@@ -70,7 +63,7 @@ LINK_COM_M = _ro([
 
 #: Inertia tensors of links 1-7 about their centres of mass, in their own frames (kg·m²),
 #: shape (7, 3, 3). [description]
-LINK_INERTIA_KG_M2 = _ro([
+LINK_INERTIA_KG_M2 = readonly([
     _sym(0.023927316485107913, 1.3317903455714081e-05, -0.00011404774918616684,
          0.0224821613275756, -0.0019950320628240115, 0.006350098258530016),
     _sym(0.041938946257609425, 0.00020257331521090626, 0.004077784227179924,

@@ -51,6 +51,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._arrays import readonly
 from ..criteria import HIT_RADIUS_M, closest_approach
 from ..errors import InputError, SimulationError
 from ..minjerk import PathDerivatives, shape
@@ -101,12 +102,6 @@ class HandlePath(Protocol):
     def acceleration(self, t: ArrayLike) -> NDArray[np.float64]: ...
 
 
-def _readonly(a: ArrayLike) -> NDArray[np.float64]:
-    arr = np.array(a, dtype=float, copy=True)
-    arr.setflags(write=False)
-    return arr
-
-
 @dataclass(frozen=True)
 class SampledHandlePath(PathDerivatives):
     """A recorded handle path made smooth, starting and ending at rest.
@@ -138,7 +133,7 @@ class SampledHandlePath(PathDerivatives):
     def __post_init__(self) -> None:
         from scipy.interpolate import BPoly
 
-        t = _readonly(self.t)
+        t = readonly(self.t)
         n = t.shape[0]
         if t.ndim != 1:
             raise InputError(f"handle sample times: expected shape (n,), got {t.shape}")
@@ -151,7 +146,7 @@ class SampledHandlePath(PathDerivatives):
             raise InputError("handle sample times must be strictly increasing")
         arrs = []
         for name in ("position_samples", "velocity_samples", "acceleration_samples"):
-            a = _readonly(getattr(self, name))
+            a = readonly(getattr(self, name))
             if a.shape != (n, 2):
                 raise InputError(f"{name}: expected shape ({n}, 2), got {a.shape}")
             if not np.all(np.isfinite(a)):
@@ -292,7 +287,7 @@ class RobotTrajectory:
 
     def __post_init__(self) -> None:
         for name in ("t", "q", "dq", "ddq", "handle", "anchor", "rest_point", "home_q"):
-            object.__setattr__(self, name, _readonly(getattr(self, name)))
+            object.__setattr__(self, name, readonly(getattr(self, name)))
 
     @property
     def n_samples(self) -> int:

@@ -4,7 +4,12 @@ Public names
 ------------
 :class:`WhipParams`, :func:`load_whip`, :func:`save_whip`, :func:`read_whip_file`,
 :class:`WhipFile`
-    The model description and the WHIP.json format (:mod:`mocapwhip.whip.params`).
+    The model description and the WHIP.json format (:mod:`mocapwhip.whip.params`);
+    ``WhipParams()`` is the seed's whip (:data:`SEED_STIFFNESS`, :data:`SEED_DAMPING`) and
+    :func:`resolve_whip` turns any accepted whip argument (``None``, a path, a ``WhipParams``)
+    into one.
+:func:`read_sim_csv`, :func:`write_sim_csv`, :func:`read_handle_csv`
+    SIM.csv and HANDLE.csv (:mod:`mocapwhip.whip.files`).
 :func:`simulate` -> :class:`WhipSimulation`
     Simulation on output times, with the handle force ``lam`` (:mod:`mocapwhip.whip.simulate`).
 :func:`simulate_tip` -> :class:`TipSimulation`
@@ -14,10 +19,14 @@ Public names
     path's parameters (:mod:`mocapwhip.whip.sensitivity`).
 
 Nothing is compiled at import; the compiled integrator is built on the first simulation of a
-whip structure and cached on disk (:mod:`mocapwhip.whip.cache`).
+whip structure and cached on disk (:mod:`mocapwhip.whip.cache`, in
+:func:`mocapwhip.cachedir.cache_dir`). Identification's differentiable roll-out is
+:mod:`mocapwhip.whip.rollout`.
 """
 
-from .params import WhipFile, WhipParams, load_whip, read_whip_file, save_whip
+from .files import HandleSamples, SimSamples, read_handle_csv, read_sim_csv, write_sim_csv
+from .params import (SEED_DAMPING, SEED_STIFFNESS, WhipFile, WhipParams, load_whip, read_whip_file,
+                     resolve_whip, save_whip)
 from .sensitivity import TipSensitivities, minjerk_derivative, simulate_tip_sensitivities
 from .simulate import TipSimulation, WhipSimulation, simulate, simulate_tip
 
@@ -34,4 +43,12 @@ __all__ = [
     "load_whip",
     "save_whip",
     "read_whip_file",
+    "resolve_whip",
+    "SEED_STIFFNESS",
+    "SEED_DAMPING",
+    "read_sim_csv",
+    "write_sim_csv",
+    "SimSamples",
+    "read_handle_csv",
+    "HandleSamples",
 ]

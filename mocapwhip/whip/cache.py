@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from ..cachedir import cache_dir
 from . import model
 from .params import WhipParams
 
@@ -231,24 +232,6 @@ class Integrator:
         y[...] = np.asarray(ys).T
         lam[...] = np.asarray(ls).T
         aux[...] = np.asarray(au).T
-
-
-def cache_dir(kind: str = "whip") -> Path:
-    """The folder for the package's compiled code of one ``kind`` (not created here).
-
-    ``$MOCAPWHIP_CACHE_DIR/<kind>`` when that variable is set, else
-    ``platformdirs.user_cache_dir("mocapwhip")/<kind>``. ``"whip"`` holds the whip engine's
-    libraries; other compiled code (identification's roll-out, numba kernels) takes its own
-    ``kind``.
-    """
-    env = os.environ.get("MOCAPWHIP_CACHE_DIR")
-    if env:
-        base = Path(env)
-    else:
-        import platformdirs
-
-        base = Path(platformdirs.user_cache_dir("mocapwhip"))
-    return base / kind
 
 
 def _key(params: WhipParams, chunk_steps: int) -> str:

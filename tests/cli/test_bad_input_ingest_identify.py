@@ -2,7 +2,7 @@
 
 Every case: exit status 2, stderr is exactly one line ``error: <file>: <problem>`` naming the
 file (or the option), nothing written and the inputs byte-for-byte unchanged. The identify
-cases replace :func:`~mocapwhip.fitting.whip_id.identify_whip` by a function that fails the
+cases replace :func:`~mocapwhip.identification.whip_id.identify_whip` by a function that fails the
 test, which proves every check fires before the (slow) identification; no identification runs
 here. All files are tiny and made in ``tmp_path``.
 """
@@ -19,7 +19,7 @@ import pytest
 from mocapwhip.cli import main
 from mocapwhip.cli.identify import _unit
 from mocapwhip.errors import InputError
-from mocapwhip.fitting.whip_id import check_identify_options
+from mocapwhip.identification.whip_id import check_identify_options
 from mocapwhip.ingest.trial import PlaneMapping, Trial, read_trial, write_trial
 from mocapwhip.synth.writers import write_qtm_tsv
 
@@ -86,7 +86,7 @@ def no_identification(monkeypatch: pytest.MonkeyPatch) -> None:
     """Make any call of the identification itself fail the test."""
     def boom(*args: object, **kwargs: object) -> None:
         raise AssertionError("identify_whip ran: a check came too late")
-    monkeypatch.setattr("mocapwhip.fitting.whip_id.identify_whip", boom)
+    monkeypatch.setattr("mocapwhip.identification.whip_id.identify_whip", boom)
 
 
 # -- ingest ---------------------------------------------------------------------------------------
@@ -290,7 +290,7 @@ def test_identify_bad_trial_inputs(files: dict[str, Path], tmp_path: Path,
 
 def test_identify_options_checked_in_the_library() -> None:
     assert check_identify_options(free=["damping", "stiffness"]) == ("stiffness", "damping")
-    for kw, match in (({"link_weight": float("nan")}, "--link-weight"),
+    for kw, match in (({"link_weight": float("nan")}, "`link_weight`"),
                       ({"handle_weight": -1.0}, "handle weight"),
                       ({"knot_spacing_s": 0.0}, "knot spacing"),
                       ({"max_step_s": float("inf")}, "max step"),
