@@ -15,7 +15,6 @@ from mocapwhip.synth import (
     arm_points,
     default_session_spec,
     make_trial,
-    min_distance,
     write_c3d,
     write_qtm_tsv,
 )
@@ -141,15 +140,6 @@ def test_arm_segments_keep_their_lengths(rng: np.random.Generator) -> None:
     np.testing.assert_allclose(np.linalg.norm(handle - arm["wrist"], axis=1)[ok], geo.hand_m,
                                rtol=1e-9)
     np.testing.assert_allclose(r[ok], reach[ok], rtol=1e-9)
-
-
-def test_min_distance_closed_form() -> None:
-    # tip moving along z = -0.8 from x = 0 to 1 in 1 s; target 3 cm above x = 0.4237
-    t = np.linspace(0.0, 1.0, 11)
-    tip = np.stack([t, np.full_like(t, -0.8)], axis=1)
-    d, t_min = min_distance(t, tip, [0.4237, -0.77])
-    assert d == pytest.approx(0.03, abs=1e-12)
-    assert t_min == pytest.approx(0.4237, abs=1e-12)
 
 
 def test_lab_frame_is_a_rigid_motion() -> None:

@@ -22,7 +22,6 @@ from .session import (
     make_captures,
     make_session,
     make_trial,
-    min_distance,
     write_session,
 )
 from .writers import write_c3d, write_qtm_tsv
@@ -31,5 +30,5 @@ __all__ = [
     "ArmGeometry", "arm_points", "CaptureSpec", "StrikeSequence", "SyntheticCapture",
     "make_capture", "make_captures", "LabFrame", "SessionSpec", "SyntheticTrial", "TrialSpec",
     "default_session_spec", "generate_sample_session", "link_marker_names", "make_session",
-    "make_trial", "min_distance", "write_session", "write_c3d", "write_qtm_tsv",
+    "make_trial", "write_session", "write_c3d", "write_qtm_tsv",
 ]

@@ -28,6 +28,7 @@ position (``LabFrame.origin_m`` in the lab). All lengths are m, times s, overlap
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -39,15 +40,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._io import write_json
 from ..minjerk import MinJerkPath, PathDerivatives, path_from_params
+from ..criteria import closest_approach
 from ..whip.params import WhipParams
-from ..whip.simulate import simulate as whip_simulate
+from ..whip.simulate import simulate
 from .arm import ArmGeometry, arm_points
 from .writers import write_c3d, write_qtm_tsv
 
 __all__ = [
     "LabFrame", "TrialSpec", "SessionSpec", "SyntheticTrial", "default_session_spec",
     "make_trial", "make_session", "write_session", "generate_sample_session",
-    "link_marker_names", "min_distance", "CaptureSpec", "StrikeSequence", "SyntheticCapture",
+    "link_marker_names", "CaptureSpec", "StrikeSequence", "SyntheticCapture",
     "make_capture", "make_captures",
 ]
 
@@ -240,7 +242,8 @@ class SyntheticTrial:
     target_xz
         (2,) target in plane coordinates, m.
     min_distance_m, t_min_s
-        Closest approach of the simulated tip to the target (on the 1 kHz path) and when (s).
+        Closest approach of the simulated tip to the target (on the continuous path,
+        :func:`mocapwhip.criteria.closest_approach`) and when (s).
     tip_speed_max_m_s
         Peak tip speed (m/s).
     """
@@ -319,26 +322,10 @@ def link_marker_names(n_links: int, prefix: str = "W") -> list[str]:
     return [f"{prefix}{j:02d}" for j in range(1, n_links + 1)]
 
 
-def min_distance(t: ArrayLike, tip_xz: ArrayLike, target_xz: ArrayLike) -> tuple[float, float]:
-    """Minimum distance (m) of a sampled tip path ``(n, 2)`` to a target ``(2,)``, and its time.
-
-    The path is taken as straight between samples, so the minimum is exact for a piecewise
-    linear path and accurate to ``O(v dt^2 a)`` for a dense (1 kHz) simulated one.
-    """
-    t = np.asarray(t, dtype=float)
-    p = np.asarray(tip_xz, dtype=float)
-    c = np.asarray(target_xz, dtype=float)
-    a, b = p[:-1], p[1:]
-    ab = b - a
-    denom = np.einsum("ij,ij->i", ab, ab)
-    s = np.clip(np.einsum("ij,ij->i", c - a, ab) / np.where(denom > 0, denom, 1.0), 0.0, 1.0)
-    closest = a + s[:, None] * ab
-    d = np.linalg.norm(closest - c, axis=1)
-    i = int(np.argmin(d))
-    return float(d[i]), float(t[i] + s[i] * (t[i + 1] - t[i]))
-
-
 SimulateFn = Callable[..., Any]
+#: The engine the bundled sample was made with: 1 ms steps without error control (the steps the
+#: engine took before they were chosen by accuracy), so the files regenerate exactly.
+_SAMPLE_ENGINE: SimulateFn = functools.partial(simulate, max_step=1e-3, tolerance_m=None)
 
 
 def _simulate(spec: TrialSpec, whip: Any, simulate: SimulateFn, dense_hz: float = 1000.0
@@ -377,7 +364,7 @@ def _tune(spec: TrialSpec, whip: Any, target: NDArray[np.float64], simulate: Sim
     def cost(v: NDArray[np.float64]) -> float:
         s = with_end(v)
         sim = _simulate(s, whip, simulate, dense_hz=500.0)
-        return min_distance(sim.t, sim.tip, target)[0]
+        return closest_approach(sim.t, sim.tip, target).distance_m
 
     res = minimize(cost, x0, method="Nelder-Mead",
                    options={"maxfev": max_evaluations, "xatol": 1e-3, "fatol": 1e-4,
@@ -462,7 +449,7 @@ def make_trial(spec: TrialSpec, session: SessionSpec, *, target_xz: ArrayLike | 
         The whip given to ``simulate`` (``session.whip_params()`` by default).
     """
     if simulate is None:
-        simulate = whip_simulate
+        simulate = _SAMPLE_ENGINE
     if whip is None:
         whip = session.whip_params()
     if target_xz is not None and session.tune_targets:
@@ -471,7 +458,8 @@ def make_trial(spec: TrialSpec, session: SessionSpec, *, target_xz: ArrayLike | 
     sim = _simulate(spec, whip, simulate)
     target = (_target_of_anchor(sim, spec, rng) if target_xz is None
               else np.asarray(target_xz, dtype=float))
-    d_min, t_min = min_distance(sim.t, sim.tip, target)
+    ca = closest_approach(sim.t, sim.tip, target)
+    d_min, t_min = ca.distance_m, ca.t_s
     tip_speed = np.linalg.norm(np.gradient(np.asarray(sim.tip), sim.t, axis=0), axis=1)
 
     t, names, noisy, lab = _record(sim, target, session, rng)
@@ -516,7 +504,7 @@ def make_capture(spec: CaptureSpec, session: SessionSpec, *, rng: np.random.Gene
     occlusions as in :func:`make_trial`.
     """
     if simulate is None:
-        simulate = whip_simulate
+        simulate = _SAMPLE_ENGINE
     if whip is None:
         whip = session.whip_params()
     paths = spec.paths()
@@ -531,7 +519,8 @@ def make_capture(spec: CaptureSpec, session: SessionSpec, *, rng: np.random.Gene
     d_min, t_min = [], []
     for k in range(len(paths)):
         span = (sim.t >= starts[k]) & (sim.t < starts[k + 1])
-        d, tm = min_distance(sim.t[span], tip[span], target)
+        ca = closest_approach(sim.t[span], tip[span], target)
+        d, tm = ca.distance_m, ca.t_s
         d_min.append(d)
         t_min.append(tm)
     t, names, noisy, lab = _record(sim, target, session, rng)
