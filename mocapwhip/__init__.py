@@ -49,7 +49,7 @@ _LAZY = {
     "analyze": "mocapwhip.pipeline",
 }
 #: Public names bound to a differently named function.
-_RENAMED = {"retarget": ("mocapwhip.robot.retarget", "retarget_within_limits")}
+_RENAMED = {"retarget": ("mocapwhip.robot.export", "retarget_strategy")}
 
 __all__ = ["__version__", *_LAZY, *_RENAMED]
 

@@ -31,7 +31,7 @@ def test_import_is_cheap():
     ("simulate", "mocapwhip.whip", "simulate"),
     ("optimize_target", "mocapwhip.planning", "optimize_target"),
     ("run_hitmap", "mocapwhip.planning", "run_hitmap"),
-    ("retarget", "mocapwhip.robot", "retarget_within_limits"),
+    ("retarget", "mocapwhip.robot", "retarget_strategy"),
     ("build_report", "mocapwhip.reports", "build_report"),
     ("analyze", "mocapwhip.pipeline", "analyze"),
 ])

@@ -19,6 +19,9 @@ Public names
     Handle path -> joint trajectory: mapping, lead-in, rest, strategy, stop (:mod:`.retarget`).
     The single-time-scale builder is ``mocapwhip.robot.retarget.retarget`` (not re-exported
     here: its name is the module's).
+:func:`retarget_strategy` -> :class:`RobotTrajectory`
+    A handle strategy as a checked joint trajectory in memory, with its torques and the
+    predicted tip distance (what ``retarget_file`` exports; ``mw.retarget``).
 :func:`export_trajectory`, :func:`retarget_file`, :func:`read_robot_csv` -> :class:`RobotSamples`,
 :func:`load_handle`, :func:`check_robot_csv`
     ROBOT.csv / ROBOT.json (:mod:`.export`); ``check_robot_csv`` checks a file as written, e.g.
@@ -43,6 +46,7 @@ from .export import (
     load_handle,
     read_robot_csv,
     retarget_file,
+    retarget_strategy,
     write_robot_csv,
 )
 from .fr3 import client_velocity_limits
@@ -68,7 +72,8 @@ __all__ = [
     "retarget_within_limits", "predict_tip_distance", "executed_handle_path",
     "RobotTrajectory", "SampledHandlePath",
     "DEFAULT_ANCHOR", "DEFAULT_TOOL_OFFSET_M", "DEFAULT_TOOL_PITCH_RAD",
-    "export_trajectory", "retarget_file", "read_robot_csv", "write_robot_csv", "load_handle",
+    "export_trajectory", "retarget_file", "retarget_strategy", "read_robot_csv",
+    "write_robot_csv", "load_handle",
     "check_robot_csv",
     "ExportResult", "LoadedHandle", "RobotSamples",
     "play_file", "check_file", "PlayResult",

@@ -58,7 +58,8 @@ from .retarget import (
 )
 
 __all__ = ["CSV_COLUMNS", "CSV_COLUMNS_WITHOUT_TORQUES", "RobotSamples", "LoadedHandle",
-           "ExportResult", "write_robot_csv", "read_robot_csv", "robot_json", "export_trajectory", "load_handle", "retarget_file", "json_path_for",
+           "ExportResult", "write_robot_csv", "read_robot_csv", "robot_json", "export_trajectory",
+           "load_handle", "retarget_file", "retarget_strategy", "json_path_for",
            "check_robot_outputs", "check_robot_csv"]
 
 #: ROBOT.csv's columns before the joint torques were added; :func:`read_robot_csv` still reads
@@ -452,6 +453,70 @@ def load_handle(path: str | Path, *, marker: str = "handle", taper_s: float = 0.
                      "('strategy', 'params')", path=path)
 
 
+def retarget_strategy(handle: HandlePath, /, *, rest_point: ArrayLike = (0.0, 0.0),
+                      target: ArrayLike | None = None, slow_down_to_limits: bool = False,
+                      allow_limit_violations: bool = False, whip: Any = None,
+                      anchor: ArrayLike = DEFAULT_ANCHOR,
+                      tool_offset: float = DEFAULT_TOOL_OFFSET_M,
+                      tool_pitch: float = DEFAULT_TOOL_PITCH_RAD, scale: float = 1.0,
+                      tool_mass: float = inertia.DEFAULT_TOOL_MASS_KG,
+                      client: str = fr3.DEFAULT_CLIENT) -> RobotTrajectory:
+    """A handle strategy as a checked FR3 joint trajectory, in memory (what ``retarget`` exports).
+
+    The handle path is retargeted (:func:`~mocapwhip.robot.retarget.retarget_within_limits`),
+    its joint torques computed under the tool mass and the whip, every limit checked; with a
+    ``target`` the whip is re-simulated under the executed path and the tip's closest approach
+    recorded (also at human timing when the strategy was slowed down).
+
+    Parameters
+    ----------
+    handle
+        The handle path in the whip plane (m, s): e.g. ``HandleFit.path`` of
+        :func:`mocapwhip.fitting.fit_handle`, a :class:`~mocapwhip.minjerk.MinJerkPath`, or a
+        :class:`~mocapwhip.robot.retarget.SampledHandlePath` of a recorded handle.
+    rest_point
+        (2,) the handle's rest position in the same coordinates (m); for a fit, its
+        ``path.start_point``.
+    target
+        (2,) target (x, z) relative to the rest position (m), or ``None`` for no prediction.
+    slow_down_to_limits
+        Slow the strategy down uniformly (smallest time scale >= 1) until every limit holds.
+    allow_limit_violations
+        Keep a trajectory beyond a limit (its ``limits`` say which) instead of raising.
+    whip
+        The whip hanging from the tool point (``None``: the seed's whip, a ``WhipParams`` or a
+        WHIP.json path).
+    anchor, tool_offset, tool_pitch, scale, tool_mass, client
+        As for :func:`retarget_file`.
+
+    Returns
+    -------
+    RobotTrajectory
+        Its ``limits`` report (passed unless ``allow_limit_violations``).
+
+    Raises
+    ------
+    InputError
+        A path the arm cannot follow, bad options.
+    RobotLimitError
+        The slowed-down strategy still breaks a limit (and it is not allowed).
+    """
+    whip = resolve_whip(whip)
+    opts = dict(anchor=anchor, tool_offset=tool_offset, tool_pitch=tool_pitch, scale=scale,
+                rest_point=rest_point, tool_mass=tool_mass, whip=whip, client=client)
+    traj = retarget_within_limits(handle, slow_down=slow_down_to_limits, **opts)
+    v = traj.limits.violation
+    if (slow_down_to_limits and v is not None and not allow_limit_violations
+            and traj.time_scale > 1.0 and v.limit not in UNFIXABLE_LIMITS):
+        raise v.error(slowed_down=traj.time_scale)  # the slow-down reached its largest scale
+    if target is not None and (traj.limits.passed or allow_limit_violations):
+        human = None
+        if traj.time_scale != 1.0:
+            human = retarget_within_limits(handle, **opts)
+        traj = predict_tip_distance(traj, target, whip=whip, human_timing=human)
+    return traj
+
+
 def retarget_file(input_path: str | Path, out_csv: str | Path, *,
                   anchor: ArrayLike = DEFAULT_ANCHOR, tool_offset: float = DEFAULT_TOOL_OFFSET_M,
                   tool_pitch: float = DEFAULT_TOOL_PITCH_RAD, scale: float = 1.0,
@@ -506,26 +571,18 @@ def retarget_file(input_path: str | Path, out_csv: str | Path, *,
     loaded = load_handle(input_path, marker=marker)
     whip_label = (str(whip_source) if whip_source is not None
                   else "default: the seed's whip" if whip is None else "given by the caller")
-    whip = resolve_whip(whip)
-    opts = dict(anchor=anchor, tool_offset=tool_offset, tool_pitch=tool_pitch, scale=scale,
-                rest_point=loaded.rest_point, tool_mass=tool_mass, whip=whip, client=client)
     try:
-        traj = retarget_within_limits(loaded.path, slow_down=slow_down_to_limits, **opts)
+        traj = retarget_strategy(
+            loaded.path, rest_point=loaded.rest_point,
+            target=loaded.target if target is None else target,
+            slow_down_to_limits=slow_down_to_limits,
+            allow_limit_violations=allow_limit_violations, whip=whip, anchor=anchor,
+            tool_offset=tool_offset, tool_pitch=tool_pitch, scale=scale, tool_mass=tool_mass,
+            client=client)
     except InputError as exc:
         if exc.path is not None:
             raise
         raise InputError(exc.problem, path=input_path) from None
-    v = traj.limits.violation
-    if (slow_down_to_limits and v is not None and not allow_limit_violations
-            and traj.time_scale > 1.0 and v.limit not in UNFIXABLE_LIMITS):
-        raise v.error(slowed_down=traj.time_scale)  # the slow-down reached its largest scale
-    if target is None:
-        target = loaded.target
-    if target is not None and (traj.limits.passed or allow_limit_violations):
-        human = None
-        if traj.time_scale != 1.0:
-            human = retarget_within_limits(loaded.path, **opts)
-        traj = predict_tip_distance(traj, target, whip=whip, human_timing=human)
     source = dict(loaded.source)
     source["input"] = str(input_path)
     source["whip"] = whip_label

@@ -400,3 +400,24 @@ def test_robot_json_names_the_whip_behind_the_torques(tmp_path, capsys):
     J = fr3.jacobian(fr3.HOME_Q, tool_offset=res.trajectory.tool_offset_m)
     np.testing.assert_allclose(res.trajectory.torques.tau[0] - light,
                                -J[:3].T @ np.array([0.0, 0.0, -0.2 * 9.81]), atol=1e-9)
+
+
+def test_the_in_memory_retarget_is_what_the_command_exports(tmp_path) -> None:
+    # retarget_strategy gives the trajectory retarget_file writes, sample for sample
+    from mocapwhip.fitting import read_fit
+    from mocapwhip.robot import read_robot_csv, retarget_file, retarget_strategy
+
+    fit_json = tmp_path / "fit.json"
+    fit_json.write_text(json.dumps({
+        "model": "strike", "t0": 0.5,
+        "strike": {"params": {"x_i": 0.0, "z_i": 0.0, "x_f": 0.05, "z_f": 0.02, "t_f": 1.5}}}))
+    fit = read_fit(fit_json)
+    traj = retarget_strategy(fit.path, rest_point=fit.path.start_point, target=(0.3, -0.8))
+    res = retarget_file(fit_json, tmp_path / "robot.csv", target=(0.3, -0.8))
+    back = read_robot_csv(res.csv_path)
+    assert traj.limits.passed
+    np.testing.assert_allclose(back.q, traj.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(back.tau, traj.torques.tau, rtol=0, atol=1e-9)
+    meta = json.loads(res.json_path.read_text())
+    assert meta["predicted_min_tip_distance_m"] == pytest.approx(
+        traj.predicted_min_tip_distance_m, abs=1e-12)
