@@ -53,6 +53,7 @@ from ..errors import InputError
 from ..paths import check_input_file, output_errors, read_json_input
 from . import fr3
 from .limits import LimitReport
+from .export import json_path_for, read_robot_json
 from .retarget import RobotTrajectory, predict_tip_distance
 
 __all__ = ["EXECUTED_COLUMNS", "ExecutedRecord", "TrackingError", "WhipOutcome",
@@ -284,12 +285,10 @@ def robot_json_meta(csv_path: str | Path) -> dict[str, Any] | None:
     ``None`` when there is no ROBOT.json (a ROBOT.csv written without one); a ROBOT.json that
     lacks a field or is not JSON is an :class:`~mocapwhip.errors.InputError`.
     """
-    json_path = Path(csv_path).with_suffix(".json")
+    json_path = json_path_for(csv_path)
     if not json_path.exists():
         return None
-    doc = read_json_input(json_path, what="ROBOT.json")
-    if not isinstance(doc, dict):
-        raise InputError("expected a JSON object", path=json_path)
+    doc = read_robot_json(json_path)
     missing = [k for k in _META_KEYS if k not in doc]
     if missing:
         raise InputError(f"not a ROBOT.json: no {', '.join(missing)}", path=json_path)

@@ -59,7 +59,7 @@ from .retarget import (
 
 __all__ = ["CSV_COLUMNS", "CSV_COLUMNS_WITHOUT_TORQUES", "RobotSamples", "LoadedHandle",
            "ExportResult", "write_robot_csv", "read_robot_csv", "robot_json", "export_trajectory",
-           "load_handle", "retarget_file", "retarget_strategy", "json_path_for",
+           "load_handle", "retarget_file", "retarget_strategy", "json_path_for", "read_robot_json",
            "check_robot_outputs", "check_robot_csv"]
 
 #: ROBOT.csv's columns before the joint torques were added; :func:`read_robot_csv` still reads
@@ -160,6 +160,20 @@ def read_robot_csv(path: str | Path) -> RobotSamples:
                         data[:, 15:22] if len(header) == len(CSV_COLUMNS) else None)
 
 
+def read_robot_json(path: str | Path) -> dict[str, Any]:
+    """Read ROBOT.json (as :func:`robot_json` writes it; the one reader of the format).
+
+    Raises
+    ------
+    InputError
+        An unreadable file, not JSON, or not a JSON object.
+    """
+    doc = read_json_input(path, what="ROBOT.json")
+    if not isinstance(doc, dict):
+        raise InputError("ROBOT.json must hold a JSON object", path=path)
+    return doc
+
+
 def check_robot_csv(path: str | Path, *, client: str | None = None) -> LimitReport:
     """Check a ROBOT.csv as written (every sample, every limit), e.g. before playing it.
 
@@ -188,8 +202,7 @@ def check_robot_csv(path: str | Path, *, client: str | None = None) -> LimitRepo
     meta: dict[str, Any] = {}
     jpath = json_path_for(path)
     if jpath.is_file():
-        doc = read_json_input(jpath, what="ROBOT.json")
-        meta = doc if isinstance(doc, dict) else {}
+        meta = read_robot_json(jpath)
     torque = meta.get("torque") if isinstance(meta.get("torque"), dict) else {}
     load = torque.get("load") if isinstance(torque.get("load"), dict) else {}
     payload = load.get("payload_kg")
