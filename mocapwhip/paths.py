@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
+import tomllib
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -18,7 +20,7 @@ from typing import Any
 from ._io import read_json
 from .errors import InputError
 
-__all__ = ["check_input_file", "check_not_qtm_export", "read_json_input", "check_output_path",
+__all__ = ["check_input_file", "check_not_qtm_export", "read_json_input", "read_toml_input", "check_output_path",
            "same_file", "output_errors"]
 
 _PathLike = str | os.PathLike[str]
@@ -66,6 +68,28 @@ def read_json_input(path: _PathLike, *, what: str = "JSON file") -> Any:
         raise InputError(f"not a {what}: binary or non-UTF-8 content", path=path) from None
     except OSError as exc:
         raise InputError(f"cannot read ({exc.strerror or exc})", path=path) from None
+
+
+def read_toml_input(path: _PathLike, *, what: str = "TOML file") -> dict[str, Any]:
+    """Read a TOML input file; every way it can fail is an :class:`InputError` with the path
+    (and the line of a syntax error). ``what`` names the expected file (``"session.toml"``)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"{what} not found", path=path) from None
+    except IsADirectoryError:
+        raise InputError(f"is a folder, not a file (a {what} is expected)", path=path) from None
+    except UnicodeDecodeError:
+        raise InputError(f"not a {what}: binary or non-UTF-8 content", path=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read ({exc.strerror or type(exc).__name__})",
+                         path=path) from None
+    except tomllib.TOMLDecodeError as exc:
+        m = re.search(r"line (\d+)", str(exc))
+        raise InputError(f"not valid TOML ({str(exc).split(' (at')[0]})", path=path,
+                         line=int(m.group(1)) if m else None) from None
 
 
 def same_file(a: Path, b: Path) -> bool:

@@ -23,14 +23,13 @@ Unknown keys are an error naming the file and the key.
 from __future__ import annotations
 
 import math
-import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..paths import read_toml_input
 from ..ingest.roles import RoleSpec, load_roles
 from ..whip.params import WhipParams, load_whip
 
@@ -104,26 +103,6 @@ def _numbers(value: Any, n: int, key: str, path: Path, unit: str) -> tuple[float
     return tuple(float(v) for v in value)
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError("session description not found", path=path) from None
-    except IsADirectoryError:
-        raise InputError("is a folder, not a file (a session.toml is expected)",
-                         path=path) from None
-    except UnicodeDecodeError:
-        raise InputError("not a TOML file: binary or non-UTF-8 content", path=path) from None
-    except OSError as exc:
-        raise InputError(f"cannot read ({exc.strerror or type(exc).__name__})",
-                         path=path) from None
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"line (\d+)", str(exc))
-        raise InputError(f"not valid TOML ({str(exc).split(' (at')[0]})", path=path,
-                         line=int(m.group(1)) if m else None) from None
-
-
 def _whip_of(value: Any, path: Path) -> tuple[WhipParams, str]:
     if isinstance(value, str):
         whip_path = path.parent / value
@@ -151,7 +130,7 @@ def load_session_description(path: str | Path) -> SessionDescription:
         An unreadable file, invalid TOML, an unknown key or a bad value (naming the file).
     """
     path = Path(path)
-    data = _read_toml(path)
+    data = read_toml_input(path, what="session.toml")
     unknown = [k for k in data if k not in _TOP_KEYS]
     if unknown:
         raise InputError(f"unknown key {unknown[0]!r} (known: {', '.join(_TOP_KEYS)})",

@@ -33,7 +33,6 @@ Individual ``link_3 = "..."`` keys are accepted too.
 from __future__ import annotations
 
 import re
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
@@ -42,6 +41,7 @@ from types import MappingProxyType
 from typing import Any
 
 from ..errors import InputError
+from ..paths import read_toml_input
 
 __all__ = ["RoleSpec", "BODY_ROLES", "OPTIONAL_ROLES", "default_roles", "load_roles",
            "assign_roles", "optional_role_candidates", "resolve_roles"]
@@ -95,22 +95,7 @@ class RoleSpec:
 def load_roles(path: str | PathLike[str]) -> RoleSpec:
     """Read a roles TOML file (see module docstring)."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError("roles file not found", path=path) from None
-    except IsADirectoryError:
-        raise InputError("is a folder, not a file (a roles TOML file is expected)",
-                         path=path) from None
-    except UnicodeDecodeError:
-        raise InputError("not a TOML roles file: binary or non-UTF-8 content", path=path) from None
-    except OSError as exc:
-        raise InputError(f"cannot read ({exc.strerror or type(exc).__name__})", path=path) from None
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"line (\d+)", str(exc))
-        raise InputError(f"not valid TOML ({str(exc).split(' (at')[0]})", path=path,
-                         line=int(m.group(1)) if m else None) from None
+    data = read_toml_input(path, what="roles TOML file")
     table: Any = data.get("roles", data)
     if not isinstance(table, Mapping):
         raise InputError("[roles] must be a table of role = \"marker\"", path=path)

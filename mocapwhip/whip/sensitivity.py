@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from ..minjerk import PARAM_NAMES, MinJerkPath, shape
+from ..minjerk import PARAM_NAMES, MinJerkPath, PathDerivatives, shape
 from . import model
 from .cache import DENSE_BATCH, SENS_CHUNK_STEPS, get_sensitivity
 from .params import WhipParams
@@ -69,7 +69,7 @@ class TipSensitivities:
 
 
 @dataclass(frozen=True)
-class MinJerkDerivative:
+class MinJerkDerivative(PathDerivatives):
     """Closed-form derivatives of a :class:`~mocapwhip.minjerk.MinJerkPath` with respect to its
     parameters (in :data:`~mocapwhip.minjerk.PARAM_NAMES` order; m, s, %).
 
@@ -137,14 +137,6 @@ class MinJerkDerivative:
                                            + df_dbig[:, None] * dbig_t[None, :])[:, None, :]
         return out
 
-    def position(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.derivative(t, 0)
-
-    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.derivative(t, 1)
-
-    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.derivative(t, 2)
 
 
 def minjerk_derivative(path: MinJerkPath) -> MinJerkDerivative:

@@ -152,7 +152,7 @@ def test_a_missing_roles_file_is_one_line_exit_2(tmp_path: Path, capsys) -> None
     assert main(["analyze", str(src), "--out", str(tmp_path / "o"), "--roles",
                  str(missing)]) == 2
     assert capsys.readouterr().err.strip().splitlines() == \
-        [f"error: {missing}: roles file not found"]
+        [f"error: {missing}: roles TOML file not found"]
 
 
 def test_a_capture_is_split_into_strikes_unless_split_none(tmp_path: Path, quick,

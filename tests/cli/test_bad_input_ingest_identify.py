@@ -112,7 +112,7 @@ def test_ingest_bad_out_folder(case: str, files: dict[str, Path], tmp_path: Path
     assert _snapshot(tmp_path) == before
 
 
-@pytest.mark.parametrize("which, problem", [("png", "not a TOML roles file: binary"),
+@pytest.mark.parametrize("which, problem", [("png", "not a roles TOML file: binary"),
                                             ("adir", "is a folder, not a file")])
 def test_ingest_unreadable_roles_file(which: str, problem: str, files: dict[str, Path],
                                       tmp_path: Path, capsys) -> None:

@@ -72,6 +72,6 @@ def test_bad_roles_files(tmp_path: Path) -> None:
         load_roles(tmp_path)
     assert ei.value.path == str(tmp_path)
     p.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(16))
-    with pytest.raises(InputError, match="not a TOML roles file: binary") as ei:
+    with pytest.raises(InputError, match="not a roles TOML file: binary") as ei:
         load_roles(p)
     assert ei.value.path == str(p)
