@@ -25,6 +25,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._arrays import sealed
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, MinJerkPath, PathDerivatives, shape
 from . import model
@@ -44,12 +45,6 @@ class HandlePathDerivative(Protocol):
     def position(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2, P) m/[p]
     def velocity(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2, P)
     def acceleration(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2, P)
-
-
-def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -201,7 +196,7 @@ def simulate_tip_sensitivities(params: WhipParams, handle: Any, t_out: ArrayLike
     dpos = _eval(handle_derivative.position, t, n_p, "position")
     dlam, dtip_rel = _sample(sens, params, steps.t, states, dstates, lams, dlams, tips, dtips,
                              motion, handle_derivative, t, n_p)
-    return TipSensitivities(sim=sim, dtip=_readonly(dpos + dtip_rel), dlam=_readonly(dlam))
+    return TipSensitivities(sim=sim, dtip=sealed(dpos + dtip_rel), dlam=sealed(dlam))
 
 
 def _replay(sens, params: WhipParams, motion, hd, steps: Steps, n_p: int):

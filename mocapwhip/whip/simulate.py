@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import make_interp_spline
 
+from .._arrays import sealed
 from ..errors import InputError, SimulationError
 from . import model
 from .cache import DENSE_BATCH, SHORT_CHUNK_STEPS, get_integrator
@@ -50,12 +51,6 @@ class HandlePath(Protocol):
     def position(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2) m
     def velocity(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2) m/s
     def acceleration(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2) m/s^2
-
-
-def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -308,7 +303,7 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
               + mtot * params.gravity * pos[:, 1])
     common = {f.name: getattr(core, f.name) for f in fields(TipSimulation)}
-    return WhipSimulation(**common, points=_readonly(points), energy=_readonly(energy))
+    return WhipSimulation(**common, points=sealed(points), energy=sealed(energy))
 
 
 def simulate_tip(params: WhipParams, handle: Any, t_out: ArrayLike, *,
@@ -374,8 +369,8 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
     q, dq, lam, aux = _sample(integ, run, params, t_out, acc_out, geometry)
     rel_tip = aux[:, 2 * n - 2:2 * n] if geometry else aux
     core = TipSimulation(
-        t=_readonly(t_out), handle=_readonly(pos), handle_velocity=_readonly(vel),
-        tip=_readonly(pos + rel_tip), q=_readonly(q), dq=_readonly(dq), lam=_readonly(lam),
+        t=sealed(t_out), handle=sealed(pos), handle_velocity=sealed(vel),
+        tip=sealed(pos + rel_tip), q=sealed(q), dq=sealed(dq), lam=sealed(lam),
         params=params, step_s=h, n_steps=run.t.size - 1,
         max_defect=float(np.max(run.defect)) if run.defect.size else 0.0,
         max_error_estimate_m=float(np.max(run.error)) if run.error.size else 0.0,
