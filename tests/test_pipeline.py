@@ -168,7 +168,7 @@ def test_a_failing_stage_is_recorded_and_the_later_stages_run(tmp_path: Path, qu
     assert s.stage("identify").message == "the identification broke (test)"
     assert s.stage("identify").wall_s >= 0.0
     assert s.whip["source"] == "defaults" and s.passes_5cm is None
-    assert s.whip["stiffness"] == 0.0 and s.whip["damping"] == 0.0
+    assert s.whip["stiffness"] == 0.05 and s.whip["damping"] == 0.005  # the seed's whip
     assert not (tmp_path / "out" / "whip.json").exists()
     assert {st.name: st.status for st in s.stages if st.name != "identify"} == {
         "ingest": "done", "fit": "done", "simulate": "done", "retarget": "done",
@@ -191,7 +191,7 @@ def test_an_identification_error_falls_back_to_the_default_whip(tmp_path: Path) 
     s = P.analyze(_copy(tmp_path, ["trial01"]), tmp_path / "out", log=None, stages=table)
     assert s.stage("identify").status == "failed"
     assert s.stage("identify").message == ("trial 'trial01' has no whip link markers (test); "
-                                           "the whip model's defaults are used")
+                                           "the seed's whip is used")
     assert s.stage("simulate").status == "done"
 
 
@@ -523,5 +523,5 @@ def test_without_identifiable_trials_the_identification_fails_and_says_why(tmp_p
     assert s.stage("identify").message == (
         "no trial has the markers the identification needs (trial 'trial02' has no whip link "
         "markers (roles link_1..link_N), so there is no tip marker to compare the model with); "
-        "the whip model's defaults are used")
+        "the seed's whip is used")
     assert s.trials[0].strategy == TRUE["trial02"]["strategy"]      # fitted all the same

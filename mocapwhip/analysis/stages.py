@@ -297,7 +297,7 @@ def run_identify(ctx: SessionContext, *,
         save_whip(wj, ident.params, identification=ident.to_dict())
         return [wj], {"left_out": left_out}
 
-    fallback = "the whip model's defaults are used" if desc.whip is None else \
+    fallback = "the seed's whip is used" if desc.whip is None else \
         f"the whip of {desc.whip_source} is used"
     try:
         info, computed = ctx.unit("identify",
