@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib
-import importlib.util
 import os
 import sys
 import traceback
@@ -26,6 +24,8 @@ from typing import NoReturn
 
 from .. import __version__
 from ..errors import InputError, RobotCommunicationError, RobotLimitError
+from . import (analyze, fit, hitmap, identify, ingest, inspect, optimize, play, report, retarget,
+               simulate, view)
 
 __all__ = ["main", "build_parser", "SUBCOMMANDS"]
 
@@ -34,6 +34,11 @@ SUBCOMMANDS = (
     "analyze", "ingest", "inspect", "fit", "simulate", "identify", "optimize", "hitmap",
     "retarget", "play", "report", "view",
 )
+
+#: The module of each subcommand (each exposes ``register``).
+_MODULES = {"analyze": analyze, "ingest": ingest, "inspect": inspect, "fit": fit,
+            "simulate": simulate, "identify": identify, "optimize": optimize, "hitmap": hitmap,
+            "retarget": retarget, "play": play, "report": report, "view": view}
 
 EXIT_OK = 0
 EXIT_INPUT = 2
@@ -60,11 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="show full tracebacks instead of one-line errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in SUBCOMMANDS:
-        modname = f"{__name__}.{name}"
-        if importlib.util.find_spec(modname) is None:
-            continue
-        module = importlib.import_module(modname)
-        module.register(sub)
+        _MODULES[name].register(sub)
     return parser
 
 
