@@ -77,3 +77,21 @@ def test_page_plan_paginates_long_tables(built_report):
     assert all(any(op.text == "strategy" for op in p.ops) for p in pages)
     placed = sum(op.text == "prepare_strike" for p in pages for op in p.ops)
     assert placed == 40
+
+
+def test_pdf_and_html_show_the_sections_in_the_same_order(built_report):
+    import re as _re
+
+    root, _, out = built_report
+    html = out.html.read_text(encoding="utf-8")
+    titles = _re.findall(r"<h2>([^<]+)</h2>", html)
+    assert titles[0] == "Session summary" and titles[-2:] == ["Trial prep01", "Trial strike01"]
+    assert "Segmentation into strikes" in titles
+    pages = pdf_pages_text(out.pdf)
+
+    def first_page(title: str) -> int:
+        return min(i for i, texts in enumerate(pages)
+                   if any(t == title or t.startswith(title + ": ") for t in texts))
+
+    where = [first_page(t) for t in titles]
+    assert where == sorted(where), dict(zip(titles, where, strict=True))
