@@ -43,6 +43,27 @@ def test_odd_parts_are_reported(tmp_path, rng):
         assert "has no recorded tip sample in its span" in notes
         keys = [f.key for f in content.figures]
         assert keys == ["overview", "prep01-strike", "strike01-strike"]
+        for f in content.figures:  # drawn when rendered: draw them now
+            assert f.figure.axes
+            f.release()
         assert not any("could not be drawn" in m for m in all_missing(content))
     finally:
         content.close()
+
+
+def test_a_figure_that_cannot_be_drawn_is_a_page_saying_so(tmp_path, rng, monkeypatch):
+    from mocapwhip.reports import panels
+    from mocapwhip.reports.report import build_report
+
+    root = tmp_path / "r"
+    build_results(root, rng, parts=("ingest", "fits"))
+
+    def broken(tr):
+        raise ValueError("no room for panels")
+
+    monkeypatch.setattr(panels, "strike_figure", broken)
+    out = build_report(root)
+    notes = [m for m in out.missing if "could not be drawn" in m]
+    assert notes == [f"Trial {n}: Strike at a glance: could not be drawn (ValueError: no room "
+                     "for panels)" for n in ("prep01", "strike01")]
+    assert out.pdf_pages >= 4 and "no room for panels" in out.html.read_text(encoding="utf-8")
