@@ -17,7 +17,9 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     parser = subparsers.add_parser(
         "report", help="HTML and PDF report of a results folder",
         description="Write the session report of a results folder (mocapwhip analyze --out DIR): "
-                    "summary per trial, identified whip, hit map, per-trial figures. Parts "
+                    "the strikes compared and the summary table, identified whip, hit and effort "
+                    "maps, the captures' segmentation, then one page per strike (with "
+                    "robot/<trial>.executed.parquet when recorded by `mocapwhip play`). Parts "
                     "missing from the folder are listed in the report instead of failing. "
                     "The outputs may not be inside the folder's ingest/, fits/, sims/, robot/ "
                     "or hitmap/, nor be any file the report reads.")
