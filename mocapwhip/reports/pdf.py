@@ -243,6 +243,14 @@ def page_plan(content: ReportContent) -> list[_Page]:
             continue
         figure_pages = [_Page(figure=f, header=f"{s.title}: {f.title}") for f in s.figures]
         if s.figures_first and figure_pages:
+            if not pages and flow is not None and len(flow.pages) == 1 and flow.y < 3.0:
+                # a short front page: its lines go above the first figure, on one page
+                first = figure_pages[0]
+                first.ops = list(flow.pages[0].ops)
+                first.ops.append(_Op("text", _MARGIN, flow.y + 0.1, first.header, 11.0, "bold"))
+                first.band = flow.y + 0.1 - _TOP
+                first.header = ""
+                flow = None
             close_flow()
             pages.extend(figure_pages)
             figure_pages = []
