@@ -53,13 +53,13 @@ def run(args: argparse.Namespace) -> int:
 
     from ..ingest.trial import read_trial
     from ..reports.rerun_log import write_recording
-    from ..reports.results import load_robot
+    from ..robot.export import read_robot_export
     from ..whip.files import read_sim_csv
     from ..whip.params import load_whip
 
     trial = read_trial(args.trial)
     sim = read_sim_csv(args.sim) if args.sim is not None else None
-    robot = load_robot(args.robot, robot_json) if args.robot is not None else None
+    robot = read_robot_export(args.robot, robot_json) if args.robot is not None else None
     lengths = load_whip(args.whip).lengths if args.whip is not None else None
     info = write_recording(trial, out=args.rrd, sim=sim, robot=robot, link_lengths=lengths,
                            sim_offset_m=args.sim_offset, spawn=args.spawn)

@@ -22,7 +22,8 @@ from ..minjerk import path_from_params
 from ..criteria import HIT_RADIUS_M, TIP_ERROR_LIMIT_M
 from ..fitting.minjerk_fit import HandleFit
 from ..robot import fr3
-from .results import RobotRecord, TrialResults
+from ..robot.export import RobotExport
+from .results import TrialResults
 from .summary import tip_error_series
 
 __all__ = ["coverage_figure", "handle_figure", "tip_figure", "robot_figure", "hitmap_figure",
@@ -220,7 +221,7 @@ def draw_tip(ax0, ax1, tr: TrialResults, *, small: bool = False) -> None:
     ax1.legend(fontsize=fs, loc="best")
 
 
-def robot_figure(robot: RobotRecord) -> Figure:
+def robot_figure(robot: RobotExport) -> Figure:
     """FR3 joint positions (left column) and velocities (right column) against their limits:
     datasheet limits dashed, libfranka's position-dependent velocity limits dotted (the limits
     of :mod:`mocapwhip.robot.fr3`)."""

@@ -25,7 +25,8 @@ from ..ingest.trial import Trial
 from ..robot import fr3
 from ..robot.executed import ExecutedRecord
 from . import figures as F
-from .results import RobotRecord, TrialResults
+from ..robot.export import RobotExport
+from .results import TrialResults
 from .summary import TrialSummary
 
 __all__ = ["MAX_POINTS", "envelope", "has_marker", "utilisation_series", "overview_figure", "strike_figure",
@@ -57,7 +58,7 @@ def envelope(t: NDArray[np.float64], y: NDArray[np.float64], *, n: int = MAX_POI
     return t[edges[:-1]], yy
 
 
-def utilisation_series(robot: RobotRecord) -> dict[str, tuple[NDArray[np.float64],
+def utilisation_series(robot: RobotExport) -> dict[str, tuple[NDArray[np.float64],
                                                              NDArray[np.float64]]]:
     """Per limit, ``(t, use)`` with ``use`` (n, 7) the fraction of the limit used at each sample.
 
@@ -224,7 +225,7 @@ def _use_panel(ax, t: NDArray, use: NDArray, title: str, *, start: float | None,
         ax.legend(fontsize=5, ncols=4, loc="upper left", handlelength=1.0, columnspacing=0.6)
 
 
-def _executed_panels(ax_q, ax_e, robot: RobotRecord, rec: ExecutedRecord) -> None:
+def _executed_panels(ax_q, ax_e, robot: RobotExport, rec: ExecutedRecord) -> None:
     k = rec.sample
     played = (k >= 0) & (k < robot.q.shape[0])
     tt, qc = envelope(robot.t, robot.q, n=MAX_POINTS)

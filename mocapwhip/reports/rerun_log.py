@@ -39,7 +39,8 @@ from ..errors import InputError
 from ..ingest.trial import Trial
 from .outputs import check_writable
 from ..whip.files import SimSamples
-from .results import RobotRecord, check_results_folder, load_results
+from ..robot.export import RobotExport
+from .results import check_results_folder, load_results
 import contextlib
 
 __all__ = ["RecordingInfo", "write_recording", "write_session_recording", "simulated_points",
@@ -156,7 +157,7 @@ def spawn_viewer(path: str | Path) -> str:
 
 
 def write_recording(trial: Trial, /, *, out: str | Path, sim: SimSamples | None = None,
-                    robot: RobotRecord | None = None,
+                    robot: RobotExport | None = None,
                     link_lengths: NDArray[np.float64] | None = None,
                     sim_offset_m: float = 0.3, spawn: bool = False) -> RecordingInfo:
     """Write a rerun recording of ``trial`` (and ``sim``, ``robot``) to ``out`` atomically.
@@ -244,7 +245,7 @@ def write_session_recording(results_dir: str | Path, /, *, out: str | Path,
                          entities=MappingProxyType(entities), viewer=viewer)
 
 
-def _log_trial(rec: Any, rr: Any, trial: Trial, *, sim: SimSamples | None, robot: RobotRecord | None,
+def _log_trial(rec: Any, rr: Any, trial: Trial, *, sim: SimSamples | None, robot: RobotExport | None,
                link_lengths: NDArray[np.float64] | None, offset: float, prefix: str,
                timeline_prefix: str, entities: dict[str, int]) -> None:
     """Send one trial's entities (names under ``prefix``, timelines named

@@ -14,7 +14,7 @@ A results folder (``mocapwhip analyze --out DIR``) may hold::
 
 Each part is read by the reader of its format, beside the object it holds: FIT.json by
 :func:`mocapwhip.fitting.read_fit`, WHIP.json by :func:`mocapwhip.whip.read_whip_file`, SIM.csv
-by :func:`mocapwhip.whip.files.read_sim_csv`, ROBOT.csv by :func:`mocapwhip.robot.read_robot_csv`,
+by :func:`mocapwhip.whip.files.read_sim_csv`, ROBOT.csv and ROBOT.json by :func:`mocapwhip.robot.read_robot_export`,
 executed records by :func:`mocapwhip.robot.read_executed`,
 hitmap.parquet by :func:`mocapwhip.planning.hitmap.read_hitmap`, trials by
 :func:`mocapwhip.ingest.trial.read_trial`. Every part is optional: what is absent or unreadable is listed in
@@ -37,27 +37,22 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
 
-from .._arrays import readonly
 from .._io import read_json
 from ..errors import InputError
 from ..fitting.minjerk_fit import HandleFit, read_fit
 from ..ingest.trial import Trial, read_trial
-from ..paths import read_json_input
 from ..planning.hitmap import read_hitmap
 from ..robot.executed import ExecutedRecord, read_executed
-from ..robot.export import read_robot_csv
+from ..robot.export import RobotExport, read_robot_export
 from ..whip.files import SimSamples, read_sim_csv
 from ..whip.params import WhipFile, read_whip_file
 
 __all__ = [
-    "RobotRecord",
     "TrialResults",
     "SessionResults",
     "load_results",
     "check_results_folder",
-    "load_robot",
     "trial_identification",
     "session_trial_entry",
     "EXECUTED_SUFFIX",
@@ -73,75 +68,6 @@ def _float_or_nan(v: Any) -> float:
         return float(v) if v is not None else math.nan
     except (TypeError, ValueError):
         return math.nan
-
-
-# -- robot ----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RobotRecord:
-    """An FR3 export: ROBOT.csv (``t`` (n,) s, ``q``/``dq`` (n, 7) rad, rad/s, ``tau`` (n, 7)
-    N·m) and ROBOT.json.
-
-    ``t``, ``q`` and ``dq`` are empty (shape (0,), (0, 7)) when only the JSON exists (a refused
-    export writes no CSV); ``tau`` is empty too when the CSV has no torque columns (written
-    before they were exported). ``meta`` is the JSON as written by ``mocapwhip retarget``.
-    """
-
-    t: NDArray[np.float64]
-    q: NDArray[np.float64]
-    dq: NDArray[np.float64]
-    meta: Mapping[str, Any] = field(default_factory=dict)
-    csv_path: Path | None = None
-    json_path: Path | None = None
-    tau: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 7)))
-
-    def __post_init__(self) -> None:
-        for name in ("t", "q", "dq", "tau"):
-            object.__setattr__(self, name, readonly(getattr(self, name)))
-        object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
-
-    @property
-    def has_trajectory(self) -> bool:
-        return self.t.size > 0
-
-    @property
-    def has_torques(self) -> bool:
-        return self.tau.shape[0] > 0 and self.tau.shape[0] == self.t.shape[0]
-
-    @property
-    def time_scale(self) -> float:
-        return _float_or_nan(self.meta.get("time_scale", 1.0))
-
-    def utilisation(self) -> dict[str, NDArray[np.float64]]:
-        """Per-limit, per-joint utilisation (max |value| / limit): ROBOT.json's ``utilisation``
-        (limit -> 7 values, as :func:`mocapwhip.robot.export.robot_json` writes it); empty when
-        absent."""
-        block = self.meta.get("utilisation")
-        if not isinstance(block, Mapping):
-            return {}
-        out: dict[str, NDArray[np.float64]] = {}
-        for limit, vals in block.items():
-            seq = vals if isinstance(vals, Sequence) and not isinstance(vals, str) else [vals]
-            out[str(limit)] = np.asarray([_float_or_nan(v) for v in seq], float)
-        return out
-
-
-def load_robot(csv_path: str | Path | None, json_path: str | Path | None) -> RobotRecord:
-    """Read ROBOT.csv (:func:`mocapwhip.robot.read_robot_csv`) and/or the ROBOT.json beside it."""
-    meta: dict[str, Any] = {}
-    if json_path is not None and Path(json_path).exists():
-        d = read_json_input(json_path, what="ROBOT.json")
-        if not isinstance(d, Mapping):
-            raise InputError("ROBOT.json must hold a JSON object", path=json_path)
-        meta = dict(d)
-    t, q, dq, tau = np.zeros(0), np.zeros((0, 7)), np.zeros((0, 7)), np.zeros((0, 7))
-    if csv_path is not None and Path(csv_path).exists():
-        samples = read_robot_csv(csv_path)
-        t, q, dq = samples.t, samples.q, samples.dq
-        if samples.tau is not None:
-            tau = samples.tau
-    return RobotRecord(t=t, q=q, dq=dq, tau=tau, meta=meta,
-                       csv_path=None if csv_path is None else Path(csv_path),
-                       json_path=None if json_path is None else Path(json_path))
 
 
 # -- whip -----------------------------------------------------------------------------------
@@ -170,7 +96,7 @@ class TrialResults:
     trial: Trial | None = None
     fit: HandleFit | None = None
     sim: SimSamples | None = None
-    robot: RobotRecord | None = None
+    robot: RobotExport | None = None
     target: tuple[float, float] | None = None
     target_source: str = ""
     problems: tuple[str, ...] = ()
@@ -231,7 +157,7 @@ def session_trial_entry(session: Mapping[str, Any], name: str) -> Mapping[str, A
 
 
 def _find_target(name: str, trial: Trial | None, session: Mapping[str, Any],
-                 robot: RobotRecord | None) -> tuple[tuple[float, float] | None, str]:
+                 robot: RobotExport | None) -> tuple[tuple[float, float] | None, str]:
     entry = session_trial_entry(session, name)
     if entry is not None and (tg := _target_from(entry)) is not None:
         return tg, "session.json"
@@ -355,7 +281,7 @@ def load_results(results_dir: str | Path) -> SessionResults:
         rc, rj = root / "robot" / f"{name}.csv", root / "robot" / f"{name}.json"
         if rc.exists() or rj.exists():
             try:
-                robot = load_robot(rc if rc.exists() else None, rj if rj.exists() else None)
+                robot = read_robot_export(rc if rc.exists() else None, rj if rj.exists() else None)
             except (InputError, ValueError) as exc:
                 tp.append(f"robot export unreadable: {exc}")
         else:

@@ -27,12 +27,13 @@ from numpy.typing import NDArray
 from ..criteria import HIT_RADIUS_M, TIP_ERROR_LIMIT_M, closest_approach
 from ..robot import fr3
 from ..whip.params import WhipFile
-from .results import RobotRecord, TrialResults, trial_identification
+from ..robot.export import RobotExport
+from .results import TrialResults, trial_identification
 
 __all__ = ["TrialSummary", "summarize_trial", "tip_error_series", "robot_utilisation"]
 
 
-def robot_utilisation(robot: RobotRecord) -> dict[str, NDArray[np.float64]]:
+def robot_utilisation(robot: RobotExport) -> dict[str, NDArray[np.float64]]:
     """Per-joint utilisation (7,) of each joint limit computed from the exported trajectory.
 
     Keys as :mod:`mocapwhip.robot.limits` names them. ``joint position``: how far into its
@@ -142,7 +143,7 @@ def _model_distance(tr: TrialResults) -> float:
     return closest_approach(tr.sim.t[ok], tr.sim.tip[ok], tr.target).distance_m
 
 
-def robot_status(robot: RobotRecord | None, session_status: Any = None) -> str:
+def robot_status(robot: RobotExport | None, session_status: Any = None) -> str:
     """A short status for a robot export (see :class:`TrialSummary`).
 
     Without robot files, a status recorded by ``analyze`` in session.json (e.g. ``"refused:

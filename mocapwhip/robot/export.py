@@ -27,7 +27,9 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 import dataclasses
 
+from .._arrays import readonly
 from .._io import atomic_path, to_jsonable, write_text
 from ..errors import InputError
 from ..fitting.minjerk_fit import fit_from_dict
@@ -60,6 +63,7 @@ from .retarget import (
 __all__ = ["CSV_COLUMNS", "CSV_COLUMNS_WITHOUT_TORQUES", "RobotSamples", "LoadedHandle",
            "ExportResult", "write_robot_csv", "read_robot_csv", "robot_json", "export_trajectory",
            "load_handle", "retarget_file", "retarget_strategy", "json_path_for", "read_robot_json",
+           "RobotExport", "read_robot_export",
            "check_robot_outputs", "check_robot_csv"]
 
 #: ROBOT.csv's columns before the joint torques were added; :func:`read_robot_csv` still reads
@@ -172,6 +176,79 @@ def read_robot_json(path: str | Path) -> dict[str, Any]:
     if not isinstance(doc, dict):
         raise InputError("ROBOT.json must hold a JSON object", path=path)
     return doc
+
+
+def _number_or_nan(v: Any) -> float:
+    try:
+        return float(v) if v is not None else math.nan
+    except (TypeError, ValueError):
+        return math.nan
+
+
+@dataclass(frozen=True)
+class RobotExport:
+    """An FR3 export: ROBOT.csv (``t`` (n,) s, ``q``/``dq`` (n, 7) rad, rad/s, ``tau`` (n, 7)
+    N·m) and ROBOT.json.
+
+    ``t``, ``q`` and ``dq`` are empty (shape (0,), (0, 7)) when only the JSON exists (a refused
+    export writes no CSV); ``tau`` is empty too when the CSV has no torque columns (written
+    before they were exported). ``meta`` is the JSON as written by ``mocapwhip retarget``.
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    meta: Mapping[str, Any] = field(default_factory=dict)
+    csv_path: Path | None = None
+    json_path: Path | None = None
+    tau: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 7)))
+
+    def __post_init__(self) -> None:
+        for name in ("t", "q", "dq", "tau"):
+            object.__setattr__(self, name, readonly(getattr(self, name)))
+        object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
+
+    @property
+    def has_trajectory(self) -> bool:
+        return self.t.size > 0
+
+    @property
+    def has_torques(self) -> bool:
+        return self.tau.shape[0] > 0 and self.tau.shape[0] == self.t.shape[0]
+
+    @property
+    def time_scale(self) -> float:
+        return _number_or_nan(self.meta.get("time_scale", 1.0))
+
+    def utilisation(self) -> dict[str, NDArray[np.float64]]:
+        """Per-limit, per-joint utilisation (max |value| / limit): ROBOT.json's ``utilisation``
+        (limit -> 7 values, as :func:`mocapwhip.robot.export.robot_json` writes it); empty when
+        absent."""
+        block = self.meta.get("utilisation")
+        if not isinstance(block, Mapping):
+            return {}
+        out: dict[str, NDArray[np.float64]] = {}
+        for limit, vals in block.items():
+            seq = vals if isinstance(vals, Sequence) and not isinstance(vals, str) else [vals]
+            out[str(limit)] = np.asarray([_number_or_nan(v) for v in seq], float)
+        return out
+
+
+def read_robot_export(csv_path: str | Path | None, json_path: str | Path | None) -> RobotExport:
+    """Read an export as a whole: ROBOT.csv (:func:`read_robot_csv`) and/or its ROBOT.json
+    (:func:`read_robot_json`); either may be absent (``None`` or no such file)."""
+    meta: dict[str, Any] = {}
+    if json_path is not None and Path(json_path).exists():
+        meta = dict(read_robot_json(json_path))
+    t, q, dq, tau = np.zeros(0), np.zeros((0, 7)), np.zeros((0, 7)), np.zeros((0, 7))
+    if csv_path is not None and Path(csv_path).exists():
+        samples = read_robot_csv(csv_path)
+        t, q, dq = samples.t, samples.q, samples.dq
+        if samples.tau is not None:
+            tau = samples.tau
+    return RobotExport(t=t, q=q, dq=dq, tau=tau, meta=meta,
+                       csv_path=None if csv_path is None else Path(csv_path),
+                       json_path=None if json_path is None else Path(json_path))
 
 
 def check_robot_csv(path: str | Path, *, client: str | None = None) -> LimitReport:

@@ -10,7 +10,8 @@ import pytest
 from mocapwhip.errors import InputError
 from mocapwhip.reports.outputs import (check_outputs, check_results_outputs, check_writable,
                                        results_inputs)
-from mocapwhip.reports.results import check_results_folder, load_robot
+from mocapwhip.reports.results import check_results_folder
+from mocapwhip.robot.export import read_robot_export
 from mocapwhip.whip import read_whip_file as load_whip_record
 from mocapwhip.whip.files import read_sim_csv as load_sim
 
@@ -79,14 +80,14 @@ def test_loaders_binary_and_folders(tmp_path):
     png = tmp_path / "image.png"
     png.write_bytes(PNG)
     with pytest.raises(InputError, match=r"image\.png: not a ROBOT\.csv: binary"):
-        load_robot(png, None)
+        read_robot_export(png, None)
     with pytest.raises(InputError, match=r"image\.png: not a ROBOT\.json: binary"):
-        load_robot(None, png)
+        read_robot_export(None, png)
     with pytest.raises(InputError, match=r"image\.png: not a WHIP\.json: binary"):
         load_whip_record(png)
     with pytest.raises(InputError, match=r"image\.png: not a SIM\.csv: binary"):
         load_sim(png)
-    for fn in (load_whip_record, load_sim, lambda p: load_robot(p, None)):
+    for fn in (load_whip_record, load_sim, lambda p: read_robot_export(p, None)):
         with pytest.raises(InputError, match="is a folder, not a file"):
             fn(tmp_path)
     with pytest.raises(InputError, match="file not found"):
