@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError, SimulationError
+from ..whip.simulate import simulate_tip
 from . import fr3, inertia
 
 __all__ = ["inverse_dynamics", "gravity_torques", "WhipLoad", "whip_load", "static_whip_load",
@@ -262,14 +263,12 @@ def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any) -> WhipLoad:
     WhipLoad
         Simulated; or the static weight with a note when the simulation fails (diverges).
     """
-    from ..whip import simulate
-
     t = np.asarray(t, dtype=float)
     pts = np.asarray(tool_point, dtype=float)
     if pts.shape != (t.shape[0], 3):
         raise ValueError(f"tool_point: expected shape ({t.shape[0]}, 3), got {pts.shape}")
     try:
-        sim = simulate(whip, (t, pts[:, 0], pts[:, 2]), t)
+        sim = simulate_tip(whip, (t, pts[:, 0], pts[:, 2]), t)  # lam, q, dq: all the load needs
     except SimulationError as exc:
         return static_whip_load(t.shape[0], whip, note=f"whip simulation failed ({exc}); "
                                 "the torques include only the hanging whip's weight")
