@@ -399,7 +399,9 @@ def export_trajectory(traj: RobotTrajectory, csv_path: str | Path, *,
     violation = traj.limits.violation
     if violation is not None:
         if not allow_limit_violations:
-            raise violation.error(before_strategy=violation.time_s < traj.strategy_start_s)
+            also = [n for n in traj.limits.violated if n in UNFIXABLE_LIMITS and n != violation.limit]
+            raise violation.error(before_strategy=violation.time_s < traj.strategy_start_s,
+                                  unfixable_too=also[0] if also else None)
         warnings.append(f"exported despite a limit violation: {violation.message}; "
                         "the FR3 will abort this motion")
     csv_path = Path(csv_path)

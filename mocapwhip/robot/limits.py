@@ -116,14 +116,16 @@ class LimitViolation:
             text += f" ({self.source})"
         return text
 
-    def error(self, *, slowed_down: float | None = None,
-              before_strategy: bool = False) -> RobotLimitError:
+    def error(self, *, slowed_down: float | None = None, before_strategy: bool = False,
+              unfixable_too: str | None = None) -> RobotLimitError:
         """The :class:`~mocapwhip.errors.RobotLimitError` describing this violation.
 
         ``slowed_down``: the time scale the strategy was already slowed down by, when the
         slow-down stopped at its largest value with this limit still violated.
         ``before_strategy``: the violation comes before the strategy starts (in the lead-in or
         the rest), which slowing the strategy down does not change.
+        ``unfixable_too``: another limit the trajectory also violates that slowing down does not
+        change (e.g. ``"joint position"``), so the hint is that limit's.
         """
         if self.limit in TORQUE_LIMITS and before_strategy:
             hint = ("before the strategy starts, so slowing it down does not help; lighten the "
@@ -131,6 +133,13 @@ class LimitViolation:
                     "anchor (--anchor)")
         elif self.limit in ("joint position", "start at rest", "end at rest"):
             hint = "move the anchor (--anchor) or scale the path down (--scale)"
+        elif unfixable_too is not None:
+            hint = (f"the {unfixable_too} limit is violated too, which slowing down does not "
+                    "change; move the anchor (--anchor) or scale the path down (--scale)")
+        elif before_strategy:
+            hint = ("before the strategy starts (the lead-in from the home pose or the rest), so "
+                    "slowing it down does not help; move the anchor (--anchor) or scale the path "
+                    "down (--scale)")
         elif self.limit == "payload":
             hint = (f"the FR3 carries at most {inertia.PAYLOAD_MAX_KG:g} kg (tool and whip); "
                     "lighten the tool (--tool-mass)")

@@ -275,3 +275,15 @@ def test_payload_limit():
     v = rep.violation
     assert (v.limit, v.joint, v.time_s, v.value, v.bound) == ("payload", None, 0.0, 3.7, 3.0)
     assert "payload exceeded at flange" in v.message and "3 kg" in str(v.error())
+
+
+def test_the_hint_names_a_limit_slowing_down_cannot_fix() -> None:
+    # a velocity violation alone suggests slowing down; with the joint position violated too,
+    # the hint is the position limit's (slowing down leaves the joint path unchanged)
+    from mocapwhip.robot.limits import LimitViolation
+
+    v = LimitViolation(limit="joint velocity", joint=4, time_s=3.9, value=-1.72, bound=-1.71)
+    assert "--slow-down-to-limits" in str(v.error())
+    msg = str(v.error(unfixable_too="joint position"))
+    assert "joint position limit is violated too" in msg and "--anchor" in msg
+    assert "--slow-down-to-limits" not in msg
