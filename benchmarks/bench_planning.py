@@ -25,7 +25,6 @@ scoring time is left out of the timestamps and of the default's times.)
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import tempfile
 import time
@@ -33,53 +32,37 @@ import time
 import numpy as np
 
 from mocapwhip.minjerk import STRATEGIES
-from mocapwhip.planning.cost import CostSettings, strike_cost
-from mocapwhip.planning.hitmap import (DEFAULT_X_RANGE, DEFAULT_Z_RANGE, default_whip,
-                                       run_hitmap)
+from mocapwhip.planning.cost import CostSettings, output_times
+from mocapwhip.planning.hitmap import DEFAULT_X_RANGE, DEFAULT_Z_RANGE, run_hitmap
 from mocapwhip.planning.library import Library, sample_box, score_samples
 from mocapwhip.planning.optimize import DefaultMethodSettings, optimize_both, optimize_target
 from mocapwhip.planning.problem import EngineSimulator, StrikeProblem
+from mocapwhip.whip.params import resolve_whip
+
+LOCALS = ("slsqp", "cobyqa")
 
 
-class _Tracer:
-    """The engine, recording (time, J against ``target``) after every simulation."""
-
-    def __init__(self, inner: EngineSimulator, settings: CostSettings):
-        self.inner = inner
-        self.settings = settings
-        self.start(np.zeros(2))
-
-    def start(self, target: np.ndarray) -> None:
-        self.target = target
-        self.t0 = time.perf_counter()
-        self.excluded = 0.0
-        self.trace: list[tuple[float, float]] = []
-        self.excluded_after: list[float] = []   # scoring time spent up to each entry (s)
-
-    def __call__(self, path, t_out):
-        try:
-            sim = self.inner(path, t_out)
-        except Exception:
-            self.trace.append((time.perf_counter() - self.t0 - self.excluded, math.inf))
-            self.excluded_after.append(self.excluded)
-            raise
-        t = time.perf_counter()
-        j = strike_cost(sim, self.target, self.settings).J
-        self.trace.append((t - self.t0 - self.excluded, j))
-        self.excluded += time.perf_counter() - t
-        self.excluded_after.append(self.excluded)
-        return sim
-
-
-def _time_to(trace: list[tuple[float, float]], known_best: float, level: float,
-             total: float) -> tuple[float, bool]:
-    """When the best J so far (from ``known_best`` at t = 0) first reached ``level``."""
-    if known_best <= level:
-        return 0.0, True
-    for t, j in trace:
-        if j <= level:
-            return t, True
-    return total, False
+def _unit_costs(sim: EngineSimulator, settings: CostSettings) -> dict[str, float]:
+    """CPU time (s) of one simulation and of one simulation with sensitivities, per strategy
+    (medians of 7 at the centre of the box, warm)."""
+    out = {}
+    for s in STRATEGIES:
+        problem = StrikeProblem(s, sim, settings=settings)
+        x = (problem.lower + problem.upper) / 2
+        path = problem.path(x)
+        t = output_times(path.t_end, settings)
+        sim(path, t), sim.sensitivities(path, t)
+        plain, grad = [], []
+        for _ in range(7):
+            c0 = time.process_time()
+            sim(path, t)
+            c1 = time.process_time()
+            sim.sensitivities(path, t)
+            grad.append(time.process_time() - c1)
+            plain.append(c1 - c0)
+        out[s] = statistics.median(plain)
+        out[s + "_grad"] = statistics.median(grad)
+    return out
 
 
 def main() -> None:
@@ -92,7 +75,7 @@ def main() -> None:
     ap.add_argument("--hitmap", action="store_true", help="time the default hit-map grid")
     ap.add_argument("--workers", type=int, default=None)
     args = ap.parse_args()
-    whip = default_whip()
+    whip = resolve_whip(None)
     sim = EngineSimulator(whip)
     settings = CostSettings()
     if args.hitmap:
@@ -102,78 +85,97 @@ def main() -> None:
             print(f"default grid, both strategies: {len(out.table) // 2} targets in "
                   f"{time.perf_counter() - t0:.1f} s wall ({args.workers or 'all'} workers)")
         return
+    unit = _unit_costs(sim, settings)
+    print("CPU per simulation: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in unit.items()))
     rng = np.random.default_rng(args.seed)
     targets = np.column_stack([rng.uniform(*DEFAULT_X_RANGE, args.targets),
                                rng.uniform(*DEFAULT_Z_RANGE, args.targets)])
-    default = DefaultMethodSettings(evaluations_per_start=args.budget)
     libs: dict[str, Library] = {}
-    lib_time = {}
+    lib_cpu = {}
     for s in STRATEGIES:
         problem = StrikeProblem(s, sim, settings=settings)
-        xs = sample_box(problem.lower, problem.upper, args.library, seed=default.seed)
-        t0 = time.perf_counter()
+        xs = sample_box(problem.lower, problem.upper, args.library, seed=0)
+        c0 = time.process_time()
         effort, distance = score_samples(problem, xs, targets)
-        lib_time[s] = time.perf_counter() - t0
+        lib_cpu[s] = time.process_time() - c0
         libs[s] = Library(s, xs, effort, distance, targets)
     combined = libs["prepare_strike"].concat(libs["strike"].as_prepare_strike())
-    tracer = _Tracer(sim, settings)
     rows = []
+    kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m, "return_costs": True}
     for j, target in enumerate(targets):
-        kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m,
-              "return_costs": True}
-        k = default.n_starts + default.n_retries
-        sx, sj = libs["strike"].best_starts(j, k, **kw)
-        px, pj = combined.best_starts(j, k, **kw)
-        tracer.start(target)
-        d_strike, d_prep = optimize_both(target, simulator=tracer, settings=settings,
-                                         default=default,
-                                         starts={"strike": sx, "prepare_strike": px},
-                                         starts_J={"strike": sj, "prepare_strike": pj})
-        n_strike = d_strike.evaluations
-        traces = {"strike": tracer.trace[:n_strike], "prepare_strike": [
-            (t - tracer.trace[n_strike - 1][0], jj) for t, jj in tracer.trace[n_strike:]]}
-        # the trace's own scoring, taken out of the default's wall-clock time
-        scoring = {"strike": tracer.excluded_after[n_strike - 1],
-                   "prepare_strike": tracer.excluded - tracer.excluded_after[n_strike - 1]}
-        known = {"strike": float(np.nanmin(sj)),
-                 "prepare_strike": float(min(np.nanmin(pj), d_strike.J))}
-        for s, d in (("strike", d_strike), ("prepare_strike", d_prep)):
+        res: dict[str, dict] = {}
+        for loc in LOCALS:
+            default = DefaultMethodSettings(evaluations_per_start=args.budget, local=loc)
+            k = default.n_starts + default.n_retries
+            sx, sj = libs["strike"].best_starts(j, k, **kw)
+            px, pj = combined.best_starts(j, k, **kw)
+            c0 = time.process_time()
+            d_strike = optimize_target(target, strategy="strike", simulator=sim,
+                                       settings=settings, default=default, starts=sx,
+                                       starts_J=sj)
+            c1 = time.process_time()
+            _, d_prep = optimize_both(target, simulator=sim, settings=settings,
+                                      default=default,
+                                      starts={"strike": sx, "prepare_strike": px},
+                                      starts_J={"strike": sj, "prepare_strike": pj})
+            c2 = time.process_time()
+            res[loc] = {"strike": (d_strike, c1 - c0), "prepare_strike": (d_prep, c2 - c1)}
+            # optimize_both re-solves striking only: its CPU is taken out of the second figure
+            res[loc]["prepare_strike"] = (d_prep, (c2 - c1) - (c1 - c0))
+        for s in STRATEGIES:
+            c0 = time.process_time()
             ps = optimize_target(target, strategy=s, simulator=sim, settings=settings,
-                                 method="patternsearch")
-            share = lib_time[s] / len(targets)
-            own_s = d.wall_s - scoring[s]
-            reach, reached = _time_to(traces[s], known[s], ps.J, own_s)
-            rows.append({"strategy": s, "target": target, "ps_J": ps.J, "ps_s": ps.wall_s,
-                         "reach_s": reach + share, "reached": reached,
-                         "ps_evals": ps.evaluations, "ps_hit": ps.hit, "def_J": d.J,
-                         "def_s": own_s + share, "def_evals": d.evaluations
-                         + args.library / len(targets), "def_hit": d.hit})
-            r = rows[-1]
-            print(f"{s:15s} ({target[0]:.3f}, {target[1]:.3f}): PS J {r['ps_J']:.6g} "
-                  f"{'hit' if r['ps_hit'] else 'miss'} {r['ps_s']:.1f} s {r['ps_evals']} sims | "
-                  f"default J {r['def_J']:.6g} {'hit' if r['def_hit'] else 'miss'} "
-                  f"{r['def_s']:.1f} s {r['def_evals']:.0f} sims | seed's J after "
-              f"{r['reach_s']:.2f} s{'' if r['reached'] else ' (never)'}", flush=True)
+                                 method="patternsearch",
+                                 )
+            ps_cpu = time.process_time() - c0
+            row = {"strategy": s, "target": target, "ps_J": ps.J, "ps_cpu": ps_cpu,
+                   "ps_evals": ps.evaluations, "ps_hit": ps.hit}
+            share = lib_cpu[s] / len(targets)
+            line = (f"{s:15s} ({target[0]:.3f}, {target[1]:.3f}): PS J {ps.J:.6g} "
+                    f"{'hit' if ps.hit else 'miss'} {ps_cpu:.2f} s {ps.evaluations} sims")
+            for loc in LOCALS:
+                d, cpu = res[loc][s]
+                g = d.gradient_evaluations
+                equiv = (d.evaluations - g) + g * unit[s + "_grad"] / unit[s] \
+                    + args.library / len(targets)
+                row.update({f"{loc}_J": d.J, f"{loc}_cpu": cpu + share, f"{loc}_hit": d.hit,
+                            f"{loc}_evals": d.evaluations - g, f"{loc}_grads": g,
+                            f"{loc}_equiv": equiv})
+                line += (f" | {loc} J {d.J:.6g} {'hit' if d.hit else 'miss'} "
+                         f"{cpu + share:.2f} s {d.evaluations - g} sims + {g} grads "
+                         f"(= {equiv:.0f} sims incl. library share)")
+            rows.append(row)
+            print(line, flush=True)
     print()
+    _summary(rows)
+
+
+def _summary(rows: list[dict]) -> None:
+    """Per strategy: medians, the ratio of total CPU times, J and hits against pattern search."""
     for s in STRATEGIES:
         sub = [r for r in rows if r["strategy"] == s]
-        ps_t = sum(r["ps_s"] for r in sub)
-        de_t = sum(r["def_s"] for r in sub)
-        le = sum(r["def_J"] <= r["ps_J"] for r in sub)
-        le1 = sum(r["def_J"] <= r["ps_J"] * 1.001 for r in sub)
-        le10 = sum(r["def_J"] <= r["ps_J"] * 1.01 for r in sub)
-        print(f"{s}: median per target PS {statistics.median(r['ps_s'] for r in sub):.1f} s "
-              f"({statistics.median(r['ps_evals'] for r in sub):.0f} sims), default "
-              f"{statistics.median(r['def_s'] for r in sub):.1f} s "
-              f"({statistics.median(r['def_evals'] for r in sub):.0f} sims incl. library share); "
-              f"speed-up {ps_t / de_t:.1f}x; default J <= PS J on {le}/{len(sub)} "
-              f"(within 0.1 %: {le1}, 1 %: {le10}); hits PS {sum(r['ps_hit'] for r in sub)}, "
-              f"default {sum(r['def_hit'] for r in sub)}")
-        reach_t = sum(r["reach_s"] for r in sub)
-        print(f"{s}: time to the seed's J (post hoc) median "
-              f"{statistics.median(r['reach_s'] for r in sub):.2f} s, reached on "
-              f"{sum(r['reached'] for r in sub)}/{len(sub)}; PS total / time-to-J total "
-              f"{ps_t / reach_t:.1f}x")
+        ps_t = sum(r["ps_cpu"] for r in sub)
+        print(f"{s}: pattern search median {statistics.median(r['ps_cpu'] for r in sub):.2f} s "
+              f"CPU, {statistics.median(r['ps_evals'] for r in sub):.0f} sims; hits "
+              f"{sum(r['ps_hit'] for r in sub)}")
+        for loc in LOCALS:
+            t = sum(r[f"{loc}_cpu"] for r in sub)
+            le = sum(r[f"{loc}_J"] <= r["ps_J"] for r in sub)
+            le1 = sum(r[f"{loc}_J"] <= r["ps_J"] * 1.001 for r in sub)
+            lost = sum(r["ps_hit"] and not r[f"{loc}_hit"] for r in sub)
+            print(f"  default/{loc}: median {statistics.median(r[f'{loc}_cpu'] for r in sub):.2f}"
+                  f" s CPU, {statistics.median(r[f'{loc}_evals'] for r in sub):.0f} sims + "
+                  f"{statistics.median(r[f'{loc}_grads'] for r in sub):.0f} gradients = "
+                  f"{statistics.median(r[f'{loc}_equiv'] for r in sub):.0f} simulation "
+                  f"equivalents (incl. library share); CPU speed-up over the run "
+                  f"{ps_t / t:.1f}x; J <= PS J on {le}/{len(sub)}, within 0.1 %: {le1}; hits "
+                  f"{sum(r[f'{loc}_hit'] for r in sub)}, PS hits lost {lost}")
+    tot_ps = sum(r["ps_cpu"] for r in rows)
+    for loc in LOCALS:
+        t = sum(r[f"{loc}_cpu"] for r in rows)
+        le1 = sum(r[f"{loc}_J"] <= r["ps_J"] * 1.001 for r in rows)
+        print(f"both strategies, default/{loc}: CPU {t:.1f} s against pattern search "
+              f"{tot_ps:.1f} s: {tot_ps / t:.1f}x; J within 0.1 % of PS on {le1}/{len(rows)}")
 
 
 if __name__ == "__main__":

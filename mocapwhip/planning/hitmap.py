@@ -649,11 +649,38 @@ def format_summary(summary: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _dynamic_panels(fig: Any, axes: Any, effort: Mapping[str, NDArray[np.float64]],
+                    ratio: NDArray[np.float64], extent: tuple[float, ...]) -> None:
+    """Panels D-F of :func:`plot_hitmap`: the dynamic effort of each strategy (grids (nz, nx),
+    N^2, NaN off the common hits) on one scale, and their ratio on a scale centred on 1."""
+    from matplotlib.colors import TwoSlopeNorm
+
+    values = np.concatenate([g[np.isfinite(g)] for g in effort.values()])
+    vmin, vmax = (float(values.min()), float(values.max())) if values.size else (0.0, 1.0)
+    for ax, s, letter in ((axes[0], "strike", "D"), (axes[1], "prepare_strike", "E")):
+        im = ax.imshow(effort[s], origin="lower", extent=extent, cmap="viridis", vmin=vmin,
+                       vmax=max(vmax, vmin + 1e-9), aspect="equal")
+        ax.set_title(f"{letter}: effort beyond holding still, {s}")
+    fig.colorbar(im, ax=list(axes[:2]), label="J_effort_dynamic (N²)", shrink=0.8)
+    finite = ratio[np.isfinite(ratio)]
+    spread = float(np.max(np.abs(finite - 1.0))) if finite.size else 0.1
+    spread = max(spread, 1e-3)
+    im3 = axes[2].imshow(ratio, origin="lower", extent=extent, cmap="RdBu_r",
+                         norm=TwoSlopeNorm(1.0, 1.0 - spread, 1.0 + spread), aspect="equal")
+    axes[2].set_title("F: ratio prepare_strike / strike")
+    fig.colorbar(im3, ax=axes[2], label="dynamic effort ratio", shrink=0.8)
+
+
 def plot_hitmap(table: pd.DataFrame, path: str | Path) -> Path:
     """Draw the seed's Fig. 2 from a hit-map table and save it atomically (format by suffix).
 
     Panel A: the four categories per target; B and C: ``lambda_rms_N`` (N) of striking only and
-    of preparing and striking, masked to the targets both strategies hit, on one colour scale.
+    of preparing and striking, masked to the targets both strategies hit, on one colour scale
+    (the seed's panels). Below them, when the table has ``J_effort_dynamic``: D and E, the effort
+    beyond holding the whip still (N^2) of each strategy on the common hits (one colour scale),
+    and F, its ratio prepare/strike (a diverging scale centred on 1: blue where preparing and
+    striking needs less). The seed's effort is dominated by the whip's weight, so B and C show
+    almost nothing; D-F show what the strategies change.
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.colors import BoundaryNorm, ListedColormap
@@ -677,9 +704,11 @@ def plot_hitmap(table: pd.DataFrame, path: str | Path) -> Path:
     dx = xs[1] - xs[0] if xs.size > 1 else 0.05
     dz = zs[1] - zs[0] if zs.size > 1 else 0.05
     extent = (xs[0] - dx / 2, xs[-1] + dx / 2, zs[0] - dz / 2, zs[-1] + dz / 2)
-    fig = Figure(figsize=(13, 4.2), layout="constrained")
+    dynamic = "J_effort_dynamic" in table.columns
+    fig = Figure(figsize=(13, 8.4 if dynamic else 4.2), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, 3, sharey=True)
+    all_axes = fig.subplots(2 if dynamic else 1, 3, sharey=True, squeeze=False)
+    axes = all_axes[0]
     cmap = ListedColormap(["#1f4e9c", "#5ab4f0", "#f0a35a", "#e6e6e6"])
     im = axes[0].imshow(grid(code), origin="lower", extent=extent, cmap=cmap,
                         norm=BoundaryNorm(np.arange(-0.5, 4.5), 4), aspect="equal")
@@ -693,9 +722,15 @@ def plot_hitmap(table: pd.DataFrame, path: str | Path) -> Path:
                         vmin=vmin, vmax=vmax, aspect="equal")
         ax.set_title(f"{letter}: effort, {s} (common hits)")
     fig.colorbar(im2, ax=list(axes[1:]), label="handle force RMS (N)", shrink=0.8)
-    for ax in axes:
+    if dynamic:
+        dyn = {s: _pivot(table, s, "J_effort_dynamic").reindex(cats.index).where(common)
+               for s in STRATEGIES}
+        _dynamic_panels(fig, all_axes[1], {s: grid(v) for s, v in dyn.items()},
+                        grid(dyn["prepare_strike"] / dyn["strike"]), extent)
+    for ax in all_axes[-1]:
         ax.set_xlabel("target x (m)")
-    axes[0].set_ylabel("target z (m)")
+    for row in all_axes:
+        row[0].set_ylabel("target z (m)")
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=path.suffix.lstrip(".") or "png", dpi=120)
     return path

@@ -9,6 +9,7 @@ by ``J`` per target gives each target its start points for the local refinement.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,9 +22,10 @@ from .._io import atomic_path
 from ..errors import InputError, SimulationError
 from ..criteria import closest_approaches, spline_velocity
 from .cost import effort_sum, error_term
-from .problem import StrikeProblem, embed_strike
+from .problem import EngineSimulator, StrikeProblem, embed_strike
 
-__all__ = ["Library", "sample_box", "score_samples", "load_library", "save_library"]
+__all__ = ["Library", "sample_box", "score_samples", "load_library", "save_library",
+           "TipLibrary", "simulate_tip_library", "cached_tip_library", "library_key"]
 
 
 @dataclass(frozen=True)
@@ -174,3 +176,140 @@ def load_library(path: str | Path) -> Library:
                            data["targets"])
     except (OSError, KeyError, ValueError) as exc:
         raise InputError(f"not a readable simulation library ({exc})", path=path) from None
+
+
+@dataclass(frozen=True)
+class TipLibrary:
+    """A library's simulated tip paths, kept to score later targets without simulating.
+
+    Attributes
+    ----------
+    strategy
+        Strategy of the parameter vectors.
+    x
+        Parameter vectors, shape (n, N).
+    effort
+        ``J_effort`` of each sample (N^2), shape (n,); ``inf`` where the simulation failed.
+    lengths
+        Output samples of each simulation, shape (n,) (0 where it failed).
+    t
+        Output times (s), shape (m,) (the longest horizon; sample ``i`` uses ``t[:lengths[i]]``).
+    tip, tip_velocity
+        Tip positions (m) and exact velocities (m/s), shape (n, m, 2), zero-padded.
+    """
+
+    strategy: str
+    x: NDArray[np.float64]
+    effort: NDArray[np.float64]
+    lengths: NDArray[np.int64]
+    t: NDArray[np.float64]
+    tip: NDArray[np.float64]
+    tip_velocity: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        for name in ("x", "effort", "t", "tip", "tip_velocity"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        lengths = np.array(self.lengths, dtype=np.int64)
+        lengths.setflags(write=False)
+        object.__setattr__(self, "lengths", lengths)
+
+    def scored(self, targets: ArrayLike) -> Library:
+        """The samples scored against ``targets`` (m, shape (m, 2)), without simulating."""
+        tg = np.atleast_2d(np.asarray(targets, dtype=float))
+        distance = np.full((self.x.shape[0], tg.shape[0]), np.inf)
+        for i, n in enumerate(self.lengths):
+            if n > 0 and np.isfinite(self.effort[i]):
+                distance[i] = closest_approaches(self.t[:n], self.tip[i, :n], tg,
+                                                 tip_velocity=self.tip_velocity[i, :n])[0]
+        return Library(self.strategy, self.x, self.effort, distance, tg)
+
+
+def simulate_tip_library(problem: StrikeProblem, n: int, *, seed: int = 0) -> TipLibrary:
+    """Simulate ``n`` Sobol samples of the box (:func:`sample_box`) and keep their tip paths."""
+    xs = sample_box(problem.lower, problem.upper, n, seed=seed)
+    sims = []
+    for row in xs:
+        try:
+            sims.append(problem.simulate(row))
+        except SimulationError:
+            sims.append(None)
+    m = max((len(s.t) for s in sims if s is not None), default=1)
+    t = next((np.asarray(s.t) for s in sims if s is not None and len(s.t) == m), np.zeros(1))
+    tip = np.zeros((len(sims), m, 2))
+    vel = np.zeros((len(sims), m, 2))
+    lengths = np.zeros(len(sims), dtype=np.int64)
+    effort = np.full(len(sims), np.inf)
+    for i, s in enumerate(sims):
+        if s is None:
+            continue
+        k = len(s.t)
+        lengths[i] = k
+        tip[i, :k] = s.tip
+        v = getattr(s, "tip_velocity", None)
+        vel[i, :k] = spline_velocity(s.t, s.tip) if v is None else v
+        effort[i] = effort_sum(s.lam)
+    return TipLibrary(problem.strategy, xs, effort, lengths, t, tip, vel)
+
+
+#: In-process memo of target-free libraries, by :func:`library_key`.
+_TIP_LIBRARIES: dict[str, TipLibrary] = {}
+
+
+def library_key(problem: StrikeProblem, n: int, seed: int) -> str | None:
+    """A key for what a library depends on (whip, strategy, box, cost settings, size, seed), or
+    ``None`` when the simulator is not the engine (then nothing is kept)."""
+    if not isinstance(problem.simulator, EngineSimulator):
+        return None
+    text = repr((problem.simulator.whip, problem.strategy, problem.bounds.to_dict(),
+                 problem.settings.to_dict(), int(n), int(seed), LIBRARY_VERSION))
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+#: Bumped when what a kept library holds changes.
+LIBRARY_VERSION = 1
+
+
+def cached_tip_library(problem: StrikeProblem, n: int, *, seed: int = 0,
+                       folder: str | Path | None = None) -> tuple[TipLibrary, int]:
+    """The target-free library of ``problem`` and how many simulations were run for it now.
+
+    Kept between calls for the same whip, box and settings: in this process, and on disk in
+    ``folder`` (default ``mocapwhip.whip.cache.cache_dir("planning")``) as
+    ``library-<key>.npz``, so a later ``mocapwhip optimize`` does not simulate it again.
+    """
+    key = library_key(problem, n, seed)
+    if key is None:
+        return simulate_tip_library(problem, n, seed=seed), n
+    if key in _TIP_LIBRARIES:
+        return _TIP_LIBRARIES[key], 0
+    if folder is None:
+        from ..whip.cache import cache_dir  # the engine (CasADi) is loaded only when used
+
+        folder = cache_dir("planning")
+    path = Path(folder) / f"library-{key}.npz"
+    lib = _load_tip_library(path)
+    ran = 0
+    if lib is None:
+        lib = simulate_tip_library(problem, n, seed=seed)
+        ran = n
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+                np.savez(fh, strategy=np.array(lib.strategy), x=lib.x, effort=lib.effort,
+                         lengths=lib.lengths, t=lib.t, tip=lib.tip,
+                         tip_velocity=lib.tip_velocity)
+        except OSError:
+            pass  # a read-only cache: the library is still kept in this process
+    _TIP_LIBRARIES[key] = lib
+    return lib, ran
+
+
+def _load_tip_library(path: Path) -> TipLibrary | None:
+    try:
+        with np.load(path) as d:
+            return TipLibrary(str(d["strategy"]), d["x"], d["effort"], d["lengths"], d["t"],
+                              d["tip"], d["tip_velocity"])
+    except (OSError, KeyError, ValueError):
+        return None

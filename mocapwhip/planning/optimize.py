@@ -7,7 +7,8 @@ Methods
     iterations, initial mesh 1e-4 and mesh tolerance 1e-4 in the parameters' own units) from one
     start point, by default the centre of the parameter box.
 ``default``
-    Start points ranked from a simulation library (:mod:`mocapwhip.planning.library`: one Sobol
+    Start points ranked from a simulation library (kept between calls for the same whip, box
+    and settings: :func:`mocapwhip.planning.library.cached_tip_library`) (:mod:`mocapwhip.planning.library`: one Sobol
     sample of the box, each simulation scored against every target at once), then a local
     model-based search from the best few distinct start points (:func:`refine`). The search
     solves the problem the cost describes, written as a constrained one: least effort subject to
@@ -17,7 +18,9 @@ Methods
     0), which a direct search on ``J`` can only crawl along; the constraint's quadratic model
     follows the hit boundary, where the least effort lies. Targets the search cannot hit are
     then searched on ``J`` itself (a smooth function away from the boundary). The result is the
-    lowest-``J`` point simulated, scored by the seed's cost.
+    lowest-``J`` point simulated, scored by the seed's cost. With the engine, the same problem
+    is solved by SLSQP with exact gradients instead (``DefaultMethodSettings.local = "slsqp"``,
+    the default; :mod:`mocapwhip.planning.gradient`).
 
 Preparing and striking contains striking only (a motionless first segment fully overlapped: see
 :func:`mocapwhip.planning.problem.embed_strike`), so :func:`optimize_both` first solves striking
@@ -43,7 +46,8 @@ from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES
 from ..paths import check_output_path
 from .cost import CostSettings, StrikeCost
-from .library import Library, sample_box, score_samples
+from .gradient import CostGradient, SearchBudget, constrained_search
+from .library import cached_tip_library
 from .patternsearch import pattern_search
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem, canonical_strategy, \
     embed_strike
@@ -62,13 +66,15 @@ __all__ = [
 ]
 
 METHODS = ("default", "patternsearch")
+#: Local searches of the default method: exact gradients (SLSQP) or derivative-free (COBYQA).
+LOCAL_SEARCHES = ("slsqp", "cobyqa")
 
 #: Fields of RESULT.json in order (issue 6).
 RESULT_FIELDS = ("strategy", "target", "params", "t_end_s", "hit", "min_distance_m", "t_hit_s",
                  "J", "J_error", "J_effort", "lambda_rms_N", "evaluations", "wall_s", "method",
-                 "converged", "J_effort_dynamic")
-#: Fields a RESULT.json may lack (written by earlier versions); read as NaN.
-OPTIONAL_FIELDS = ("J_effort_dynamic",)
+                 "converged", "J_effort_dynamic", "gradient_evaluations", "wall_includes")
+#: Fields a RESULT.json may lack (written by earlier versions); read as NaN, 0 and ().
+OPTIONAL_FIELDS = ("J_effort_dynamic", "gradient_evaluations", "wall_includes")
 
 
 @dataclass(frozen=True)
@@ -104,6 +110,16 @@ class DefaultMethodSettings:
         the hit radius, so that the model's last step does not land just outside it).
     seed
         Seed of the Sobol sample.
+    local
+        The local search: ``"slsqp"`` (exact gradients from the engine's sensitivities,
+        :func:`refine_gradient`; used when the simulator gives them) or ``"cobyqa"``
+        (derivative-free, :func:`refine`; also the fallback for simulators without gradients).
+    gradient_radius
+        SLSQP: length of the first step of the search for less effort (normalised box; the
+        objective is scaled to it). The search for a hit uses ``reach_radius``.
+    gradients_per_start, max_iterations, ftol
+        SLSQP: at most this many simulations with sensitivities per start point, SLSQP's
+        iteration limit per phase, and its tolerance on the change of the effort (N^2).
     """
 
     n_library: int = 64
@@ -117,6 +133,16 @@ class DefaultMethodSettings:
     effort_scale: float = 1.0 / 300.0
     hit_margin: float = 0.995
     seed: int = 0
+    local: str = "slsqp"
+    gradient_radius: float = 0.4
+    gradients_per_start: int = 40
+    max_iterations: int = 40
+    ftol: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.local not in LOCAL_SEARCHES:
+            raise InputError(f"unknown local search {self.local!r}; use one of "
+                             f"{', '.join(LOCAL_SEARCHES)}")
 
 
 @dataclass(frozen=True)
@@ -147,6 +173,11 @@ class StrikeResult:
     J_effort_dynamic
         Effort beyond holding the whip still (N^2; see
         :class:`mocapwhip.planning.cost.StrikeCost`); not part of J.
+    gradient_evaluations
+        How many of ``evaluations`` were simulations with sensitivities (exact gradients; each
+        costs about 3-5 plain simulations).
+    wall_includes
+        What ``wall_s`` covers, e.g. ``("library", "strike", "prepare_strike")``.
     """
 
     strategy: str
@@ -165,8 +196,11 @@ class StrikeResult:
     method: str
     converged: bool
     J_effort_dynamic: float = math.nan
+    gradient_evaluations: int = 0
+    wall_includes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "wall_includes", tuple(str(w) for w in self.wall_includes))
         object.__setattr__(self, "params",
                            MappingProxyType({k: float(v) for k, v in self.params.items()}))
         object.__setattr__(self, "target", (float(self.target[0]), float(self.target[1])))
@@ -180,6 +214,7 @@ class StrikeResult:
         d = {name: getattr(self, name) for name in RESULT_FIELDS}
         d["target"] = list(self.target)
         d["params"] = dict(self.params)
+        d["wall_includes"] = list(self.wall_includes)
         return d
 
     @classmethod
@@ -194,6 +229,8 @@ class StrikeResult:
         values["hit"] = bool(values["hit"])
         values["converged"] = bool(values["converged"])
         values["evaluations"] = int(values["evaluations"])
+        values["gradient_evaluations"] = int(values["gradient_evaluations"] or 0)
+        values["wall_includes"] = tuple(values["wall_includes"] or ())
         return cls(**values)
 
 
@@ -201,7 +238,7 @@ def result_row(result: StrikeResult) -> dict[str, Any]:
     """One hit-map row for a result: targets, RESULT.json fields, ``p_<name>`` parameters."""
     row: dict[str, Any] = {"target_x": result.target[0], "target_z": result.target[1]}
     for f in RESULT_FIELDS:
-        if f not in ("target", "params"):
+        if f not in ("target", "params", "wall_includes"):
             row[f] = getattr(result, f)
     for strategy in STRATEGIES:
         for name in PARAM_NAMES[strategy]:
@@ -237,6 +274,7 @@ class _Counted:
         self.span = span
         self.normalised = normalised
         self.evaluations = 0
+        self.gradients = 0
         self.best_x: NDArray[np.float64] | None = None
         self.best: StrikeCost | None = None
         self.pending: tuple[NDArray[np.float64], float] | None = None
@@ -250,6 +288,15 @@ class _Counted:
         if self.best is None or c.J < self.best.J:
             self.best, self.best_x = c, np.array(x, dtype=float)
         return c
+
+    def gradient(self, x: NDArray[np.float64]) -> CostGradient:
+        """Cost and gradients (one simulation with sensitivities, counted in both counts)."""
+        self.evaluations += 1
+        self.gradients += 1
+        g = self.problem.cost_gradient(x, self.target)
+        if self.best is None or g.cost.J < self.best.J:
+            self.best, self.best_x = g.cost, np.array(x, dtype=float)
+        return g
 
     def __call__(self, u: NDArray[np.float64]) -> float:
         return self.cost(self.to_params(u)).J
@@ -333,6 +380,33 @@ def refine(obj: _Counted, u0: NDArray[np.float64], default: DefaultMethodSetting
     return _on_final_radius(res)
 
 
+def refine_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMethodSettings,
+                    settings: CostSettings) -> bool:
+    """Local search of the default method from ``u0`` with exact gradients (SLSQP).
+
+    One constrained problem from any start (:func:`mocapwhip.planning.gradient.
+    constrained_search`): least effort subject to ``d_min <= hit_margin * r_hit``; from a miss,
+    SLSQP's linearised constraint steers towards a hit first. At most
+    ``default.gradients_per_start`` simulations with sensitivities. Returns whether SLSQP
+    stopped on its tolerance.
+    """
+    limit = int(default.gradients_per_start)
+    used = [0]
+
+    def evaluate(u: NDArray[np.float64]) -> CostGradient:
+        if used[0] >= limit:
+            raise SearchBudget
+        used[0] += 1
+        return obj.gradient(obj.to_params(u))
+
+    res = constrained_search(evaluate, np.asarray(u0, dtype=float), obj.span,
+                             settings=settings, hit_margin=default.hit_margin,
+                             reach_radius=default.reach_radius,
+                             initial_radius=default.gradient_radius,
+                             max_iterations=default.max_iterations, ftol=default.ftol)
+    return res is not None and int(res.status) == 0
+
+
 def _on_final_radius(res: Any) -> bool:
     """Whether a COBYQA run stopped because its trust region reached the final radius."""
     return int(getattr(res, "status", -1)) == 0
@@ -340,7 +414,8 @@ def _on_final_radius(res: Any) -> bool:
 
 def _result(problem: StrikeProblem, target: NDArray[np.float64], x: NDArray[np.float64],
             cost: StrikeCost, *, evaluations: int, wall_s: float, method: str,
-            converged: bool) -> StrikeResult:
+            converged: bool, gradients: int = 0, wall_includes: tuple[str, ...] = ()
+            ) -> StrikeResult:
     path = problem.path(x)
     return StrikeResult(
         strategy=problem.strategy, target=(float(target[0]), float(target[1])),
@@ -348,7 +423,8 @@ def _result(problem: StrikeProblem, target: NDArray[np.float64], x: NDArray[np.f
         hit=cost.hit, min_distance_m=cost.min_distance_m, t_hit_s=cost.t_hit_s, J=cost.J,
         J_error=cost.J_error, J_effort=cost.J_effort, lambda_rms_N=cost.lambda_rms_N,
         J_effort_dynamic=cost.J_effort_dynamic,
-        evaluations=evaluations, wall_s=wall_s, method=method, converged=converged)
+        evaluations=evaluations, wall_s=wall_s, method=method, converged=converged,
+        gradient_evaluations=gradients, wall_includes=wall_includes)
 
 
 def _check_target(target: ArrayLike) -> NDArray[np.float64]:
@@ -416,14 +492,13 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         assert obj.best is not None and obj.best_x is not None
         return _result(problem, tg, obj.best_x, obj.best, evaluations=obj.evaluations,
                        wall_s=time.perf_counter() - t_start, method=method,
-                       converged=res.converged)
+                       converged=res.converged, wall_includes=(problem.strategy,))
 
     obj = _Counted(problem, tg, lo, span, normalised=True)
     if starts is None:
-        xs = sample_box(lo, hi, default.n_library, seed=default.seed)
-        effort, distance = score_samples(problem, xs, tg[None, :])
-        obj.evaluations += xs.shape[0]
-        lib = Library(problem.strategy, xs, effort, distance, tg[None, :])
+        tips, ran = cached_tip_library(problem, default.n_library, seed=default.seed)
+        obj.evaluations += ran
+        lib = tips.scored(tg[None, :])
         candidates, known = lib.best_starts(0, default.n_starts + default.n_retries,
                                             alpha=settings.alpha,
                                             hit_radius_m=settings.hit_radius_m,
@@ -452,14 +527,20 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
     for rank, i in enumerate(order[:max(default.n_starts, 1) + max(default.n_retries, 0)]):
         if rank >= max(default.n_starts, 1) and _hit_found(obj, settings):
             break
-        converged = refine(obj, units[i], default, settings) or converged
+        if default.local == "slsqp" and problem.has_gradients:
+            converged = refine_gradient(obj, units[i], default, settings) or converged
+        else:
+            converged = refine(obj, units[i], default, settings) or converged
     if obj.pending is not None and (obj.best is None or obj.pending[1] < obj.best.J):
         # The best point is a start whose J was given: simulate it once for the full record.
         obj.cost(obj.pending[0])
     if obj.best is None or obj.best_x is None:
         raise InputError("no start point to optimize from")
     return _result(problem, tg, obj.best_x, obj.best, evaluations=obj.evaluations,
-                   wall_s=time.perf_counter() - t_start, method=method, converged=converged)
+                   wall_s=time.perf_counter() - t_start, method=method, converged=converged,
+                   gradients=obj.gradients, wall_includes=(("library", problem.strategy)
+                                                           if starts is None
+                                                           else (problem.strategy,)))
 
 
 def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, whip: Any = None,
@@ -496,6 +577,7 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
                              starts_J=None if starts_J is None else starts_J.get("strike"),
                              default=default, max_iterations=max_iterations)
     embedded = embed_strike(strike.x, bounds)
+    t_prep = time.perf_counter()
     if method == "patternsearch":
         prep = optimize_target(target, strategy="prepare_strike", simulator=sim, method=method,
                                bounds=bounds, settings=settings, x0=embedded,
@@ -505,16 +587,12 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
         own_j = None if starts_J is None else starts_J.get("prepare_strike")
         extra = 0
         if own is None:
-            lo, hi = bounds.arrays("prepare_strike")
-            xs = sample_box(lo, hi, default.n_library, seed=default.seed)
             problem = StrikeProblem("prepare_strike", sim, bounds, settings)
-            tg = _check_target(target)
-            effort, distance = score_samples(problem, xs, tg[None, :])
-            lib = Library("prepare_strike", xs, effort, distance, tg[None, :])
+            tips, extra = cached_tip_library(problem, default.n_library, seed=default.seed)
+            lib = tips.scored(_check_target(target)[None, :])
             own, own_j = lib.best_starts(0, default.n_starts + default.n_retries,
                                          alpha=settings.alpha,
                                          hit_radius_m=settings.hit_radius_m, return_costs=True)
-            extra = default.n_library
         own = np.atleast_2d(np.asarray(own, dtype=float)).reshape(-1, 9)
         own_j = np.full(own.shape[0], np.nan) if own_j is None else \
             np.asarray(own_j, dtype=float).reshape(-1)
@@ -523,8 +601,10 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
         prep = optimize_target(target, strategy="prepare_strike", simulator=sim,
                                method=method, bounds=bounds, settings=settings,
                                starts=cands, starts_J=cands_j, default=default)
-        if extra:
-            prep = replace(prep, evaluations=prep.evaluations + int(extra))
+        prep = replace(prep, evaluations=prep.evaluations + int(extra),
+                       wall_s=time.perf_counter() - t_prep,
+                       wall_includes=("library", "prepare_strike") if starts.get(
+                           "prepare_strike") is None else ("prepare_strike",))
     return strike, prep
 
 
@@ -538,18 +618,27 @@ def optimize_to_file(out: str | Path, target: ArrayLike, /, *, strategy: str,
     seed's whip (20 links, k = 0.05 N m/rad, b = 0.005 N m s/rad;
     :func:`mocapwhip.whip.params.resolve_whip`). With the default method, preparing and striking
     first solves striking only and starts from its optimum too (:func:`optimize_both`);
-    ``evaluations`` and ``wall_s`` then count both.
+    ``evaluations`` then counts both. ``wall_s`` is the whole call's time (libraries, both
+    strategies, loading the engine), as ``wall_includes`` says.
     """
     whip_path = whip if isinstance(whip, (str, Path)) else None
     check_output_path(out, inputs=(whip_path,))  # before the work: never overwrite the whip
+    t_start = time.perf_counter()
     sim = EngineSimulator(whip)
     if canonical_strategy(strategy) == "prepare_strike" and method == "default":
         # Striking only first: its optimum is a start point, so the result is never worse.
         strike, prep = optimize_both(target, simulator=sim, method=method, **options)
         result = replace(prep, evaluations=strike.evaluations + prep.evaluations,
-                         wall_s=strike.wall_s + prep.wall_s)
+                         gradient_evaluations=strike.gradient_evaluations
+                         + prep.gradient_evaluations,
+                         wall_s=time.perf_counter() - t_start,
+                         wall_includes=("strike library", "strike", "prepare_strike library",
+                                        "prepare_strike", "engine start-up"))
     else:
         result = optimize_target(target, strategy=strategy, method=method, simulator=sim,
                                  **options)
+        result = replace(result, wall_s=time.perf_counter() - t_start, wall_includes=(
+            ("library", strategy, "engine start-up") if method == "default"
+            and "starts" not in options else (strategy, "engine start-up")))
     write_result(out, result)
     return result

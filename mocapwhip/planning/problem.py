@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InputError, SimulationError
 from ..minjerk import PARAM_NAMES, MinJerkPath, path_from_params
 from .cost import CostSettings, StrikeCost, output_times, strike_cost
+from .gradient import CostGradient, cost_gradient, horizon_derivative
 
 __all__ = [
     "Bounds",
@@ -144,6 +145,16 @@ class EngineSimulator:
         sim = simulate_tip(self.whip, path, t_out)
         return _WithTipVelocity(sim, tip_velocity(sim, sim.handle_velocity))
 
+    def sensitivities(self, path: MinJerkPath, t_out: NDArray[np.float64]) -> Any:
+        """The simulation with ``dtip``, ``dlam`` (n, 2, N) with respect to the path's
+        parameters (:func:`mocapwhip.whip.simulate_tip_sensitivities`)."""
+        from ..whip.sensitivity import minjerk_derivative, simulate_tip_sensitivities
+
+        out = simulate_tip_sensitivities(self.whip, path, t_out,
+                                         handle_derivative=minjerk_derivative(path))
+        return _WithSensitivities(_WithTipVelocity(out.sim, tip_velocity(
+            out.sim, out.sim.handle_velocity)), out.dtip, out.dlam)
+
 
 @dataclass(frozen=True)
 class _WithTipVelocity:
@@ -151,6 +162,18 @@ class _WithTipVelocity:
 
     sim: Any
     tip_velocity: NDArray[np.float64]
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.sim, name)
+
+
+@dataclass(frozen=True)
+class _WithSensitivities:
+    """A simulation with its parameter derivatives ``dtip``, ``dlam`` (n, 2, N)."""
+
+    sim: Any
+    dtip: NDArray[np.float64]
+    dlam: NDArray[np.float64]
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.sim, name)
@@ -234,3 +257,24 @@ class StrikeProblem:
                               min_distance_m=math.inf, t_hit_s=math.nan, hit=False,
                               lambda_rms_N=math.nan)
         return strike_cost(sim, target, self.settings)
+
+    @property
+    def has_gradients(self) -> bool:
+        """Whether the simulator gives parameter derivatives (a ``sensitivities`` method)."""
+        return callable(getattr(self.simulator, "sensitivities", None))
+
+    def cost_gradient(self, x: ArrayLike, target: ArrayLike) -> CostGradient:
+        """Simulate ``x`` with sensitivities; its cost and the gradients of effort and closest
+        approach (per unit of each parameter). A failed simulation scores ``J = inf``."""
+        path = self.path(x)
+        n = len(self.names)
+        try:
+            sens = self.simulator.sensitivities(path, output_times(path.t_end, self.settings))
+        except SimulationError:
+            failed = StrikeCost(J=math.inf, J_error=math.inf, J_effort=math.inf,
+                                min_distance_m=math.inf, t_hit_s=math.nan, hit=False,
+                                lambda_rms_N=math.nan)
+            return CostGradient(failed, np.full(n, np.nan), np.full(n, np.nan))
+        return cost_gradient(sens, np.asarray(target, dtype=float), self.settings,
+                             horizon_s=path.t_end + self.settings.t_after_s,
+                             d_horizon=horizon_derivative(self.strategy, x))

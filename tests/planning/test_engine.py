@@ -66,3 +66,19 @@ def test_default_J_at_most_pattern_search_on_the_whip(target):
         assert d.J <= ps.J, (strategy, d.J, ps.J)
         assert d.hit or not ps.hit
         assert d.evaluations < ps.evaluations
+
+
+def test_a_kept_library_scores_as_a_fresh_one(tmp_path):
+    from mocapwhip.planning.library import cached_tip_library, sample_box, score_samples
+
+    problem = StrikeProblem("strike", EngineSimulator(WHIP), settings=CostSettings(t_after_s=0.2))
+    first, ran = cached_tip_library(problem, 8, seed=3, folder=tmp_path)
+    again, ran_again = cached_tip_library(problem, 8, seed=3, folder=tmp_path)
+    assert (ran, ran_again) == (8, 0)
+    assert list(tmp_path.glob("library-*.npz"))
+    targets = np.array([[0.4, -0.9], [0.6, -0.7]])
+    effort, distance = score_samples(problem, sample_box(problem.lower, problem.upper, 8,
+                                                         seed=3), targets)
+    lib = again.scored(targets)
+    np.testing.assert_allclose(lib.effort, effort, rtol=1e-12)
+    np.testing.assert_allclose(lib.distance, distance, rtol=0, atol=1e-12)

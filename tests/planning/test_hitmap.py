@@ -163,3 +163,22 @@ def test_library_build_interrupted_and_resumed_simulates_each_sample_once(tmp_pa
         np.testing.assert_array_equal(a.distance, b.distance)
         np.testing.assert_array_equal(a.effort, b.effort)
     pd.testing.assert_frame_equal(_comparable(resumed.table), _comparable(whole.table))
+
+
+def test_plot_has_the_dynamic_effort_panels(tmp_path):
+    import pandas as pd
+
+    from mocapwhip.planning.hitmap import plot_hitmap
+
+    rows = []
+    for x in (0.3, 0.35, 0.4):
+        for z in (-0.9, -0.85):
+            for s, dyn in (("strike", 100.0), ("prepare_strike", 80.0 + 100 * x)):
+                rows.append({"target_x": x, "target_z": z, "strategy": s, "hit": z < -0.86
+                             or s == "prepare_strike", "lambda_rms_N": 1.97,
+                             "J_effort_dynamic": dyn, "J_effort": 5800.0})
+    out = plot_hitmap(pd.DataFrame(rows), tmp_path / "hitmap.png")
+    from matplotlib.image import imread
+
+    img = imread(out)
+    assert img.shape[0] > 900  # two rows of panels (A-C, D-F) at 120 dpi

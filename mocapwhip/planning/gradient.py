@@ -1,0 +1,279 @@
+"""Exact gradients of the strike cost's two parts, and the gradient-based local search.
+
+From the engine's forward sensitivities (:func:`mocapwhip.whip.simulate_tip_sensitivities`:
+``dtip``, ``dlam`` (n, 2, N) at the output times):
+
+* **Effort.** ``J_effort = sum_i |lambda_i|^2``, so ``dJ_effort/dp = 2 sum_i lambda_i .
+  dlambda_i/dp`` (exact).
+* **Closest approach.** ``d(p) = min_t |tip(t; p) - target|``. Where the time of the minimum
+  ``t*`` is unique (and inside the horizon, or at its end with the tip moving away), the envelope
+  theorem gives ``dd/dp = u . dtip(t*)/dp``, ``u`` the unit vector from the target to the tip at
+  ``t*``: the time's own change does not enter. ``dtip`` at ``t*`` is interpolated linearly
+  between the two output samples around it (1 ms apart). Where two local minima exchange the
+  role of the closest one, ``d`` has a kink and this is the gradient of the branch in force.
+
+:func:`constrained_search` solves the problem the default method writes (least effort subject to
+the closest approach within ``hit_margin`` of the hit radius) with SciPy's SLSQP in the box
+normalised to [0, 1]^N, with these gradients; from a start that misses, SLSQP's linearised
+constraint leads it towards a hit first (the constraint is written in ``d``, not ``d^2``, so
+that its linear model is the tip's own).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .cost import CostSettings, StrikeCost, strike_cost
+
+__all__ = ["CostGradient", "cost_gradient", "horizon_derivative", "constrained_search", "SearchBudget"]
+
+
+def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class CostGradient:
+    """A strike's cost and the gradients of its effort and closest approach.
+
+    Attributes
+    ----------
+    cost
+        The seed's cost of the strike (:class:`mocapwhip.planning.cost.StrikeCost`).
+    d_effort
+        ``dJ_effort/dp`` (N^2 per unit of each parameter), shape (N,).
+    d_distance
+        ``d min_distance/dp`` (m per unit of each parameter), shape (N,); NaN if the closest
+        approach is not defined.
+    effort_smooth
+        ``J_effort`` with the last sample weighted by how far the horizon reaches into its
+        sample interval (N^2): continuous in the durations, where ``J_effort`` is a staircase
+        (a new sample adds about (M g)^2); ``d_effort`` is its gradient. The search's objective.
+    """
+
+    cost: StrikeCost
+    d_effort: NDArray[np.float64]
+    d_distance: NDArray[np.float64]
+    effort_smooth: float = math.nan
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "d_effort", _readonly(self.d_effort))
+        object.__setattr__(self, "d_distance", _readonly(self.d_distance))
+
+
+def horizon_derivative(strategy: str, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``d t_end / dp`` of a minimum-jerk path's end (the movement's last segment end), shape
+    (N,) in :data:`mocapwhip.minjerk.PARAM_NAMES` order."""
+    x = np.asarray(x, dtype=float)
+    out = np.zeros(x.size)
+    if strategy == "strike":
+        out[4] = 1.0
+        return out
+    t1_f, t2_f, overlap = x[4], x[7], x[8]
+    if (1.0 - overlap / 100.0) * t1_f + t2_f >= t1_f:
+        out[4], out[7], out[8] = 1.0 - overlap / 100.0, 1.0, -t1_f / 100.0
+    else:
+        out[4] = 1.0
+    return out
+
+
+def cost_gradient(sens: Any, target: NDArray[np.float64],
+                  settings: CostSettings = CostSettings(), *,
+                  horizon_s: float | None = None,
+                  d_horizon: NDArray[np.float64] | None = None) -> CostGradient:
+    """Cost and gradients of a simulated strike with its sensitivities.
+
+    Parameters
+    ----------
+    sens
+        Anything with ``t`` (n,) s, ``tip`` (n, 2) m, ``lam`` (n, 2) N, optionally
+        ``tip_velocity`` (n, 2) m/s, and ``dtip``, ``dlam`` (n, 2, N) (per unit of each
+        parameter), e.g. :meth:`mocapwhip.planning.problem.EngineSimulator.sensitivities`.
+    target
+        Target (m), shape (2,).
+    settings
+        Cost settings.
+    horizon_s
+        The horizon (s) the output grid was made for (:func:`mocapwhip.planning.cost.
+        output_times`), for ``effort_smooth``.
+    d_horizon
+        ``d t_end / dp`` (:func:`horizon_derivative`), shape (N,). The effort is a sum over the
+        samples up to the horizon, a staircase in the horizon; its smoothed derivative,
+        ``sample_rate_hz |lambda(horizon)|^2 dt_end/dp``, is added (the sensitivities are taken
+        on a fixed output grid and miss it; it is most of the effort's derivative with
+        respect to the durations: holding the whip costs (M g)^2 per sample).
+    """
+    cost = strike_cost(sens, target, settings)
+    lam = np.asarray(sens.lam, dtype=float)
+    dlam = np.asarray(sens.dlam, dtype=float)
+    d_effort = 2.0 * np.einsum("ik,ikp->p", lam, dlam)
+    smooth = cost.J_effort
+    if horizon_s is not None and lam.shape[0]:
+        last = float(lam[-1] @ lam[-1])
+        steps = horizon_s * settings.sample_rate_hz
+        smooth = cost.J_effort - last * (math.ceil(steps - 1e-9) - steps)
+        if d_horizon is not None:
+            d_effort = d_effort + settings.sample_rate_hz * last * \
+                np.asarray(d_horizon, dtype=float)
+    t = np.asarray(sens.t, dtype=float)
+    if not (math.isfinite(cost.min_distance_m) and math.isfinite(cost.t_hit_s)):
+        return CostGradient(cost, d_effort, np.full(dlam.shape[2], np.nan), smooth)
+    dtip = np.asarray(sens.dtip, dtype=float)
+    i = int(np.clip(np.searchsorted(t, cost.t_hit_s, side="right") - 1, 0, t.size - 2))
+    w = float(np.clip((cost.t_hit_s - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0))
+    dtip_star = (1.0 - w) * dtip[i] + w * dtip[i + 1]           # (2, N)
+    tip = np.asarray(sens.tip, dtype=float)
+    point = (1.0 - w) * tip[i] + w * tip[i + 1]
+    offset = point - np.asarray(target, dtype=float)
+    norm = float(np.hypot(*offset))
+    unit = offset / norm if norm > 0 else np.zeros(2)
+    return CostGradient(cost, d_effort, unit @ dtip_star, smooth)
+
+
+class _Reached(Exception):
+    """Raised inside the reach phase's objective at the first hit."""
+
+    def __init__(self, u: NDArray[np.float64]):
+        super().__init__("hit")
+        self.u = u
+
+
+def _reach(at: Callable[[NDArray[np.float64]], CostGradient], u0: NDArray[np.float64],
+           span: NDArray[np.float64], n: int, reach: float, radius: float,
+           max_iterations: int) -> NDArray[np.float64] | None:
+    """Minimise the closest approach (SLSQP in the box) until the first hit; that point, or
+    ``None`` if the phase ended (or was stopped) without one. The distance is scaled so that
+    its gradient at the start has the length ``radius``: SLSQP's first step (its Hessian
+    estimate starts as the identity) then moves that far in the normalised box."""
+    from scipy.optimize import minimize
+
+    g0 = at(u0)
+    grad0 = g0.d_distance * span
+    norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
+    scale = norm / radius if norm > 0 else 1.0
+
+    def fun(u: NDArray[np.float64]) -> float:
+        g = at(u)
+        d = g.cost.min_distance_m
+        if d <= reach:
+            raise _Reached(np.clip(np.asarray(u, dtype=float), 0.0, 1.0))
+        return d * scale if math.isfinite(d) else 1e6
+
+    def jac(u: NDArray[np.float64]) -> NDArray[np.float64]:
+        g = at(u)
+        return g.d_distance * span * scale if np.all(np.isfinite(g.d_distance)) else np.zeros(n)
+
+    try:
+        minimize(fun, u0, jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
+                 options={"maxiter": max_iterations, "ftol": 1e-12})
+    except _Reached as hit:
+        return hit.u
+    except SearchBudget:
+        return None
+    return None
+
+
+class SearchBudget(Exception):
+    """Raised inside a search's objective to stop it (budget spent or goal reached)."""
+
+
+@dataclass(frozen=True)
+class _Options:
+    hit_margin: float
+    max_iterations: int
+    ftol: float
+
+
+def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
+                       u0: NDArray[np.float64], span: NDArray[np.float64], *,
+                       settings: CostSettings, hit_margin: float = 0.995,
+                       reach_radius: float = 0.25, initial_radius: float = 0.05,
+                       max_iterations: int = 30,
+                       ftol: float = 0.05) -> Any:
+    """Least effort subject to a hit, by SLSQP with exact gradients (normalised box).
+
+    Parameters
+    ----------
+    evaluate
+        Cost and gradients (with respect to the parameters in their own units) of the
+        normalised point ``u``, shape (N,); may raise :class:`SearchBudget` to stop.
+    u0
+        Start point in [0, 1]^N, shape (N,).
+    span
+        Each parameter's range (its units per unit of ``u``), shape (N,).
+    settings
+        Cost settings (the hit radius).
+    hit_margin
+        The constraint is ``d <= hit_margin * hit_radius_m``.
+    reach_radius, initial_radius
+        The length of the first step (normalised box) of the search for a hit and of the
+        search for less effort: each objective is scaled so that its gradient at the start has
+        that length (SLSQP's Hessian estimate starts as the identity). The effort objective is
+        ``(J_effort - E0) / scale``, ``E0`` the effort where it starts.
+    max_iterations, ftol
+        SLSQP's iteration limit, and its tolerance on the change of the effort (N^2).
+
+    Returns
+    -------
+    scipy.optimize.OptimizeResult or None
+        SLSQP's result, ``None`` if it was stopped by :class:`SearchBudget`.
+    """
+    from scipy.optimize import minimize
+
+    opts = _Options(hit_margin, max_iterations, ftol)
+    n = u0.size
+    memo: dict[bytes, CostGradient] = {}
+
+    def at(u: NDArray[np.float64]) -> CostGradient:
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        key = u.tobytes()
+        if key not in memo:
+            memo[key] = evaluate(u)
+        return memo[key]
+
+    g0 = at(u0)
+    reach = opts.hit_margin * settings.hit_radius_m
+    if not g0.cost.hit:
+        start = _reach(at, u0, span, n, reach, reach_radius, opts.max_iterations)
+        if start is None:
+            return None
+        u0 = start
+        g0 = at(u0)
+    e0 = g0.effort_smooth if math.isfinite(g0.effort_smooth) else g0.cost.J_effort
+    grad0 = g0.d_effort * span
+    norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
+    scale = norm / initial_radius if norm > 0 else 1.0
+
+    def fun(u: NDArray[np.float64]) -> float:
+        g = at(u)
+        e = g.effort_smooth if math.isfinite(g.effort_smooth) else g.cost.J_effort
+        return (e - e0) / scale if math.isfinite(e) else 1e6
+
+    def jac(u: NDArray[np.float64]) -> NDArray[np.float64]:
+        g = at(u)
+        return g.d_effort * span / scale if np.all(np.isfinite(g.d_effort)) else np.zeros(n)
+
+    def con(u: NDArray[np.float64]) -> float:
+        d = at(u).cost.min_distance_m
+        return 1.0 - d / reach if math.isfinite(d) else -1e6
+
+    def con_jac(u: NDArray[np.float64]) -> NDArray[np.float64]:
+        g = at(u)
+        if not np.all(np.isfinite(g.d_distance)):
+            return np.zeros(n)
+        return -g.d_distance * span / reach
+
+    try:
+        return minimize(fun, u0, jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
+                        constraints=[{"type": "ineq", "fun": con, "jac": con_jac}],
+                        options={"maxiter": opts.max_iterations, "ftol": opts.ftol / scale})
+    except SearchBudget:
+        return None

@@ -1,0 +1,78 @@
+"""Exact gradients of the strike cost and the gradient-based local search."""
+
+import numpy as np
+import pytest
+
+from mocapwhip.planning.cost import CostSettings, StrikeCost, error_term
+from mocapwhip.planning.gradient import CostGradient, constrained_search, horizon_derivative
+from mocapwhip.planning.problem import EngineSimulator, StrikeProblem
+from mocapwhip.minjerk import path_from_params
+from mocapwhip.whip import WhipParams
+
+WHIP = WhipParams(n_links=5, link_length=0.2, link_mass=0.04, stiffness=0.05, damping=0.005)
+
+
+@pytest.mark.parametrize("strategy", ["strike", "prepare_strike"])
+def test_gradients_match_central_differences(strategy, rng):
+    problem = StrikeProblem(strategy, EngineSimulator(WHIP), settings=CostSettings(t_after_s=0.2))
+    span = problem.upper - problem.lower
+    x = problem.lower + span * rng.uniform(0.25, 0.75, span.size)
+    target = np.array([0.5, -0.8])
+    g = problem.cost_gradient(x, target)
+    assert pytest.approx(problem.cost(x, target).J, rel=1e-12) == g.cost.J
+    for k in range(span.size):
+        h = np.zeros_like(x)
+        h[k] = 1e-5 * span[k]
+        up, down = problem.cost_gradient(x + h, target), problem.cost_gradient(x - h, target)
+        d_eff = (up.effort_smooth - down.effort_smooth) / (2 * h[k])
+        d_dist = (up.cost.min_distance_m - down.cost.min_distance_m) / (2 * h[k])
+        assert g.d_effort[k] == pytest.approx(d_eff, rel=1e-4, abs=1e-4 * np.max(
+            np.abs(g.d_effort))), (strategy, k)
+        assert g.d_distance[k] == pytest.approx(d_dist, rel=1e-4, abs=1e-4 * np.max(
+            np.abs(g.d_distance))), (strategy, k)
+
+
+def test_horizon_derivative_matches_the_path(rng):
+    for strategy, n in (("strike", 5), ("prepare_strike", 9)):
+        x = rng.uniform([-0.2] * 4 + [1.0] + [-0.2] * 2 + [1.0, 0.0],
+                        [0.2] * 4 + [2.0] + [0.2] * 2 + [2.0, 100.0])[:n]
+        if strategy == "strike":
+            x = x[[0, 1, 2, 3, 4]]
+        d = horizon_derivative(strategy, x)
+        for k in range(n):
+            h = np.zeros(n)
+            h[k] = 1e-6
+            fd = (path_from_params(strategy, x + h).t_end
+                  - path_from_params(strategy, x - h).t_end) / 2e-6
+            assert d[k] == pytest.approx(fd, abs=1e-6)
+
+
+def _analytic(settings):
+    """Hits form the disc of radius 0.1 around C (0.1 m of closest approach per unit of
+    distance from C); the effort grows quadratically away from A."""
+    c, a = np.array([0.5, 0.5]), np.array([0.9, 0.8])
+    calls = []
+
+    def evaluate(u):
+        calls.append(np.array(u))
+        r = float(np.linalg.norm(u - c))
+        d = 0.1 * r
+        effort = 1000.0 + 50.0 * float(np.sum((u - a) ** 2))
+        err = float(error_term(d, settings))
+        cost = StrikeCost(J=settings.alpha * err + effort, J_error=err, J_effort=effort,
+                          min_distance_m=d, t_hit_s=0.0, hit=d < settings.hit_radius_m,
+                          lambda_rms_N=0.0)
+        return CostGradient(cost, 100.0 * (u - a), 0.1 * (u - c) / max(r, 1e-12), effort)
+
+    return evaluate, c, a, calls
+
+
+def test_constrained_search_reaches_then_finds_the_least_effort_hit():
+    settings = CostSettings()
+    evaluate, c, a, calls = _analytic(settings)
+    res = constrained_search(evaluate, np.array([0.1, 0.2]), np.ones(2), settings=settings,
+                             hit_margin=0.995, ftol=1e-6)
+    assert res is not None
+    expected = c + 0.1 * 0.995 * (a - c) / np.linalg.norm(a - c)
+    np.testing.assert_allclose(np.clip(res.x, 0, 1), expected, atol=1e-4)
+    assert len(calls) <= 40
