@@ -183,3 +183,14 @@ def test_a_result_is_immutable_and_its_json_round_trips(tmp_path):
     data = json.loads(path.read_text())
     assert data["params"] == dict(res.params) and list(data["params"]) == list(PARAM_NAMES["strike"])
     assert read_result(path) == res
+
+
+def test_wall_time_covers_the_library_and_says_so():
+    strike, prep = optimize_both([0.5, -0.8], simulator=ToySimulator(), settings=FAST,
+                                 default=SMALL)
+    assert strike.wall_includes == ("library", "strike")
+    assert prep.wall_includes == ("library", "prepare_strike")
+    given = optimize_both([0.5, -0.8], simulator=ToySimulator(), settings=FAST, default=SMALL,
+                          starts={"strike": [strike.x], "prepare_strike": [prep.x]})
+    assert given[1].wall_includes == ("prepare_strike",)
+    assert given[0].gradient_evaluations == 0   # the stand-in has no gradients: COBYQA
