@@ -148,14 +148,16 @@ class _Reached(Exception):
 
 def _reach(at: Callable[[NDArray[np.float64]], CostGradient], u0: NDArray[np.float64],
            span: NDArray[np.float64], n: int, reach: float, radius: float,
-           max_iterations: int) -> NDArray[np.float64] | None:
+           max_iterations: int, tolerance: float) -> NDArray[np.float64] | None:
     """Minimise the closest approach (SLSQP in the box) until the first hit; that point, or
     ``None`` if the phase ended (or was stopped) without one. The distance is scaled so that
     its gradient at the start has the length ``radius``: SLSQP's first step (its Hessian
-    estimate starts as the identity) then moves that far in the normalised box."""
+    estimate starts as the identity) then moves that far in the normalised box. Stops when an
+    iteration brings the tip closer by less than ``tolerance`` times the start's distance."""
     from scipy.optimize import minimize
 
     g0 = at(u0)
+    d0 = g0.cost.min_distance_m if math.isfinite(g0.cost.min_distance_m) else 1.0
     grad0 = g0.d_distance * span
     norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
     scale = norm / radius if norm > 0 else 1.0
@@ -173,7 +175,7 @@ def _reach(at: Callable[[NDArray[np.float64]], CostGradient], u0: NDArray[np.flo
 
     try:
         minimize(fun, u0, jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
-                 options={"maxiter": max_iterations, "ftol": 1e-12})
+                 options={"maxiter": max_iterations, "ftol": tolerance * d0 * scale})
     except _Reached as hit:
         return hit.u
     except SearchBudget:
@@ -196,8 +198,8 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                        u0: NDArray[np.float64], span: NDArray[np.float64], *,
                        settings: CostSettings, hit_margin: float = 0.995,
                        reach_radius: float = 0.25, initial_radius: float = 0.05,
-                       max_iterations: int = 30,
-                       ftol: float = 0.05) -> Any:
+                       max_iterations: int = 30, ftol: float = 0.05,
+                       reach_tolerance: float = 2e-4) -> Any:
     """Least effort subject to a hit, by SLSQP with exact gradients (normalised box).
 
     Parameters
@@ -220,6 +222,10 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         ``(J_effort - E0) / scale``, ``E0`` the effort where it starts.
     max_iterations, ftol
         SLSQP's iteration limit, and its tolerance on the change of the effort (N^2).
+    reach_tolerance
+        The search for a hit stops when an iteration brings the tip closer by less than this
+        fraction of the start's closest approach (J = alpha d^2 of a miss then changes by less
+        than twice that fraction).
 
     Returns
     -------
@@ -242,7 +248,8 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
     g0 = at(u0)
     reach = opts.hit_margin * settings.hit_radius_m
     if not g0.cost.hit:
-        start = _reach(at, u0, span, n, reach, reach_radius, opts.max_iterations)
+        start = _reach(at, u0, span, n, reach, reach_radius, opts.max_iterations,
+                       reach_tolerance)
         if start is None:
             return None
         u0 = start

@@ -120,6 +120,9 @@ class DefaultMethodSettings:
     gradients_per_start, max_iterations, ftol
         SLSQP: at most this many simulations with sensitivities per start point, SLSQP's
         iteration limit per phase, and its tolerance on the change of the effort (N^2).
+    reach_tolerance
+        SLSQP: the search for a hit stops when an iteration brings the tip closer by less than
+        this fraction of its start's closest approach.
     """
 
     n_library: int = 64
@@ -138,6 +141,7 @@ class DefaultMethodSettings:
     gradients_per_start: int = 40
     max_iterations: int = 40
     ftol: float = 0.05
+    reach_tolerance: float = 2e-4
 
     def __post_init__(self) -> None:
         if self.local not in LOCAL_SEARCHES:
@@ -403,7 +407,8 @@ def refine_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMeth
                              settings=settings, hit_margin=default.hit_margin,
                              reach_radius=default.reach_radius,
                              initial_radius=default.gradient_radius,
-                             max_iterations=default.max_iterations, ftol=default.ftol)
+                             max_iterations=default.max_iterations, ftol=default.ftol,
+                             reach_tolerance=default.reach_tolerance)
     return res is not None and int(res.status) == 0
 
 
