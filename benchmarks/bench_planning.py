@@ -10,16 +10,16 @@ target)::
 Targets are drawn uniformly (seeded) in the default hit-map region. The baseline is the seed's
 pattern search (200 iterations, mesh 1e-4, tolerance 1e-4) from the centre of the box, for each
 strategy independently. The default method builds one library per strategy scored against all the
-sampled targets at once (its time is shared out equally over the targets) and then refines each
-target (striking only first; its optimum seeds preparing and striking). Printed: median time and
-simulations per target and strategy, the ratio of total times, and how often the default's J is
-at most the baseline's (exactly, and within 0.1 % / 1 %). All timings come from the same run.
-
-A second, post-hoc figure: the *time to the seed's J*, how long the default had run (library
-share included) when its best J so far first reached the pattern search's final J on that
-target. The default does not know that J and runs on to its own end; the figure says how much of
-its run the seed's answer quality took. (The trace scores every simulation once more; that
-scoring time is left out of the timestamps and of the default's times.)
+sampled targets at once (its CPU time is shared out equally over the targets) and then refines
+each target (striking only first; its optimum seeds preparing and striking), once with each local
+search (``slsqp``: exact gradients; ``cobyqa``: the previous, derivative-free one) from the same
+start points. Printed per target and strategy: J, hit, CPU time (``time.process_time``),
+simulations and gradient evaluations and their cost in simulation equivalents (the CPU ratio of a
+simulation with sensitivities to a plain one, measured at the start of the run); then per
+strategy the medians, the ratio of total CPU times against pattern search, how often J is at most
+pattern search's (exactly and within 0.1 %) and the hits pattern search has and the default lost.
+All timings come from the same run. (The CPU of preparing and striking is that of
+``optimize_both`` minus that of striking only solved alone just before it.)
 """
 
 from __future__ import annotations
