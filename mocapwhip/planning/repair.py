@@ -9,10 +9,11 @@ optima of the nearest such neighbours (up to 3) are simulated once against it an
 optimum (``J`` known), refined one after the other in order of ``J`` while the target is still
 missed; the result is never worse than the row it replaces.
 
-Rows are merged into the table by the lower ``J``; ``evaluations`` and ``wall_s`` then count
-both attempts, and the column ``repaired`` tells which rows the pass improved. Candidates are
-fixed from the table the waves wrote (``repair.json``) and every finished attempt is
-checkpointed (``repair.parquet``), so an interrupted pass resumes deterministically.
+Rows are merged into the table by the lower ``J``; ``evaluations``, ``gradient_evaluations`` and
+``wall_s`` then count both attempts, and the column ``repaired`` tells which rows the pass
+improved. Candidates are fixed from the table the waves wrote (``repair.json``) and every
+finished attempt is checkpointed (``repair.parquet``), so an interrupted pass resumes
+deterministically.
 """
 
 from __future__ import annotations
@@ -172,6 +173,9 @@ def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
         label = out.index[i]
         evaluations = int(out.at[label, "evaluations"]) + int(att["evaluations"])
         wall = float(out.at[label, "wall_s"]) + float(att["wall_s"])
+        counted = "gradient_evaluations" in out.columns and "gradient_evaluations" in att
+        gradients = int(out.at[label, "gradient_evaluations"]) + int(
+            att["gradient_evaluations"]) if counted else 0
         if _better(float(att["J"]), float(out.at[label, "J"])):
             for col in attempts.columns:
                 if col in out.columns:
@@ -179,6 +183,8 @@ def merge_repairs(table: pd.DataFrame, attempts: pd.DataFrame,
             out.at[label, "repaired"] = True
         out.at[label, "evaluations"] = evaluations
         out.at[label, "wall_s"] = wall
+        if counted:
+            out.at[label, "gradient_evaluations"] = gradients
     _prepare_not_worse(out, bounds)
     out["repaired_new_hit"] = out["repaired"].to_numpy() & out["hit"].astype(bool).to_numpy() \
         & ~hit_before
@@ -212,7 +218,8 @@ def _prepare_not_worse(table: pd.DataFrame, bounds: Bounds) -> None:
             continue        # the box excludes a motionless, fully overlapped first segment
         for col in table.columns:
             if col.startswith("p_") or col in ("target_x", "target_z", "strategy",
-                                               "evaluations", "wall_s"):
+                                               "evaluations", "wall_s",
+                                               "gradient_evaluations"):
                 continue
             table.at[other, col] = table.at[label, col]
         for col, value in zip(prep_cols, embedded, strict=False):
