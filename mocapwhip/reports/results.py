@@ -7,12 +7,15 @@ A results folder (``mocapwhip analyze --out DIR``) may hold::
     DIR/whip.json                        whip parameters, with the ``identification`` block
     DIR/sims/<trial>.csv                 the identified whip driven like the trial (SIM.csv)
     DIR/robot/<trial>.csv + .json        FR3 joint trajectory and its export record
+    DIR/robot/<trial>.executed.parquet   what the robot did when it played the trial (+ .json;
+                                         ``mocapwhip play ROBOT.csv --record ...``)
     DIR/hitmap/hitmap.parquet            hit map, one row per target and strategy
     DIR/session.json                     session summary written by ``analyze``
 
 Each part is read by the reader of its format, beside the object it holds: FIT.json by
 :func:`mocapwhip.fitting.read_fit`, WHIP.json by :func:`mocapwhip.whip.read_whip_file`, SIM.csv
-by :func:`mocapwhip.whip.files.read_sim_csv`, ROBOT.csv by :func:`mocapwhip.robot.read_robot_csv`,
+by :func:`mocapwhip.whip.files.read_sim_csv`, ROBOT.csv and ROBOT.json by :func:`mocapwhip.robot.read_robot_export`,
+executed records by :func:`mocapwhip.robot.read_executed`,
 hitmap.parquet by :func:`mocapwhip.planning.hitmap.read_hitmap`, trials by
 :func:`mocapwhip.ingest.trial.read_trial`. Every part is optional: what is absent or unreadable is listed in
 :attr:`SessionResults.problems` (and per trial in :attr:`TrialResults.problems`) so the report
@@ -34,29 +37,30 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from numpy.typing import NDArray
 
-from .._arrays import readonly
 from .._io import read_json
 from ..errors import InputError
 from ..fitting.minjerk_fit import HandleFit, read_fit
 from ..ingest.trial import Trial, read_trial
-from ..paths import read_json_input
 from ..planning.hitmap import read_hitmap
-from ..robot.export import read_robot_csv
+from ..robot.executed import ExecutedRecord, read_executed
+from ..robot.export import RobotExport, read_robot_export
 from ..whip.files import SimSamples, read_sim_csv
 from ..whip.params import WhipFile, read_whip_file
 
 __all__ = [
-    "RobotRecord",
     "TrialResults",
     "SessionResults",
     "load_results",
     "check_results_folder",
-    "load_robot",
     "trial_identification",
     "session_trial_entry",
+    "EXECUTED_SUFFIX",
+    "session_captures",
 ]
+
+#: An executed record of trial ``T`` is ``DIR/robot/T`` + this (with its ``.json`` beside it).
+EXECUTED_SUFFIX = ".executed.parquet"
 
 
 def _float_or_nan(v: Any) -> float:
@@ -64,65 +68,6 @@ def _float_or_nan(v: Any) -> float:
         return float(v) if v is not None else math.nan
     except (TypeError, ValueError):
         return math.nan
-
-
-# -- robot ----------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RobotRecord:
-    """An FR3 export: ROBOT.csv (``t`` (n,) s, ``q``/``dq`` (n, 7) rad, rad/s) and ROBOT.json.
-
-    ``t``, ``q`` and ``dq`` are empty (shape (0,), (0, 7)) when only the JSON exists (a refused
-    export writes no CSV). ``meta`` is the JSON as written by ``mocapwhip retarget``.
-    """
-
-    t: NDArray[np.float64]
-    q: NDArray[np.float64]
-    dq: NDArray[np.float64]
-    meta: Mapping[str, Any] = field(default_factory=dict)
-    csv_path: Path | None = None
-    json_path: Path | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("t", "q", "dq"):
-            object.__setattr__(self, name, readonly(getattr(self, name)))
-        object.__setattr__(self, "meta", MappingProxyType(dict(self.meta)))
-
-    @property
-    def has_trajectory(self) -> bool:
-        return self.t.size > 0
-
-    @property
-    def time_scale(self) -> float:
-        return _float_or_nan(self.meta.get("time_scale", 1.0))
-
-    def utilisation(self) -> dict[str, NDArray[np.float64]]:
-        """Per-limit, per-joint utilisation (max |value| / limit): ROBOT.json's ``utilisation``
-        (limit -> 7 values, as :func:`mocapwhip.robot.export.robot_json` writes it); empty when
-        absent."""
-        block = self.meta.get("utilisation")
-        if not isinstance(block, Mapping):
-            return {}
-        out: dict[str, NDArray[np.float64]] = {}
-        for limit, vals in block.items():
-            seq = vals if isinstance(vals, Sequence) and not isinstance(vals, str) else [vals]
-            out[str(limit)] = np.asarray([_float_or_nan(v) for v in seq], float)
-        return out
-
-
-def load_robot(csv_path: str | Path | None, json_path: str | Path | None) -> RobotRecord:
-    """Read ROBOT.csv (:func:`mocapwhip.robot.read_robot_csv`) and/or the ROBOT.json beside it."""
-    meta: dict[str, Any] = {}
-    if json_path is not None and Path(json_path).exists():
-        d = read_json_input(json_path, what="ROBOT.json")
-        if not isinstance(d, Mapping):
-            raise InputError("ROBOT.json must hold a JSON object", path=json_path)
-        meta = dict(d)
-    t, q, dq = np.zeros(0), np.zeros((0, 7)), np.zeros((0, 7))
-    if csv_path is not None and Path(csv_path).exists():
-        t, q, dq = read_robot_csv(csv_path)
-    return RobotRecord(t=t, q=q, dq=dq, meta=meta,
-                       csv_path=None if csv_path is None else Path(csv_path),
-                       json_path=None if json_path is None else Path(json_path))
 
 
 # -- whip -----------------------------------------------------------------------------------
@@ -143,17 +88,19 @@ class TrialResults:
     """Everything the results folder holds about one trial (each part may be ``None``).
 
     ``target`` is the target position (x, z) in the motion plane (m) when known, with
-    ``target_source`` saying where it came from.
+    ``target_source`` saying where it came from. ``executed`` is the record of the trial's
+    ROBOT.csv played on the robot (``DIR/robot/<trial>.executed.parquet``), when there is one.
     """
 
     name: str
     trial: Trial | None = None
     fit: HandleFit | None = None
     sim: SimSamples | None = None
-    robot: RobotRecord | None = None
+    robot: RobotExport | None = None
     target: tuple[float, float] | None = None
     target_source: str = ""
     problems: tuple[str, ...] = ()
+    executed: ExecutedRecord | None = None
 
 
 @dataclass(frozen=True)
@@ -210,7 +157,7 @@ def session_trial_entry(session: Mapping[str, Any], name: str) -> Mapping[str, A
 
 
 def _find_target(name: str, trial: Trial | None, session: Mapping[str, Any],
-                 robot: RobotRecord | None) -> tuple[tuple[float, float] | None, str]:
+                 robot: RobotExport | None) -> tuple[tuple[float, float] | None, str]:
     entry = session_trial_entry(session, name)
     if entry is not None and (tg := _target_from(entry)) is not None:
         return tg, "session.json"
@@ -230,11 +177,28 @@ def _find_target(name: str, trial: Trial | None, session: Mapping[str, Any],
     return None, ""
 
 
+def session_captures(session: Mapping[str, Any]) -> list[tuple[str, list[tuple[float, float]],
+                                                                list[str]]]:
+    """session.json's ``captures`` as ``(name, windows (start, end) s, trial names)``, only the
+    captures split into two or more strikes (``CaptureOutcome`` of :mod:`mocapwhip.analysis`)."""
+    out = []
+    for c in session.get("captures") or []:
+        if not isinstance(c, Mapping):
+            continue
+        wins = [(float(w[0]), float(w[1])) for w in c.get("windows_s") or []
+                if isinstance(w, Sequence) and len(w) == 2]
+        names = [str(n) for n in c.get("trials") or []]
+        if len(names) >= 2 and len(wins) == len(names):
+            out.append((str(c.get("name", "")), wins, names))
+    return out
+
+
 def _stems(folder: Path, suffixes: tuple[str, ...]) -> set[str]:
     if not folder.is_dir():
         return set()
     return {p.stem for p in folder.iterdir()
-            if p.is_file() and p.suffix in suffixes and not p.name.startswith(".")}
+            if p.is_file() and p.suffix in suffixes and not p.name.startswith(".")
+            and not p.stem.endswith(".executed")}
 
 
 def check_results_folder(results_dir: str | Path) -> Path:
@@ -317,14 +281,22 @@ def load_results(results_dir: str | Path) -> SessionResults:
         rc, rj = root / "robot" / f"{name}.csv", root / "robot" / f"{name}.json"
         if rc.exists() or rj.exists():
             try:
-                robot = load_robot(rc if rc.exists() else None, rj if rj.exists() else None)
+                robot = read_robot_export(rc if rc.exists() else None, rj if rj.exists() else None)
             except (InputError, ValueError) as exc:
                 tp.append(f"robot export unreadable: {exc}")
         else:
             tp.append("no robot export (robot/*.csv)")
+        executed = None
+        ep = root / "robot" / f"{name}{EXECUTED_SUFFIX}"
+        if ep.exists():
+            try:
+                executed = read_executed(ep)
+            except (InputError, ValueError) as exc:
+                tp.append(f"executed record unreadable: {exc}")
         target, source = _find_target(name, trial, session, robot)
         trials.append(TrialResults(name=name, trial=trial, fit=fit, sim=sim, robot=robot,
-                                   target=target, target_source=source, problems=tuple(tp)))
+                                   target=target, target_source=source, problems=tuple(tp),
+                                   executed=executed))
     if not trials and whip is None and hitmap is None and not session:
         if session_error is not None:  # the one part there is cannot be read: say so
             raise session_error

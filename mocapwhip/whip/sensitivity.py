@@ -25,8 +25,9 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._arrays import sealed
 from ..errors import InputError
-from ..minjerk import PARAM_NAMES, MinJerkPath, shape
+from ..minjerk import PARAM_NAMES, MinJerkPath, PathDerivatives, shape
 from . import model
 from .cache import DENSE_BATCH, SENS_CHUNK_STEPS, get_sensitivity
 from .params import WhipParams
@@ -46,12 +47,6 @@ class HandlePathDerivative(Protocol):
     def acceleration(self, t: ArrayLike) -> NDArray[np.float64]: ...  # (n, 2, P)
 
 
-def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    a = np.ascontiguousarray(a, dtype=float)
-    a.setflags(write=False)
-    return a
-
-
 @dataclass(frozen=True)
 class TipSensitivities:
     """A simulated strike and its derivatives with respect to the handle path's parameters.
@@ -69,7 +64,7 @@ class TipSensitivities:
 
 
 @dataclass(frozen=True)
-class MinJerkDerivative:
+class MinJerkDerivative(PathDerivatives):
     """Closed-form derivatives of a :class:`~mocapwhip.minjerk.MinJerkPath` with respect to its
     parameters (in :data:`~mocapwhip.minjerk.PARAM_NAMES` order; m, s, %).
 
@@ -137,14 +132,6 @@ class MinJerkDerivative:
                                            + df_dbig[:, None] * dbig_t[None, :])[:, None, :]
         return out
 
-    def position(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.derivative(t, 0)
-
-    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.derivative(t, 1)
-
-    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.derivative(t, 2)
 
 
 def minjerk_derivative(path: MinJerkPath) -> MinJerkDerivative:
@@ -209,7 +196,7 @@ def simulate_tip_sensitivities(params: WhipParams, handle: Any, t_out: ArrayLike
     dpos = _eval(handle_derivative.position, t, n_p, "position")
     dlam, dtip_rel = _sample(sens, params, steps.t, states, dstates, lams, dlams, tips, dtips,
                              motion, handle_derivative, t, n_p)
-    return TipSensitivities(sim=sim, dtip=_readonly(dpos + dtip_rel), dlam=_readonly(dlam))
+    return TipSensitivities(sim=sim, dtip=sealed(dpos + dtip_rel), dlam=sealed(dlam))
 
 
 def _replay(sens, params: WhipParams, motion, hd, steps: Steps, n_p: int):
