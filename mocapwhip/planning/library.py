@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._io import atomic_path
+from ..cachedir import cache_dir
 from ..errors import InputError, SimulationError
 from ..criteria import closest_approaches, spline_velocity
 from .cost import effort_sum, error_term
@@ -276,7 +277,7 @@ def cached_tip_library(problem: StrikeProblem, n: int, *, seed: int = 0,
     """The target-free library of ``problem`` and how many simulations were run for it now.
 
     Kept between calls for the same whip, box and settings: in this process, and on disk in
-    ``folder`` (default ``mocapwhip.whip.cache.cache_dir("planning")``) as
+    ``folder`` (default :func:`mocapwhip.cachedir.cache_dir` ``("planning")``) as
     ``library-<key>.npz``, so a later ``mocapwhip optimize`` does not simulate it again.
     """
     key = library_key(problem, n, seed)
@@ -285,8 +286,6 @@ def cached_tip_library(problem: StrikeProblem, n: int, *, seed: int = 0,
     if key in _TIP_LIBRARIES:
         return _TIP_LIBRARIES[key], 0
     if folder is None:
-        from ..whip.cache import cache_dir  # the engine (CasADi) is loaded only when used
-
         folder = cache_dir("planning")
     path = Path(folder) / f"library-{key}.npz"
     lib = _load_tip_library(path)
