@@ -3,8 +3,9 @@
 ``$MOCAPWHIP_CACHE_DIR/<kind>`` when that variable is set, else
 ``platformdirs.user_cache_dir("mocapwhip")/<kind>``. The kinds: ``"whip"`` (the whip engine's
 libraries, :mod:`mocapwhip.whip.cache`), ``"identify"`` (identification's roll-out,
-:mod:`mocapwhip.whip.rollout`) and ``"numba"`` (the smoother's kernels,
-:mod:`mocapwhip.ingest.smoothing`). Deleting the folder only costs recompilation.
+:mod:`mocapwhip.whip.rollout`), ``"numba"`` (the smoother's kernels,
+:mod:`mocapwhip.ingest.smoothing`) and ``"planning"`` (the default planner's kept libraries,
+:mod:`mocapwhip.planning.library`). Deleting the folder only costs recompilation.
 
 Only the standard library (and ``platformdirs`` when the variable is not set) is imported, so any
 module may use it without loading the scientific stack.
