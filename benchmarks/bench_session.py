@@ -19,6 +19,10 @@ report's sizes (HTML and PDF bytes, PDF pages), and how the splitter did (trials
 the strikes written; strikes merged or missed). The baseline, measured in the same run, is the
 bundled sample session analysed the same way, per trial; the ratio per strike is long capture /
 bundled sample. Progress goes to stderr when it is a terminal.
+
+The first run with an empty cache (``MOCAPWHIP_CACHE_DIR``) also compiles what is cached on
+disk, and the baseline, run first, pays for it (its ingest took 7.8 s instead of 1.7 s); run
+once to fill the cache before reading the ratios.
 """
 
 from __future__ import annotations
