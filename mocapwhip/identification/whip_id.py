@@ -682,6 +682,11 @@ def identify_whip(trials: Sequence[Trial | WhipTrialData], /, *, params: WhipPar
                                     max_duration_s=max_duration_s, allow_no_free=_allow_fixed)
     if not trials:
         raise InputError("no trials given")
+    seen: set[int] = set()
+    for t in trials:  # counted twice, a trial would shrink the standard errors by sqrt(2)
+        if id(t) in seen:
+            raise InputError(f"trial {t.name!r} is given twice; give each trial once")
+        seen.add(id(t))
     params = resolve_whip(params)  # None: start from the seed's whip
     data = [t if isinstance(t, WhipTrialData)
             else prepare_trial(t, max_handle_gap_s=max_handle_gap_s) for t in trials]

@@ -411,3 +411,9 @@ def test_cli_writes_a_whip_file_simulate_can_read(tmp_path, rng: np.random.Gener
     assert err.startswith("error:") and "\n" not in err and "scaling" in err
     assert main(["identify", str(tmp_path / "missing.parquet"), "--out", str(out)]) == 2
     assert "file not found" in capsys.readouterr().err
+
+
+def test_a_trial_given_twice_is_refused(trial_20: Trial) -> None:
+    # the library refuses it (not only the command): it would shrink the standard errors
+    with pytest.raises(InputError, match="given twice; give each trial once"):
+        identify_whip([trial_20, trial_20])
