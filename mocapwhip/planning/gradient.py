@@ -29,15 +29,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._arrays import readonly
 from .cost import CostSettings, StrikeCost, strike_cost
 
 __all__ = ["CostGradient", "cost_gradient", "horizon_derivative", "constrained_search", "SearchBudget"]
-
-
-def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -65,8 +60,8 @@ class CostGradient:
     effort_smooth: float = math.nan
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "d_effort", _readonly(self.d_effort))
-        object.__setattr__(self, "d_distance", _readonly(self.d_distance))
+        object.__setattr__(self, "d_effort", readonly(self.d_effort))
+        object.__setattr__(self, "d_distance", readonly(self.d_distance))
 
 
 def horizon_derivative(strategy: str, x: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._arrays import readonly
 from .._io import atomic_path
 from ..cachedir import cache_dir
 from ..errors import InputError, SimulationError
@@ -55,9 +56,7 @@ class Library:
 
     def __post_init__(self) -> None:
         for name in ("x", "effort", "distance", "targets"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, name, readonly(getattr(self, name)))
         n = self.x.shape[0]
         if self.effort.shape != (n,) or self.distance.shape != (n, self.targets.shape[0]):
             raise InputError(f"library arrays disagree: x {self.x.shape}, effort "
@@ -209,9 +208,7 @@ class TipLibrary:
 
     def __post_init__(self) -> None:
         for name in ("x", "effort", "t", "tip", "tip_velocity"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, name, readonly(getattr(self, name)))
         lengths = np.array(self.lengths, dtype=np.int64)
         lengths.setflags(write=False)
         object.__setattr__(self, "lengths", lengths)

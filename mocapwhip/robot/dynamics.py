@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._arrays import readonly
 from ..errors import InputError, SimulationError
 from ..whip.simulate import simulate_tip
 from . import fr3, inertia
@@ -234,9 +235,7 @@ class WhipLoad:
 
     def __post_init__(self) -> None:
         for name in ("force_n", "moment_nm"):
-            arr = np.array(getattr(self, name), dtype=float)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, name, readonly(getattr(self, name)))
 
 
 def static_whip_load(n: int, whip: Any, *, note: str = "") -> WhipLoad:

@@ -44,6 +44,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._arrays import readonly
 from ..errors import InputError, RobotCommunicationError, RobotLimitError
 from ..minjerk import shape
 from ..paths import check_output_path
@@ -95,9 +96,7 @@ class FileCheck:
 
     def __post_init__(self) -> None:
         for name in ("t", "q", "dq"):
-            arr = np.array(getattr(self, name), dtype=float, copy=True)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, name, readonly(getattr(self, name)))
 
     @property
     def n_samples(self) -> int:
@@ -171,9 +170,7 @@ class Approach:
 
     def __post_init__(self) -> None:
         for name in ("q", "dq", "distance_rad"):
-            arr = np.array(getattr(self, name), dtype=float, copy=True)
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
+            object.__setattr__(self, name, readonly(getattr(self, name)))
 
     @property
     def q_start(self) -> NDArray[np.float64]:
