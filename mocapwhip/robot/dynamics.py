@@ -5,7 +5,9 @@ Inverse dynamics
 ``tau = M(q) ddq + C(q, dq) dq + g(q) - J(q)^T w_ext`` for the seven links of
 :mod:`mocapwhip.robot.inertia` (the FR3 URDF's inertial parameters, arm without the hand) on the
 modified-DH frames of :mod:`mocapwhip.robot.fr3`, computed by the recursive Newton-Euler
-algorithm over all samples at once (every quantity an ``(n, 3)`` array, one pass per link):
+algorithm at every sample, in one loop compiled by numba on first use (its machine code cached
+on disk in :func:`mocapwhip.cachedir.cache_dir` ``("numba")``, unless ``NUMBA_CACHE_DIR`` is
+set):
 
 outwards, for link ``i`` with ``R = ^{i-1}R_i``, ``p = ^{i-1}p_i`` and joint axis ``z``,
 
@@ -43,6 +45,8 @@ The torque rate is the 1 kHz backward difference of ``tau`` (the arm rests befor
 
 from __future__ import annotations
 
+import functools
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,6 +54,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._arrays import readonly
+from ..cachedir import cache_dir
 from ..errors import InputError, SimulationError
 from ..whip.simulate import simulate_tip
 from . import fr3, inertia
@@ -57,36 +62,124 @@ from . import fr3, inertia
 __all__ = ["inverse_dynamics", "gravity_torques", "WhipLoad", "whip_load", "static_whip_load",
            "TorqueProfile", "joint_torques", "torque_rate"]
 
-# Vectors over the samples are kept as triples of (n,) arrays: the per-link arithmetic is then
-# plain elementwise numpy on contiguous rows, with the link constants as Python floats.
-_Vec = tuple[Any, Any, Any]
+# The pass runs sample by sample in one compiled loop (numba, on first use), vectors as triples
+# of floats; these helpers are made numba functions and inlined into it (see _compiled).
+_Vec = tuple[float, float, float]
 
 
 def _cross(a: _Vec, b: _Vec) -> _Vec:
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _add(*vs: _Vec) -> _Vec:
-    return (sum(v[0] for v in vs), sum(v[1] for v in vs), sum(v[2] for v in vs))
-
-
 def _matvec(M: NDArray[np.float64], v: _Vec) -> _Vec:
-    """A constant (3, 3) matrix times a vector over the samples."""
-    return tuple(M[r, 0] * v[0] + M[r, 1] * v[1] + M[r, 2] * v[2] for r in range(3))
+    """A (3, 3) matrix times a vector."""
+    return (M[0, 0] * v[0] + M[0, 1] * v[1] + M[0, 2] * v[2],
+            M[1, 0] * v[0] + M[1, 1] * v[1] + M[1, 2] * v[2],
+            M[2, 0] * v[0] + M[2, 1] * v[1] + M[2, 2] * v[2])
 
 
-def _rot_t(c: Any, s: Any, ca: float, sa: float, v: _Vec) -> _Vec:
+def _rot_t(c: float, s: float, ca: float, sa: float, v: _Vec) -> _Vec:
     """``(RotX(alpha) RotZ(theta))^T v`` with ``c, s`` of theta and ``ca, sa`` of alpha."""
     u1 = ca * v[1] + sa * v[2]
     u2 = -sa * v[1] + ca * v[2]
     return (c * v[0] + s * u1, -s * v[0] + c * u1, u2)
 
 
-def _rot(c: Any, s: Any, ca: float, sa: float, v: _Vec) -> _Vec:
+def _rot(c: float, s: float, ca: float, sa: float, v: _Vec) -> _Vec:
     """``RotX(alpha) RotZ(theta) v``."""
     u0 = c * v[0] - s * v[1]
     u1 = s * v[0] + c * v[1]
     return (u0, ca * u1 - sa * v[2], sa * u1 + ca * v[2])
+
+
+def _rnea_kernel(q, dq, ddq, p, ca, sa, m, h, I_o, r_tool, gravity, f_ext, m_ext,
+                 tau):  # type: ignore[no-untyped-def]
+    """Recursive Newton-Euler at every sample ``k`` of ``q, dq, ddq`` (n, 7), into ``tau``.
+
+    ``p`` (8, 3): ``^{i-1}p_i``; ``ca, sa`` (8,): cos and sin of alpha; ``m`` (7,), ``h``
+    (7, 3), ``I_o`` (7, 3, 3): the links' masses, first moments and inertias about their
+    origins; ``r_tool`` (3,): the tool point in link 7's frame; ``f_ext, m_ext``: (n, 3) force
+    and moment on the arm at the tool point in the base frame, or (0, 3) for none.
+    """
+    n = q.shape[0]
+    has_f = f_ext.shape[0] > 0
+    has_m = m_ext.shape[0] > 0
+    cs = np.empty(7)
+    sn = np.empty(7)
+    lf = np.empty((7, 3))                       # link forces f_i, frame i
+    ln = np.empty((7, 3))                       # link moments n_i about frame i's origin
+    rt = (r_tool[0], r_tool[1], r_tool[2])
+    for k in range(n):
+        w = (0.0, 0.0, 0.0)
+        dw = (0.0, 0.0, 0.0)
+        acc = (0.0, 0.0, gravity)
+        fe = (f_ext[k, 0], f_ext[k, 1], f_ext[k, 2]) if has_f else (0.0, 0.0, 0.0)
+        me = (m_ext[k, 0], m_ext[k, 1], m_ext[k, 2]) if has_m else (0.0, 0.0, 0.0)
+        for i in range(7):
+            c = np.cos(q[k, i])
+            s = np.sin(q[k, i])
+            cs[i] = c
+            sn[i] = s
+            pi = (p[i, 0], p[i, 1], p[i, 2])
+            # acceleration of frame i's origin, from frame i-1's motion
+            u = _cross(dw, pi)
+            v = _cross(w, _cross(w, pi))
+            acc = _rot_t(c, s, ca[i], sa[i], (acc[0] + u[0] + v[0], acc[1] + u[1] + v[1],
+                                              acc[2] + u[2] + v[2]))
+            w_in = _rot_t(c, s, ca[i], sa[i], w)
+            dw_in = _rot_t(c, s, ca[i], sa[i], dw)
+            qd = dq[k, i]
+            dw = (dw_in[0] + w_in[1] * qd, dw_in[1] - w_in[0] * qd, dw_in[2] + ddq[k, i])
+            w = (w_in[0], w_in[1], w_in[2] + qd)
+            fe = _rot_t(c, s, ca[i], sa[i], fe)
+            me = _rot_t(c, s, ca[i], sa[i], me)
+            hi = (h[i, 0], h[i, 1], h[i, 2])
+            u = _cross(dw, hi)
+            v = _cross(w, _cross(w, hi))
+            for r in range(3):
+                lf[i, r] = m[i] * acc[r] + u[r] + v[r]
+            Idw = _matvec(I_o[i], dw)
+            u = _cross(w, _matvec(I_o[i], w))
+            v = _cross(hi, acc)
+            for r in range(3):
+                ln[i, r] = Idw[r] + u[r] + v[r]
+        rf = _cross(rt, fe)
+        F = (lf[6, 0] - fe[0], lf[6, 1] - fe[1], lf[6, 2] - fe[2])
+        N = (ln[6, 0] - rf[0] - me[0], ln[6, 1] - rf[1] - me[1], ln[6, 2] - rf[2] - me[2])
+        tau[k, 6] = N[2]
+        for i in range(5, -1, -1):
+            j = i + 1
+            RF = _rot(cs[j], sn[j], ca[j], sa[j], F)
+            RN = _rot(cs[j], sn[j], ca[j], sa[j], N)
+            pj = (p[j, 0], p[j, 1], p[j, 2])
+            u = _cross(pj, RF)
+            N = (ln[i, 0] + RN[0] + u[0], ln[i, 1] + RN[1] + u[1], ln[i, 2] + RN[2] + u[2])
+            F = (lf[i, 0] + RF[0], lf[i, 1] + RF[1], lf[i, 2] + RF[2])
+            tau[k, i] = N[2]
+
+
+#: The compiled kernel's parts: compiled (and put in their place in this module) on first use.
+_KERNEL_PARTS = ("_cross", "_matvec", "_rot_t", "_rot")
+
+
+@functools.cache
+def _compiled(fn: Any) -> Any:
+    """``fn`` compiled by numba on first use, its machine code cached on disk: in
+    ``NUMBA_CACHE_DIR`` when that is set, else in :func:`mocapwhip.cachedir.cache_dir`
+    ``("numba")``; with no writable location, compiled in every process. The kernel's parts
+    (:data:`_KERNEL_PARTS`) become numba functions inlined where it calls them."""
+    import numba
+
+    if not os.environ.get("NUMBA_CACHE_DIR"):  # the package's cache policy, unless numba's is set
+        numba.config.CACHE_DIR = str(cache_dir("numba"))
+    space = globals()
+    for name in _KERNEL_PARTS:
+        if not isinstance(space[name], numba.core.registry.CPUDispatcher):
+            space[name] = numba.njit(inline="always", nogil=True)(space[name])
+    try:
+        return numba.njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # numba found no writable cache location
+        return numba.njit(cache=False, nogil=True)(fn)
 
 
 def _link_inertias(tool_mass: float, tool_point: NDArray[np.float64]
@@ -118,11 +211,24 @@ def _as_states(q: ArrayLike, dq: ArrayLike, ddq: ArrayLike
     return out[0], out[1], out[2], single
 
 
+def _wrench_rows(name: str, x: ArrayLike | None, n: int) -> NDArray[np.float64]:
+    """A tool force or moment as a C-contiguous (n, 3) array ((0, 3) for ``None``)."""
+    if x is None:
+        return np.zeros((0, 3))
+    arr = np.asarray(x, dtype=float)
+    if arr.shape not in ((3,), (n, 3)):
+        raise ValueError(f"{name}: expected shape (3,) or ({n}, 3), got {arr.shape}")
+    return np.array(np.broadcast_to(arr, (n, 3)), order="C")  # writable: one numba type
+
+
 def inverse_dynamics(q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, *, tool_offset: float = 0.0,
                      tool_mass: float = 0.0, tool_force: ArrayLike | None = None,
                      tool_moment: ArrayLike | None = None,
                      gravity: float = inertia.GRAVITY_M_S2) -> NDArray[np.float64]:
-    """Joint torques (N·m) of the FR3 arm by recursive Newton-Euler, over all samples at once.
+    """Joint torques (N·m) of the FR3 arm by recursive Newton-Euler, at every sample.
+
+    The first call in a process loads the compiled loop from numba's disk cache (compiles it,
+    a few seconds, when the cache is empty).
 
     Parameters
     ----------
@@ -145,52 +251,19 @@ def inverse_dynamics(q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, *, tool_offset
     """
     qa, dqa, ddqa, single = _as_states(q, dq, ddq)
     n = qa.shape[0]
-    cq, sq = np.cos(qa.T), np.sin(qa.T)                             # (7, n) each
-    dqt, ddqt = np.ascontiguousarray(dqa.T), np.ascontiguousarray(ddqa.T)
-    ca, sa = np.cos(fr3.DH_ALPHA).tolist(), np.sin(fr3.DH_ALPHA).tolist()
+    ca, sa = np.cos(fr3.DH_ALPHA), np.sin(fr3.DH_ALPHA)
     # ^{i-1}p_i = RotX(alpha) (a, 0, d): constant in each link
-    p = [(float(fr3.DH_A[i]), -sa[i] * float(fr3.DH_D[i]), ca[i] * float(fr3.DH_D[i]))
-         for i in range(8)]
+    p = np.column_stack([fr3.DH_A, -sa * fr3.DH_D, ca * fr3.DH_D])
     r_tool = np.array([0.0, 0.0, fr3.FLANGE_D + float(tool_offset)])
     m, h, I_o = _link_inertias(float(tool_mass), r_tool)
-
-    zero = np.zeros(n)
-    w: _Vec = (zero, zero, zero)
-    dw: _Vec = (zero, zero, zero)
-    acc: _Vec = (zero, zero, np.full(n, float(gravity)))
-    ext = [None if x is None else tuple(np.broadcast_to(np.asarray(x, dtype=float), (n, 3)).T)
-           for x in (tool_force, tool_moment)]
-    forces, moments = [], []
-    for i in range(7):
-        c, s_, pi = cq[i], sq[i], p[i]
-        # acceleration of frame i's origin, from frame i-1's motion
-        acc = _rot_t(c, s_, ca[i], sa[i], _add(acc, _cross(dw, pi), _cross(w, _cross(w, pi))))
-        w_in = _rot_t(c, s_, ca[i], sa[i], w)
-        dw_in = _rot_t(c, s_, ca[i], sa[i], dw)
-        dw = (dw_in[0] + w_in[1] * dqt[i], dw_in[1] - w_in[0] * dqt[i], dw_in[2] + ddqt[i])
-        w = (w_in[0], w_in[1], w_in[2] + dqt[i])
-        ext = [None if x is None else _rot_t(c, s_, ca[i], sa[i], x) for x in ext]
-        hi = tuple(float(v) for v in h[i])
-        forces.append(_add(tuple(m[i] * v for v in acc), _cross(dw, hi),
-                           _cross(w, _cross(w, hi))))
-        moments.append(_add(_matvec(I_o[i], dw), _cross(w, _matvec(I_o[i], w)),
-                            _cross(hi, acc)))
-
-    F, N = forces[6], moments[6]
-    rt = tuple(float(v) for v in r_tool)
-    if ext[0] is not None:
-        F = tuple(F[k] - ext[0][k] for k in range(3))
-        N = tuple(N[k] - v for k, v in enumerate(_cross(rt, ext[0])))
-    if ext[1] is not None:
-        N = tuple(N[k] - ext[1][k] for k in range(3))
+    f_ext = _wrench_rows("tool_force", tool_force, n)
+    m_ext = _wrench_rows("tool_moment", tool_moment, n)
+    # read-only arrays have another numba type (a second compilation): copy them
+    states = [a if a.flags.writeable and a.flags.c_contiguous else np.array(a, order="C")
+              for a in (qa, dqa, ddqa)]
     tau = np.empty((n, 7))
-    tau[:, 6] = N[2]
-    for i in range(5, -1, -1):
-        j = i + 1
-        RF = _rot(cq[j], sq[j], ca[j], sa[j], F)
-        N = _add(moments[i], _rot(cq[j], sq[j], ca[j], sa[j], N), _cross(p[j], RF))
-        F = _add(forces[i], RF)
-        tau[:, i] = N[2]
+    _compiled(_rnea_kernel)(*states, p, ca, sa, m, h, I_o, r_tool, float(gravity), f_ext, m_ext,
+                            tau)
     return tau[0] if single else tau
 
 

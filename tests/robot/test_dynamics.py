@@ -195,3 +195,18 @@ def test_whip_moment_on_the_handle_balances_its_angular_momentum(rng):
     assert scale > 1e-3
     # finite differences at 10 kHz: agreement to 2 % of the moment's range
     np.testing.assert_allclose(lhs[inner], rhs[inner], atol=0.02 * scale)
+
+
+def test_rnea_takes_one_wrench_for_all_samples_and_read_only_states(rng):
+    q, dq, ddq = _random_states(rng, 20)
+    f, m = rng.normal(0.0, 5.0, 3), rng.normal(0.0, 0.5, 3)
+    rows = dynamics.inverse_dynamics(q, dq, ddq, tool_offset=0.1, tool_mass=0.3,
+                                     tool_force=np.tile(f, (20, 1)),
+                                     tool_moment=np.tile(m, (20, 1)))
+    for a in (q, dq, ddq):
+        a.setflags(write=False)
+    one = dynamics.inverse_dynamics(q, dq, ddq, tool_offset=0.1, tool_mass=0.3, tool_force=f,
+                                    tool_moment=m)
+    np.testing.assert_array_equal(one, rows)
+    with pytest.raises(ValueError, match=r"tool_force: expected shape \(3,\) or \(20, 3\)"):
+        dynamics.inverse_dynamics(q, dq, ddq, tool_force=np.zeros((19, 3)))
