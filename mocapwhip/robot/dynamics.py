@@ -39,6 +39,12 @@ from the end-plate). It carries
   joint spring and damper on the handle, ``-(k_1 q_1 + b_1 dq_1)`` about the base's +y axis (the
   whip's angles turn about -y). At rest ``lambda = (0, M g)``: the whip's weight.
 
+The simulation's own steps (up to 8 ms, refined where its error estimate asks) carry the load:
+``lambda`` and the moment at the step ends, joined by a cubic spline (twice continuously
+differentiable) and sampled at the trajectory's times (:func:`whip_load`). Against the engine's dense output at every
+1 kHz sample this moves ``lambda`` by at most 0.3 mN on a 5 s strategy and 12 mN on a fast
+strike, and the torque rate by at most 0.1 and 3 N·m/s (``docs/robot.md``).
+
 The torque rate is the 1 kHz backward difference of ``tau`` (the arm rests before ``t = 0``).
 ``lambda`` changes fast when the whip cracks; this is where the rate limit matters.
 """
@@ -52,11 +58,12 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.interpolate import CubicSpline
 
 from .._arrays import readonly
 from ..cachedir import cache_dir
 from ..errors import InputError, SimulationError
-from ..whip.simulate import simulate_tip
+from ..whip.simulate import simulate_steps, simulate_tip
 from . import fr3, inertia
 
 __all__ = ["inverse_dynamics", "gravity_torques", "WhipLoad", "whip_load", "static_whip_load",
@@ -318,8 +325,17 @@ def static_whip_load(n: int, whip: Any, *, note: str = "") -> WhipLoad:
     return WhipLoad(force, np.zeros((n, 3)), float(whip.total_mass), False, note)
 
 
-def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any) -> WhipLoad:
+def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any, *,
+              dense_output: bool = False) -> WhipLoad:
     """Simulate the whip under the tool point's path and return its wrench on the handle.
+
+    The engine's steps (up to 8 ms, refined where its error estimate asks) are all the
+    simulation computes: ``lambda`` and the first joint's moment at the step ends, joined by a
+    cubic spline (:class:`scipy.interpolate.CubicSpline`, not-a-knot; twice continuously
+    differentiable, so the 1 kHz torque rate stays smooth) and sampled at ``t``.
+    ``dense_output`` instead takes the engine's dense output at every ``t`` (the same steps;
+    about twice the time at 1 kHz). The two differ by at most 0.3 mN (12 mN on a fast strike)
+    in ``lambda``; see ``docs/robot.md``.
 
     Parameters
     ----------
@@ -329,6 +345,8 @@ def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any) -> WhipLoad:
         (n, 3) tool point in the base frame (m); its x and z are the handle in the whip plane.
     whip
         :class:`mocapwhip.whip.WhipParams`; the whip hangs at rest at ``t[0]``.
+    dense_output
+        Sample the simulation at every ``t`` rather than interpolate between its steps.
 
     Returns
     -------
@@ -339,16 +357,28 @@ def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any) -> WhipLoad:
     pts = np.asarray(tool_point, dtype=float)
     if pts.shape != (t.shape[0], 3):
         raise ValueError(f"tool_point: expected shape ({t.shape[0]}, 3), got {pts.shape}")
+    handle = (t, pts[:, 0], pts[:, 2])
+    k1, b1 = float(whip.k[0]), float(whip.b[0])
+    n = whip.n_links
     try:
-        sim = simulate_tip(whip, (t, pts[:, 0], pts[:, 2]), t)  # lam, q, dq: all the load needs
+        if dense_output:
+            sim = simulate_tip(whip, handle, t)      # lam, q, dq: all the load needs
+            lam, moment_y = sim.lam, -(k1 * sim.q[:, 0] + b1 * sim.dq[:, 0])
+        else:
+            # outputs at the ends only: the same steps, no dense output in between
+            _, steps = simulate_steps(whip, handle, t[[0, -1]])
+            at_steps = np.column_stack([steps.lams, -(k1 * steps.states[:, 0]
+                                                      + b1 * steps.states[:, n])])
+            wrench = CubicSpline(steps.t, at_steps)(t)
+            lam, moment_y = wrench[:, :2], wrench[:, 2]
     except SimulationError as exc:
         return static_whip_load(t.shape[0], whip, note=f"whip simulation failed ({exc}); "
                                 "the torques include only the hanging whip's weight")
     force = np.zeros((t.shape[0], 3))
-    force[:, 0] = -sim.lam[:, 0]
-    force[:, 2] = -sim.lam[:, 1]
+    force[:, 0] = -lam[:, 0]
+    force[:, 2] = -lam[:, 1]
     moment = np.zeros((t.shape[0], 3))
-    moment[:, 1] = -(whip.k[0] * sim.q[:, 0] + whip.b[0] * sim.dq[:, 0])
+    moment[:, 1] = moment_y
     return WhipLoad(force, moment, float(whip.total_mass), True)
 
 
@@ -394,7 +424,8 @@ class TorqueProfile:
 
 def joint_torques(t: ArrayLike, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, *,
                   tool_offset: float, tool_mass: float = inertia.DEFAULT_TOOL_MASS_KG,
-                  whip: Any = None) -> TorqueProfile:
+                  whip: Any = None, tool_point: ArrayLike | None = None,
+                  dense_whip_output: bool = False) -> TorqueProfile:
     """Joint torques along a 1 kHz trajectory under the tool mass and the whip's load.
 
     Parameters
@@ -410,6 +441,13 @@ def joint_torques(t: ArrayLike, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, *,
     whip
         :class:`mocapwhip.whip.WhipParams` hanging from the tool point (simulated under the tool
         point's x-z path from rest at ``t[0]``), or ``None`` for no whip.
+    tool_point
+        (n, 3) the tool point's path in the base frame (m), when the caller has it (e.g. the
+        intended path it checked the forward kinematics against); default: the forward
+        kinematics of ``q``.
+    dense_whip_output
+        The whip's wrench from the engine's dense output at every sample rather than
+        interpolated between its steps (:func:`whip_load`).
 
     Returns
     -------
@@ -422,8 +460,9 @@ def joint_torques(t: ArrayLike, q: ArrayLike, dq: ArrayLike, ddq: ArrayLike, *,
     dynamic = False
     note = ""
     if whip is not None:
-        tool = fr3.tool_pose(qa, tool_offset=tool_offset)[:, :3, 3]
-        load = whip_load(t, tool, whip)
+        tool = (fr3.tool_pose(qa, tool_offset=tool_offset)[:, :3, 3] if tool_point is None
+                else tool_point)
+        load = whip_load(t, tool, whip, dense_output=dense_whip_output)
         force, moment, dynamic, note = load.force_n, load.moment_nm, load.dynamic, load.note
     tau = inverse_dynamics(qa, dq, ddq, tool_offset=tool_offset, tool_mass=tool_mass,
                            tool_force=force, tool_moment=moment)

@@ -520,8 +520,9 @@ def retarget(handle: HandlePath, /, *, anchor: ArrayLike = DEFAULT_ANCHOR, scale
         raise InputError(f"inverse kinematics check failed: forward kinematics is {fk_err:.3g} m "
                          f"off the handle path at t = {t[i]:.3f} s")
     whip = resolve_whip(whip)
+    # the whip hangs from the tool point: the path just checked against the kinematics
     profile = (joint_torques(t, q, dq, ddq, tool_offset=tool_offset, tool_mass=tool_mass,
-                             whip=whip) if torques else None)
+                             whip=whip, tool_point=handle_xyz) if torques else None)
     report = check_limits(t, q, dq, tau=None if profile is None else profile.tau, client=client,
                           payload_kg=tool_mass + whip.total_mass,
                           position_margin=position_margin)

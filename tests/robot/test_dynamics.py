@@ -210,3 +210,54 @@ def test_rnea_takes_one_wrench_for_all_samples_and_read_only_states(rng):
     np.testing.assert_array_equal(one, rows)
     with pytest.raises(ValueError, match=r"tool_force: expected shape \(3,\) or \(20, 3\)"):
         dynamics.inverse_dynamics(q, dq, ddq, tool_force=np.zeros((19, 3)))
+
+
+# The benchmark's trajectory (a 5 s strategy, 9.6 s with the lead-in, rest and stop) and a fast
+# strike at human timing (too fast for the FR3's other limits, but its whip swings hardest), with
+# the largest differences allowed for the whip's load interpolated between the engine's steps:
+# against its dense output at every 1 kHz sample (lambda N, moment N m, tau N m, dtau/dt N m/s)
+# and against a run with steps of at most 1 ms (lambda N, its 1 kHz rate N/s). About 3 times those
+# measured (docs/robot.md); the torque-rate limit is 1000 N m/s.
+_STRIKES = {
+    "benchmark": dict(timing=dict(t1_f=2.5, t2_f=2.5, overlap=0.0), swing=0.05,
+                      dense=(1e-3, 1e-6, 5e-4, 0.3), fine=(1e-3, 0.3)),
+    "fast": dict(timing=dict(t1_f=0.5, t2_f=0.5, overlap=20.0), swing=1.0,
+                 dense=(0.04, 3e-5, 0.015, 10.0), fine=(0.012, 12.0)),
+}
+
+
+def _rate(x, dt=fr3.DT_S):
+    return np.diff(x, axis=0) / dt
+
+
+@pytest.mark.parametrize("name", sorted(_STRIKES))
+def test_whip_load_between_steps_matches_the_dense_output_and_a_fine_run(name):
+    from mocapwhip.minjerk import prepare_strike_path
+    from mocapwhip.robot.retarget import retarget
+    from mocapwhip.whip import resolve_whip, simulate_tip
+
+    case = _STRIKES[name]
+    path = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=0.1, x2_f=0.2, z2_f=0.0,
+                               **case["timing"])
+    traj = retarget(path, torques=False)
+    whip = resolve_whip(None)
+    t, tool = traj.t, traj.handle
+    new = dynamics.whip_load(t, tool, whip)
+    ref = dynamics.whip_load(t, tool, whip, dense_output=True)
+    assert new.dynamic and ref.dynamic
+    # the whip really swings: its vertical force leaves its weight by more than this (N)
+    assert np.max(np.abs(ref.force_n[:, 2] + whip.total_mass * whip.gravity)) > case["swing"]
+    d_lam, d_moment, d_tau, d_rate = case["dense"]
+    assert np.max(np.abs(new.force_n - ref.force_n)) < d_lam
+    assert np.max(np.abs(new.moment_nm - ref.moment_nm)) < d_moment
+    kw = dict(tool_offset=traj.tool_offset_m, whip=whip, tool_point=tool)
+    tau = dynamics.joint_torques(t, traj.q, traj.dq, traj.ddq, **kw)
+    tau_ref = dynamics.joint_torques(t, traj.q, traj.dq, traj.ddq, dense_whip_output=True, **kw)
+    assert np.max(np.abs(tau.tau - tau_ref.tau)) < d_tau
+    assert np.max(np.abs(tau.dtau - tau_ref.dtau)) < d_rate
+    # a finer reference: steps of at most 1 ms, every 1 kHz sample a step end (no dense output)
+    fine = simulate_tip(whip, (t, tool[:, 0], tool[:, 2]), t, max_step=1e-3).lam
+    lam = -new.force_n[:, [0, 2]]
+    f_lam, f_rate = case["fine"]
+    assert np.max(np.abs(lam - fine)) < f_lam
+    assert np.max(np.abs(_rate(lam) - _rate(fine))) < f_rate

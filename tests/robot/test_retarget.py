@@ -285,3 +285,21 @@ def test_general_anchor_uses_damped_least_squares():
     fd = (traj.q[2:] - traj.q[:-2]) / (2 * DT)
     assert np.max(np.abs(fd - traj.dq[1:-1])) < 1e-3
     assert traj.limits.passed, traj.limits.violation
+
+
+def test_torques_hang_the_whip_from_the_checked_tool_point_path():
+    from mocapwhip.robot.dynamics import joint_torques
+    from mocapwhip.whip import resolve_whip
+
+    traj = retarget(_prep())
+    # the intended path, checked against the forward kinematics, is what the whip hangs from
+    np.testing.assert_allclose(executed_handle_path(traj), traj.handle, atol=1e-12)
+    by_fk = joint_torques(traj.t, traj.q, traj.dq, traj.ddq, tool_offset=traj.tool_offset_m,
+                          whip=resolve_whip(None))
+    assert traj.torques.whip_dynamic and by_fk.whip_dynamic
+    # the two tool point paths differ by rounding: so do the torques and their rate
+    np.testing.assert_allclose(traj.torques.tau, by_fk.tau, atol=1e-8, rtol=0)
+    np.testing.assert_allclose(traj.torques.dtau, by_fk.dtau, atol=1e-5, rtol=0)
+    with pytest.raises(ValueError, match=r"tool_point: expected shape \(\d+, 3\)"):
+        joint_torques(traj.t, traj.q, traj.dq, traj.ddq, tool_offset=traj.tool_offset_m,
+                      whip=resolve_whip(None), tool_point=traj.handle[1:])
