@@ -41,9 +41,9 @@ from the end-plate). It carries
 
 The simulation's own steps (up to 8 ms, refined where its error estimate asks) carry the load:
 ``lambda`` and the moment at the step ends, joined by a cubic spline (twice continuously
-differentiable) and sampled at the trajectory's times (:func:`whip_load`). Against the engine's dense output at every
-1 kHz sample this moves ``lambda`` by at most 0.3 mN on a 5 s strategy and 12 mN on a fast
-strike, and the torque rate by at most 0.1 and 3 N·m/s (``docs/robot.md``).
+differentiable) and sampled at the trajectory's times (:func:`whip_load`). Against the engine's
+dense output at every 1 kHz sample this moves ``lambda`` by at most 0.3 mN on a 5 s strategy and
+12 mN on a fast strike, and the torque rate by at most 0.1 and 3 N·m/s (``docs/robot.md``).
 
 The torque rate is the 1 kHz backward difference of ``tau`` (the arm rests before ``t = 0``).
 ``lambda`` changes fast when the whip cracks; this is where the rate limit matters.
