@@ -392,3 +392,59 @@ def get_sensitivity(params: WhipParams, n_dir: int, *, compile: bool = True) -> 
         sens = Sensitivity(n_dir, *calls, compiled=compiled)
         _memory[key] = sens
         return sens
+
+
+#: Steps per call of the compiled backward (reverse-mode) roll-out.
+ADJ_CHUNK_STEPS = 32
+#: Seeds (weighted sums of outputs) the compiled backward roll-out carries at once.
+ADJ_SEEDS = 2
+#: Version of the generated reverse-mode functions (part of their cache key).
+ADJ_VERSION = "adj-v2"
+
+
+@dataclass(frozen=True)
+class Adjoint:
+    """Compiled reverse-mode functions (transposed derivatives) for one whip structure.
+
+    ``chunk`` (:data:`ADJ_CHUNK_STEPS` steps on :data:`ADJ_SEEDS` seeds,
+    :func:`mocapwhip.whip.model.adjoint_chunk_function`), ``dense`` (:data:`DENSE_BATCH`
+    outputs, :func:`~mocapwhip.whip.model.dense_adjoint_batch_function`) and ``accel``
+    (:func:`~mocapwhip.whip.model.adjoint_accel_function`): each a callable
+    ``(args, results)`` on C-ordered float64 arrays, as :class:`CFunction`.
+    """
+
+    chunk: Callable[[list, list], None]
+    dense: Callable[[list, list], None]
+    accel: Callable[[list, list], None]
+    compiled: bool
+
+
+def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
+    """The reverse-mode functions for ``params``' structure (built and cached on first use,
+    like :func:`get_integrator`; the key adds the chunk length, the seeds and
+    :data:`ADJ_VERSION` to the integrator's)."""
+    key = (f"{_key(params, CHUNK_STEPS)}-{ADJ_VERSION}-{ADJ_CHUNK_STEPS}x{ADJ_SEEDS}"
+           + ("" if compile else "-vm"))
+    with _lock:
+        found = _memory.get(key)
+        if found is not None:
+            return found
+        funs = [model.adjoint_chunk_function(params, ADJ_CHUNK_STEPS, ADJ_SEEDS),
+                model.dense_adjoint_batch_function(params, DENSE_BATCH),
+                model.adjoint_accel_function(params, ADJ_SEEDS)]
+        calls = None
+        if compile:
+            try:
+                lib = cache_dir() / f"whip_{key}.so"
+                if not lib.exists():
+                    _build(funs, lib, f"whip_{key}".replace("-", "_"))
+                calls = [_c_function(lib, f) for f in funs]
+            except Exception as exc:  # noqa: BLE001 - any build problem falls back to the VM
+                warnings.warn(f"whip adjoint compilation failed, using CasADi's virtual "
+                              f"machine (slower): {exc}", RuntimeWarning, stacklevel=2)
+        compiled = calls is not None
+        if calls is None:
+            calls = [_vm_call(f) for f in funs]
+        adj = Adjoint(*calls, compiled=compiled)
+        _memory[key] = adj
+        return adj

@@ -684,3 +684,108 @@ def dense_sensitivity_batch_function(params: WhipParams, n_out: int,
     return ca.Function(f"whip_sens{n_dir}_dense{n_out}", [*ins, k_m, b_m], list(outs),
                        ["coef", "dcoef", "sh", "acc", "dacc", "k", "b"],
                        ["y", "lam", "dlam", "tip", "dtip"])
+
+
+def _adjoint_step(params: WhipParams, n_seeds: int) -> ca.Function:
+    """The transposed derivative of one step (:func:`step_function`) on ``n_seeds`` seeds:
+    ``(xb (4N K,), x (4N,), acc (6,), h, k, b, seed (4 K,), direct (3N K,)) -> (xbar (4N K,),
+    accbar (6 K,))`` (see :func:`adjoint_chunk_function`)."""
+    n = params.n_links
+    nx = STATE_BLOCKS * n
+    step = step_function(params)
+    xb = ca.SX.sym("xb", nx * n_seeds)
+    x = ca.SX.sym("x", nx)
+    acc = ca.SX.sym("acc", 6)
+    h = ca.SX.sym("h")
+    k = ca.SX.sym("k", n)
+    b = ca.SX.sym("b", n)
+    seed = ca.SX.sym("seed", 4 * n_seeds)
+    direct = ca.SX.sym("direct", 3 * n * n_seeds)
+    x_next, lam, _res, aux = step(x, acc, h, k, b)
+    outs = ca.vertcat(x_next, lam, aux[2 * n - 2:2 * n])
+    x_bar = ca.reshape(xb, nx, n_seeds) + ca.vertcat(ca.reshape(direct, 3 * n, n_seeds),
+                                                     ca.SX.zeros(n, n_seeds))
+    d = ca.jtimes(outs, ca.vertcat(x, acc), ca.vertcat(x_bar, ca.reshape(seed, 4, n_seeds)),
+                  True)
+    return ca.Function("whip_adj_step", [xb, x, acc, h, k, b, seed, direct],
+                       [ca.vec(d[:nx, :]), ca.vec(d[nx:, :])])
+
+
+def adjoint_chunk_function(params: WhipParams, n_steps: int, n_seeds: int) -> ca.Function:
+    """``n_steps`` steps run backwards with the transposed derivative of the step (reverse
+    mode), on ``n_seeds`` seeds at once.
+
+    ``(xb (4N K,), X (4N, n), acc (6, n), h (1, n), k, b, seed (4 K, n), direct (3N K, n)) ->
+    (XB (4N K, n), ACCB (6 K, n))``, ``K = n_seeds``, the columns in the order the steps are
+    taken back (the last step first). Column ``j`` is one step from the state ``X_j`` with the
+    handle accelerations ``acc_j`` at its stage times and the step ``h_j`` (s); ``xb`` is the
+    adjoint of the state after the first step taken back, without the terms of ``direct``:
+    the adjoint (K columns of 4N) of the state the step ends in is ``xb`` (for the first
+    column, else the previous column's ``XB``) plus ``direct_j``, the adjoint of its
+    ``(q, dq, ddq)`` (K columns of 3N) from outside the steps (the dense outputs); ``seed_j``
+    holds the adjoints (K columns of ``(lam_x, lam_z, tip_x, tip_z)``) of the step's handle
+    force and of its tip relative to the handle at the step's end. ``XB_j`` is the adjoint of
+    ``X_j`` through the step, ``ACCB_j`` (K columns of 6) that of ``acc_j``: the exact
+    transposed derivatives of the discrete step (reverse-mode AD through the Newton
+    iteration and the factorisation it uses).
+    """
+    n = params.n_links
+    nx = STATE_BLOCKS * n
+    roll = _adjoint_step(params, n_seeds).mapaccum("whip_adj_roll", n_steps, 1)
+    ins = [ca.MX.sym("xb", nx * n_seeds), ca.MX.sym("x", nx, n_steps),
+           ca.MX.sym("acc", 6, n_steps), ca.MX.sym("h", 1, n_steps), ca.MX.sym("k", n),
+           ca.MX.sym("b", n), ca.MX.sym("seed", 4 * n_seeds, n_steps),
+           ca.MX.sym("direct", 3 * n * n_seeds, n_steps)]
+    outs = roll(ins[0], ins[1], ins[2], ins[3], ca.repmat(ins[4], 1, n_steps),
+                ca.repmat(ins[5], 1, n_steps), ins[6], ins[7])
+    return ca.Function(f"whip_adj{n_seeds}_chunk{n_steps}", ins, list(outs),
+                       ["xb", "x", "acc", "h", "k", "b", "seed", "direct"], ["XB", "ACCB"])
+
+
+def dense_adjoint_batch_function(params: WhipParams, n_out: int) -> ca.Function:
+    """The transposed derivative of the tip-only :func:`dense_function` on ``n_out`` outputs,
+    with respect to the states at both ends of each output's step:
+    ``(Y (6N, n), SH (2, n), ACC (2, n), W (4, n), k, b) -> (YB (6N, n), ACCB (2, n))``.
+    ``Y`` holds ``(q, dq, ddq)`` at the step's start, then at its end (the
+    :func:`hermite_coefficients` follow from them and ``h``), ``SH`` the fraction ``s`` and
+    the step ``h`` (s), ``ACC`` the handle acceleration (m/s^2) at the output, ``W`` the
+    adjoints ``(lam_x, lam_z, tip_x, tip_z)`` of its handle force and tip relative to the
+    handle; ``YB`` and ``ACCB`` are the adjoints of ``Y`` and ``ACC``."""
+    n = params.n_links
+    dense = dense_function(params, geometry=False)
+    y = ca.SX.sym("y", 6 * n)
+    sh = ca.SX.sym("sh", 2)
+    acc = ca.SX.sym("acc", 2)
+    w = ca.SX.sym("w", 4)
+    k = ca.SX.sym("k", n)
+    b = ca.SX.sym("b", n)
+    blocks = [y[j * n:(j + 1) * n] for j in range(6)]
+    coef = ca.vertcat(*hermite_coefficients(*blocks, sh[1]))
+    _y, lam, tip = dense(coef, sh, acc, k, b)
+    d = ca.jtimes(ca.vertcat(lam, tip), ca.vertcat(y, acc), w, True)
+    one = ca.Function("whip_adj_dense", [y, sh, acc, w, k, b], [d[:6 * n], d[6 * n:]])
+    mapped = one.map(n_out, "serial")
+    ins = [ca.MX.sym("y", 6 * n, n_out), ca.MX.sym("sh", 2, n_out),
+           ca.MX.sym("acc", 2, n_out), ca.MX.sym("w", 4, n_out)]
+    k_m = ca.MX.sym("k", n)
+    b_m = ca.MX.sym("b", n)
+    outs = mapped(*ins, ca.repmat(k_m, 1, n_out), ca.repmat(b_m, 1, n_out))
+    return ca.Function(f"whip_adj_dense{n_out}", [*ins, k_m, b_m], list(outs),
+                       ["y", "sh", "acc", "w", "k", "b"], ["yb", "accb"])
+
+
+def adjoint_accel_function(params: WhipParams, n_seeds: int) -> ca.Function:
+    """The transposed derivative of :func:`accel_function`'s ``ddq`` with respect to the
+    handle acceleration: ``(q, dq, acc, k, b, ddqb (N K,)) -> accb (2 K,)``."""
+    n = params.n_links
+    accel = accel_function(params)
+    q = ca.SX.sym("q", n)
+    dq = ca.SX.sym("dq", n)
+    acc = ca.SX.sym("acc", 2)
+    k = ca.SX.sym("k", n)
+    b = ca.SX.sym("b", n)
+    ddqb = ca.SX.sym("ddqb", n * n_seeds)
+    ddq, _lam = accel(q, dq, acc, k, b)
+    d = ca.jtimes(ddq, acc, ca.reshape(ddqb, n, n_seeds), True)
+    return ca.Function(f"whip_adj{n_seeds}_accel", [q, dq, acc, k, b, ddqb], [ca.vec(d)],
+                       ["q", "dq", "acc", "k", "b", "ddqb"], ["accb"])

@@ -19,23 +19,26 @@ closed form for a :class:`mocapwhip.minjerk.MinJerkPath` with respect to its par
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import sparse
 
 from .._arrays import sealed
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, MinJerkPath, PathDerivatives, shape
 from . import model
-from .cache import DENSE_BATCH, SENS_CHUNK_STEPS, get_sensitivity
+from .cache import (ADJ_CHUNK_STEPS, ADJ_SEEDS, DENSE_BATCH, SENS_CHUNK_STEPS, CFunction,
+                    get_adjoint, get_sensitivity)
 from .params import WhipParams
 from .simulate import (DEFAULT_MAX_STEP_S, DEFAULT_TOLERANCE_M, Steps, TipSimulation,
                        handle_motion, simulate_steps)
 
 __all__ = ["TipSensitivities", "HandlePathDerivative", "MinJerkDerivative",
-           "minjerk_derivative", "simulate_tip_sensitivities"]
+           "minjerk_derivative", "simulate_tip_sensitivities", "TipAdjoint",
+           "simulate_tip_adjoint"]
 
 
 @runtime_checkable
@@ -61,6 +64,48 @@ class TipSensitivities:
     sim: TipSimulation
     dtip: NDArray[np.float64]
     dlam: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TipAdjoint:
+    """A simulated strike and what the gradients of weighted sums of its outputs need
+    (:func:`simulate_tip_adjoint`); :meth:`gradient` computes them.
+
+    Attributes
+    ----------
+    sim : the simulation (:func:`mocapwhip.whip.simulate_tip`'s result).
+    steps : the integrator's accepted steps (the time grid the derivatives are taken on).
+    handle : the handle path.
+    handle_derivative : its derivatives with respect to the P parameters.
+    n_params : P.
+    """
+
+    sim: TipSimulation
+    steps: Steps
+    handle: Any = field(repr=False)
+    handle_derivative: Any = field(repr=False)
+    n_params: int
+    compile: bool = True
+
+    def gradient(self, lam_weights: ArrayLike | None = None,
+                 tip_weights: ArrayLike | None = None) -> NDArray[np.float64]:
+        """The derivative of ``sum_i (lam_weights_i . lam_i + tip_weights_i . tip_i)`` with
+        respect to the handle path's parameters, by one backward pass over the steps.
+
+        Parameters
+        ----------
+        lam_weights, tip_weights
+            Weights of the handle force (per N) and of the tip (per m) at the output times,
+            shape (n, 2), or (K, n, 2) for K sums at once; ``None``: zero. E.g.
+            ``2 sim.lam`` for ``sum_i |lam_i|^2``.
+
+        Returns
+        -------
+        ndarray
+            (P,), or (K, P) for weights (K, n, 2): the same as contracting
+            :func:`simulate_tip_sensitivities`' ``dlam`` and ``dtip`` with the weights.
+        """
+        return _output_gradient(self, lam_weights, tip_weights)
 
 
 @dataclass(frozen=True)
@@ -272,17 +317,25 @@ def _replay(sens, params: WhipParams, motion, hd, steps: Steps, n_p: int):
     return states, dstates, lams, dlams, tips, dtips
 
 
-def _sample(sens, params: WhipParams, tg, states, dstates, lams, dlams, tips, dtips, motion,
-            hd, t_out, n_p: int):
-    """``dlam`` and the tip's tangent relative to the handle, (n, 2, P), at the outputs: step
-    ends take the steps' own, other outputs differentiate the dense output."""
-    n = params.n_links
+def _locate(tg: NDArray[np.float64], t_out: NDArray[np.float64]):
+    """Where the outputs lie on the step grid ``tg``, as the simulation samples them: the step
+    ``idx`` of each output, its length ``hs`` (s) and fraction ``s``, the step end ``node`` an
+    output at a step end takes, and whether it does (``on``; else dense output)."""
     idx = np.clip(np.searchsorted(tg, t_out, side="right") - 1, 0, tg.size - 2)
     hs = tg[idx + 1] - tg[idx]
     s = (t_out - tg[idx]) / hs
     at_end = s >= 1.0 - 1e-9
     node = np.where(at_end, idx + 1, idx)
     on = (at_end | (s <= 1e-9)) & (node > 0)
+    return idx, hs, s, node, on
+
+
+def _sample(sens, params: WhipParams, tg, states, dstates, lams, dlams, tips, dtips, motion,
+            hd, t_out, n_p: int):
+    """``dlam`` and the tip's tangent relative to the handle, (n, 2, P), at the outputs: step
+    ends take the steps' own, other outputs differentiate the dense output."""
+    n = params.n_links
+    idx, hs, s, node, on = _locate(tg, t_out)
     dlam = np.empty((t_out.size, 2, n_p))
     dtip = np.empty((t_out.size, 2, n_p))
     dlam[on] = dlams[node[on]].transpose(0, 2, 1)
@@ -325,3 +378,242 @@ def _sample(sens, params: WhipParams, tg, states, dstates, lams, dlams, tips, dt
     dlam[off] = dl[:mm].reshape(mm, n_p, 2).transpose(0, 2, 1)
     dtip[off] = dt[:mm].reshape(mm, n_p, 2).transpose(0, 2, 1)
     return dlam, dtip
+
+
+def simulate_tip_adjoint(params: WhipParams, handle: Any, t_out: ArrayLike, *,
+                         handle_derivative: HandlePathDerivative,
+                         q0: ArrayLike | None = None, dq0: ArrayLike | None = None,
+                         max_step: float = DEFAULT_MAX_STEP_S,
+                         tolerance_m: float | None = DEFAULT_TOLERANCE_M,
+                         compile: bool = True) -> TipAdjoint:
+    """:func:`mocapwhip.whip.simulate_tip`, kept for the gradients of weighted sums of its
+    outputs (reverse mode; :meth:`TipAdjoint.gradient`).
+
+    What :func:`simulate_tip_sensitivities` gives, contracted with weights chosen after the
+    simulation: ``sum_i (w_lam_i . dlam_i/dp + w_tip_i . dtip_i/dp)`` (P,), at the cost of one
+    backward pass over the steps whatever P, instead of P tangents carried forwards and the
+    (n, 2, P) arrays at every output. The backward pass runs the transposed derivative of
+    every step (:func:`mocapwhip.whip.model.adjoint_chunk_function`) and of the dense outputs
+    (:func:`mocapwhip.whip.model.dense_adjoint_batch_function`) on the simulation's own grid,
+    so the result is the same derivative of the discrete simulation, to rounding.
+
+    Parameters
+    ----------
+    params, handle, t_out, q0, dq0, max_step, tolerance_m, compile
+        As for :func:`mocapwhip.whip.simulate_tip` (``q0``, ``dq0`` do not depend on p).
+    handle_derivative
+        The handle path's derivatives with respect to its P parameters (as for
+        :func:`simulate_tip_sensitivities`).
+
+    Returns
+    -------
+    TipAdjoint
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from mocapwhip.minjerk import strike_path
+    >>> path = strike_path(x_i=0.0, z_i=0.0, x_f=0.1, z_f=0.0, t_f=0.5)
+    >>> run = simulate_tip_adjoint(WhipParams(n_links=2), path, np.linspace(0, 0.5, 51),
+    ...                            handle_derivative=minjerk_derivative(path))
+    >>> effort = run.gradient(lam_weights=2 * run.sim.lam)  # d sum |lam_i|^2 / dp
+    >>> effort.shape
+    (5,)
+    """
+    sim, steps = simulate_steps(params, handle, t_out, q0=q0, dq0=dq0, max_step=max_step,
+                                tolerance_m=tolerance_m, compile=compile)
+    if not isinstance(handle_derivative, HandlePathDerivative):
+        raise InputError("handle_derivative must have position/velocity/acceleration(t) "
+                         "methods returning (n, 2, P) arrays")
+    n_p = int(np.asarray(handle_derivative.acceleration(sim.t[:1])).shape[-1])
+    return TipAdjoint(sim=sim, steps=steps, handle=handle_motion(handle),
+                      handle_derivative=handle_derivative, n_params=n_p, compile=compile)
+
+
+def _weights(value: ArrayLike | None, n_out: int, name: str) -> NDArray[np.float64] | None:
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[1:] != (n_out, 2):
+        raise InputError(f"{name} must have shape ({n_out}, 2) or (K, {n_out}, 2), got "
+                         f"{np.shape(value)}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{name} contains a non-finite value")
+    return arr
+
+
+def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
+                     tip_weights: ArrayLike | None) -> NDArray[np.float64]:
+    """:meth:`TipAdjoint.gradient`: the weights of the outputs become adjoints of the steps'
+    outputs (outputs at step ends) and of the states at both ends of their step (dense
+    outputs); one backward pass over the steps carries them to the handle accelerations at
+    the stage times and at t_out[0], which the path's derivatives turn into the gradient."""
+    sim = run.sim
+    t = np.asarray(sim.t, dtype=float)
+    lw = _weights(lam_weights, t.size, "lam_weights")
+    tw = _weights(tip_weights, t.size, "tip_weights")
+    single = all(np.ndim(v) == 2 for v in (lam_weights, tip_weights) if v is not None)
+    if lw is None and tw is None:
+        lw = np.zeros((1, t.size, 2))
+    lw = np.zeros_like(tw) if lw is None else lw
+    tw = np.zeros_like(lw) if tw is None else tw
+    if lw.shape[0] != tw.shape[0]:
+        raise InputError(f"lam_weights and tip_weights give {lw.shape[0]} and {tw.shape[0]} "
+                         "sums")
+    n_k, n_p = lw.shape[0], run.n_params
+    hd, motion = run.handle_derivative, run.handle
+    params = sim.params
+    n = params.n_links
+    k = np.ascontiguousarray(params.k, dtype=float)
+    b = np.ascontiguousarray(params.b, dtype=float)
+    adj = get_adjoint(params, compile=run.compile)
+    tg, states = run.steps.t, run.steps.states
+    m = tg.size - 1
+    hs_all = np.diff(tg)
+    idx, hs, s, node, on = _locate(tg, t)
+    w_all = np.concatenate([lw, tw], axis=2)  # (K, n, 4): (lam_x, lam_z, tip_x, tip_z)
+    grad = np.zeros((n_k, n_p))
+    # the handle's own part of the tip
+    rows = np.flatnonzero(np.any(tw != 0.0, axis=(0, 2)))
+    if rows.size:
+        grad += np.einsum("kic,icp->kp", tw[:, rows],
+                          _eval(hd.position, t[rows], n_p, "position"))
+    # the handle accelerations at the stage times, t_out[0] and the weighted dense outputs
+    off = np.flatnonzero(~on)
+    kk, jj = np.nonzero(np.any(w_all[:, off] != 0.0, axis=2))  # (sum, output) pairs
+    out_i = off[jj]
+    stage_t = (tg[:-1, None] + hs_all[:, None] * np.asarray(model.STAGE_C)[None, :]).ravel()
+    t_acc = np.concatenate([stage_t, t[:1], t[out_i]])
+    acc_all = np.asarray(motion.acceleration(t_acc), dtype=float)
+    dacc_all = _eval(hd.acceleration, t_acc, n_p, "acceleration")
+    n_st = stage_t.size
+    # outputs at step ends: adjoints of the step's own outputs (m, K, 4)
+    seeds = np.zeros((m, n_k, 4))
+    on_i = np.flatnonzero(on)
+    if on_i.size:
+        np.add.at(seeds, node[on_i] - 1, w_all[:, on_i].transpose(1, 0, 2))
+    # dense outputs: adjoints of the (q, dq, ddq) at both ends of their step (m + 1, K, 3N)
+    direct = np.zeros((m + 1, n_k, 3 * n))
+    if kk.size:
+        step_i = idx[out_i]
+        yb, accb = _dense_adjoint(adj, params, states, step_i, s[out_i], hs[out_i],
+                                  acc_all[n_st + 1:], w_all[kk, out_i], k, b)
+        contrib = np.einsum("ic,icp->ip", accb, dacc_all[n_st + 1:])
+        for kq in range(n_k):
+            grad[kq] += contrib[kk == kq].sum(axis=0)
+        # sums per (sum, step): the pairs are sorted by sum, then by output time
+        g = kk * m + step_i
+        new_group = np.concatenate([[True], g[1:] != g[:-1]])
+        group = np.cumsum(new_group) - 1
+        starts = np.flatnonzero(new_group)
+        total = sparse.csr_matrix((np.ones(g.size), (group, np.arange(g.size))),
+                                  shape=(starts.size, g.size)) @ yb
+        gk, gs = kk[starts], step_i[starts]
+        direct[gs, gk] += total[:, :3 * n]
+        direct[gs + 1, gk] += total[:, 3 * n:]
+    # the backward pass over the steps, ADJ_SEEDS sums at a time
+    acc_st = acc_all[:n_st].reshape(m, 6)
+    dacc_st = dacc_all[:n_st].reshape(m, 6, n_p)
+    acc0, dacc0 = acc_all[n_st], dacc_all[n_st]
+    for k0 in range(0, n_k, ADJ_SEEDS):
+        ks = slice(k0, min(k0 + ADJ_SEEDS, n_k))
+        xbar0, accb_st = _backward(adj, params, states, acc_st, hs_all, seeds[:, ks],
+                                   direct[:, ks], k, b)
+        nk = xbar0.shape[0]
+        grad[ks] += np.einsum("jkc,jcp->kp", accb_st[:, :nk], dacc_st)
+        # the initial acceleration follows the handle's at t_out[0] (q0, dq0 are fixed)
+        ddqb = np.zeros((ADJ_SEEDS, n))
+        ddqb[:nk] = xbar0[:, 2 * n:3 * n]
+        accb0 = np.empty(2 * ADJ_SEEDS)
+        adj.accel([np.ascontiguousarray(states[0, :n]),
+                   np.ascontiguousarray(states[0, n:2 * n]), acc0, k, b, ddqb.ravel()],
+                  [accb0])
+        grad[ks] += accb0.reshape(ADJ_SEEDS, 2)[:nk] @ dacc0
+    return grad[0] if single and n_k == 1 else grad
+
+
+def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b):
+    """Adjoints of the states ``(q, dq, ddq)`` at the start and end of their step (r, 6N) and
+    of the handle accelerations (r, 2) of dense outputs in steps ``step_i`` at fractions
+    ``s`` of steps ``hs`` (s), from the weights ``w`` (r, 4) of their handle force and tip
+    relative to the handle."""
+    n3 = 3 * params.n_links
+    r = step_i.size
+    nb = DENSE_BATCH
+    y = np.empty((nb, 2 * n3))
+    sh = np.empty((nb, 2))
+    acc_b = np.empty((nb, 2))
+    w_b = np.empty((nb, 4))
+    yb_b = np.empty((nb, 2 * n3))
+    accb_b = np.empty((nb, 2))
+    args, results = [y, sh, acc_b, w_b, k, b], [yb_b, accb_b]
+    call = adj.dense.bind(args, results) if isinstance(adj.dense, CFunction) else \
+        (lambda: adj.dense(args, results))
+    yb = np.empty((r, 2 * n3))
+    accb = np.empty((r, 2))
+    for j in range(0, r, nb):
+        c = min(nb, r - j)
+        part = slice(j, j + c)
+        y[:c, :n3] = states[step_i[part], :n3]
+        y[:c, n3:] = states[step_i[part] + 1, :n3]
+        sh[:c, 0] = np.clip(s[part], 0.0, 1.0)
+        sh[:c, 1] = hs[part]
+        acc_b[:c] = acc[part]
+        w_b[:c] = w[part]
+        if c < nb:  # pad with a copy of a real output and no weight (results unused)
+            y[c:], sh[c:], acc_b[c:], w_b[c:] = y[c - 1], sh[c - 1], acc_b[c - 1], 0.0
+        call()
+        yb[part] = yb_b[:c]
+        accb[part] = accb_b[:c]
+    return yb, accb
+
+
+def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
+    """The backward pass over the steps for up to ADJ_SEEDS sums: ``seeds`` (m, K, 4) the
+    adjoints of the steps' outputs, ``direct`` (m + 1, K, 3N) those of the states' (q, dq,
+    ddq) from the dense outputs. Returns the adjoint of the initial state (K, 4N) and those of
+    the stage accelerations (m, ADJ_SEEDS, 6)."""
+    n = params.n_links
+    nx = model.STATE_BLOCKS * n
+    m = hs.size
+    nk = seeds.shape[1]
+    cs = ADJ_CHUNK_STEPS
+    ns = ADJ_SEEDS
+    xb = np.zeros(nx * ns)
+    bx = np.empty((cs, nx))
+    bacc = np.empty((cs, 6))
+    bh = np.empty(cs)
+    bseed = np.zeros((cs, ns, 4))
+    bdirect = np.zeros((cs, ns, 3 * n))
+    out_xb = np.empty((cs, nx * ns))
+    out_acc = np.empty((cs, 6 * ns))
+    args = [xb, bx, bacc, bh, k, b, bseed.reshape(cs, -1), bdirect.reshape(cs, -1)]
+    results = [out_xb, out_acc]
+    if isinstance(adj.chunk, CFunction):
+        run_chunk = adj.chunk.bind(args, results)
+    else:
+        def run_chunk() -> None:
+            adj.chunk(args, results)
+    accb = np.empty((m, ns, 6))
+    for c0 in range(0, m, cs):
+        js = np.arange(m - 1 - c0, max(m - 1 - c0 - cs, -1), -1)  # steps, the last first
+        c = js.size
+        bx[:c] = states[js]
+        bacc[:c] = acc_st[js]
+        bh[:c] = hs[js]
+        bseed[:c, :nk] = seeds[js]
+        bdirect[:c, :nk] = direct[js + 1]
+        if c < cs:  # pad with a copy of a real step and no adjoints (results unused)
+            bx[c:] = bx[c - 1]
+            bacc[c:] = bacc[c - 1]
+            bh[c:] = bh[c - 1]
+            bseed[c:] = 0.0
+            bdirect[c:] = 0.0
+        run_chunk()
+        accb[js] = out_acc[:c].reshape(c, ns, 6)
+        xb[:] = out_xb[c - 1]
+    xbar0 = xb.reshape(ns, nx)[:nk].copy()
+    xbar0[:, :3 * n] += direct[0]
+    return xbar0, accb
