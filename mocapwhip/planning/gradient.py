@@ -1,7 +1,6 @@
 """Exact gradients of the strike cost's two parts, and the gradient-based local search.
 
-From the engine's forward sensitivities (:func:`mocapwhip.whip.simulate_tip_sensitivities`:
-``dtip``, ``dlam`` (n, 2, N) at the output times):
+Both gradients are sums of the derivatives of the simulation's outputs weighted by the cost:
 
 * **Effort.** ``J_effort = sum_i |lambda_i|^2``, so ``dJ_effort/dp = 2 sum_i lambda_i .
   dlambda_i/dp`` (exact).
@@ -11,6 +10,12 @@ From the engine's forward sensitivities (:func:`mocapwhip.whip.simulate_tip_sens
   ``t*``: the time's own change does not enter. ``dtip`` at ``t*`` is interpolated linearly
   between the two output samples around it (1 ms apart). Where two local minima exchange the
   role of the closest one, ``d`` has a kink and this is the gradient of the branch in force.
+
+The engine gives them in one backward pass over its steps from these weights (``2 lambda_i``
+on the handle forces; ``(1 - w) u`` and ``w u`` on the tips of the two samples around ``t*``):
+:func:`mocapwhip.whip.simulate_tip_adjoint`, whose cost does not grow with the number of
+parameters; or, from the forward sensitivities ``dtip``, ``dlam`` (n, 2, N) at every output
+(:func:`mocapwhip.whip.simulate_tip_sensitivities`), by contracting them with the same weights.
 
 :func:`constrained_search` solves the problem the default method writes (least effort subject to
 the closest approach within ``hit_margin`` of the hit radius) with SciPy's SLSQP in the box
@@ -90,8 +95,11 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
     ----------
     sens
         Anything with ``t`` (n,) s, ``tip`` (n, 2) m, ``lam`` (n, 2) N, optionally
-        ``tip_velocity`` (n, 2) m/s, and ``dtip``, ``dlam`` (n, 2, N) (per unit of each
-        parameter), e.g. :meth:`mocapwhip.planning.problem.EngineSimulator.sensitivities`.
+        ``tip_velocity`` (n, 2) m/s, and either ``dtip``, ``dlam`` (n, 2, N) (per unit of each
+        parameter; e.g. :meth:`mocapwhip.planning.problem.EngineSimulator.sensitivities`) or
+        ``gradient(lam_weights, tip_weights) -> (K, N)``, the derivatives of the weighted sums
+        ``sum_i (lam_weights[k, i] . lam_i + tip_weights[k, i] . tip_i)`` for weights
+        (K, n, 2) (e.g. :meth:`mocapwhip.planning.problem.EngineSimulator.adjoint`).
     target
         Target (m), shape (2,).
     settings
@@ -108,8 +116,29 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
     """
     cost = strike_cost(sens, target, settings)
     lam = np.asarray(sens.lam, dtype=float)
-    dlam = np.asarray(sens.dlam, dtype=float)
-    d_effort = 2.0 * np.einsum("ik,ikp->p", lam, dlam)
+    t = np.asarray(sens.t, dtype=float)
+    # the weights: 2 lambda_i on the forces; the tip's at t*, shared by the samples around it
+    weights = np.zeros((2, 2, t.size, 2))  # (effort, distance) x (lam, tip) x (n, 2)
+    weights[0, 0] = 2.0 * lam
+    reached = math.isfinite(cost.min_distance_m) and math.isfinite(cost.t_hit_s)
+    if reached:
+        i = int(np.clip(np.searchsorted(t, cost.t_hit_s, side="right") - 1, 0, t.size - 2))
+        w = float(np.clip((cost.t_hit_s - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0))
+        tip = np.asarray(sens.tip, dtype=float)
+        offset = (1.0 - w) * tip[i] + w * tip[i + 1] - np.asarray(target, dtype=float)
+        norm = float(np.hypot(*offset))
+        unit = offset / norm if norm > 0 else np.zeros(2)
+        weights[1, 1, i] = (1.0 - w) * unit
+        weights[1, 1, i + 1] = w * unit
+    used = weights[:2 if reached else 1]
+    if hasattr(sens, "dlam"):
+        d_lam = np.asarray(sens.dlam, dtype=float)
+        grads = (np.einsum("kic,icp->kp", used[:, 0], d_lam)
+                 + np.einsum("kic,icp->kp", used[:, 1], np.asarray(sens.dtip, dtype=float)))
+    else:
+        grads = np.asarray(sens.gradient(used[:, 0], used[:, 1]), dtype=float)
+    d_effort = grads[0]
+    d_distance = grads[1] if reached else np.full(d_effort.size, np.nan)
     smooth = cost.J_effort
     if horizon_s is not None and lam.shape[0]:
         last = float(lam[-1] @ lam[-1])
@@ -118,19 +147,7 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
         if d_horizon is not None:
             d_effort = d_effort + settings.sample_rate_hz * last * \
                 np.asarray(d_horizon, dtype=float)
-    t = np.asarray(sens.t, dtype=float)
-    if not (math.isfinite(cost.min_distance_m) and math.isfinite(cost.t_hit_s)):
-        return CostGradient(cost, d_effort, np.full(dlam.shape[2], np.nan), smooth)
-    dtip = np.asarray(sens.dtip, dtype=float)
-    i = int(np.clip(np.searchsorted(t, cost.t_hit_s, side="right") - 1, 0, t.size - 2))
-    w = float(np.clip((cost.t_hit_s - t[i]) / (t[i + 1] - t[i]), 0.0, 1.0))
-    dtip_star = (1.0 - w) * dtip[i] + w * dtip[i + 1]           # (2, N)
-    tip = np.asarray(sens.tip, dtype=float)
-    point = (1.0 - w) * tip[i] + w * tip[i + 1]
-    offset = point - np.asarray(target, dtype=float)
-    norm = float(np.hypot(*offset))
-    unit = offset / norm if norm > 0 else np.zeros(2)
-    return CostGradient(cost, d_effort, unit @ dtip_star, smooth)
+    return CostGradient(cost, d_effort, d_distance, smooth)
 
 
 class _Reached(Exception):

@@ -155,6 +155,18 @@ class EngineSimulator:
         return _WithSensitivities(_WithTipVelocity(out.sim, tip_velocity(
             out.sim, out.sim.handle_velocity)), out.dtip, out.dlam)
 
+    def adjoint(self, path: MinJerkPath, t_out: NDArray[np.float64]) -> Any:
+        """The simulation with ``gradient(lam_weights, tip_weights)``: the derivatives (K, N)
+        of weighted sums of its handle forces and tips with respect to the path's parameters,
+        by one backward pass over the steps whatever N
+        (:func:`mocapwhip.whip.simulate_tip_adjoint`); what the planner's gradients use."""
+        from ..whip.sensitivity import minjerk_derivative, simulate_tip_adjoint
+
+        run = simulate_tip_adjoint(self.whip, path, t_out,
+                                   handle_derivative=minjerk_derivative(path))
+        return _WithAdjoint(_WithTipVelocity(run.sim, tip_velocity(
+            run.sim, run.sim.handle_velocity)), run)
+
 
 @dataclass(frozen=True)
 class _WithTipVelocity:
@@ -174,6 +186,22 @@ class _WithSensitivities:
     sim: Any
     dtip: NDArray[np.float64]
     dlam: NDArray[np.float64]
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.sim, name)
+
+
+@dataclass(frozen=True)
+class _WithAdjoint:
+    """A simulation with the gradients of weighted sums of its outputs
+    (:meth:`mocapwhip.whip.sensitivity.TipAdjoint.gradient`)."""
+
+    sim: Any
+    run: Any
+
+    def gradient(self, lam_weights: ArrayLike | None = None,
+                 tip_weights: ArrayLike | None = None) -> NDArray[np.float64]:
+        return self.run.gradient(lam_weights, tip_weights)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self.sim, name)
@@ -265,11 +293,15 @@ class StrikeProblem:
 
     def cost_gradient(self, x: ArrayLike, target: ArrayLike) -> CostGradient:
         """Simulate ``x`` with sensitivities; its cost and the gradients of effort and closest
-        approach (per unit of each parameter). A failed simulation scores ``J = inf``."""
+        approach (per unit of each parameter), from the simulator's ``adjoint`` if it has one
+        (one backward pass, :meth:`EngineSimulator.adjoint`), else from its
+        ``sensitivities``. A failed simulation scores ``J = inf``."""
         path = self.path(x)
         n = len(self.names)
+        # the backward pass where the simulator has one, else the forward sensitivities
+        run = getattr(self.simulator, "adjoint", None) or self.simulator.sensitivities
         try:
-            sens = self.simulator.sensitivities(path, output_times(path.t_end, self.settings))
+            sens = run(path, output_times(path.t_end, self.settings))
         except SimulationError:
             failed = StrikeCost(J=math.inf, J_error=math.inf, J_effort=math.inf,
                                 min_distance_m=math.inf, t_hit_s=math.nan, hit=False,

@@ -17,6 +17,9 @@ Public names
 :func:`simulate_tip_sensitivities` -> :class:`TipSensitivities`, :func:`minjerk_derivative`
     The same with the exact derivatives of the tip and ``lam`` with respect to the handle
     path's parameters (:mod:`mocapwhip.whip.sensitivity`).
+:func:`simulate_tip_adjoint` -> :class:`TipAdjoint`
+    The same simulation with the gradients of weighted sums of its tip and ``lam`` (one
+    backward pass, whatever the number of parameters).
 
 Nothing is compiled at import; the compiled integrator is built on the first simulation of a
 whip structure and cached on disk (:mod:`mocapwhip.whip.cache`, in
@@ -27,7 +30,8 @@ whip structure and cached on disk (:mod:`mocapwhip.whip.cache`, in
 from .files import HandleSamples, SimSamples, read_handle_csv, read_sim_csv, write_sim_csv
 from .params import (SEED_DAMPING, SEED_STIFFNESS, WhipFile, WhipParams, load_whip, read_whip_file,
                      resolve_whip, save_whip)
-from .sensitivity import TipSensitivities, minjerk_derivative, simulate_tip_sensitivities
+from .sensitivity import (TipAdjoint, TipSensitivities, minjerk_derivative,
+                          simulate_tip_adjoint, simulate_tip_sensitivities)
 from .simulate import TipSimulation, WhipSimulation, simulate, simulate_tip
 
 __all__ = [
@@ -38,6 +42,8 @@ __all__ = [
     "simulate",
     "simulate_tip",
     "simulate_tip_sensitivities",
+    "simulate_tip_adjoint",
+    "TipAdjoint",
     "minjerk_derivative",
     "TipSensitivities",
     "load_whip",

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from mocapwhip.planning.cost import CostSettings, StrikeCost, error_term
-from mocapwhip.planning.gradient import CostGradient, constrained_search, horizon_derivative
+from mocapwhip.planning.cost import CostSettings, StrikeCost, error_term, output_times
+from mocapwhip.planning.gradient import (CostGradient, constrained_search, cost_gradient,
+                                         horizon_derivative)
 from mocapwhip.planning.problem import EngineSimulator, StrikeProblem
 from mocapwhip.minjerk import path_from_params
 from mocapwhip.whip import WhipParams
@@ -30,6 +31,28 @@ def test_gradients_match_central_differences(strategy, rng):
             np.abs(g.d_effort))), (strategy, k)
         assert g.d_distance[k] == pytest.approx(d_dist, rel=1e-4, abs=1e-4 * np.max(
             np.abs(g.d_distance))), (strategy, k)
+
+
+@pytest.mark.parametrize("strategy", ["strike", "prepare_strike"])
+def test_the_backward_pass_gives_the_forward_sensitivities_gradients(strategy, rng):
+    # the problem's gradients come from the simulator's backward pass; the same cost from the
+    # forward sensitivities at every output, contracted with the cost's weights
+    sim = EngineSimulator(WHIP)
+    settings = CostSettings(t_after_s=0.2)
+    problem = StrikeProblem(strategy, sim, settings=settings)
+    span = problem.upper - problem.lower
+    target = np.array([0.5, -0.8])
+    for _ in range(2):
+        x = problem.lower + span * rng.uniform(0.25, 0.75, span.size)
+        path = problem.path(x)
+        g = problem.cost_gradient(x, target)
+        ref = cost_gradient(sim.sensitivities(path, output_times(path.t_end, settings)), target,
+                            settings, horizon_s=path.t_end + settings.t_after_s,
+                            d_horizon=horizon_derivative(strategy, x))
+        assert g.cost == ref.cost and g.effort_smooth == ref.effort_smooth
+        for mine, theirs in ((g.d_effort, ref.d_effort), (g.d_distance, ref.d_distance)):
+            assert np.all(np.isfinite(mine))
+            assert np.max(np.abs(mine - theirs)) < 1e-9 * np.max(np.abs(theirs))
 
 
 def test_horizon_derivative_matches_the_path(rng):
