@@ -192,47 +192,85 @@ def accuracy(params) -> None:
 
 def sensitivities(params, path, t_out, repeats: int) -> None:
     """A gradient in 9 directions (the preparing-and-striking parameters) against a plain
-    simulation, timed alternately, with the parts of its time."""
+    simulation, timed alternately, with the parts of its time: the forward sensitivities at
+    every output (``simulate_tip_sensitivities``), and the planner's two gradients (the
+    effort and the closest approach to (0.5, -0.5) m) by the backward pass
+    (``simulate_tip_adjoint``)."""
     from mocapwhip.whip import simulate_tip
     from mocapwhip.whip import sensitivity as sens_mod
-    from mocapwhip.whip.sensitivity import minjerk_derivative, simulate_tip_sensitivities
+    from mocapwhip.whip.sensitivity import (minjerk_derivative, simulate_tip_adjoint,
+                                            simulate_tip_sensitivities)
 
     deriv = minjerk_derivative(path)
     t0 = time.perf_counter()
     simulate_tip_sensitivities(params, path, t_out, handle_derivative=deriv)
     print(f"sensitivities, first call (generate + compile 9 directions): "
           f"{time.perf_counter() - t0:.1f} s")
-    parts: dict[str, float] = {}
-    originals = {name: getattr(sens_mod, name)
-                 for name in ("simulate_steps", "_replay", "_sample")}
+    # the planner's weights: 2 lambda on the forces, the unit vector from the target at the
+    # closest sample, shared by it and the next
+    sim = simulate_tip(params, path, t_out)
+    target = np.array([0.5, -0.5])
+    i = int(np.argmin(np.linalg.norm(sim.tip - target, axis=1)))
+    i = min(i, t_out.size - 2)
+    unit = (sim.tip[i] - target) / np.linalg.norm(sim.tip[i] - target)
+    tip_w = np.zeros((2, t_out.size, 2))
+    tip_w[1, i], tip_w[1, i + 1] = 0.5 * unit, 0.5 * unit
 
-    def timed(name):
+    def planner_gradient():
+        run = simulate_tip_adjoint(params, path, t_out, handle_derivative=deriv)
+        lam_w = np.zeros((2, t_out.size, 2))
+        lam_w[0] = 2.0 * run.sim.lam
+        return run.gradient(lam_w, tip_w)
+
+    t0 = time.perf_counter()
+    planner_gradient()
+    print(f"backward pass, first call (generate + compile): {time.perf_counter() - t0:.1f} s")
+    parts: dict[str, float] = {}
+    names = {"full": ("simulate_steps", "_replay", "_sample"),
+             "adjoint": ("simulate_steps", "_dense_adjoint", "_backward")}
+    originals = {name: getattr(sens_mod, name) for group in names.values() for name in group}
+
+    def timed(key, name):
         def call(*a, **kw):
             c0 = time.process_time()
             out = originals[name](*a, **kw)
-            parts[name] = parts.get(name, 0.0) + time.process_time() - c0
+            parts[key] = parts.get(key, 0.0) + time.process_time() - c0
             return out
         return call
 
-    plain, grad = [], []
+    def run_timed(group, fn):
+        for name in names[group]:
+            setattr(sens_mod, name, timed((group, name), name))
+        c0 = time.process_time()
+        fn()
+        cpu = time.process_time() - c0
+        for name in names[group]:
+            setattr(sens_mod, name, originals[name])
+        return cpu
+
+    plain, grad, adj = [], [], []
     for _ in range(max(repeats, 5)):
         c0 = time.process_time()
         simulate_tip(params, path, t_out)
         plain.append(time.process_time() - c0)
-        for name in originals:
-            setattr(sens_mod, name, timed(name))
-        c0 = time.process_time()
-        simulate_tip_sensitivities(params, path, t_out, handle_derivative=deriv)
-        grad.append(time.process_time() - c0)
-        for name, fn in originals.items():
-            setattr(sens_mod, name, fn)
+        grad.append(run_timed("full", lambda: simulate_tip_sensitivities(
+            params, path, t_out, handle_derivative=deriv)))
+        adj.append(run_timed("adjoint", planner_gradient))
     n = len(grad)
-    p, g = statistics.median(plain), statistics.median(grad)
+    p, g, a = statistics.median(plain), statistics.median(grad), statistics.median(adj)
+    ms = {key: v / n * 1e3 for key, v in parts.items()}
     print(f"simulate_tip CPU median {p * 1e3:.2f} ms; with sensitivities in 9 directions "
           f"{g * 1e3:.2f} ms = {g / p:.2f} simulations; of which (means) the simulation that "
-          f"chooses the steps {parts['simulate_steps'] / n * 1e3:.2f} ms, the steps again with "
-          f"tangents {parts['_replay'] / n * 1e3:.2f} ms, the dense output's tangents "
-          f"{parts['_sample'] / n * 1e3:.2f} ms")
+          f"chooses the steps {ms['full', 'simulate_steps']:.2f} ms, the steps again with "
+          f"tangents {ms['full', '_replay']:.2f} ms, the dense output's tangents "
+          f"{ms['full', '_sample']:.2f} ms")
+    rest = sum(adj) / n * 1e3 - sum(v for (group, _), v in ms.items() if group == "adjoint")
+    print(f"the planner's gradient (effort and closest approach, 9 directions, backward pass) "
+          f"CPU median {a * 1e3:.2f} ms = {a / p:.2f} simulations; of which (means) the "
+          f"simulation {ms['adjoint', 'simulate_steps']:.2f} ms, the dense outputs' adjoints "
+          f"{ms['adjoint', '_dense_adjoint']:.2f} ms, the backward pass over the steps "
+          f"{ms['adjoint', '_backward']:.2f} ms, the rest (weights, the path's derivatives) "
+          f"{rest:.2f} ms; {g / a:.2f}x faster than the forward sensitivities")
 
 
 if __name__ == "__main__":

@@ -396,10 +396,12 @@ def get_sensitivity(params: WhipParams, n_dir: int, *, compile: bool = True) -> 
 
 #: Steps per call of the compiled backward (reverse-mode) roll-out.
 ADJ_CHUNK_STEPS = 32
+#: Steps per call of the backward roll-out for the last steps taken back (the first ones).
+ADJ_SHORT_STEPS = 8
 #: Seeds (weighted sums of outputs) the compiled backward roll-out carries at once.
 ADJ_SEEDS = 2
 #: Version of the generated reverse-mode functions (part of their cache key).
-ADJ_VERSION = "adj-v2"
+ADJ_VERSION = "adj-v3"
 
 
 @dataclass(frozen=True)
@@ -407,13 +409,15 @@ class Adjoint:
     """Compiled reverse-mode functions (transposed derivatives) for one whip structure.
 
     ``chunk`` (:data:`ADJ_CHUNK_STEPS` steps on :data:`ADJ_SEEDS` seeds,
-    :func:`mocapwhip.whip.model.adjoint_chunk_function`), ``dense`` (:data:`DENSE_BATCH`
+    :func:`mocapwhip.whip.model.adjoint_chunk_function`), ``short_chunk`` (the same on
+    :data:`ADJ_SHORT_STEPS` steps), ``dense`` (:data:`DENSE_BATCH`
     outputs, :func:`~mocapwhip.whip.model.dense_adjoint_batch_function`) and ``accel``
     (:func:`~mocapwhip.whip.model.adjoint_accel_function`): each a callable
     ``(args, results)`` on C-ordered float64 arrays, as :class:`CFunction`.
     """
 
     chunk: Callable[[list, list], None]
+    short_chunk: Callable[[list, list], None]
     dense: Callable[[list, list], None]
     accel: Callable[[list, list], None]
     compiled: bool
@@ -423,13 +427,15 @@ def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
     """The reverse-mode functions for ``params``' structure (built and cached on first use,
     like :func:`get_integrator`; the key adds the chunk length, the seeds and
     :data:`ADJ_VERSION` to the integrator's)."""
-    key = (f"{_key(params, CHUNK_STEPS)}-{ADJ_VERSION}-{ADJ_CHUNK_STEPS}x{ADJ_SEEDS}"
-           + ("" if compile else "-vm"))
+    key = (f"{_key(params, CHUNK_STEPS)}-{ADJ_VERSION}-{ADJ_CHUNK_STEPS}-{ADJ_SHORT_STEPS}"
+           f"x{ADJ_SEEDS}" + ("" if compile else "-vm"))
     with _lock:
         found = _memory.get(key)
         if found is not None:
             return found
-        funs = [model.adjoint_chunk_function(params, ADJ_CHUNK_STEPS, ADJ_SEEDS),
+        step = model.adjoint_step_function(params, ADJ_SEEDS)
+        funs = [model.adjoint_chunk_function(params, ADJ_CHUNK_STEPS, ADJ_SEEDS, step=step),
+                model.adjoint_chunk_function(params, ADJ_SHORT_STEPS, ADJ_SEEDS, step=step),
                 model.dense_adjoint_batch_function(params, DENSE_BATCH),
                 model.adjoint_accel_function(params, ADJ_SEEDS)]
         calls = None

@@ -686,7 +686,7 @@ def dense_sensitivity_batch_function(params: WhipParams, n_out: int,
                        ["y", "lam", "dlam", "tip", "dtip"])
 
 
-def _adjoint_step(params: WhipParams, n_seeds: int) -> ca.Function:
+def adjoint_step_function(params: WhipParams, n_seeds: int) -> ca.Function:
     """The transposed derivative of one step (:func:`step_function`) on ``n_seeds`` seeds:
     ``(xb (4N K,), x (4N,), acc (6,), h, k, b, seed (4 K,), direct (3N K,)) -> (xbar (4N K,),
     accbar (6 K,))`` (see :func:`adjoint_chunk_function`)."""
@@ -711,7 +711,8 @@ def _adjoint_step(params: WhipParams, n_seeds: int) -> ca.Function:
                        [ca.vec(d[:nx, :]), ca.vec(d[nx:, :])])
 
 
-def adjoint_chunk_function(params: WhipParams, n_steps: int, n_seeds: int) -> ca.Function:
+def adjoint_chunk_function(params: WhipParams, n_steps: int, n_seeds: int, *,
+                           step: ca.Function | None = None) -> ca.Function:
     """``n_steps`` steps run backwards with the transposed derivative of the step (reverse
     mode), on ``n_seeds`` seeds at once.
 
@@ -727,11 +728,13 @@ def adjoint_chunk_function(params: WhipParams, n_steps: int, n_seeds: int) -> ca
     force and of its tip relative to the handle at the step's end. ``XB_j`` is the adjoint of
     ``X_j`` through the step, ``ACCB_j`` (K columns of 6) that of ``acc_j``: the exact
     transposed derivatives of the discrete step (reverse-mode AD through the Newton
-    iteration and the factorisation it uses).
+    iteration and the factorisation it uses). ``step``: the :func:`adjoint_step_function` to
+    roll (one generated copy for chunks of several lengths).
     """
     n = params.n_links
     nx = STATE_BLOCKS * n
-    roll = _adjoint_step(params, n_seeds).mapaccum("whip_adj_roll", n_steps, 1)
+    one = adjoint_step_function(params, n_seeds) if step is None else step
+    roll = one.mapaccum(f"whip_adj_roll{n_steps}", n_steps, 1)
     ins = [ca.MX.sym("xb", nx * n_seeds), ca.MX.sym("x", nx, n_steps),
            ca.MX.sym("acc", 6, n_steps), ca.MX.sym("h", 1, n_steps), ca.MX.sym("k", n),
            ca.MX.sym("b", n), ca.MX.sym("seed", 4 * n_seeds, n_steps),

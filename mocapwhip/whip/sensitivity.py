@@ -30,8 +30,8 @@ from .._arrays import sealed
 from ..errors import InputError
 from ..minjerk import PARAM_NAMES, MinJerkPath, PathDerivatives, shape
 from . import model
-from .cache import (ADJ_CHUNK_STEPS, ADJ_SEEDS, DENSE_BATCH, SENS_CHUNK_STEPS, CFunction,
-                    get_adjoint, get_sensitivity)
+from .cache import (ADJ_CHUNK_STEPS, ADJ_SEEDS, ADJ_SHORT_STEPS, DENSE_BATCH,
+                    SENS_CHUNK_STEPS, CFunction, get_adjoint, get_sensitivity)
 from .params import WhipParams
 from .simulate import (DEFAULT_MAX_STEP_S, DEFAULT_TOLERANCE_M, Steps, TipSimulation,
                        handle_motion, simulate_steps)
@@ -163,20 +163,20 @@ class MinJerkDerivative(PathDerivatives):
         """d/dp of the ``order``-th time derivative (0-2) at times ``t`` (s): (n, 2, P)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         dstart, segs = self._segments()
-        out = np.zeros((t.size, 2, dstart.shape[1]))
-        if order == 0:
-            out += dstart[None, :, :]
+        n_p = dstart.shape[1]
+        # per segment three functions of t and their (2, P) coefficients, summed as a product
+        funcs, coefs = [], []
         for d_vec, d_dp, t_j, dt_dp, big_t, dbig_t in segs:
             tau = (t - t_j) / big_t
             f = shape(tau, order) / big_t**order
             g = shape(tau, order + 1) / big_t**(order + 1)
-            df_dt = -g
-            df_dbig = -(np.clip(tau, 0.0, 1.0) * g + order * f / big_t)
-            out += f[:, None, None] * d_dp[None, :, :]
-            out += d_vec[None, :, None] * (df_dt[:, None] * dt_dp[None, :]
-                                           + df_dbig[:, None] * dbig_t[None, :])[:, None, :]
+            funcs += [f, -g, -(np.clip(tau, 0.0, 1.0) * g + order * f / big_t)]
+            coefs += [d_dp, np.outer(d_vec, dt_dp), np.outer(d_vec, dbig_t)]
+        out = (np.stack(funcs, axis=1) @ np.stack(coefs).reshape(len(coefs), 2 * n_p)).reshape(
+            t.size, 2, n_p)
+        if order == 0:
+            out += dstart[None, :, :]
         return out
-
 
 
 def minjerk_derivative(path: MinJerkPath) -> MinJerkDerivative:
@@ -505,11 +505,9 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
             grad[kq] += contrib[kk == kq].sum(axis=0)
         # sums per (sum, step): the pairs are sorted by sum, then by output time
         g = kk * m + step_i
-        new_group = np.concatenate([[True], g[1:] != g[:-1]])
-        group = np.cumsum(new_group) - 1
-        starts = np.flatnonzero(new_group)
-        total = sparse.csr_matrix((np.ones(g.size), (group, np.arange(g.size))),
-                                  shape=(starts.size, g.size)) @ yb
+        starts = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
+        total = sparse.csr_matrix((np.ones(g.size), np.arange(g.size),
+                                   np.append(starts, g.size)), shape=(starts.size, g.size)) @ yb
         gk, gs = kk[starts], step_i[starts]
         direct[gs, gk] += total[:, :3 * n]
         direct[gs + 1, gk] += total[:, 3 * n:]
@@ -579,26 +577,27 @@ def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
     nx = model.STATE_BLOCKS * n
     m = hs.size
     nk = seeds.shape[1]
-    cs = ADJ_CHUNK_STEPS
     ns = ADJ_SEEDS
     xb = np.zeros(nx * ns)
-    bx = np.empty((cs, nx))
-    bacc = np.empty((cs, 6))
-    bh = np.empty(cs)
-    bseed = np.zeros((cs, ns, 4))
-    bdirect = np.zeros((cs, ns, 3 * n))
-    out_xb = np.empty((cs, nx * ns))
-    out_acc = np.empty((cs, 6 * ns))
-    args = [xb, bx, bacc, bh, k, b, bseed.reshape(cs, -1), bdirect.reshape(cs, -1)]
-    results = [out_xb, out_acc]
-    if isinstance(adj.chunk, CFunction):
-        run_chunk = adj.chunk.bind(args, results)
-    else:
-        def run_chunk() -> None:
-            adj.chunk(args, results)
+    calls = {}
+    for cs, fun in ((ADJ_CHUNK_STEPS, adj.chunk), (ADJ_SHORT_STEPS, adj.short_chunk)):
+        bufs = (np.empty((cs, nx)), np.empty((cs, 6)), np.empty(cs), np.zeros((cs, ns, 4)),
+                np.zeros((cs, ns, 3 * n)), np.empty((cs, nx * ns)), np.empty((cs, 6 * ns)))
+        args = [xb, bufs[0], bufs[1], bufs[2], k, b, bufs[3].reshape(cs, -1),
+                bufs[4].reshape(cs, -1)]
+        results = [bufs[5], bufs[6]]
+        if isinstance(fun, CFunction):
+            call = fun.bind(args, results)
+        else:
+            def call(fun=fun, args=args, results=results) -> None:
+                fun(args, results)
+        calls[cs] = (call, bufs)
     accb = np.empty((m, ns, 6))
-    for c0 in range(0, m, cs):
-        js = np.arange(m - 1 - c0, max(m - 1 - c0 - cs, -1), -1)  # steps, the last first
+    last = m  # the steps before it are still to be taken back
+    while last > 0:
+        cs = ADJ_CHUNK_STEPS if last >= ADJ_CHUNK_STEPS - ADJ_SHORT_STEPS else ADJ_SHORT_STEPS
+        call, (bx, bacc, bh, bseed, bdirect, out_xb, out_acc) = calls[cs]
+        js = np.arange(last - 1, max(last - 1 - cs, -1), -1)  # steps, the last first
         c = js.size
         bx[:c] = states[js]
         bacc[:c] = acc_st[js]
@@ -611,9 +610,10 @@ def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
             bh[c:] = bh[c - 1]
             bseed[c:] = 0.0
             bdirect[c:] = 0.0
-        run_chunk()
+        call()
         accb[js] = out_acc[:c].reshape(c, ns, 6)
         xb[:] = out_xb[c - 1]
+        last -= c
     xbar0 = xb.reshape(ns, nx)[:nk].copy()
     xbar0[:, :3 * n] += direct[0]
     return xbar0, accb
