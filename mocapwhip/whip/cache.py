@@ -26,7 +26,7 @@ import subprocess
 import tempfile
 import threading
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -401,23 +401,23 @@ ADJ_SHORT_STEPS = 8
 #: Seeds (weighted sums of outputs) the compiled backward roll-out carries at once.
 ADJ_SEEDS = 2
 #: Version of the generated reverse-mode functions (part of their cache key).
-ADJ_VERSION = "adj-v3"
+ADJ_VERSION = "adj-v4"
 
 
 @dataclass(frozen=True)
 class Adjoint:
     """Compiled reverse-mode functions (transposed derivatives) for one whip structure.
 
-    ``chunk`` (:data:`ADJ_CHUNK_STEPS` steps on :data:`ADJ_SEEDS` seeds,
-    :func:`mocapwhip.whip.model.adjoint_chunk_function`), ``short_chunk`` (the same on
-    :data:`ADJ_SHORT_STEPS` steps), ``dense`` (:data:`DENSE_BATCH`
+    ``chunks[K]`` and ``short_chunks[K]`` (:data:`ADJ_CHUNK_STEPS` and
+    :data:`ADJ_SHORT_STEPS` steps on K = 1 or :data:`ADJ_SEEDS` seeds,
+    :func:`mocapwhip.whip.model.adjoint_chunk_function`), ``dense`` (:data:`DENSE_BATCH`
     outputs, :func:`~mocapwhip.whip.model.dense_adjoint_batch_function`) and ``accel``
-    (:func:`~mocapwhip.whip.model.adjoint_accel_function`): each a callable
-    ``(args, results)`` on C-ordered float64 arrays, as :class:`CFunction`.
+    (:data:`ADJ_SEEDS` seeds, :func:`~mocapwhip.whip.model.adjoint_accel_function`): each a
+    callable ``(args, results)`` on C-ordered float64 arrays, as :class:`CFunction`.
     """
 
-    chunk: Callable[[list, list], None]
-    short_chunk: Callable[[list, list], None]
+    chunks: Mapping[int, Callable[[list, list], None]]
+    short_chunks: Mapping[int, Callable[[list, list], None]]
     dense: Callable[[list, list], None]
     accel: Callable[[list, list], None]
     compiled: bool
@@ -425,7 +425,7 @@ class Adjoint:
 
 def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
     """The reverse-mode functions for ``params``' structure (built and cached on first use,
-    like :func:`get_integrator`; the key adds the chunk length, the seeds and
+    like :func:`get_integrator`; the key adds the chunk lengths, the seeds and
     :data:`ADJ_VERSION` to the integrator's)."""
     key = (f"{_key(params, CHUNK_STEPS)}-{ADJ_VERSION}-{ADJ_CHUNK_STEPS}-{ADJ_SHORT_STEPS}"
            f"x{ADJ_SEEDS}" + ("" if compile else "-vm"))
@@ -433,11 +433,13 @@ def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
         found = _memory.get(key)
         if found is not None:
             return found
-        step = model.adjoint_step_function(params, ADJ_SEEDS)
-        funs = [model.adjoint_chunk_function(params, ADJ_CHUNK_STEPS, ADJ_SEEDS, step=step),
-                model.adjoint_chunk_function(params, ADJ_SHORT_STEPS, ADJ_SEEDS, step=step),
-                model.dense_adjoint_batch_function(params, DENSE_BATCH),
-                model.adjoint_accel_function(params, ADJ_SEEDS)]
+        funs = []
+        for n_seeds in (1, ADJ_SEEDS):
+            step = model.adjoint_step_function(params, n_seeds)
+            funs += [model.adjoint_chunk_function(params, cs, n_seeds, step=step)
+                     for cs in (ADJ_CHUNK_STEPS, ADJ_SHORT_STEPS)]
+        funs += [model.dense_adjoint_batch_function(params, DENSE_BATCH),
+                 model.adjoint_accel_function(params, ADJ_SEEDS)]
         calls = None
         if compile:
             try:
@@ -451,6 +453,8 @@ def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
         compiled = calls is not None
         if calls is None:
             calls = [_vm_call(f) for f in funs]
-        adj = Adjoint(*calls, compiled=compiled)
+        adj = Adjoint(chunks={1: calls[0], ADJ_SEEDS: calls[2]},
+                      short_chunks={1: calls[1], ADJ_SEEDS: calls[3]}, dense=calls[4],
+                      accel=calls[5], compiled=compiled)
         _memory[key] = adj
         return adj

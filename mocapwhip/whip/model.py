@@ -707,7 +707,7 @@ def adjoint_step_function(params: WhipParams, n_seeds: int) -> ca.Function:
                                                      ca.SX.zeros(n, n_seeds))
     d = ca.jtimes(outs, ca.vertcat(x, acc), ca.vertcat(x_bar, ca.reshape(seed, 4, n_seeds)),
                   True)
-    return ca.Function("whip_adj_step", [xb, x, acc, h, k, b, seed, direct],
+    return ca.Function(f"whip_adj{n_seeds}_step", [xb, x, acc, h, k, b, seed, direct],
                        [ca.vec(d[:nx, :]), ca.vec(d[nx:, :])])
 
 
@@ -734,7 +734,7 @@ def adjoint_chunk_function(params: WhipParams, n_steps: int, n_seeds: int, *,
     n = params.n_links
     nx = STATE_BLOCKS * n
     one = adjoint_step_function(params, n_seeds) if step is None else step
-    roll = one.mapaccum(f"whip_adj_roll{n_steps}", n_steps, 1)
+    roll = one.mapaccum(f"whip_adj{n_seeds}_roll{n_steps}", n_steps, 1)
     ins = [ca.MX.sym("xb", nx * n_seeds), ca.MX.sym("x", nx, n_steps),
            ca.MX.sym("acc", 6, n_steps), ca.MX.sym("h", 1, n_steps), ca.MX.sym("k", n),
            ca.MX.sym("b", n), ca.MX.sym("seed", 4 * n_seeds, n_steps),

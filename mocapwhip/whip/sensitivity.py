@@ -569,41 +569,57 @@ def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b)
 
 
 def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
-    """The backward pass over the steps for up to ADJ_SEEDS sums: ``seeds`` (m, K, 4) the
+    """The backward pass over the steps for one or ADJ_SEEDS sums: ``seeds`` (m, K, 4) the
     adjoints of the steps' outputs, ``direct`` (m + 1, K, 3N) those of the states' (q, dq,
     ddq) from the dense outputs. Returns the adjoint of the initial state (K, 4N) and those of
-    the stage accelerations (m, ADJ_SEEDS, 6)."""
+    the stage accelerations (m, ADJ_SEEDS, 6). The steps after the last one that the second
+    sum reaches (a tip's weights end there) are taken back on the first alone."""
     n = params.n_links
     nx = model.STATE_BLOCKS * n
     m = hs.size
     nk = seeds.shape[1]
-    ns = ADJ_SEEDS
-    xb = np.zeros(nx * ns)
+    # steps 0 .. two - 1 carry both sums
+    two = 0
+    if nk > 1:
+        reach = np.flatnonzero(np.any(seeds[:, 1] != 0.0, axis=1)
+                               | np.any(direct[1:, 1] != 0.0, axis=1))
+        two = int(reach[-1]) + 1 if reach.size else 0
+    xbs = {1: np.zeros(nx), ADJ_SEEDS: np.zeros(nx * ADJ_SEEDS)}
     calls = {}
-    for cs, fun in ((ADJ_CHUNK_STEPS, adj.chunk), (ADJ_SHORT_STEPS, adj.short_chunk)):
-        bufs = (np.empty((cs, nx)), np.empty((cs, 6)), np.empty(cs), np.zeros((cs, ns, 4)),
-                np.zeros((cs, ns, 3 * n)), np.empty((cs, nx * ns)), np.empty((cs, 6 * ns)))
-        args = [xb, bufs[0], bufs[1], bufs[2], k, b, bufs[3].reshape(cs, -1),
-                bufs[4].reshape(cs, -1)]
-        results = [bufs[5], bufs[6]]
-        if isinstance(fun, CFunction):
-            call = fun.bind(args, results)
-        else:
-            def call(fun=fun, args=args, results=results) -> None:
-                fun(args, results)
-        calls[cs] = (call, bufs)
-    accb = np.empty((m, ns, 6))
+
+    def bound(ns: int, cs: int):
+        if (ns, cs) not in calls:
+            fun = (adj.chunks if cs == ADJ_CHUNK_STEPS else adj.short_chunks)[ns]
+            bufs = (np.empty((cs, nx)), np.empty((cs, 6)), np.empty(cs),
+                    np.zeros((cs, ns, 4)), np.zeros((cs, ns, 3 * n)), np.empty((cs, nx * ns)),
+                    np.empty((cs, 6 * ns)))
+            args = [xbs[ns], bufs[0], bufs[1], bufs[2], k, b, bufs[3].reshape(cs, -1),
+                    bufs[4].reshape(cs, -1)]
+            results = [bufs[5], bufs[6]]
+            if isinstance(fun, CFunction):
+                call = fun.bind(args, results)
+            else:
+                def call(fun=fun, args=args, results=results) -> None:
+                    fun(args, results)
+            calls[ns, cs] = (call, bufs)
+        return calls[ns, cs]
+
+    accb = np.zeros((m, ADJ_SEEDS, 6))
     last = m  # the steps before it are still to be taken back
     while last > 0:
-        cs = ADJ_CHUNK_STEPS if last >= ADJ_CHUNK_STEPS - ADJ_SHORT_STEPS else ADJ_SHORT_STEPS
-        call, (bx, bacc, bh, bseed, bdirect, out_xb, out_acc) = calls[cs]
-        js = np.arange(last - 1, max(last - 1 - cs, -1), -1)  # steps, the last first
-        c = js.size
+        ns = ADJ_SEEDS if last <= two else 1
+        avail = last if ns > 1 else last - two
+        cs = ADJ_CHUNK_STEPS if avail >= ADJ_CHUNK_STEPS - ADJ_SHORT_STEPS else ADJ_SHORT_STEPS
+        if ns > 1 and last == two:  # the second sum starts here, from zero
+            xbs[ns][:nx] = xbs[1]
+        call, (bx, bacc, bh, bseed, bdirect, out_xb, out_acc) = bound(ns, cs)
+        c = min(cs, avail)
+        js = np.arange(last - 1, last - 1 - c, -1)  # steps, the last first
         bx[:c] = states[js]
         bacc[:c] = acc_st[js]
         bh[:c] = hs[js]
-        bseed[:c, :nk] = seeds[js]
-        bdirect[:c, :nk] = direct[js + 1]
+        bseed[:c] = seeds[js, :ns]
+        bdirect[:c] = direct[js + 1, :ns]
         if c < cs:  # pad with a copy of a real step and no adjoints (results unused)
             bx[c:] = bx[c - 1]
             bacc[c:] = bacc[c - 1]
@@ -611,9 +627,11 @@ def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
             bseed[c:] = 0.0
             bdirect[c:] = 0.0
         call()
-        accb[js] = out_acc[:c].reshape(c, ns, 6)
-        xb[:] = out_xb[c - 1]
+        accb[js, :ns] = out_acc[:c].reshape(c, ns, 6)
+        xbs[ns][:] = out_xb[c - 1]
         last -= c
-    xbar0 = xb.reshape(ns, nx)[:nk].copy()
+    xb = xbs[ADJ_SEEDS].reshape(ADJ_SEEDS, nx) if two else xbs[1][None, :]
+    xbar0 = np.zeros((nk, nx))
+    xbar0[:xb.shape[0]] = xb[:nk]
     xbar0[:, :3 * n] += direct[0]
     return xbar0, accb
