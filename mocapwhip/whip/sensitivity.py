@@ -20,6 +20,7 @@ closed form for a :class:`mocapwhip.minjerk.MinJerkPath` with respect to its par
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -123,6 +124,7 @@ class MinJerkDerivative(PathDerivatives):
 
     path: MinJerkPath
 
+    @cached_property
     def _segments(self) -> tuple[NDArray[np.float64], list[tuple]]:
         """``dstart/dp`` (2, P) and per segment ``(D, dD/dp (2, P), t_j, dt_j/dp (P,), T_j,
         dT_j/dp (P,))``."""
@@ -162,7 +164,7 @@ class MinJerkDerivative(PathDerivatives):
     def derivative(self, t: ArrayLike, order: int) -> NDArray[np.float64]:
         """d/dp of the ``order``-th time derivative (0-2) at times ``t`` (s): (n, 2, P)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        dstart, segs = self._segments()
+        dstart, segs = self._segments
         n_p = dstart.shape[1]
         # per segment three functions of t and their (2, P) coefficients, summed as a product
         funcs, coefs = [], []
