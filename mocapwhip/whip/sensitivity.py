@@ -542,32 +542,24 @@ def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b)
     n3 = 3 * params.n_links
     r = step_i.size
     nb = DENSE_BATCH
-    y = np.empty((nb, 2 * n3))
-    sh = np.empty((nb, 2))
-    acc_b = np.empty((nb, 2))
-    w_b = np.empty((nb, 4))
-    yb_b = np.empty((nb, 2 * n3))
-    accb_b = np.empty((nb, 2))
-    args, results = [y, sh, acc_b, w_b, k, b], [yb_b, accb_b]
-    call = adj.dense.bind(args, results) if isinstance(adj.dense, CFunction) else \
-        (lambda: adj.dense(args, results))
-    yb = np.empty((r, 2 * n3))
-    accb = np.empty((r, 2))
-    for j in range(0, r, nb):
-        c = min(nb, r - j)
-        part = slice(j, j + c)
-        y[:c, :n3] = states[step_i[part], :n3]
-        y[:c, n3:] = states[step_i[part] + 1, :n3]
-        sh[:c, 0] = np.clip(s[part], 0.0, 1.0)
-        sh[:c, 1] = hs[part]
-        acc_b[:c] = acc[part]
-        w_b[:c] = w[part]
-        if c < nb:  # pad with a copy of a real output and no weight (results unused)
-            y[c:], sh[c:], acc_b[c:], w_b[c:] = y[c - 1], sh[c - 1], acc_b[c - 1], 0.0
-        call()
-        yb[part] = yb_b[:c]
-        accb[part] = accb_b[:c]
-    return yb, accb
+    size = -(-r // nb) * nb  # whole batches, padded with copies of the last output
+    y = np.empty((size, 2 * n3))
+    y[:r, :n3] = states[step_i, :n3]
+    y[:r, n3:] = states[step_i + 1, :n3]
+    sh = np.empty((size, 2))
+    sh[:r, 0] = np.clip(s, 0.0, 1.0)
+    sh[:r, 1] = hs
+    acc_p = np.empty((size, 2))
+    acc_p[:r] = acc
+    w_p = np.zeros((size, 4))  # no weight on the padding (results unused)
+    w_p[:r] = w
+    y[r:], sh[r:], acc_p[r:] = y[r - 1], sh[r - 1], acc_p[r - 1]
+    yb = np.empty((size, 2 * n3))
+    accb = np.empty((size, 2))
+    for j in range(0, size, nb):
+        part = slice(j, j + nb)
+        adj.dense([y[part], sh[part], acc_p[part], w_p[part], k, b], [yb[part], accb[part]])
+    return yb[:r], accb[:r]
 
 
 def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
