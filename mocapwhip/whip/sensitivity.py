@@ -608,12 +608,12 @@ def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
             xbs[ns][:nx] = xbs[1]
         call, (bx, bacc, bh, bseed, bdirect, out_xb, out_acc) = bound(ns, cs)
         c = min(cs, avail)
-        js = np.arange(last - 1, last - 1 - c, -1)  # steps, the last first
-        bx[:c] = states[js]
-        bacc[:c] = acc_st[js]
-        bh[:c] = hs[js]
-        bseed[:c] = seeds[js, :ns]
-        bdirect[:c] = direct[js + 1, :ns]
+        lo = last - c  # steps lo .. last - 1, the last first
+        bx[:c] = states[lo:last][::-1]
+        bacc[:c] = acc_st[lo:last][::-1]
+        bh[:c] = hs[lo:last][::-1]
+        bseed[:c] = seeds[lo:last, :ns][::-1]
+        bdirect[:c] = direct[lo + 1:last + 1, :ns][::-1]
         if c < cs:  # pad with a copy of a real step and no adjoints (results unused)
             bx[c:] = bx[c - 1]
             bacc[c:] = bacc[c - 1]
@@ -621,9 +621,9 @@ def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
             bseed[c:] = 0.0
             bdirect[c:] = 0.0
         call()
-        accb[js, :ns] = out_acc[:c].reshape(c, ns, 6)
+        accb[lo:last, :ns] = out_acc[:c].reshape(c, ns, 6)[::-1]
         xbs[ns][:] = out_xb[c - 1]
-        last -= c
+        last = lo
     xb = xbs[ADJ_SEEDS].reshape(ADJ_SEEDS, nx) if two else xbs[1][None, :]
     xbar0 = np.zeros((nk, nx))
     xbar0[:xb.shape[0]] = xb[:nk]
