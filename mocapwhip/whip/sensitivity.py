@@ -11,6 +11,14 @@ coefficients are linear in the step ends' states, so their tangents follow from 
 time grid is the one the error control chose for ``p`` (it is piecewise constant in ``p``, and
 the derivative is taken on it, as finite differences with a small step see it).
 
+Where only a few weighted sums of these derivatives are wanted (an optimiser's gradients: the
+effort ``sum_i |lam_i|^2`` has the weights ``2 lam_i``), :func:`simulate_tip_adjoint` gives
+them by reverse mode instead, whatever P: the weights become adjoints of the steps' outputs and,
+through the transposed dense output, of the step ends' states; one backward pass over the
+steps (the transposed derivative of the same compiled step) carries them to the handle
+accelerations at the stage times, and ``handle_derivative`` turns those into ``(K, P)``. It is
+the same derivative of the discrete simulation on the same grid, to rounding.
+
 The handle path's own derivatives come from ``handle_derivative``, an object with
 ``position/velocity/acceleration(t) -> (n, 2, P)``; :func:`minjerk_derivative` gives them in
 closed form for a :class:`mocapwhip.minjerk.MinJerkPath` with respect to its parameters in
@@ -79,6 +87,7 @@ class TipAdjoint:
     handle : the handle path.
     handle_derivative : its derivatives with respect to the P parameters.
     n_params : P.
+    compile : whether the backward pass uses compiled code (else CasADi's virtual machine).
     """
 
     sim: TipSimulation
