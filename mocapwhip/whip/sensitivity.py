@@ -487,13 +487,13 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
     w_all = np.concatenate([lw, tw], axis=2)  # (K, n, 4): (lam_x, lam_z, tip_x, tip_z)
     grad = np.zeros((n_k, n_p))
     # the handle's own part of the tip
-    rows = np.flatnonzero(np.any(tw != 0.0, axis=(0, 2)))
+    rows = np.flatnonzero(_weighted(tw).any(axis=0))
     if rows.size:
         grad += np.einsum("kic,icp->kp", tw[:, rows],
                           _eval(hd.position, t[rows], n_p, "position"))
     # the handle accelerations at the stage times, t_out[0] and the weighted dense outputs
     off = np.flatnonzero(~on)
-    kk, jj = np.nonzero(np.any(w_all[:, off] != 0.0, axis=2))  # (sum, output) pairs
+    kk, jj = np.nonzero(_weighted(w_all[:, off]))  # (sum, output) pairs
     out_i = off[jj]
     stage_t = (tg[:-1, None] + hs_all[:, None] * np.asarray(model.STAGE_C)[None, :]).ravel()
     t_acc = np.concatenate([stage_t, t[:1], t[out_i]])
@@ -511,9 +511,10 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
         step_i = idx[out_i]
         yb, accb = _dense_adjoint(adj, params, states, step_i, s[out_i], hs[out_i],
                                   acc_all[n_st + 1:], w_all[kk, out_i], k, b)
-        contrib = np.einsum("ic,icp->ip", accb, dacc_all[n_st + 1:])
+        bounds = np.searchsorted(kk, np.arange(n_k + 1))  # the pairs of each sum
         for kq in range(n_k):
-            grad[kq] += contrib[kk == kq].sum(axis=0)
+            part = slice(bounds[kq], bounds[kq + 1])
+            grad[kq] += np.einsum("ic,icp->p", accb[part], dacc_all[n_st + 1:][part])
         # sums per (sum, step): the pairs are sorted by sum, then by output time
         g = kk * m + step_i
         starts = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
@@ -541,6 +542,14 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
                   [accb0])
         grad[ks] += accb0.reshape(ADJ_SEEDS, 2)[:nk] @ dacc0
     return grad[0] if single and n_k == 1 else grad
+
+
+def _weighted(w: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Whether any entry along the (short) last axis of ``w`` is non-zero."""
+    out = w[..., 0] != 0.0
+    for j in range(1, w.shape[-1]):
+        out |= w[..., j] != 0.0
+    return out
 
 
 def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b):
@@ -584,8 +593,7 @@ def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
     # steps 0 .. two - 1 carry both sums
     two = 0
     if nk > 1:
-        reach = np.flatnonzero(np.any(seeds[:, 1] != 0.0, axis=1)
-                               | np.any(direct[1:, 1] != 0.0, axis=1))
+        reach = np.flatnonzero(_weighted(seeds[:, 1]) | np.any(direct[1:, 1] != 0.0, axis=1))
         two = int(reach[-1]) + 1 if reach.size else 0
     xbs = {1: np.zeros(nx), ADJ_SEEDS: np.zeros(nx * ADJ_SEEDS)}
     calls = {}
