@@ -401,7 +401,7 @@ ADJ_SHORT_STEPS = 8
 #: Seeds (weighted sums of outputs) the compiled backward roll-out carries at once.
 ADJ_SEEDS = 2
 #: Version of the generated reverse-mode functions (part of their cache key).
-ADJ_VERSION = "adj-v4"
+ADJ_VERSION = "adj-v5"
 
 
 @dataclass(frozen=True)

@@ -746,35 +746,41 @@ def adjoint_chunk_function(params: WhipParams, n_steps: int, n_seeds: int, *,
 
 
 def dense_adjoint_batch_function(params: WhipParams, n_out: int) -> ca.Function:
-    """The transposed derivative of the tip-only :func:`dense_function` on ``n_out`` outputs,
-    with respect to the states at both ends of each output's step:
-    ``(Y (6N, n), SH (2, n), ACC (2, n), W (4, n), k, b) -> (YB (6N, n), ACCB (2, n))``.
-    ``Y`` holds ``(q, dq, ddq)`` at the step's start, then at its end (the
-    :func:`hermite_coefficients` follow from them and ``h``), ``SH`` the fraction ``s`` and
-    the step ``h`` (s), ``ACC`` the handle acceleration (m/s^2) at the output, ``W`` the
-    adjoints ``(lam_x, lam_z, tip_x, tip_z)`` of its handle force and tip relative to the
-    handle; ``YB`` and ``ACCB`` are the adjoints of ``Y`` and ``ACC``."""
+    """The transposed derivative of the tip-only :func:`dense_function` on ``n_out`` outputs:
+    ``(COEF (6N, n), SH (2, n), ACC (2, n), W (4, n), k, b) -> (COEFB (6N, n), ACCB (2, n))``,
+    ``W`` the adjoints ``(lam_x, lam_z, tip_x, tip_z)`` of each output's handle force and tip
+    relative to the handle, ``COEFB`` and ``ACCB`` those of its Hermite coefficients and
+    handle acceleration (the coefficients' own map from the step ends' states is linear and
+    transposed outside, once per step)."""
     n = params.n_links
     dense = dense_function(params, geometry=False)
-    y = ca.SX.sym("y", 6 * n)
+    coef = ca.SX.sym("coef", 6 * n)
     sh = ca.SX.sym("sh", 2)
     acc = ca.SX.sym("acc", 2)
     w = ca.SX.sym("w", 4)
     k = ca.SX.sym("k", n)
     b = ca.SX.sym("b", n)
-    blocks = [y[j * n:(j + 1) * n] for j in range(6)]
-    coef = ca.vertcat(*hermite_coefficients(*blocks, sh[1]))
     _y, lam, tip = dense(coef, sh, acc, k, b)
-    d = ca.jtimes(ca.vertcat(lam, tip), ca.vertcat(y, acc), w, True)
-    one = ca.Function("whip_adj_dense", [y, sh, acc, w, k, b], [d[:6 * n], d[6 * n:]])
+    d = ca.jtimes(ca.vertcat(lam, tip), ca.vertcat(coef, acc), w, True)
+    one = ca.Function("whip_adj_dense", [coef, sh, acc, w, k, b], [d[:6 * n], d[6 * n:]])
     mapped = one.map(n_out, "serial")
-    ins = [ca.MX.sym("y", 6 * n, n_out), ca.MX.sym("sh", 2, n_out),
+    ins = [ca.MX.sym("coef", 6 * n, n_out), ca.MX.sym("sh", 2, n_out),
            ca.MX.sym("acc", 2, n_out), ca.MX.sym("w", 4, n_out)]
     k_m = ca.MX.sym("k", n)
     b_m = ca.MX.sym("b", n)
     outs = mapped(*ins, ca.repmat(k_m, 1, n_out), ca.repmat(b_m, 1, n_out))
     return ca.Function(f"whip_adj_dense{n_out}", [*ins, k_m, b_m], list(outs),
-                       ["y", "sh", "acc", "w", "k", "b"], ["yb", "accb"])
+                       ["coef", "sh", "acc", "w", "k", "b"], ["coefb", "accb"])
+
+
+#: :func:`hermite_coefficients` as a matrix: ``c = HERMITE (y0, h dy0, h^2 ddy0, y1, h dy1,
+#: h^2 ddy1)``.
+HERMITE = np.array([[1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+                    [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+                    [0.0, 0.0, 0.5, 0.0, 0.0, 0.0],
+                    [-10.0, -6.0, -1.5, 10.0, -4.0, 0.5],
+                    [15.0, 8.0, 1.5, -15.0, 7.0, -1.0],
+                    [-6.0, -3.0, -0.5, 6.0, -3.0, 0.5]])
 
 
 def adjoint_accel_function(params: WhipParams, n_seeds: int) -> ca.Function:

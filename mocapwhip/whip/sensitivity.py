@@ -509,8 +509,8 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
     direct = np.zeros((m + 1, n_k, 3 * n))
     if kk.size:
         step_i = idx[out_i]
-        yb, accb = _dense_adjoint(adj, params, states, step_i, s[out_i], hs[out_i],
-                                  acc_all[n_st + 1:], w_all[kk, out_i], k, b)
+        coefb, accb = _dense_adjoint(adj, params, states, step_i, s[out_i], hs[out_i],
+                                     acc_all[n_st + 1:], w_all[kk, out_i], k, b)
         bounds = np.searchsorted(kk, np.arange(n_k + 1))  # the pairs of each sum
         for kq in range(n_k):
             part = slice(bounds[kq], bounds[kq + 1])
@@ -519,10 +519,18 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
         g = kk * m + step_i
         starts = np.flatnonzero(np.concatenate([[True], g[1:] != g[:-1]]))
         total = sparse.csr_matrix((np.ones(g.size), np.arange(g.size),
-                                   np.append(starts, g.size)), shape=(starts.size, g.size)) @ yb
+                                   np.append(starts, g.size)),
+                                  shape=(starts.size, g.size)) @ coefb
         gk, gs = kk[starts], step_i[starts]
-        direct[gs, gk] += total[:, :3 * n]
-        direct[gs + 1, gk] += total[:, 3 * n:]
+        # the coefficients' adjoints -> those of (q, dq, ddq) at both ends of the step
+        ub = np.einsum("ji,rjn->rin", model.HERMITE, total.reshape(-1, 6, n))
+        h = hs_all[gs][:, None]
+        ub[:, 1] *= h
+        ub[:, 4] *= h
+        ub[:, 2] *= h * h
+        ub[:, 5] *= h * h
+        direct[gs, gk] += ub[:, :3].reshape(-1, 3 * n)
+        direct[gs + 1, gk] += ub[:, 3:].reshape(-1, 3 * n)
     # the backward pass over the steps, ADJ_SEEDS sums at a time
     acc_st = acc_all[:n_st].reshape(m, 6)
     dacc_st = dacc_all[:n_st].reshape(m, 6, n_p)
@@ -553,17 +561,22 @@ def _weighted(w: NDArray[np.float64]) -> NDArray[np.bool_]:
 
 
 def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b):
-    """Adjoints of the states ``(q, dq, ddq)`` at the start and end of their step (r, 6N) and
-    of the handle accelerations (r, 2) of dense outputs in steps ``step_i`` at fractions
-    ``s`` of steps ``hs`` (s), from the weights ``w`` (r, 4) of their handle force and tip
-    relative to the handle."""
-    n3 = 3 * params.n_links
+    """Adjoints of the Hermite coefficients (r, 6N) and of the handle accelerations (r, 2) of
+    dense outputs in steps ``step_i`` at fractions ``s`` of steps ``hs`` (s), from the weights
+    ``w`` (r, 4) of their handle force and tip relative to the handle."""
+    n = params.n_links
     r = step_i.size
     nb = DENSE_BATCH
     size = -(-r // nb) * nb  # whole batches, padded with copies of the last output
-    y = np.empty((size, 2 * n3))
-    y[:r, :n3] = states[step_i, :n3]
-    y[:r, n3:] = states[step_i + 1, :n3]
+    used, row = np.unique(step_i, return_inverse=True)  # coefficients per step, then output
+    hu = np.empty((used.size, 1))
+    hu[row, 0] = hs
+    a, z = states[used], states[used + 1]
+    coef_u = np.concatenate(model.hermite_coefficients(
+        a[:, :n], a[:, n:2 * n], a[:, 2 * n:3 * n], z[:, :n], z[:, n:2 * n], z[:, 2 * n:3 * n],
+        hu), axis=1)
+    coef = np.empty((size, 6 * n))
+    np.take(coef_u, row, axis=0, out=coef[:r])
     sh = np.empty((size, 2))
     sh[:r, 0] = np.clip(s, 0.0, 1.0)
     sh[:r, 1] = hs
@@ -571,13 +584,14 @@ def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b)
     acc_p[:r] = acc
     w_p = np.zeros((size, 4))  # no weight on the padding (results unused)
     w_p[:r] = w
-    y[r:], sh[r:], acc_p[r:] = y[r - 1], sh[r - 1], acc_p[r - 1]
-    yb = np.empty((size, 2 * n3))
+    coef[r:], sh[r:], acc_p[r:] = coef[r - 1], sh[r - 1], acc_p[r - 1]
+    coefb = np.empty((size, 6 * n))
     accb = np.empty((size, 2))
     for j in range(0, size, nb):
         part = slice(j, j + nb)
-        adj.dense([y[part], sh[part], acc_p[part], w_p[part], k, b], [yb[part], accb[part]])
-    return yb[:r], accb[:r]
+        adj.dense([coef[part], sh[part], acc_p[part], w_p[part], k, b],
+                  [coefb[part], accb[part]])
+    return coefb[:r], accb[:r]
 
 
 def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
