@@ -423,36 +423,45 @@ class Adjoint:
     compiled: bool
 
 
+def _adjoint_functions(params: WhipParams) -> list[ca.Function]:
+    """The CasADi functions of the reverse-mode library: the backward chunks (1 and
+    :data:`ADJ_SEEDS` seeds, long and short), the dense outputs' adjoints, the initial
+    acceleration's."""
+    funs = []
+    for n_seeds in (1, ADJ_SEEDS):
+        step = model.adjoint_step_function(params, n_seeds)
+        funs += [model.adjoint_chunk_function(params, cs, n_seeds, step=step)
+                 for cs in (ADJ_CHUNK_STEPS, ADJ_SHORT_STEPS)]
+    return funs + [model.dense_adjoint_batch_function(params, DENSE_BATCH),
+                   model.adjoint_accel_function(params, ADJ_SEEDS)]
+
+
 def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
     """The reverse-mode functions for ``params``' structure (built and cached on first use,
     like :func:`get_integrator`; the key adds the chunk lengths, the seeds and
     :data:`ADJ_VERSION` to the integrator's)."""
     key = (f"{_key(params, CHUNK_STEPS)}-{ADJ_VERSION}-{ADJ_CHUNK_STEPS}-{ADJ_SHORT_STEPS}"
            f"x{ADJ_SEEDS}" + ("" if compile else "-vm"))
+    names = [f"whip_adj{n_seeds}_chunk{cs}" for n_seeds in (1, ADJ_SEEDS)
+             for cs in (ADJ_CHUNK_STEPS, ADJ_SHORT_STEPS)]
+    names += [f"whip_adj_dense{DENSE_BATCH}", f"whip_adj{ADJ_SEEDS}_accel"]
     with _lock:
         found = _memory.get(key)
         if found is not None:
             return found
-        funs = []
-        for n_seeds in (1, ADJ_SEEDS):
-            step = model.adjoint_step_function(params, n_seeds)
-            funs += [model.adjoint_chunk_function(params, cs, n_seeds, step=step)
-                     for cs in (ADJ_CHUNK_STEPS, ADJ_SHORT_STEPS)]
-        funs += [model.dense_adjoint_batch_function(params, DENSE_BATCH),
-                 model.adjoint_accel_function(params, ADJ_SEEDS)]
         calls = None
         if compile:
             try:
                 lib = cache_dir() / f"whip_{key}.so"
                 if not lib.exists():
-                    _build(funs, lib, f"whip_{key}".replace("-", "_"))
-                calls = [_c_function(lib, f) for f in funs]
+                    _build(_adjoint_functions(params), lib, f"whip_{key}".replace("-", "_"))
+                calls = [_c_function(lib, ca.external(name, str(lib))) for name in names]
             except Exception as exc:  # noqa: BLE001 - any build problem falls back to the VM
                 warnings.warn(f"whip adjoint compilation failed, using CasADi's virtual "
                               f"machine (slower): {exc}", RuntimeWarning, stacklevel=2)
         compiled = calls is not None
         if calls is None:
-            calls = [_vm_call(f) for f in funs]
+            calls = [_vm_call(f) for f in _adjoint_functions(params)]
         adj = Adjoint(chunks={1: calls[0], ADJ_SEEDS: calls[2]},
                       short_chunks={1: calls[1], ADJ_SEEDS: calls[3]}, dense=calls[4],
                       accel=calls[5], compiled=compiled)
