@@ -73,19 +73,25 @@ def shape(tau: ArrayLike, order: int = 0) -> NDArray[np.float64]:
     zero outside the segment.
     """
     tau = np.asarray(tau, dtype=float)
+    if order not in (0, 1, 2, 3):
+        raise ValueError(f"order must be 0, 1, 2 or 3, got {order}")
     inside = (tau >= 0.0) & (tau <= 1.0)
-    u = np.clip(tau, 0.0, 1.0)
+    return _shape_clipped(np.clip(tau, 0.0, 1.0), inside, order)
+
+
+def _shape_clipped(u: NDArray[np.float64], inside: NDArray[np.bool_] | None,
+                   order: int) -> NDArray[np.float64]:
+    """:func:`shape` from ``u = clip(tau, 0, 1)`` and the mask of ``0 <= tau <= 1`` (``None``:
+    all of ``u`` is inside)."""
     if order == 0:
         return u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
     if order == 1:
         val = 30.0 * u**2 * (1.0 - u) ** 2
     elif order == 2:
         val = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u)
-    elif order == 3:
-        val = 60.0 - 360.0 * u + 360.0 * u**2
     else:
-        raise ValueError(f"order must be 0, 1, 2 or 3, got {order}")
-    return np.where(inside, val, 0.0)
+        val = 60.0 - 360.0 * u + 360.0 * u**2
+    return val if inside is None else np.where(inside, val, 0.0)
 
 
 class PathDerivatives:
@@ -96,6 +102,12 @@ class PathDerivatives:
 
     def derivative(self, t: ArrayLike, order: int) -> NDArray[np.float64]:  # pragma: no cover
         raise NotImplementedError
+
+    def derivatives(self, t: ArrayLike,
+                    orders: tuple[int, ...] = (0, 1, 2)) -> tuple[NDArray[np.float64], ...]:
+        """``derivative(t, order)`` for each of ``orders``, (n, 2) each (paths may evaluate
+        them in one pass)."""
+        return tuple(self.derivative(t, order) for order in orders)
 
     def position(self, t: ArrayLike) -> NDArray[np.float64]:
         """Handle position (m) at times ``t`` (s), shape (n, 2) as (x, z)."""
@@ -201,15 +213,44 @@ class MinJerkPath(PathDerivatives):
 
         Units: m, m/s, m/s^2, m/s^3.
         """
+        return self.derivatives(t, (order,))[0]
+
+    def derivatives(self, t: ArrayLike,
+                    orders: tuple[int, ...] = (0, 1, 2)) -> tuple[NDArray[np.float64], ...]:
+        """:meth:`derivative` for each of ``orders`` (m, m/s, m/s^2, m/s^3), (n, 2) each, in
+        one pass over the segments (the same values as one order at a time)."""
+        if any(order not in (0, 1, 2, 3) for order in orders):
+            raise ValueError(f"orders must be 0, 1, 2 or 3, got {orders}")
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        out = np.zeros((t.size, 2))
-        if order == 0:
-            out += self._start
+        outs = tuple(np.zeros((t.size, 2)) for _ in orders)
+        for order, out in zip(orders, outs, strict=True):
+            if order == 0:
+                out += self._start
+        ascending = t.size < 2 or bool(np.all(t[1:] >= t[:-1]))
         for seg in self._segments:
             tau = (t - seg.start_s) / seg.duration_s
-            factor = shape(tau, order) / seg.duration_s**order
-            out += factor[:, None] * np.asarray(seg.displacement)[None, :]
-        return out
+            dx, dz = seg.displacement
+            if ascending:
+                # tau ascends too: only the times inside the segment are evaluated; outside,
+                # the shape is 0 or 1 and its derivatives 0 (adding 0 changes nothing, and
+                # adding 1 * displacement is adding the displacement)
+                lo = int(np.searchsorted(tau, 0.0, side="left"))
+                hi = int(np.searchsorted(tau, 1.0, side="right"))
+                u = tau[lo:hi]
+                for order, out in zip(orders, outs, strict=True):
+                    factor = _shape_clipped(u, None, order) / seg.duration_s**order
+                    out[lo:hi, 0] += factor * dx
+                    out[lo:hi, 1] += factor * dz
+                    if order == 0:
+                        out[hi:] += seg.displacement
+            else:
+                inside = (tau >= 0.0) & (tau <= 1.0)
+                u = np.clip(tau, 0.0, 1.0)
+                for order, out in zip(orders, outs, strict=True):
+                    factor = _shape_clipped(u, inside, order) / seg.duration_s**order
+                    out[:, 0] += factor * dx
+                    out[:, 1] += factor * dz
+        return outs
 
     def as_vector(self) -> NDArray[np.float64]:
         """The parameters in :data:`PARAM_NAMES` order."""
