@@ -93,10 +93,45 @@ class CFunction:
         """A call of the function on these arrays, checked once: calling it again evaluates the
         function on the arrays' current contents (for loops that refill the same buffers). The
         callable uses this thread's work arrays: call it from this thread only."""
-        for arr, size in zip(args, self.sizes_in, strict=True):
+        return self._bind(args, results, self.sizes_in, self.sizes_out)[0]
+
+    def bind_batches(self, args: list[NDArray[np.float64]], results: list[NDArray[np.float64]],
+                     *, shared: tuple[int, ...] = ()) -> Callable[[int], None]:
+        """:meth:`bind` on arrays that hold the inputs and outputs of several calls one after
+        the other: every result, and every input not listed in ``shared`` (indices of inputs
+        passed whole to each call), holds ``n`` blocks of the function's size; ``call(j)``
+        evaluates block ``j`` (``0 <= j < n``) in place. From this thread only, as :meth:`bind`.
+        """
+        n_args = len(args)
+        arrays = [*args, *results]
+        sizes = [*self.sizes_in, *self.sizes_out]
+        batched = [i for i in range(len(arrays)) if i >= n_args or i not in shared]
+        n_blocks = arrays[batched[0]].size // sizes[batched[0]] if batched else 1
+        for i in batched:
+            if arrays[i].size != n_blocks * sizes[i] or n_blocks < 1:
+                raise ValueError(f"{self.name}: every batched array must hold {n_blocks} "
+                                 f"blocks of its size ({sizes[i]})")
+        block = [n_blocks * size if i in batched else size for i, size in enumerate(sizes)]
+        call, arg, res = self._bind(args, results, block[:n_args], block[n_args:])
+        moves = [(arg if i < n_args else res, i if i < n_args else i - n_args,
+                  arrays[i].__array_interface__["data"][0], 8 * sizes[i]) for i in batched]
+
+        def call_block(j: int) -> None:
+            if not 0 <= j < n_blocks:
+                raise IndexError(f"{self.name}: block {j} of {n_blocks}")
+            for pointers, i, address, stride in moves:
+                pointers[i] = address + j * stride
+            call()
+
+        return call_block
+
+    def _bind(self, args: list[NDArray[np.float64]], results: list[NDArray[np.float64]],
+              sizes_in: list[int], sizes_out: list[int]):
+        """:meth:`bind`, with the arrays' expected sizes; also returns the pointer arrays."""
+        for arr, size in zip(args, sizes_in, strict=True):
             if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size:
                 raise ValueError(f"{self.name}: bad input array (need {size} contiguous float64)")
-        for arr, size in zip(results, self.sizes_out, strict=True):
+        for arr, size in zip(results, sizes_out, strict=True):
             if (arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size
                     or not arr.flags.writeable):
                 raise ValueError(f"{self.name}: bad output array (need {size} contiguous float64)")
@@ -119,7 +154,7 @@ class CFunction:
             if status != 0:
                 raise RuntimeError(f"{name} returned status {status}")
 
-        return call
+        return call, arg, res
 
 
 @dataclass(frozen=True)
@@ -214,6 +249,26 @@ class Integrator:
             return ddq, lam
         ddq, lam = self.accel(q, dq, acc, k, b)
         return np.asarray(ddq, dtype=float).ravel(), np.asarray(lam, dtype=float).ravel()
+
+    def bind_dense(self, coef: NDArray[np.float64], sh: NDArray[np.float64],
+                   acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],
+                   y: NDArray[np.float64], lam: NDArray[np.float64], aux: NDArray[np.float64],
+                   *, geometry: bool) -> Callable[[int], None]:
+        """Dense output on buffers of whole batches: the arrays of :meth:`run_dense` with
+        ``m * DENSE_BATCH`` rows (``k``, ``b`` (N,) shared); ``call(j)`` evaluates rows
+        ``j * DENSE_BATCH`` to ``(j + 1) * DENSE_BATCH`` in place."""
+        k = np.ascontiguousarray(k, dtype=float)
+        b = np.ascontiguousarray(b, dtype=float)
+        fun_c = self.dense_c if geometry else self.dense_tip_c
+        if fun_c is not None:
+            return fun_c.bind_batches([coef, sh, acc, k, b], [y, lam, aux], shared=(3, 4))
+
+        def call(j: int) -> None:
+            part = slice(j * DENSE_BATCH, (j + 1) * DENSE_BATCH)
+            self.run_dense(coef[part], sh[part], acc[part], k, b, y[part], lam[part],
+                           aux[part], geometry=geometry)
+
+        return call
 
     def run_dense(self, coef: NDArray[np.float64], sh: NDArray[np.float64],
                   acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],

@@ -28,6 +28,7 @@ from scipy.interpolate import make_interp_spline
 
 from .._arrays import sealed
 from ..errors import InputError, SimulationError
+from ..minjerk import PathDerivatives
 from . import model
 from .cache import DENSE_BATCH, SHORT_CHUNK_STEPS, get_integrator
 from .params import WhipParams
@@ -180,7 +181,12 @@ def handle_motion(handle: Any) -> HandlePath:
 
 def _handle_eval(fn: Callable[[ArrayLike], NDArray[np.float64]], t: NDArray[np.float64],
                  what: str) -> NDArray[np.float64]:
-    out = np.asarray(fn(t), dtype=float)
+    return _checked_handle(fn(t), t, what)
+
+
+def _checked_handle(value: ArrayLike, t: NDArray[np.float64], what: str) -> NDArray[np.float64]:
+    """The handle's ``what`` at times ``t`` as an (n, 2) float array, checked."""
+    out = np.asarray(value, dtype=float)
     if out.shape != (t.size, 2):
         raise InputError(f"handle {what}(t) must return shape ({t.size}, 2), got {out.shape}")
     if not np.all(np.isfinite(out)):
@@ -355,17 +361,22 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
     h, n_steps = step_grid(t_out, max_step)
     integ = get_integrator(params, compile=compile)
     k, b = params.k, params.b
-    # one evaluation of the handle acceleration: the stage times of the base steps, the outputs
     stage_t = model.stage_times(t_start, h, n_steps).ravel()
-    acc_all = _handle_eval(motion.acceleration, np.concatenate([stage_t, t_out]), "acceleration")
-    base_acc = acc_all[:stage_t.size].reshape(n_steps, 6)
-    acc_out = acc_all[stage_t.size:]
+    if isinstance(motion, PathDerivatives):  # position, velocity, acceleration in one pass
+        base_acc = _handle_eval(motion.acceleration, stage_t, "acceleration").reshape(n_steps, 6)
+        pos, vel, acc_out = (_checked_handle(value, t_out, name) for value, name in zip(
+            motion.derivatives(t_out, (0, 1, 2)), ("position", "velocity", "acceleration"),
+            strict=True))
+    else:  # one evaluation of the acceleration: the stage times of the base steps, the outputs
+        acc_all = _handle_eval(motion.acceleration, np.concatenate([stage_t, t_out]),
+                               "acceleration")
+        base_acc = acc_all[:stage_t.size].reshape(n_steps, 6)
+        acc_out = acc_all[stage_t.size:]
+        pos = _handle_eval(motion.position, t_out, "position")
+        vel = _handle_eval(motion.velocity, t_out, "velocity")
     ddq0, lam0 = integ.initial(q0, dq0, acc_out[0], k, b)
     x0 = np.concatenate([q0, dq0, ddq0, np.zeros(n)])
     run = _integrate(integ, motion, params, t_start, h, base_acc, x0, lam0, tolerance_m)
-
-    pos = _handle_eval(motion.position, t_out, "position")
-    vel = _handle_eval(motion.velocity, t_out, "velocity")
     q, dq, lam, aux = _sample(integ, run, params, t_out, acc_out, geometry)
     rel_tip = aux[:, 2 * n - 2:2 * n] if geometry else aux
     core = TipSimulation(
@@ -601,11 +612,10 @@ def _sample(integ, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
     y = np.empty((pad.size, 2 * n))
     lam_d = np.empty((pad.size, 2))
     aux_d = np.empty((pad.size, naux))
-    k, b = params.k, params.b
-    for j in range(0, pad.size, nb):
-        part = slice(j, j + nb)
-        integ.run_dense(coef[part], sh[part], acc[part], k, b, y[part], lam_d[part],
-                        aux_d[part], geometry=geometry)
+    run_batch = integ.bind_dense(coef, sh, acc, params.k, params.b, y, lam_d, aux_d,
+                                 geometry=geometry)
+    for j in range(pad.size // nb):
+        run_batch(j)
     m = off.size
     q[off] = y[:m, :n]
     dq[off] = y[:m, n:]
