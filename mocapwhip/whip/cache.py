@@ -27,7 +27,7 @@ import tempfile
 import threading
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import casadi as ca
@@ -38,8 +38,9 @@ from ..cachedir import cache_dir
 from . import model
 from .params import WhipParams
 
-__all__ = ["Integrator", "CFunction", "Sensitivity", "get_integrator", "get_sensitivity",
-           "cache_dir", "CHUNK_STEPS", "SHORT_CHUNK_STEPS", "DENSE_BATCH", "SENS_CHUNK_STEPS"]
+__all__ = ["Integrator", "CFunction", "Workspace", "Sensitivity", "get_integrator",
+           "get_sensitivity", "cache_dir", "CHUNK_STEPS", "SHORT_CHUNK_STEPS", "DENSE_BATCH",
+           "DENSE_BATCHES", "SENS_CHUNK_STEPS"]
 
 #: Steps per call of the compiled roll-out (longer runs call it repeatedly).
 CHUNK_STEPS = 128
@@ -47,6 +48,8 @@ CHUNK_STEPS = 128
 SHORT_CHUNK_STEPS = 16
 #: Output times per call of the compiled dense output.
 DENSE_BATCH = 256
+#: Dense-output batches a :class:`Workspace` holds (the outputs are sampled this many at once).
+DENSE_BATCHES = 8
 #: Steps per call of the compiled roll-out with sensitivities.
 SENS_CHUNK_STEPS = 16
 _CFLAGS = ("-O2", "-fPIC", "-shared")
@@ -195,6 +198,19 @@ class Integrator:
     accel_c: CFunction | None = None
     dense_c: CFunction | None = None
     dense_tip_c: CFunction | None = None
+    _threads: threading.local = field(default_factory=threading.local, init=False, repr=False,
+                                      compare=False)
+
+    def workspace(self) -> Workspace:
+        """This thread's :class:`Workspace` (made on first use; a new one while it is in use).
+        Hold it with ``with integ.workspace() as ws:``."""
+        ws = getattr(self._threads, "workspace", None)
+        if ws is not None and not ws.busy:
+            return ws
+        fresh = Workspace(self)
+        if ws is None:
+            self._threads.workspace = fresh
+        return fresh
 
     def bind_chunk(self, x0: NDArray[np.float64], acc: NDArray[np.float64],
                    h: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],
@@ -236,6 +252,20 @@ class Integrator:
         lam[...] = np.asarray(ls).T
         res[...] = np.asarray(rs).T
         aux[...] = np.asarray(au).T
+
+    def bind_initial(self, q: NDArray[np.float64], dq: NDArray[np.float64],
+                     acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],
+                     ddq: NDArray[np.float64], lam: NDArray[np.float64]) -> Callable[[], None]:
+        """:meth:`initial` on fixed buffers, in place: a callable that runs it on their current
+        contents."""
+        if self.accel_c is not None:
+            return self.accel_c.bind([q, dq, acc, k, b], [ddq, lam])
+
+        def call() -> None:
+            ddq[...], lam[...] = (np.asarray(v, dtype=float).ravel()
+                                  for v in self.accel(q, dq, acc, k, b))
+
+        return call
 
     def initial(self, q: NDArray[np.float64], dq: NDArray[np.float64],
                 acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64]
@@ -287,6 +317,62 @@ class Integrator:
         y[...] = np.asarray(ys).T
         lam[...] = np.asarray(ls).T
         aux[...] = np.asarray(au).T
+
+
+class Workspace:
+    """One thread's buffers for an :class:`Integrator`'s compiled functions, bound once.
+
+    A simulation fills the inputs, runs the bound calls and copies the outputs out; use it as a
+    context manager (``with integ.workspace() as ws:``), so that a nested simulation in the
+    same thread takes another one.
+
+    Attributes
+    ----------
+    x, acc, h, k, b, states, lam, res, aux
+        The chunk's input and output buffers (:meth:`Integrator.run_chunk`'s shapes; ``h``
+        (1,)); ``run_chunk()`` runs :data:`CHUNK_STEPS` steps on them, ``run_short()``
+        :data:`SHORT_CHUNK_STEPS` steps on their first rows.
+    q0, dq0, acc0, ddq0, lam0
+        :meth:`Integrator.initial`'s inputs and outputs; ``run_initial()``.
+    coef, sh, dacc, y, dlam, daux, daux_tip
+        :meth:`Integrator.run_dense`'s arrays for :data:`DENSE_BATCHES` batches of
+        :data:`DENSE_BATCH` rows (``daux`` with the geometry, ``daux_tip`` the tip only);
+        ``run_dense(j)`` and ``run_dense_tip(j)`` evaluate batch ``j``.
+    """
+
+    def __init__(self, integ: Integrator) -> None:
+        nx = int(integ.chunk.nnz_in(0))
+        n = nx // model.STATE_BLOCKS
+        cs, ss, rows = integ.chunk_steps, SHORT_CHUNK_STEPS, DENSE_BATCH * DENSE_BATCHES
+        self.busy = False
+        self.x, self.acc, self.h = np.zeros(nx), np.zeros((cs, 6)), np.zeros(1)
+        self.k, self.b = np.zeros(n), np.zeros(n)
+        self.states, self.lam = np.zeros((cs, nx)), np.zeros((cs, 2))
+        self.res, self.aux = np.zeros((cs, model.RES_SIZE)), np.zeros((cs, 2 * n + 3))
+        self.run_chunk = integ.bind_chunk(self.x, self.acc, self.h, self.k, self.b, self.states,
+                                          self.lam, self.res, self.aux)
+        self.run_short = integ.bind_chunk(self.x, self.acc[:ss], self.h, self.k, self.b,
+                                          self.states[:ss], self.lam[:ss], self.res[:ss],
+                                          self.aux[:ss], short=True)
+        self.q0, self.dq0, self.acc0 = np.zeros(n), np.zeros(n), np.zeros(2)
+        self.ddq0, self.lam0 = np.zeros(n), np.zeros(2)
+        self.run_initial = integ.bind_initial(self.q0, self.dq0, self.acc0, self.k, self.b,
+                                              self.ddq0, self.lam0)
+        self.coef, self.sh = np.zeros((rows, 6 * n)), np.zeros((rows, 2))
+        self.dacc, self.y, self.dlam = np.zeros((rows, 2)), np.zeros((rows, 2 * n)), np.zeros(
+            (rows, 2))
+        self.daux, self.daux_tip = np.zeros((rows, 2 * n + 3)), np.zeros((rows, 2))
+        self.run_dense = integ.bind_dense(self.coef, self.sh, self.dacc, self.k, self.b, self.y,
+                                          self.dlam, self.daux, geometry=True)
+        self.run_dense_tip = integ.bind_dense(self.coef, self.sh, self.dacc, self.k, self.b,
+                                              self.y, self.dlam, self.daux_tip, geometry=False)
+
+    def __enter__(self) -> Workspace:
+        self.busy = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.busy = False
 
 
 def _key(params: WhipParams, chunk_steps: int) -> str:

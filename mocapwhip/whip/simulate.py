@@ -30,7 +30,7 @@ from .._arrays import sealed
 from ..errors import InputError, SimulationError
 from ..minjerk import PathDerivatives
 from . import model
-from .cache import DENSE_BATCH, SHORT_CHUNK_STEPS, get_integrator
+from .cache import DENSE_BATCH, DENSE_BATCHES, SHORT_CHUNK_STEPS, Workspace, get_integrator
 from .params import WhipParams
 
 __all__ = ["WhipSimulation", "TipSimulation", "HandlePath", "simulate", "simulate_tip",
@@ -302,11 +302,15 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     core, aux, _ = _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, True)
     n = params.n_links
     pos, vel = core.handle, core.handle_velocity
-    rel = aux[:, :2 * n].reshape(-1, n, 2)
-    points = np.concatenate([pos[:, None, :], pos[:, None, :] + rel], axis=1)
-    e_rel, mom = aux[:, 2 * n], aux[:, 2 * n + 1:2 * n + 3]
+    # the link end points: the handle, then the handle plus each end point relative to it
+    points = np.empty((pos.shape[0], n + 1, 2))
+    points[:, 0, :] = pos
+    np.add(aux[:, 0:2 * n:2], pos[:, :1], out=points[:, 1:, 0])
+    np.add(aux[:, 1:2 * n:2], pos[:, 1:], out=points[:, 1:, 1])
+    e_rel, mom_x, mom_z = aux[:, 2 * n], aux[:, 2 * n + 1], aux[:, 2 * n + 2]
+    vx, vz = vel[:, 0], vel[:, 1]
     mtot = params.total_mass
-    energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
+    energy = (e_rel + 0.5 * mtot * (vx * vx + vz * vz) + (vx * mom_x + vz * mom_z)
               + mtot * params.gravity * pos[:, 1])
     common = {f.name: getattr(core, f.name) for f in fields(TipSimulation)}
     return WhipSimulation(**common, points=sealed(points), energy=sealed(energy))
@@ -360,7 +364,6 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
     t_start = float(t_out[0])
     h, n_steps = step_grid(t_out, max_step)
     integ = get_integrator(params, compile=compile)
-    k, b = params.k, params.b
     stage_t = model.stage_times(t_start, h, n_steps).ravel()
     if isinstance(motion, PathDerivatives):  # position, velocity, acceleration in one pass
         base_acc = _handle_eval(motion.acceleration, stage_t, "acceleration").reshape(n_steps, 6)
@@ -374,10 +377,17 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
         acc_out = acc_all[stage_t.size:]
         pos = _handle_eval(motion.position, t_out, "position")
         vel = _handle_eval(motion.velocity, t_out, "velocity")
-    ddq0, lam0 = integ.initial(q0, dq0, acc_out[0], k, b)
-    x0 = np.concatenate([q0, dq0, ddq0, np.zeros(n)])
-    run = _integrate(integ, motion, params, t_start, h, base_acc, x0, lam0, tolerance_m)
-    q, dq, lam, aux = _sample(integ, run, params, t_out, acc_out, geometry)
+    with integ.workspace() as ws:
+        ws.k[:] = params.k
+        ws.b[:] = params.b
+        ws.q0[:] = q0
+        ws.dq0[:] = dq0
+        ws.acc0[:] = acc_out[0]
+        ws.run_initial()
+        x0 = np.concatenate([q0, dq0, ws.ddq0, np.zeros(n)])
+        run = _integrate(ws, integ.chunk_steps, motion, params, t_start, h, base_acc, x0,
+                         ws.lam0.copy(), tolerance_m)
+        q, dq, lam, aux = _sample(ws, run, params, t_out, acc_out, geometry)
     rel_tip = aux[:, 2 * n - 2:2 * n] if geometry else aux
     core = TipSimulation(
         t=sealed(t_out), handle=sealed(pos), handle_velocity=sealed(vel),
@@ -452,10 +462,12 @@ class Steps:
     refined: int
 
 
-def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h: float,
-               base_acc: NDArray[np.float64], x0: NDArray[np.float64],
+def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: WhipParams,
+               t_start: float, h: float, base_acc: NDArray[np.float64], x0: NDArray[np.float64],
                lam0: NDArray[np.float64], tolerance_m: float | None) -> Steps:
-    """Run the compiled chunks over ``n_steps`` base steps of ``h`` with local step refinement.
+    """Run the compiled chunks (``chunk_steps`` steps, or :data:`SHORT_CHUNK_STEPS`) on the
+    workspace ``ws`` (``k``, ``b`` filled in) over ``n_steps`` base steps of ``h`` with local
+    step refinement.
 
     ``base_acc`` (n_steps, 6) holds the handle accelerations at the stage times of the base
     steps (:func:`mocapwhip.whip.model.stage_times`); refined steps evaluate ``motion``.
@@ -471,23 +483,13 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
     so the dense output interpolates within the refined steps.
     """
     n = params.n_links
-    cs = integ.chunk_steps
     naux = 2 * n + model.AUX_ENERGY
-    buf_x = np.empty((cs, model.STATE_BLOCKS * n))
-    buf_lam = np.empty((cs, 2))
-    buf_res = np.empty((cs, model.RES_SIZE))
-    buf_aux = np.empty((cs, naux))
-    acc = np.empty((cs, 6))
+    buf_x, buf_lam, buf_res, buf_aux = ws.states, ws.lam, ws.res, ws.aux
+    acc, x, h_buf = ws.acc, ws.x, ws.h
     n_steps = base_acc.shape[0]
-    x = x0.copy()
-    h_buf = np.empty(1)
-    k = np.ascontiguousarray(params.k, dtype=float)
-    b = np.ascontiguousarray(params.b, dtype=float)
+    x[:] = x0
     cs_short = SHORT_CHUNK_STEPS
-    runs = (integ.bind_chunk(x, acc, h_buf, k, b, buf_x, buf_lam, buf_res, buf_aux),
-            integ.bind_chunk(x, acc[:cs_short], h_buf, k, b, buf_x[:cs_short],
-                             buf_lam[:cs_short], buf_res[:cs_short], buf_aux[:cs_short],
-                             short=True))
+    runs = (ws.run_chunk, ws.run_short)
     tol = math.inf if tolerance_m is None else float(tolerance_m)  # None: no error control
     blocks: list[tuple[NDArray[np.float64], ...]] = []
     windows: dict[int, tuple[int, NDArray[np.float64]]] = {}
@@ -510,8 +512,8 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
     while i < n_steps:
         m = 2**level
         # refined steps (at least 2 base steps per chunk) and the last few in short chunks
-        short = (2 <= m <= cs_short // 2) or (m == 1 and n_steps - i <= integ.chunk_steps // 2)
-        cs = cs_short if short else integ.chunk_steps
+        short = (2 <= m <= cs_short // 2) or (m == 1 and n_steps - i <= chunk_steps // 2)
+        cs = cs_short if short else chunk_steps
         n_orig = min(max(cs // m, 1), n_steps - i)
         n_sub = n_orig * m
         hs = h / m
@@ -566,10 +568,10 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
 _ON_GRID = 1e-9
 
 
-def _sample(integ, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
+def _sample(ws: Workspace, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
             acc_out: NDArray[np.float64], geometry: bool):
     """``q``, ``dq``, ``lam`` and the geometry ``aux`` at the output times (``acc_out`` (n, 2):
-    the handle acceleration there).
+    the handle acceleration there), on the workspace ``ws`` (``k``, ``b`` filled in).
 
     An output at a step end (other than the initial state) takes the step's own values;
     any other output is dense output (:func:`mocapwhip.whip.model.dense_function`).
@@ -595,30 +597,38 @@ def _sample(integ, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
     off = np.flatnonzero(~on)
     if off.size == 0:
         return q, dq, lam, aux
-    nb = DENSE_BATCH
-    pad = np.concatenate([off, np.full(-off.size % nb, off[-1])])  # whole batches
-    ia = idx[pad]
     st = run.states
+    ia = idx[off]
     first = np.concatenate([[True], ia[1:] != ia[:-1]])  # ia is sorted: its distinct steps
     used = ia[first]
-    hu = (run.t[used + 1] - run.t[used])[:, None]
+    hu = (tg[used + 1] - tg[used])[:, None]
     a, z = st[used], st[used + 1]
     coef_used = np.concatenate(model.hermite_coefficients(
         a[:, :n], a[:, n:2 * n], a[:, 2 * n:3 * n], z[:, :n], z[:, n:2 * n], z[:, 2 * n:3 * n],
         hu), axis=1)
-    coef = np.take(coef_used, np.cumsum(first) - 1, axis=0)
-    sh = np.stack([np.clip(s[pad], 0.0, 1.0), hs[pad]], axis=1)
-    acc = np.take(acc_out, pad, axis=0)
-    y = np.empty((pad.size, 2 * n))
-    lam_d = np.empty((pad.size, 2))
-    aux_d = np.empty((pad.size, naux))
-    run_batch = integ.bind_dense(coef, sh, acc, params.k, params.b, y, lam_d, aux_d,
-                                 geometry=geometry)
-    for j in range(pad.size // nb):
-        run_batch(j)
-    m = off.size
-    q[off] = y[:m, :n]
-    dq[off] = y[:m, n:]
-    lam[off] = lam_d[:m]
-    aux[off] = aux_d[:m]
+    row = np.cumsum(first) - 1  # each dense output's step among ``used``
+    s_off = np.clip(s[off], 0.0, 1.0)
+    h_off = hs[off]
+    run_batch, ws_aux = (ws.run_dense, ws.daux) if geometry else (ws.run_dense_tip, ws.daux_tip)
+    nb = DENSE_BATCH
+    seg = nb * DENSE_BATCHES
+    for j0 in range(0, off.size, seg):  # the workspace's batches at a time
+        m = min(seg, off.size - j0)
+        part = slice(j0, j0 + m)
+        np.take(coef_used, row[part], axis=0, out=ws.coef[:m])
+        ws.sh[:m, 0] = s_off[part]
+        ws.sh[:m, 1] = h_off[part]
+        np.take(acc_out, off[part], axis=0, out=ws.dacc[:m])
+        pad = -m % nb  # the last batch filled up with copies of its last output
+        if pad:
+            ws.coef[m:m + pad] = ws.coef[m - 1]
+            ws.sh[m:m + pad] = ws.sh[m - 1]
+            ws.dacc[m:m + pad] = ws.dacc[m - 1]
+        for j in range((m + pad) // nb):
+            run_batch(j)
+        out = off[part]
+        q[out] = ws.y[:m, :n]
+        dq[out] = ws.y[:m, n:]
+        lam[out] = ws.dlam[:m]
+        aux[out] = ws_aux[:m]
     return q, dq, lam, aux
