@@ -99,34 +99,28 @@ class CFunction:
         return self._bind(args, results, self.sizes_in, self.sizes_out)[0]
 
     def bind_batches(self, args: list[NDArray[np.float64]], results: list[NDArray[np.float64]],
-                     *, shared: tuple[int, ...] = ()) -> Callable[[int], None]:
+                     *, shared: tuple[int, ...] = ()) -> tuple[Callable[[], None], ...]:
         """:meth:`bind` on arrays that hold the inputs and outputs of several calls one after
         the other: every result, and every input not listed in ``shared`` (indices of inputs
-        passed whole to each call), holds ``n`` blocks of the function's size; ``call(j)``
-        evaluates block ``j`` (``0 <= j < n``) in place. From this thread only, as :meth:`bind`.
-        """
+        passed whole to each call), holds ``n`` blocks of the function's size. Returns ``n``
+        bound calls, the ``j``-th evaluating block ``j`` in place (from this thread only, as
+        :meth:`bind`)."""
         n_args = len(args)
         arrays = [*args, *results]
         sizes = [*self.sizes_in, *self.sizes_out]
         batched = [i for i in range(len(arrays)) if i >= n_args or i not in shared]
         n_blocks = arrays[batched[0]].size // sizes[batched[0]] if batched else 1
         for i in batched:
-            if arrays[i].size != n_blocks * sizes[i] or n_blocks < 1:
+            if (n_blocks < 1 or arrays[i].size != n_blocks * sizes[i]
+                    or not arrays[i].flags.c_contiguous):
                 raise ValueError(f"{self.name}: every batched array must hold {n_blocks} "
-                                 f"blocks of its size ({sizes[i]})")
-        block = [n_blocks * size if i in batched else size for i, size in enumerate(sizes)]
-        call, arg, res = self._bind(args, results, block[:n_args], block[n_args:])
-        moves = [(arg if i < n_args else res, i if i < n_args else i - n_args,
-                  arrays[i].__array_interface__["data"][0], 8 * sizes[i]) for i in batched]
-
-        def call_block(j: int) -> None:
-            if not 0 <= j < n_blocks:
-                raise IndexError(f"{self.name}: block {j} of {n_blocks}")
-            for pointers, i, address, stride in moves:
-                pointers[i] = address + j * stride
-            call()
-
-        return call_block
+                                 f"contiguous blocks of its size ({sizes[i]})")
+        calls = []
+        for j in range(n_blocks):
+            views = [a.reshape(-1)[j * sizes[i]:(j + 1) * sizes[i]] if i in batched else a
+                     for i, a in enumerate(arrays)]
+            calls.append(self.bind(views[:n_args], views[n_args:]))
+        return tuple(calls)
 
     def _bind(self, args: list[NDArray[np.float64]], results: list[NDArray[np.float64]],
               sizes_in: list[int], sizes_out: list[int]):
@@ -283,22 +277,22 @@ class Integrator:
     def bind_dense(self, coef: NDArray[np.float64], sh: NDArray[np.float64],
                    acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],
                    y: NDArray[np.float64], lam: NDArray[np.float64], aux: NDArray[np.float64],
-                   *, geometry: bool) -> Callable[[int], None]:
+                   *, geometry: bool) -> tuple[Callable[[], None], ...]:
         """Dense output on buffers of whole batches: the arrays of :meth:`run_dense` with
-        ``m * DENSE_BATCH`` rows (``k``, ``b`` (N,) shared); ``call(j)`` evaluates rows
-        ``j * DENSE_BATCH`` to ``(j + 1) * DENSE_BATCH`` in place."""
+        ``m * DENSE_BATCH`` rows (``k``, ``b`` (N,) shared); the ``j``-th of the ``m`` calls
+        returned evaluates rows ``j * DENSE_BATCH`` to ``(j + 1) * DENSE_BATCH`` in place."""
         k = np.ascontiguousarray(k, dtype=float)
         b = np.ascontiguousarray(b, dtype=float)
         fun_c = self.dense_c if geometry else self.dense_tip_c
         if fun_c is not None:
             return fun_c.bind_batches([coef, sh, acc, k, b], [y, lam, aux], shared=(3, 4))
 
-        def call(j: int) -> None:
+        def batch(j: int) -> Callable[[], None]:
             part = slice(j * DENSE_BATCH, (j + 1) * DENSE_BATCH)
-            self.run_dense(coef[part], sh[part], acc[part], k, b, y[part], lam[part],
-                           aux[part], geometry=geometry)
+            return lambda: self.run_dense(coef[part], sh[part], acc[part], k, b, y[part],
+                                          lam[part], aux[part], geometry=geometry)
 
-        return call
+        return tuple(batch(j) for j in range(coef.shape[0] // DENSE_BATCH))
 
     def run_dense(self, coef: NDArray[np.float64], sh: NDArray[np.float64],
                   acc: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],
@@ -337,7 +331,7 @@ class Workspace:
     coef, sh, dacc, y, dlam, daux, daux_tip
         :meth:`Integrator.run_dense`'s arrays for :data:`DENSE_BATCHES` batches of
         :data:`DENSE_BATCH` rows (``daux`` with the geometry, ``daux_tip`` the tip only);
-        ``run_dense(j)`` and ``run_dense_tip(j)`` evaluate batch ``j``.
+        ``run_dense[j]()`` and ``run_dense_tip[j]()`` evaluate batch ``j``.
     """
 
     def __init__(self, integ: Integrator) -> None:

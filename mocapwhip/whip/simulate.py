@@ -520,14 +520,13 @@ def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: Whip
         t_i = t_start + i * h
         acc[:n_sub] = base_acc[i:i + n_sub] if m == 1 else refined_acc(level, i, n_orig)
         acc[n_sub:cs] = acc[n_sub - 1]
-        with np.errstate(all="ignore"):
-            h_buf[0] = hs
-            runs[short]()
-            res = buf_res[:n_sub]
-            ok = (np.isfinite(buf_x[:n_sub].sum(axis=1)) & (res[:, 0] <= MAX_DEFECT)
-                  & (res[:, 1] <= MAX_ROTATION_PER_STEP))
-            if level < MAX_REFINE and tolerance_m is not None:
-                ok &= res[:, 2] <= tol
+        h_buf[0] = hs
+        runs[short]()
+        res = buf_res[:n_sub]  # (comparisons with NaN are False: a NaN fails every check)
+        ok = ((res[:, 0] <= MAX_DEFECT) & (res[:, 1] <= MAX_ROTATION_PER_STEP)
+              & np.isfinite(buf_x[:n_sub]).all(axis=1))
+        if level < MAX_REFINE and tolerance_m is not None:
+            ok &= res[:, 2] <= tol
         # coarsen only where the doubled step is predicted (error ~ h^3) to pass comfortably
         coarse_ok = 8.0 * float(np.max(res[:, 2])) <= 0.5 * tol if tolerance_m is not None else True
         next_level = max(level - 1, 0) if coarse_ok else level
@@ -625,7 +624,7 @@ def _sample(ws: Workspace, run: Steps, params: WhipParams, t_out: NDArray[np.flo
             ws.sh[m:m + pad] = ws.sh[m - 1]
             ws.dacc[m:m + pad] = ws.dacc[m - 1]
         for j in range((m + pad) // nb):
-            run_batch(j)
+            run_batch[j]()
         out = off[part]
         q[out] = ws.y[:m, :n]
         dq[out] = ws.y[:m, n:]
