@@ -121,3 +121,47 @@ def test_full_overlap_runs_both_segments_together():
     t = np.linspace(-0.1, 0.9, 101)
     np.testing.assert_allclose(p.position(t), s.position(t), atol=1e-12)
     assert p.duration_s == pytest.approx(0.7)
+
+
+def _one_order_at_a_time(p, t, order):
+    """The path's derivative by the closed form of the module docstring, every time at once."""
+    t0 = p.t0
+    if p.strategy == "strike":
+        start = (p.params["x_i"], p.params["z_i"])
+        segs = [(t0, p.params["t_f"], (p.params["x_f"] - p.params["x_i"],
+                                       p.params["z_f"] - p.params["z_i"]))]
+    else:
+        v = p.params
+        start = (v["x1_i"], v["z1_i"])
+        segs = [(t0, v["t1_f"], (v["x1_f"] - v["x1_i"], v["z1_f"] - v["z1_i"])),
+                (t0 + (1.0 - v["overlap"] / 100.0) * v["t1_f"], v["t2_f"],
+                 (v["x2_f"] - v["x1_f"], v["z2_f"] - v["z1_f"]))]
+    out = np.zeros((t.size, 2))
+    if order == 0:
+        out += start
+    for start_s, duration, disp in segs:
+        factor = shape((t - start_s) / duration, order) / duration**order
+        out += factor[:, None] * np.asarray(disp)[None, :]
+    return out
+
+
+@pytest.mark.parametrize("times", ["ascending", "shuffled", "ends", "non-finite"])
+def test_one_pass_derivatives_are_the_closed_form_to_the_bit(times):
+    p = prepare_strike_path(x1_i=0.1, z1_i=-0.05, x1_f=-0.2, z1_f=0.15, t1_f=1.0, x2_f=0.2,
+                            z2_f=0.05, t2_f=0.9, overlap=25.0, t0=0.3)
+    t = np.linspace(-0.5, 2.5, 3001)
+    if times == "shuffled":
+        t = np.random.default_rng(3).permutation(t)
+    elif times == "ends":  # the segments' own start and end times, one repeated
+        t = np.array([0.3, 0.3, 1.05, 1.3, 1.95, 1.95, 2.0])
+    elif times == "non-finite":
+        t = np.array([0.5, np.nan, 1.2, np.inf, -np.inf])
+    orders = (0, 1, 2, 3)
+    together = p.derivatives(t, orders)
+    for order, value in zip(orders, together, strict=True):
+        expected = _one_order_at_a_time(p, t, order)
+        np.testing.assert_array_equal(value, expected, err_msg=f"order {order}")
+        np.testing.assert_array_equal(p.derivative(t, order), expected, err_msg=f"order {order}")
+    np.testing.assert_array_equal(p.velocity(t), together[1])
+    with pytest.raises(ValueError, match="orders"):
+        p.derivatives(t, (0, 4))
