@@ -371,3 +371,46 @@ def test_a_damaged_cache_file_is_rebuilt(monkeypatch, tmp_path) -> None:
     integ = cache._load_or_build(WhipParams(n_links=1, link_mass=0.0321), "testkey")
     assert integ.compiled and integ.library == damaged
     assert damaged.stat().st_size > 1000
+
+
+def test_threads_and_nested_simulations_give_the_serial_results(whip20) -> None:
+    # each thread samples on its own workspace; a simulation started while another one holds
+    # this thread's workspace (here: from inside the handle path) takes a fresh one
+    from concurrent.futures import ThreadPoolExecutor
+
+    from mocapwhip.whip.cache import get_integrator
+
+    paths = [prepare_strike_path(**dict(MOTION, x2_f=x)) for x in (0.1, 0.15, 0.2, 0.25)]
+    t = np.linspace(0.0, 2.0, 2001)
+    serial = [simulate_tip(whip20, p, t) for p in paths]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        threaded = list(pool.map(lambda p: simulate_tip(whip20, p, t), paths))
+    for a, b in zip(serial, threaded, strict=True):
+        for field in ("tip", "q", "dq", "lam"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+
+    inner = {}
+
+    class NestedPath:  # a handle path that runs another simulation from inside the integration
+        calls = 0
+
+        def position(self, s):
+            return paths[0].position(s)
+
+        def velocity(self, s):
+            return paths[0].velocity(s)
+
+        def acceleration(self, s):
+            self.calls += 1
+            if self.calls == 2:  # the first refined steps' stage times (paths[0] is refined)
+                inner["sim"] = simulate_tip(whip20, paths[1], t)
+            return paths[0].acceleration(s)
+
+    outer = simulate_tip(whip20, NestedPath(), t)
+    assert serial[0].refined_chunks > 0 and "sim" in inner
+    np.testing.assert_array_equal(outer.tip, serial[0].tip)
+    np.testing.assert_array_equal(inner["sim"].tip, serial[1].tip)
+    integ = get_integrator(whip20)
+    with integ.workspace() as ws:
+        assert integ.workspace() is not ws  # in use: a nested call gets another one
+    assert integ.workspace() is ws  # free again: this thread's own
