@@ -77,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{sim.refined_chunks})")
 
     policies(params, path, t_out, args.repeats)
+    engine_parts(params, path, t_out, args.repeats)
     accuracy(params)
     sensitivities(params, path, t_out, args.repeats)
 
@@ -146,6 +147,54 @@ def policies(params, path, t_out, repeats: int) -> None:
           f"chunks {sim.refined_chunks}); speed-up simulate "
           f"{med['old policy simulate'] / med['new policy simulate']:.2f}x, simulate_tip "
           f"{med['old policy simulate_tip'] / med['new policy simulate_tip']:.2f}x")
+
+
+def engine_parts(params, path, t_out, repeats: int) -> None:
+    """Where a default simulate_tip spends its CPU time (medians): the compiled chunks with the
+    step control (``_integrate``), the sampling at the outputs with the dense output
+    (``_sample``), the handle path's evaluation, and the rest."""
+    from mocapwhip.minjerk import MinJerkPath
+    from mocapwhip.whip import simulate_tip
+
+    sim_mod = sys.modules["mocapwhip.whip.simulate"]
+    spent: dict[str, float] = {}
+
+    def timed(owner, name, label):
+        original = getattr(owner, name)
+
+        def call(*a, **kw):
+            c0 = time.process_time()
+            out = original(*a, **kw)
+            spent[label] = spent.get(label, 0.0) + time.process_time() - c0
+            return out
+        return original, call
+
+    # every evaluation of a minimum-jerk path goes through one of its methods
+    one_pass = "derivatives" if "derivatives" in vars(MinJerkPath) else "derivative"
+    targets = [(sim_mod, "_integrate", "_integrate"), (sim_mod, "_sample", "_sample"),
+               (MinJerkPath, one_pass, "handle")]
+    originals = []
+    for owner, name, label in targets:
+        original, call = timed(owner, name, label)
+        originals.append((owner, name, original))
+        setattr(owner, name, call)
+    rows: dict[str, list[float]] = {"total": [], "_integrate": [], "_sample": [], "handle": []}
+    try:
+        for _ in range(max(repeats, 5)):
+            spent.clear()
+            c0 = time.process_time()
+            simulate_tip(params, path, t_out)
+            rows["total"].append(time.process_time() - c0)
+            for label in ("_integrate", "_sample", "handle"):
+                rows[label].append(spent.get(label, 0.0))
+    finally:
+        for owner, name, original in reversed(originals):
+            setattr(owner, name, original)
+    med = {label: statistics.median(v) * 1e3 for label, v in rows.items()}
+    rest = med["total"] - med["_integrate"] - med["_sample"] - med["handle"]
+    print(f"new policy simulate_tip parts (CPU medians): total {med['total']:.2f} ms = "
+          f"_integrate {med['_integrate']:.2f} + _sample {med['_sample']:.2f} + handle path "
+          f"{med['handle']:.2f} + rest {rest:.2f} ms")
 
 
 def accuracy(params) -> None:
