@@ -152,20 +152,25 @@ def policies(params, path, t_out, repeats: int) -> None:
 def engine_parts(params, path, t_out, repeats: int) -> None:
     """Where a default simulate_tip spends its CPU time (medians): the compiled chunks with the
     step control (``_integrate``), the sampling at the outputs with the dense output
-    (``_sample``), the handle path's evaluation, and the rest."""
+    (``_sample``), the handle path's evaluation (wherever it is called), and the rest."""
     from mocapwhip.minjerk import MinJerkPath
     from mocapwhip.whip import simulate_tip
 
     sim_mod = sys.modules["mocapwhip.whip.simulate"]
     spent: dict[str, float] = {}
+    inside: list[float] = []  # CPU time of the timed calls nested in the current one
 
     def timed(owner, name, label):
         original = getattr(owner, name)
 
-        def call(*a, **kw):
+        def call(*a, **kw):  # the call's own time, without the timed calls inside it
+            inside.append(0.0)
             c0 = time.process_time()
             out = original(*a, **kw)
-            spent[label] = spent.get(label, 0.0) + time.process_time() - c0
+            total = time.process_time() - c0
+            spent[label] = spent.get(label, 0.0) + total - inside.pop()
+            if inside:
+                inside[-1] += total
             return out
         return original, call
 
