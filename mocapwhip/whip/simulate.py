@@ -159,7 +159,7 @@ def handle_motion(handle: Any) -> HandlePath:
         For arrays of different lengths, fewer than 4 samples, non-finite values, or times that
         are not strictly increasing.
     """
-    if isinstance(handle, HandlePath):
+    if isinstance(handle, (PathDerivatives, HandlePath)):  # the protocol's check is the slow one
         return handle
     if isinstance(handle, (tuple, list)) and len(handle) == 3:
         t = _as_1d("handle time", handle[0])
@@ -435,8 +435,8 @@ MAX_DEFECT = 1e-4
 MAX_ROTATION_PER_STEP = 0.25
 #: Deepest step refinement: the step is divided by at most 2**MAX_REFINE.
 MAX_REFINE = 6
-#: Base steps whose refined handle accelerations are evaluated at once.
-_REFINE_WINDOW = 32
+#: Refined steps whose handle accelerations are evaluated at once (at least; whole base steps).
+_REFINE_WINDOW = 64
 
 
 @dataclass(frozen=True)
@@ -496,11 +496,11 @@ def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: Whip
 
     def refined_acc(level: int, i: int, n_orig: int) -> NDArray[np.float64]:
         """Handle accelerations at the stage times of base steps i.. at ``level``, evaluated
-        for a window of :data:`_REFINE_WINDOW` base steps at a time."""
+        for a window of :data:`_REFINE_WINDOW` refined steps at a time."""
         m = 2**level
         win = windows.get(level)
         if win is None or i < win[0] or (i + n_orig - win[0]) * m > win[1].shape[0]:
-            width = min(max(n_orig, _REFINE_WINDOW), n_steps - i)
+            width = min(max(n_orig, -(-_REFINE_WINDOW // m)), n_steps - i)
             stage_t = model.stage_times(t_start + i * h, h / m, width * m).ravel()
             win = (i, _handle_eval(motion.acceleration, stage_t,
                                    "acceleration").reshape(width * m, 6))
