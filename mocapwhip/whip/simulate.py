@@ -325,7 +325,8 @@ def simulate_tip(params: WhipParams, handle: Any, t_out: ArrayLike, *,
 
     Same parameters, errors and integration as :func:`simulate`, and the same ``tip``, ``q``,
     ``dq`` and ``lam`` to the bit; it skips the inner link end points and the energy, which
-    scoring a strike does not need (about 5 % of a planning simulation's time).
+    scoring a strike does not need (about 15 % of a simulation's time, 1 ms of 6.3 ms in
+    ``benchmarks/bench_whip.py``).
     """
     return _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, False)[0]
 
