@@ -96,7 +96,33 @@ class CFunction:
         """A call of the function on these arrays, checked once: calling it again evaluates the
         function on the arrays' current contents (for loops that refill the same buffers). The
         callable uses this thread's work arrays: call it from this thread only."""
-        return self._bind(args, results, self.sizes_in, self.sizes_out)[0]
+        for arr, size in zip(args, self.sizes_in, strict=True):
+            if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size:
+                raise ValueError(f"{self.name}: bad input array (need {size} contiguous float64)")
+        for arr, size in zip(results, self.sizes_out, strict=True):
+            if (arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size
+                    or not arr.flags.writeable):
+                raise ValueError(f"{self.name}: bad output array (need {size} contiguous float64)")
+        arg = (ctypes.c_void_p * max(self._sz_arg, 1))()
+        res = (ctypes.c_void_p * max(self._sz_res, 1))()
+        for i, arr in enumerate(args):
+            arg[i] = arr.__array_interface__["data"][0]
+        for i, arr in enumerate(results):
+            res[i] = arr.__array_interface__["data"][0]
+        work = getattr(self._local, "work", None)
+        if work is None:  # per-thread work arrays, so that threads can call in parallel
+            work = (np.zeros(max(self._sz_iw, 1), dtype=np.int64),
+                    np.zeros(max(self._sz_w, 1), dtype=np.float64))
+            self._local.work = work
+        iw, w = (a.__array_interface__["data"][0] for a in work)
+        fun, name = self._fun, self.name
+
+        def call(_keep=(args, results, work)) -> None:  # the arrays outlive the binding
+            status = fun(arg, res, iw, w, 0)
+            if status != 0:
+                raise RuntimeError(f"{name} returned status {status}")
+
+        return call
 
     def bind_batches(self, args: list[NDArray[np.float64]], results: list[NDArray[np.float64]],
                      *, shared: tuple[int, ...] = ()) -> tuple[Callable[[], None], ...]:
@@ -121,37 +147,6 @@ class CFunction:
                      for i, a in enumerate(arrays)]
             calls.append(self.bind(views[:n_args], views[n_args:]))
         return tuple(calls)
-
-    def _bind(self, args: list[NDArray[np.float64]], results: list[NDArray[np.float64]],
-              sizes_in: list[int], sizes_out: list[int]):
-        """:meth:`bind`, with the arrays' expected sizes; also returns the pointer arrays."""
-        for arr, size in zip(args, sizes_in, strict=True):
-            if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size:
-                raise ValueError(f"{self.name}: bad input array (need {size} contiguous float64)")
-        for arr, size in zip(results, sizes_out, strict=True):
-            if (arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size
-                    or not arr.flags.writeable):
-                raise ValueError(f"{self.name}: bad output array (need {size} contiguous float64)")
-        arg = (ctypes.c_void_p * max(self._sz_arg, 1))()
-        res = (ctypes.c_void_p * max(self._sz_res, 1))()
-        for i, arr in enumerate(args):
-            arg[i] = arr.__array_interface__["data"][0]
-        for i, arr in enumerate(results):
-            res[i] = arr.__array_interface__["data"][0]
-        work = getattr(self._local, "work", None)
-        if work is None:  # per-thread work arrays, so that threads can call in parallel
-            work = (np.zeros(max(self._sz_iw, 1), dtype=np.int64),
-                    np.zeros(max(self._sz_w, 1), dtype=np.float64))
-            self._local.work = work
-        iw, w = (a.__array_interface__["data"][0] for a in work)
-        fun, name = self._fun, self.name
-
-        def call(_keep=(args, results, work)) -> None:  # the arrays outlive the binding
-            status = fun(arg, res, iw, w, 0)
-            if status != 0:
-                raise RuntimeError(f"{name} returned status {status}")
-
-        return call, arg, res
 
 
 @dataclass(frozen=True)
@@ -352,9 +347,9 @@ class Workspace:
         self.ddq0, self.lam0 = np.zeros(n), np.zeros(2)
         self.run_initial = integ.bind_initial(self.q0, self.dq0, self.acc0, self.k, self.b,
                                               self.ddq0, self.lam0)
-        self.coef, self.sh = np.zeros((rows, 6 * n)), np.zeros((rows, 2))
-        self.dacc, self.y, self.dlam = np.zeros((rows, 2)), np.zeros((rows, 2 * n)), np.zeros(
+        self.coef, self.sh, self.dacc = np.zeros((rows, 6 * n)), np.zeros((rows, 2)), np.zeros(
             (rows, 2))
+        self.y, self.dlam = np.zeros((rows, 2 * n)), np.zeros((rows, 2))
         self.daux, self.daux_tip = np.zeros((rows, 2 * n + 3)), np.zeros((rows, 2))
         self.run_dense = integ.bind_dense(self.coef, self.sh, self.dacc, self.k, self.b, self.y,
                                           self.dlam, self.daux, geometry=True)
