@@ -106,7 +106,8 @@ class PathDerivatives:
     def derivatives(self, t: ArrayLike,
                     orders: tuple[int, ...] = (0, 1, 2)) -> tuple[NDArray[np.float64], ...]:
         """``derivative(t, order)`` for each of ``orders``, (n, 2) each (paths may evaluate
-        them in one pass)."""
+        them in one pass). :func:`mocapwhip.whip.simulate` evaluates such a path's position,
+        velocity and acceleration at the outputs through it."""
         return tuple(self.derivative(t, order) for order in orders)
 
     def position(self, t: ArrayLike) -> NDArray[np.float64]:
