@@ -437,7 +437,7 @@ MAX_ROTATION_PER_STEP = 0.25
 #: Deepest step refinement: the step is divided by at most 2**MAX_REFINE.
 MAX_REFINE = 6
 #: Refined steps whose handle accelerations are evaluated at once (at least; whole base steps).
-_REFINE_WINDOW = 64
+_REFINE_WINDOW = 128
 
 
 @dataclass(frozen=True)
@@ -529,10 +529,11 @@ def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: Whip
         if level < MAX_REFINE and tolerance_m is not None:
             ok &= res[:, 2] <= tol
         # coarsen only where the doubled step is predicted (error ~ h^3) to pass comfortably
-        coarse_ok = 8.0 * float(np.max(res[:, 2])) <= 0.5 * tol if tolerance_m is not None else True
+        coarse_ok = 8.0 * float(res[:, 2].max()) <= 0.5 * tol if tolerance_m is not None else True
         next_level = max(level - 1, 0) if coarse_ok else level
-        if not np.all(ok):
-            bad = int(np.flatnonzero(~ok)[0])
+        failed = np.flatnonzero(~ok)
+        if failed.size:
+            bad = int(failed[0])
             n_good = bad // m  # base steps completed before the first bad sub-step
             if n_good == 0 and level >= MAX_REFINE:
                 raise SimulationError(
@@ -615,10 +616,11 @@ def _sample(ws: Workspace, run: Steps, params: WhipParams, t_out: NDArray[np.flo
     for j0 in range(0, off.size, seg):  # the workspace's batches at a time
         m = min(seg, off.size - j0)
         part = slice(j0, j0 + m)
-        np.take(coef_used, row[part], axis=0, out=ws.coef[:m])
+        # (the indices are in range; numpy buffers an ``out`` unless the mode is not "raise")
+        np.take(coef_used, row[part], axis=0, out=ws.coef[:m], mode="clip")
         ws.sh[:m, 0] = s_off[part]
         ws.sh[:m, 1] = h_off[part]
-        np.take(acc_out, off[part], axis=0, out=ws.dacc[:m])
+        np.take(acc_out, off[part], axis=0, out=ws.dacc[:m], mode="clip")
         pad = -m % nb  # the last batch filled up with copies of its last output
         if pad:
             ws.coef[m:m + pad] = ws.coef[m - 1]
