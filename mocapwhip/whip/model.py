@@ -121,7 +121,7 @@ RES_SIZE = 3
 #: The integrator state is (q, dq, ddq, jerk estimate): 4 blocks of N.
 STATE_BLOCKS = 4
 #: Version of the generated equations (part of the compiled-code cache key).
-MODEL_VERSION = "sdirk3-aba-v9-dense-inv-h"
+MODEL_VERSION = "sdirk3-aba-v8-err-qv"
 
 
 def _consts(params: WhipParams) -> tuple[list[float], list[float], list[float], float]:
@@ -557,11 +557,10 @@ def dense_function(params: WhipParams, *, geometry: bool = True,
     k = ca.SX.sym("k", n)
     b = ca.SX.sym("b", n)
     s, h = sh[0], sh[1]
-    inv_h = 1.0 / h  # one division per output: the rates and accelerations multiply by it
     c = [coef[j * n:(j + 1) * n] for j in range(6)]
     # Horner: value, first and second derivative with respect to s
     q = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
-    dq = (c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * (5.0 * c[5]))))) * inv_h
+    dq = (c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * (5.0 * c[5]))))) / h
     d2 = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * (20.0 * c[5])))
     trig = _abs_trig(q, n)
     if exact_lam:
@@ -569,7 +568,7 @@ def dense_function(params: WhipParams, *, geometry: bool = True,
         r0, _ = residual(params, q, dq, ca.SX.zeros(n), acc, k, b, trig)
         ddq = -ca.vertcat(*newton_solve(factor, [r0[i] for i in range(n)]))
     else:
-        ddq = d2 * (inv_h * inv_h)
+        ddq = d2 / (h * h)
     lam = handle_force(params, dq, ddq, acc, trig)
     aux = _relative_geometry(params, q, dq, k, trig) if geometry else _tip_relative(params, trig)
     name = "whip_dense" + ("" if geometry else "_tip")
