@@ -28,8 +28,9 @@ from scipy.interpolate import make_interp_spline
 
 from .._arrays import sealed
 from ..errors import InputError, SimulationError
+from ..minjerk import PathDerivatives
 from . import model
-from .cache import DENSE_BATCH, SHORT_CHUNK_STEPS, get_integrator
+from .cache import DENSE_BATCH, DENSE_BATCHES, SHORT_CHUNK_STEPS, Workspace, get_integrator
 from .params import WhipParams
 
 __all__ = ["WhipSimulation", "TipSimulation", "HandlePath", "simulate", "simulate_tip",
@@ -158,7 +159,7 @@ def handle_motion(handle: Any) -> HandlePath:
         For arrays of different lengths, fewer than 4 samples, non-finite values, or times that
         are not strictly increasing.
     """
-    if isinstance(handle, HandlePath):
+    if isinstance(handle, (PathDerivatives, HandlePath)):  # the protocol's check is the slow one
         return handle
     if isinstance(handle, (tuple, list)) and len(handle) == 3:
         t = _as_1d("handle time", handle[0])
@@ -180,7 +181,12 @@ def handle_motion(handle: Any) -> HandlePath:
 
 def _handle_eval(fn: Callable[[ArrayLike], NDArray[np.float64]], t: NDArray[np.float64],
                  what: str) -> NDArray[np.float64]:
-    out = np.asarray(fn(t), dtype=float)
+    return _checked_handle(fn(t), t, what)
+
+
+def _checked_handle(value: ArrayLike, t: NDArray[np.float64], what: str) -> NDArray[np.float64]:
+    """The handle's ``what`` at times ``t`` as an (n, 2) float array, checked."""
+    out = np.asarray(value, dtype=float)
     if out.shape != (t.size, 2):
         raise InputError(f"handle {what}(t) must return shape ({t.size}, 2), got {out.shape}")
     if not np.all(np.isfinite(out)):
@@ -296,11 +302,15 @@ def simulate(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     core, aux, _ = _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, True)
     n = params.n_links
     pos, vel = core.handle, core.handle_velocity
-    rel = aux[:, :2 * n].reshape(-1, n, 2)
-    points = np.concatenate([pos[:, None, :], pos[:, None, :] + rel], axis=1)
-    e_rel, mom = aux[:, 2 * n], aux[:, 2 * n + 1:2 * n + 3]
+    # the link end points: the handle, then the handle plus each end point relative to it
+    points = np.empty((pos.shape[0], n + 1, 2))
+    points[:, 0, :] = pos
+    np.add(aux[:, 0:2 * n:2], pos[:, :1], out=points[:, 1:, 0])
+    np.add(aux[:, 1:2 * n:2], pos[:, 1:], out=points[:, 1:, 1])
+    e_rel, mom_x, mom_z = aux[:, 2 * n], aux[:, 2 * n + 1], aux[:, 2 * n + 2]
+    vx, vz = vel[:, 0], vel[:, 1]
     mtot = params.total_mass
-    energy = (e_rel + 0.5 * mtot * np.sum(vel**2, axis=1) + np.sum(vel * mom, axis=1)
+    energy = (e_rel + 0.5 * mtot * (vx * vx + vz * vz) + (vx * mom_x + vz * mom_z)
               + mtot * params.gravity * pos[:, 1])
     common = {f.name: getattr(core, f.name) for f in fields(TipSimulation)}
     return WhipSimulation(**common, points=sealed(points), energy=sealed(energy))
@@ -315,7 +325,8 @@ def simulate_tip(params: WhipParams, handle: Any, t_out: ArrayLike, *,
 
     Same parameters, errors and integration as :func:`simulate`, and the same ``tip``, ``q``,
     ``dq`` and ``lam`` to the bit; it skips the inner link end points and the energy, which
-    scoring a strike does not need (about 5 % of a planning simulation's time).
+    scoring a strike does not need (about 15 % of a simulation's time, 1 ms of 6.3 ms in
+    ``benchmarks/bench_whip.py``).
     """
     return _run(params, handle, t_out, q0, dq0, max_step, tolerance_m, compile, False)[0]
 
@@ -354,19 +365,30 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
     t_start = float(t_out[0])
     h, n_steps = step_grid(t_out, max_step)
     integ = get_integrator(params, compile=compile)
-    k, b = params.k, params.b
-    # one evaluation of the handle acceleration: the stage times of the base steps, the outputs
     stage_t = model.stage_times(t_start, h, n_steps).ravel()
-    acc_all = _handle_eval(motion.acceleration, np.concatenate([stage_t, t_out]), "acceleration")
-    base_acc = acc_all[:stage_t.size].reshape(n_steps, 6)
-    acc_out = acc_all[stage_t.size:]
-    ddq0, lam0 = integ.initial(q0, dq0, acc_out[0], k, b)
-    x0 = np.concatenate([q0, dq0, ddq0, np.zeros(n)])
-    run = _integrate(integ, motion, params, t_start, h, base_acc, x0, lam0, tolerance_m)
-
-    pos = _handle_eval(motion.position, t_out, "position")
-    vel = _handle_eval(motion.velocity, t_out, "velocity")
-    q, dq, lam, aux = _sample(integ, run, params, t_out, acc_out, geometry)
+    if isinstance(motion, PathDerivatives):  # position, velocity, acceleration in one pass
+        base_acc = _handle_eval(motion.acceleration, stage_t, "acceleration").reshape(n_steps, 6)
+        pos, vel, acc_out = (_checked_handle(value, t_out, name) for value, name in zip(
+            motion.derivatives(t_out, (0, 1, 2)), ("position", "velocity", "acceleration"),
+            strict=True))
+    else:  # one evaluation of the acceleration: the stage times of the base steps, the outputs
+        acc_all = _handle_eval(motion.acceleration, np.concatenate([stage_t, t_out]),
+                               "acceleration")
+        base_acc = acc_all[:stage_t.size].reshape(n_steps, 6)
+        acc_out = acc_all[stage_t.size:]
+        pos = _handle_eval(motion.position, t_out, "position")
+        vel = _handle_eval(motion.velocity, t_out, "velocity")
+    with integ.workspace() as ws:
+        ws.k[:] = params.k
+        ws.b[:] = params.b
+        ws.q0[:] = q0
+        ws.dq0[:] = dq0
+        ws.acc0[:] = acc_out[0]
+        ws.run_initial()
+        x0 = np.concatenate([q0, dq0, ws.ddq0, np.zeros(n)])
+        run = _integrate(ws, integ.chunk_steps, motion, params, t_start, h, base_acc, x0,
+                         ws.lam0.copy(), tolerance_m)
+        q, dq, lam, aux = _sample(ws, run, params, t_out, acc_out, geometry)
     rel_tip = aux[:, 2 * n - 2:2 * n] if geometry else aux
     core = TipSimulation(
         t=sealed(t_out), handle=sealed(pos), handle_velocity=sealed(vel),
@@ -414,8 +436,8 @@ MAX_DEFECT = 1e-4
 MAX_ROTATION_PER_STEP = 0.25
 #: Deepest step refinement: the step is divided by at most 2**MAX_REFINE.
 MAX_REFINE = 6
-#: Base steps whose refined handle accelerations are evaluated at once.
-_REFINE_WINDOW = 32
+#: Refined steps whose handle accelerations are evaluated at once (at least; whole base steps).
+_REFINE_WINDOW = 128
 
 
 @dataclass(frozen=True)
@@ -441,10 +463,12 @@ class Steps:
     refined: int
 
 
-def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h: float,
-               base_acc: NDArray[np.float64], x0: NDArray[np.float64],
+def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: WhipParams,
+               t_start: float, h: float, base_acc: NDArray[np.float64], x0: NDArray[np.float64],
                lam0: NDArray[np.float64], tolerance_m: float | None) -> Steps:
-    """Run the compiled chunks over ``n_steps`` base steps of ``h`` with local step refinement.
+    """Run the compiled chunks (``chunk_steps`` steps, or :data:`SHORT_CHUNK_STEPS`) on the
+    workspace ``ws`` (``k``, ``b`` filled in) over ``n_steps`` base steps of ``h`` with local
+    step refinement.
 
     ``base_acc`` (n_steps, 6) holds the handle accelerations at the stage times of the base
     steps (:func:`mocapwhip.whip.model.stage_times`); refined steps evaluate ``motion``.
@@ -460,34 +484,24 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
     so the dense output interpolates within the refined steps.
     """
     n = params.n_links
-    cs = integ.chunk_steps
     naux = 2 * n + model.AUX_ENERGY
-    buf_x = np.empty((cs, model.STATE_BLOCKS * n))
-    buf_lam = np.empty((cs, 2))
-    buf_res = np.empty((cs, model.RES_SIZE))
-    buf_aux = np.empty((cs, naux))
-    acc = np.empty((cs, 6))
+    buf_x, buf_lam, buf_res, buf_aux = ws.states, ws.lam, ws.res, ws.aux
+    acc, x, h_buf = ws.acc, ws.x, ws.h
     n_steps = base_acc.shape[0]
-    x = x0.copy()
-    h_buf = np.empty(1)
-    k = np.ascontiguousarray(params.k, dtype=float)
-    b = np.ascontiguousarray(params.b, dtype=float)
+    x[:] = x0
     cs_short = SHORT_CHUNK_STEPS
-    runs = (integ.bind_chunk(x, acc, h_buf, k, b, buf_x, buf_lam, buf_res, buf_aux),
-            integ.bind_chunk(x, acc[:cs_short], h_buf, k, b, buf_x[:cs_short],
-                             buf_lam[:cs_short], buf_res[:cs_short], buf_aux[:cs_short],
-                             short=True))
+    runs = (ws.run_chunk, ws.run_short)
     tol = math.inf if tolerance_m is None else float(tolerance_m)  # None: no error control
     blocks: list[tuple[NDArray[np.float64], ...]] = []
     windows: dict[int, tuple[int, NDArray[np.float64]]] = {}
 
     def refined_acc(level: int, i: int, n_orig: int) -> NDArray[np.float64]:
         """Handle accelerations at the stage times of base steps i.. at ``level``, evaluated
-        for a window of :data:`_REFINE_WINDOW` base steps at a time."""
+        for a window of :data:`_REFINE_WINDOW` refined steps at a time."""
         m = 2**level
         win = windows.get(level)
         if win is None or i < win[0] or (i + n_orig - win[0]) * m > win[1].shape[0]:
-            width = min(max(n_orig, _REFINE_WINDOW), n_steps - i)
+            width = min(max(n_orig, -(-_REFINE_WINDOW // m)), n_steps - i)
             stage_t = model.stage_times(t_start + i * h, h / m, width * m).ravel()
             win = (i, _handle_eval(motion.acceleration, stage_t,
                                    "acceleration").reshape(width * m, 6))
@@ -499,27 +513,27 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
     while i < n_steps:
         m = 2**level
         # refined steps (at least 2 base steps per chunk) and the last few in short chunks
-        short = (2 <= m <= cs_short // 2) or (m == 1 and n_steps - i <= integ.chunk_steps // 2)
-        cs = cs_short if short else integ.chunk_steps
+        short = (2 <= m <= cs_short // 2) or (m == 1 and n_steps - i <= chunk_steps // 2)
+        cs = cs_short if short else chunk_steps
         n_orig = min(max(cs // m, 1), n_steps - i)
         n_sub = n_orig * m
         hs = h / m
         t_i = t_start + i * h
         acc[:n_sub] = base_acc[i:i + n_sub] if m == 1 else refined_acc(level, i, n_orig)
         acc[n_sub:cs] = acc[n_sub - 1]
-        with np.errstate(all="ignore"):
-            h_buf[0] = hs
-            runs[short]()
-            res = buf_res[:n_sub]
-            ok = (np.isfinite(buf_x[:n_sub].sum(axis=1)) & (res[:, 0] <= MAX_DEFECT)
-                  & (res[:, 1] <= MAX_ROTATION_PER_STEP))
-            if level < MAX_REFINE and tolerance_m is not None:
-                ok &= res[:, 2] <= tol
+        h_buf[0] = hs
+        runs[short]()
+        res = buf_res[:n_sub]  # (comparisons with NaN are False: a NaN fails every check)
+        ok = ((res[:, 0] <= MAX_DEFECT) & (res[:, 1] <= MAX_ROTATION_PER_STEP)
+              & np.isfinite(buf_x[:n_sub]).all(axis=1))
+        if level < MAX_REFINE and tolerance_m is not None:
+            ok &= res[:, 2] <= tol
         # coarsen only where the doubled step is predicted (error ~ h^3) to pass comfortably
-        coarse_ok = 8.0 * float(np.max(res[:, 2])) <= 0.5 * tol if tolerance_m is not None else True
+        coarse_ok = 8.0 * float(res[:, 2].max()) <= 0.5 * tol if tolerance_m is not None else True
         next_level = max(level - 1, 0) if coarse_ok else level
-        if not np.all(ok):
-            bad = int(np.flatnonzero(~ok)[0])
+        failed = np.flatnonzero(~ok)
+        if failed.size:
+            bad = int(failed[0])
             n_good = bad // m  # base steps completed before the first bad sub-step
             if n_good == 0 and level >= MAX_REFINE:
                 raise SimulationError(
@@ -555,10 +569,10 @@ def _integrate(integ, motion: HandlePath, params: WhipParams, t_start: float, h:
 _ON_GRID = 1e-9
 
 
-def _sample(integ, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
+def _sample(ws: Workspace, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
             acc_out: NDArray[np.float64], geometry: bool):
     """``q``, ``dq``, ``lam`` and the geometry ``aux`` at the output times (``acc_out`` (n, 2):
-    the handle acceleration there).
+    the handle acceleration there), on the workspace ``ws`` (``k``, ``b`` filled in).
 
     An output at a step end (other than the initial state) takes the step's own values;
     any other output is dense output (:func:`mocapwhip.whip.model.dense_function`).
@@ -584,31 +598,39 @@ def _sample(integ, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
     off = np.flatnonzero(~on)
     if off.size == 0:
         return q, dq, lam, aux
-    nb = DENSE_BATCH
-    pad = np.concatenate([off, np.full(-off.size % nb, off[-1])])  # whole batches
-    ia = idx[pad]
     st = run.states
+    ia = idx[off]
     first = np.concatenate([[True], ia[1:] != ia[:-1]])  # ia is sorted: its distinct steps
     used = ia[first]
-    hu = (run.t[used + 1] - run.t[used])[:, None]
+    hu = (tg[used + 1] - tg[used])[:, None]
     a, z = st[used], st[used + 1]
     coef_used = np.concatenate(model.hermite_coefficients(
         a[:, :n], a[:, n:2 * n], a[:, 2 * n:3 * n], z[:, :n], z[:, n:2 * n], z[:, 2 * n:3 * n],
         hu), axis=1)
-    coef = np.take(coef_used, np.cumsum(first) - 1, axis=0)
-    sh = np.stack([np.clip(s[pad], 0.0, 1.0), hs[pad]], axis=1)
-    acc = np.take(acc_out, pad, axis=0)
-    y = np.empty((pad.size, 2 * n))
-    lam_d = np.empty((pad.size, 2))
-    aux_d = np.empty((pad.size, naux))
-    k, b = params.k, params.b
-    for j in range(0, pad.size, nb):
-        part = slice(j, j + nb)
-        integ.run_dense(coef[part], sh[part], acc[part], k, b, y[part], lam_d[part],
-                        aux_d[part], geometry=geometry)
-    m = off.size
-    q[off] = y[:m, :n]
-    dq[off] = y[:m, n:]
-    lam[off] = lam_d[:m]
-    aux[off] = aux_d[:m]
+    row = np.cumsum(first) - 1  # each dense output's step among ``used``
+    s_off = np.clip(s[off], 0.0, 1.0)
+    h_off = hs[off]
+    run_batch, ws_aux = (ws.run_dense, ws.daux) if geometry else (ws.run_dense_tip, ws.daux_tip)
+    nb = DENSE_BATCH
+    seg = nb * DENSE_BATCHES
+    for j0 in range(0, off.size, seg):  # the workspace's batches at a time
+        m = min(seg, off.size - j0)
+        part = slice(j0, j0 + m)
+        # (the indices are in range; numpy buffers an ``out`` unless the mode is not "raise")
+        np.take(coef_used, row[part], axis=0, out=ws.coef[:m], mode="clip")
+        ws.sh[:m, 0] = s_off[part]
+        ws.sh[:m, 1] = h_off[part]
+        np.take(acc_out, off[part], axis=0, out=ws.dacc[:m], mode="clip")
+        pad = -m % nb  # the last batch filled up with copies of its last output
+        if pad:
+            ws.coef[m:m + pad] = ws.coef[m - 1]
+            ws.sh[m:m + pad] = ws.sh[m - 1]
+            ws.dacc[m:m + pad] = ws.dacc[m - 1]
+        for j in range((m + pad) // nb):
+            run_batch[j]()
+        out = off[part]
+        q[out] = ws.y[:m, :n]
+        dq[out] = ws.y[:m, n:]
+        lam[out] = ws.dlam[:m]
+        aux[out] = ws_aux[:m]
     return q, dq, lam, aux
