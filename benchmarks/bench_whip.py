@@ -302,16 +302,24 @@ def sensitivities(params, path, t_out, repeats: int) -> None:
             setattr(sens_mod, name, originals[name])
         return cpu
 
-    plain, grad, adj = [], [], []
-    for _ in range(max(repeats, 5)):
+    def plain_cpu() -> float:
         c0 = time.process_time()
         simulate_tip(params, path, t_out)
-        plain.append(time.process_time() - c0)
+        return time.process_time() - c0
+
+    # each gradient alternates with its own plain simulations: the forward sensitivities'
+    # large arrays slow the simulation run after them, which would flatter both ratios
+    plain, grad, plain_a, adj = [], [], [], []
+    for _ in range(max(repeats, 5)):
+        plain.append(plain_cpu())
         grad.append(run_timed("full", lambda: simulate_tip_sensitivities(
             params, path, t_out, handle_derivative=deriv)))
+    for _ in range(max(repeats, 5)):
+        plain_a.append(plain_cpu())
         adj.append(run_timed("adjoint", planner_gradient))
     n = len(grad)
     p, g, a = statistics.median(plain), statistics.median(grad), statistics.median(adj)
+    pa = statistics.median(plain_a)
     ms = {key: v / n * 1e3 for key, v in parts.items()}
     print(f"simulate_tip CPU median {p * 1e3:.2f} ms; with sensitivities in 9 directions "
           f"{g * 1e3:.2f} ms = {g / p:.2f} simulations; of which (means) the simulation that "
@@ -320,7 +328,8 @@ def sensitivities(params, path, t_out, repeats: int) -> None:
           f"{ms['full', '_sample']:.2f} ms")
     rest = sum(adj) / n * 1e3 - sum(v for (group, _), v in ms.items() if group == "adjoint")
     print(f"the planner's gradient (effort and closest approach, 9 directions, backward pass) "
-          f"CPU median {a * 1e3:.2f} ms = {a / p:.2f} simulations; of which (means) the "
+          f"CPU median {a * 1e3:.2f} ms = {a / pa:.2f} simulations (simulate_tip alternated "
+          f"with it: {pa * 1e3:.2f} ms); of which (means) the "
           f"simulation {ms['adjoint', 'simulate_steps']:.2f} ms, the dense outputs' adjoints "
           f"{ms['adjoint', '_dense_adjoint']:.2f} ms, the backward pass over the steps "
           f"{ms['adjoint', '_backward']:.2f} ms, the rest (weights, the path's derivatives) "
