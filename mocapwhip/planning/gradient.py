@@ -194,7 +194,8 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                        settings: CostSettings, hit_margin: float = 0.995,
                        reach_radius: float = 0.25, initial_radius: float = 0.05,
                        max_iterations: int = 30, ftol: float = 0.05,
-                       reach_tolerance: float = 2e-4) -> Any:
+                       reach_tolerance: float = 2e-4, stall_evaluations: int | None = None,
+                       stall_rtol: float = 1e-4) -> Any:
     """Least effort subject to a hit, by SLSQP with exact gradients (normalised box).
 
     Parameters
@@ -221,23 +222,30 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         The search for a hit stops when an iteration brings the tip closer by less than this
         fraction of the start's closest approach (J = alpha d^2 of a miss then changes by less
         than twice that fraction).
+    stall_evaluations, stall_rtol
+        The search for less effort stops when ``stall_evaluations`` hits in a row (misses not
+        counted) have not lowered the lowest ``J`` of its hits by more than ``stall_rtol``
+        times that ``J`` (``None``: only SLSQP's own tests).
 
     Returns
     -------
     scipy.optimize.OptimizeResult or None
-        SLSQP's result, ``None`` if it was stopped by :class:`SearchBudget`.
+        SLSQP's result (``status`` 0 and ``message`` saying so when it stalled), ``None`` if it
+        was stopped by :class:`SearchBudget`.
     """
     from scipy.optimize import minimize
 
     opts = _Options(hit_margin, max_iterations, ftol)
     n = u0.size
     memo: dict[bytes, CostGradient] = {}
+    stall = _Stall(stall_evaluations, stall_rtol)
 
     def at(u: NDArray[np.float64]) -> CostGradient:
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         key = u.tobytes()
         if key not in memo:
             memo[key] = evaluate(u)
+            stall.update(memo[key], u)
         return memo[key]
 
     g0 = at(u0)
@@ -249,6 +257,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
             return None
         u0 = start
         g0 = at(u0)
+    stall.start(g0, u0)
     e0 = g0.effort_smooth if math.isfinite(g0.effort_smooth) else g0.cost.J_effort
     grad0 = g0.d_effort * span
     norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
@@ -277,5 +286,48 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         return minimize(fun, u0, jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
                         constraints=[{"type": "ineq", "fun": con, "jac": con_jac}],
                         options={"maxiter": opts.max_iterations, "ftol": opts.ftol / scale})
+    except _Stalled:
+        from scipy.optimize import OptimizeResult
+
+        return OptimizeResult(x=stall.best_u, fun=stall.best_J, status=0, success=True,
+                              message=f"the lowest J of the hits changed by at most "
+                                      f"{stall.rtol:g} of itself in {stall.limit} evaluations")
     except SearchBudget:
         return None
+
+
+class _Stalled(Exception):
+    """Raised inside the search for less effort when it stalls (see :class:`_Stall`)."""
+
+
+class _Stall:
+    """Counts the hits evaluated since the lowest ``J`` of the hits last dropped by more than
+    ``rtol`` of itself; raises :class:`_Stalled` at ``limit`` (never if ``limit`` is None or
+    before :meth:`start`). Misses do not count: SLSQP's iterates often leave the hit radius
+    for several steps and come back well below."""
+
+    def __init__(self, limit: int | None, rtol: float):
+        self.limit, self.rtol = limit, float(rtol)
+        self.active = False
+        self.best_J = math.inf
+        self.best_u: NDArray[np.float64] | None = None
+        self.since = 0
+
+    def start(self, g: CostGradient, u: NDArray[np.float64]) -> None:
+        self.active = self.limit is not None
+        self.best_J = self.ref_J = g.cost.J if g.cost.hit else math.inf
+        self.best_u = np.array(u, dtype=float)
+        self.since = 0
+
+    def update(self, g: CostGradient, u: NDArray[np.float64]) -> None:
+        if not (self.active and g.cost.hit):
+            return
+        j = g.cost.J
+        if j < self.best_J:
+            self.best_J, self.best_u = j, np.array(u, dtype=float)
+        if not self.best_J >= self.ref_J - self.rtol * abs(self.best_J):
+            self.ref_J, self.since = self.best_J, 0
+            return
+        self.since += 1
+        if self.limit is not None and self.since >= self.limit:
+            raise _Stalled
