@@ -63,6 +63,7 @@ __all__ = [
     "read_result",
     "RESULT_FIELDS",
     "optimize_to_file",
+    "is_strike_path",
 ]
 
 METHODS = ("default", "patternsearch")
@@ -123,6 +124,17 @@ class DefaultMethodSettings:
     reach_tolerance
         SLSQP: the search for a hit stops when an iteration brings the tip closer by less than
         this fraction of its start's closest approach.
+    stall_evaluations, stall_rtol
+        SLSQP: the search for less effort stops when this many of its hits in a row (misses
+        not counted) have not lowered the lowest ``J`` of its hits by more than ``stall_rtol``
+        of it (``None``: no such test).
+    prepare_search
+        SLSQP, preparing and striking: when the best point found is a hit whose handle path is
+        a striking-only one (:func:`is_strike_path`), also refine the best start point with a
+        genuine preparatory segment, and keep the lower ``J``. The embedded striking-only
+        optimum sits where the preparatory directions have no first-order effect (a motionless
+        first segment, fully overlapped, as long as the strike), so a search from it alone
+        cannot tell whether preparing would need less effort.
     """
 
     n_library: int = 64
@@ -142,6 +154,9 @@ class DefaultMethodSettings:
     max_iterations: int = 40
     ftol: float = 0.05
     reach_tolerance: float = 2e-4
+    stall_evaluations: int | None = 3
+    stall_rtol: float = 1e-4
+    prepare_search: bool = True
 
     def __post_init__(self) -> None:
         if self.local not in LOCAL_SEARCHES:
@@ -408,8 +423,35 @@ def refine_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMeth
                              reach_radius=default.reach_radius,
                              initial_radius=default.gradient_radius,
                              max_iterations=default.max_iterations, ftol=default.ftol,
-                             reach_tolerance=default.reach_tolerance)
+                             reach_tolerance=default.reach_tolerance,
+                             stall_evaluations=default.stall_evaluations,
+                             stall_rtol=default.stall_rtol)
     return res is not None and int(res.status) == 0
+
+
+def is_strike_path(x: ArrayLike, *, atol_m: float = 1e-6, atol_s: float = 1e-6) -> bool:
+    """Whether preparing-and-striking parameters (shape (9,)) describe a striking-only path.
+
+    With 100 % overlap both segments start at t = 0, and the handle path is one minimum-jerk
+    segment from ``(x1_i, z1_i)`` to ``(x2_f, z2_f)`` when the two segments last equally long
+    (``p1_i + D1 s + D2 s = p1_i + (p2_f - p1_i) s``), or when the first one does not move and
+    ends no later than the strike (:func:`mocapwhip.planning.problem.embed_strike`).
+    """
+    x1_i, z1_i, x1_f, z1_f, t1_f, _x2_f, _z2_f, t2_f, overlap = \
+        np.asarray(x, dtype=float).reshape(9)
+    if overlap < 100.0 - 1e-6:
+        return False
+    if abs(t1_f - t2_f) <= atol_s:
+        return True
+    return bool(math.hypot(x1_f - x1_i, z1_f - z1_i) <= atol_m and t1_f <= t2_f + atol_s)
+
+
+def _best_point(obj: _Counted) -> NDArray[np.float64]:
+    """The lowest-``J`` point known to ``obj``: simulated, or a start whose ``J`` was given."""
+    if obj.pending is not None and (obj.best is None or obj.pending[1] < obj.best.J):
+        return obj.pending[0]
+    assert obj.best_x is not None
+    return obj.best_x
 
 
 def _on_final_radius(res: Any) -> bool:
@@ -446,7 +488,8 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
                     x0: ArrayLike | None = None,
                     default: DefaultMethodSettings = DefaultMethodSettings(),
                     max_iterations: int = 200, initial_mesh: float = 1e-4,
-                    mesh_tolerance: float = 1e-4) -> StrikeResult:
+                    mesh_tolerance: float = 1e-4,
+                    refine_starts: ArrayLike | None = None) -> StrikeResult:
     """Find the handle path of one strategy that minimises ``J`` for one target.
 
     Parameters
@@ -477,6 +520,10 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         Settings of the default method.
     max_iterations, initial_mesh, mesh_tolerance
         Pattern search settings (the seed's values).
+    refine_starts
+        Default method: whether a local search may start from each start point, shape (k,)
+        (default all); a start point excluded still counts with its ``J`` (e.g. the embedded
+        striking-only optimum of a miss, where striking only's own search stopped).
     """
     tg = _check_target(target)
     if method not in METHODS:
@@ -527,15 +574,29 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
             known[i] = obj(units[i])           # clipped into the box: its J is not the given one
         elif obj.pending is None or known[i] < obj.pending[1]:
             obj.pending = (np.array(candidates[i], dtype=float), float(known[i]))
+    allowed = np.ones(candidates.shape[0], dtype=bool) if refine_starts is None else \
+        np.asarray(refine_starts, dtype=bool).reshape(-1)
+    if allowed.shape != (candidates.shape[0],):
+        raise InputError(f"refine_starts must have {candidates.shape[0]} values, got "
+                         f"{allowed.size}")
+    gradients = default.local == "slsqp" and problem.has_gradients
     converged = False
-    order = np.argsort(known, kind="stable")
-    for rank, i in enumerate(order[:max(default.n_starts, 1) + max(default.n_retries, 0)]):
+    order = [int(i) for i in np.argsort(known, kind="stable") if allowed[i]]
+    refined = order[:max(default.n_starts, 1) + max(default.n_retries, 0)]
+    for rank, i in enumerate(refined):
         if rank >= max(default.n_starts, 1) and _hit_found(obj, settings):
+            refined = refined[:rank]
             break
-        if default.local == "slsqp" and problem.has_gradients:
+        if gradients:
             converged = refine_gradient(obj, units[i], default, settings) or converged
         else:
             converged = refine(obj, units[i], default, settings) or converged
+    if gradients and default.prepare_search and problem.strategy == "prepare_strike" \
+            and _hit_found(obj, settings) and is_strike_path(_best_point(obj)):
+        # The optimum so far strikes without preparing: search from a genuine preparation too.
+        genuine = [i for i in order if i not in refined and not is_strike_path(candidates[i])]
+        if genuine:
+            converged = refine_gradient(obj, units[genuine[0]], default, settings) or converged
     if obj.pending is not None and (obj.best is None or obj.pending[1] < obj.best.J):
         # The best point is a start whose J was given: simulate it once for the full record.
         obj.cost(obj.pending[0])
@@ -603,9 +664,15 @@ def optimize_both(target: ArrayLike, /, *, simulator: Simulator | None = None, w
             np.asarray(own_j, dtype=float).reshape(-1)
         cands = np.vstack([embedded[None, :], own])
         cands_j = np.concatenate([[strike.J], own_j])
+        # Striking only's miss is where its own search stopped; in preparing and striking the
+        # new directions have no first-order effect there (a motionless first segment), so a
+        # gradient search from it stops too: it joins with its J but is not refined.
+        refine_first = strike.hit or default.local != "slsqp" or not StrikeProblem(
+            "prepare_strike", sim, bounds, settings).has_gradients
         prep = optimize_target(target, strategy="prepare_strike", simulator=sim,
                                method=method, bounds=bounds, settings=settings,
-                               starts=cands, starts_J=cands_j, default=default)
+                               starts=cands, starts_J=cands_j, default=default,
+                               refine_starts=[refine_first] + [True] * own.shape[0])
         prep = replace(prep, evaluations=prep.evaluations + int(extra),
                        wall_s=time.perf_counter() - t_prep,
                        wall_includes=("library", "prepare_strike") if starts.get(
