@@ -41,7 +41,7 @@ from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES
 from .cost import CostSettings
 from .library import Library, load_library, sample_box, save_library, score_samples
-from .optimize import METHODS, DefaultMethodSettings, optimize_both, result_row
+from .optimize import METHODS, DefaultMethodSettings, is_strike_path, optimize_both, result_row
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem
 from .repair import REPAIR_KEY_COLUMNS, merge_repairs, read_candidates, repair_candidates, \
     repair_starts, repair_target
@@ -553,7 +553,10 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = HIT_RADIUS_M) -> dic
     the table has ``J_effort_dynamic``, the same comparison of the effort beyond holding the
     whip still (``common_prepare_less_dynamic_effort`` of ``common_dynamic_effort_compared``,
     median / smallest / largest ratio); when the edge pass ran, per strategy the rows it
-    improved (``edge_pass_improved``) and the hits it added (``edge_pass_new_hits``).
+    improved (``edge_pass_improved``) and the hits it added (``edge_pass_new_hits``); with the
+    parameter columns, on how many common hits preparing and striking's optimum is a
+    striking-only path (``common_prepare_is_strike_path``, see
+    :func:`mocapwhip.planning.optimize.is_strike_path`).
     """
     cats = categories(table)
     out: dict[str, Any] = {"targets": int(len(cats)), "hit_radius_m": hit_radius_m,
@@ -606,6 +609,12 @@ def summarize(table: pd.DataFrame, *, hit_radius_m: float = HIT_RADIUS_M) -> dic
                 out["common_dynamic_effort_ratio_median"] = float(np.median(dr))
                 out["common_dynamic_effort_ratio_min"] = float(np.min(dr))
                 out["common_dynamic_effort_ratio_max"] = float(np.max(dr))
+        cols = [f"p_{n}" for n in PARAM_NAMES["prepare_strike"]]
+        if all(c in table.columns for c in cols):
+            prep = table[table["strategy"] == "prepare_strike"].set_index(
+                list(KEY_COLUMNS))[cols].reindex(es.index)[common]
+            out["common_prepare_is_strike_path"] = int(sum(
+                is_strike_path(row) for row in prep.to_numpy(dtype=float)))
     else:
         out["common_prepare_less_effort"] = 0
         out["common_prepare_less_effort_by_1pct"] = 0
@@ -636,6 +645,10 @@ def format_summary(summary: Mapping[str, Any]) -> str:
                      f"{summary['common_prepare_less_effort_by_1pct']}; effort ratio "
                      f"prepare/strike median {summary['common_effort_ratio_median']:.4f}, "
                      f"smallest {summary['common_effort_ratio_min']:.4f})")
+        if "common_prepare_is_strike_path" in summary:
+            lines.append(f"prepare_strike's optimum is a striking-only path (no preparation) "
+                         f"on {summary['common_prepare_is_strike_path']} of "
+                         f"{summary['common_hits']} common hits")
         if summary.get("common_dynamic_effort_compared"):
             lines.append(f"effort beyond holding the whip still: prepare_strike less on "
                          f"{summary['common_prepare_less_dynamic_effort']} of "

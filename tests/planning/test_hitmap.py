@@ -182,3 +182,29 @@ def test_plot_has_the_dynamic_effort_panels(tmp_path):
 
     img = imread(out)
     assert img.shape[0] > 900  # two rows of panels (A-C, D-F) at 120 dpi
+
+
+def test_summary_counts_preparations_that_are_striking_only_paths():
+    from mocapwhip.minjerk import PARAM_NAMES
+    from mocapwhip.planning.problem import embed_strike
+
+    strike_x = [-0.1, 0.1, 0.2, 0.1, 1.0]
+    prep_rows = [embed_strike(strike_x),                                  # no preparation
+                 [-0.1, 0.1, -0.2, 0.0, 1.0, 0.2, 0.1, 1.2, 80.0]]       # a real one
+    rows = []
+    for (x, z), prep in zip(((0.5, -0.8), (0.55, -0.8)), prep_rows, strict=True):
+        for strategy, params, effort in (("strike", strike_x, 5800.0),
+                                         ("prepare_strike", prep, 5799.0)):
+            row = {"target_x": x, "target_z": z, "strategy": strategy, "hit": True,
+                   "J_effort": effort, "J_effort_dynamic": effort - 5700.0, "wall_s": 1.0,
+                   "evaluations": 10}
+            for s in ("strike", "prepare_strike"):
+                for name in PARAM_NAMES[s]:
+                    row[f"p_{name}"] = np.nan
+            row.update({f"p_{n}": float(v) for n, v in zip(PARAM_NAMES[strategy], params,
+                                                           strict=True)})
+            rows.append(row)
+    summary = summarize(pd.DataFrame(rows))
+    assert summary["common_hits"] == 2
+    assert summary["common_prepare_is_strike_path"] == 1
+    assert summary["common_prepare_less_effort"] == 2
