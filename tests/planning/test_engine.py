@@ -88,3 +88,40 @@ def test_a_kept_library_scores_as_a_fresh_one(tmp_path):
     lib = again.scored(targets)
     np.testing.assert_allclose(lib.effort, effort, rtol=1e-12)
     np.testing.assert_allclose(lib.distance, distance, rtol=0, atol=1e-12)
+
+
+def test_optimize_to_file_times_the_whole_call(tmp_path):
+    """``mocapwhip optimize --strategy prepare-strike``: ``wall_s`` covers the whole call,
+    both libraries included (built here: an empty cache folder), and RESULT.json says so."""
+    import os
+    import time
+
+    from mocapwhip.planning import library
+    from mocapwhip.planning.optimize import optimize_to_file, read_result
+
+    default = DefaultMethodSettings(n_library=12, evaluations_per_start=10,
+                                    gradients_per_start=4)
+    old = os.environ.get("MOCAPWHIP_CACHE_DIR")
+    os.environ["MOCAPWHIP_CACHE_DIR"] = str(tmp_path / "cache")
+    kept = dict(library._TIP_LIBRARIES)
+    library._TIP_LIBRARIES.clear()
+    try:
+        t0 = time.perf_counter()
+        res = optimize_to_file(tmp_path / "RESULT.json", [0.45, -0.8],
+                               strategy="prepare-strike", whip=WHIP,
+                               settings=CostSettings(t_after_s=0.2), default=default)
+        outer = time.perf_counter() - t0
+    finally:
+        library._TIP_LIBRARIES.clear()
+        library._TIP_LIBRARIES.update(kept)
+        if old is None:
+            del os.environ["MOCAPWHIP_CACHE_DIR"]
+        else:
+            os.environ["MOCAPWHIP_CACHE_DIR"] = old
+    assert res.wall_includes == ("strike library", "strike", "prepare_strike library",
+                                 "prepare_strike", "engine start-up")
+    assert read_result(tmp_path / "RESULT.json") == res
+    # Both libraries were simulated in this call and are counted ...
+    assert res.evaluations >= 2 * default.n_library
+    # ... and the call's own time is all but the writing of RESULT.json.
+    assert 0.9 * outer <= res.wall_s <= outer
