@@ -74,10 +74,20 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hitmap", action="store_true", help="time the default hit-map grid")
     ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--locals", nargs="+", choices=LOCALS, default=list(LOCALS),
+                    help="local searches of the default method to run (default both)")
+    ap.add_argument("--single", type=int, default=None, metavar="N",
+                    help="one call at a time: optimize_both on the first N targets, each call "
+                         "alone (the 64-sample libraries built by the first and kept), against "
+                         "pattern search's optimize_both")
     args = ap.parse_args()
+    locals_ = tuple(args.locals)
     whip = resolve_whip(None)
     sim = EngineSimulator(whip)
     settings = CostSettings()
+    if args.single is not None:
+        _single_calls(sim, args.targets, args.seed, args.single)
+        return
     if args.hitmap:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
@@ -104,7 +114,7 @@ def main() -> None:
     kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m, "return_costs": True}
     for j, target in enumerate(targets):
         res: dict[str, dict] = {}
-        for loc in LOCALS:
+        for loc in locals_:
             default = DefaultMethodSettings(evaluations_per_start=args.budget, local=loc)
             k = default.n_starts + default.n_retries
             sx, sj = libs["strike"].best_starts(j, k, **kw)
@@ -128,29 +138,88 @@ def main() -> None:
                                  method="patternsearch",
                                  )
             ps_cpu = time.process_time() - c0
-            row = {"strategy": s, "target": target, "ps_J": ps.J, "ps_cpu": ps_cpu,
+            row = {"strategy": s, "target": tuple(target), "ps_J": ps.J, "ps_cpu": ps_cpu,
                    "ps_evals": ps.evaluations, "ps_hit": ps.hit}
             share = lib_cpu[s] / len(targets)
             line = (f"{s:15s} ({target[0]:.3f}, {target[1]:.3f}): PS J {ps.J:.6g} "
                     f"{'hit' if ps.hit else 'miss'} {ps_cpu:.2f} s {ps.evaluations} sims")
-            for loc in LOCALS:
+            for loc in locals_:
                 d, cpu = res[loc][s]
                 g = d.gradient_evaluations
                 equiv = (d.evaluations - g) + g * unit[s + "_grad"] / unit[s] \
                     + args.library / len(targets)
                 row.update({f"{loc}_J": d.J, f"{loc}_cpu": cpu + share, f"{loc}_hit": d.hit,
                             f"{loc}_evals": d.evaluations - g, f"{loc}_grads": g,
-                            f"{loc}_equiv": equiv})
+                            f"{loc}_equiv": equiv, f"{loc}_effort": d.J_effort,
+                            f"{loc}_dynamic": d.J_effort_dynamic})
                 line += (f" | {loc} J {d.J:.6g} {'hit' if d.hit else 'miss'} "
                          f"{cpu + share:.2f} s {d.evaluations - g} sims + {g} grads "
                          f"(= {equiv:.0f} sims incl. library share)")
             rows.append(row)
             print(line, flush=True)
     print()
-    _summary(rows)
+    _summary(rows, locals_)
+    _effort_summary(rows, locals_)
 
 
-def _summary(rows: list[dict]) -> None:
+def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int) -> None:
+    """``optimize_both`` one target at a time, the default (its kept libraries started empty:
+    a fresh cache folder, emptied process cache) against pattern search, CPU in one process."""
+    import os
+
+    from mocapwhip.planning import library
+
+    rng = np.random.default_rng(seed)
+    targets = np.column_stack([rng.uniform(*DEFAULT_X_RANGE, n_targets),
+                               rng.uniform(*DEFAULT_Z_RANGE, n_targets)])[:n]
+    totals = {"default": 0.0, "patternsearch": 0.0}
+    unit = _unit_costs(sim, CostSettings())      # also loads the compiled engine first
+    print("CPU per simulation: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in unit.items()))
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["MOCAPWHIP_CACHE_DIR"] = tmp
+        library._TIP_LIBRARIES.clear()
+        for target in targets:
+            line = f"({target[0]:.3f}, {target[1]:.3f})"
+            for method in totals:
+                c0 = time.process_time()
+                strike, prep = optimize_both(target, simulator=sim, method=method)
+                cpu = time.process_time() - c0
+                totals[method] += cpu
+                line += (f" | {method}: {cpu:.2f} s, strike J {strike.J:.6g} "
+                         f"{'hit' if strike.hit else 'miss'} ({strike.evaluations} sims, "
+                         f"{strike.gradient_evaluations} grads), prepare J {prep.J:.6g} "
+                         f"{'hit' if prep.hit else 'miss'} ({prep.evaluations} sims, "
+                         f"{prep.gradient_evaluations} grads)")
+            print(line, flush=True)
+    print(f"one call at a time, {len(targets)} targets: default {totals['default']:.1f} s CPU, "
+          f"pattern search {totals['patternsearch']:.1f} s: "
+          f"{totals['patternsearch'] / totals['default']:.2f}x")
+
+
+def _effort_summary(rows: list[dict], locals_: tuple[str, ...]) -> None:
+    """On the targets both strategies hit: how often preparing and striking needs less effort
+    (``J_effort``) and less dynamic effort (``J_effort_dynamic``) than striking only, and by
+    how much (ratios prepare/strike)."""
+    for loc in locals_:
+        by_target: dict[tuple, dict[str, dict]] = {}
+        for r in rows:
+            by_target.setdefault(r["target"], {})[r["strategy"]] = r
+        both = [v for v in by_target.values()
+                if all(v[s][f"{loc}_hit"] for s in STRATEGIES)]
+        if not both:
+            print(f"default/{loc}: no target hit by both strategies")
+            continue
+        for key, name in (("effort", "J_effort"), ("dynamic", "J_effort_dynamic")):
+            ratios = [v["prepare_strike"][f"{loc}_{key}"] / v["strike"][f"{loc}_{key}"]
+                      for v in both]
+            less = sum(q < 1.0 for q in ratios)
+            print(f"default/{loc}, {len(both)} targets both hit: {name} of preparing and "
+                  f"striking below striking only's on {less}; ratio prepare/strike min "
+                  f"{min(ratios):.6f}, median {statistics.median(ratios):.6f}, max "
+                  f"{max(ratios):.6f}")
+
+
+def _summary(rows: list[dict], locals_: tuple[str, ...] = LOCALS) -> None:
     """Per strategy: medians, the ratio of total CPU times, J and hits against pattern search."""
     for s in STRATEGIES:
         sub = [r for r in rows if r["strategy"] == s]
@@ -158,7 +227,7 @@ def _summary(rows: list[dict]) -> None:
         print(f"{s}: pattern search median {statistics.median(r['ps_cpu'] for r in sub):.2f} s "
               f"CPU, {statistics.median(r['ps_evals'] for r in sub):.0f} sims; hits "
               f"{sum(r['ps_hit'] for r in sub)}")
-        for loc in LOCALS:
+        for loc in locals_:
             t = sum(r[f"{loc}_cpu"] for r in sub)
             le = sum(r[f"{loc}_J"] <= r["ps_J"] for r in sub)
             le1 = sum(r[f"{loc}_J"] <= r["ps_J"] * 1.001 for r in sub)
@@ -171,11 +240,17 @@ def _summary(rows: list[dict]) -> None:
                   f"{ps_t / t:.1f}x; J <= PS J on {le}/{len(sub)}, within 0.1 %: {le1}; hits "
                   f"{sum(r[f'{loc}_hit'] for r in sub)}, PS hits lost {lost}")
     tot_ps = sum(r["ps_cpu"] for r in rows)
-    for loc in LOCALS:
+    for loc in locals_:
         t = sum(r[f"{loc}_cpu"] for r in rows)
         le1 = sum(r[f"{loc}_J"] <= r["ps_J"] * 1.001 for r in rows)
+        lost = sum(r["ps_hit"] and not r[f"{loc}_hit"] for r in rows)
         print(f"both strategies, default/{loc}: CPU {t:.1f} s against pattern search "
-              f"{tot_ps:.1f} s: {tot_ps / t:.1f}x; J within 0.1 % of PS on {le1}/{len(rows)}")
+              f"{tot_ps:.1f} s: {tot_ps / t:.1f}x; J within 0.1 % of PS on {le1}/{len(rows)}; "
+              f"PS hits lost {lost}; in all {sum(r[f'{loc}_evals'] for r in rows)} simulations "
+              f"+ {sum(r[f'{loc}_grads'] for r in rows)} gradients = "
+              f"{sum(r[f'{loc}_equiv'] for r in rows):.0f} simulation equivalents (incl. "
+              f"library) against pattern search's {sum(r['ps_evals'] for r in rows)} "
+              f"simulations")
 
 
 if __name__ == "__main__":
