@@ -6,6 +6,8 @@ target)::
     python benchmarks/bench_planning.py --targets 20
     python benchmarks/bench_planning.py --targets 4          # a quick look
     python benchmarks/bench_planning.py --hitmap --workers 2 # time the default grid
+    python benchmarks/bench_planning.py --targets 20 --locals slsqp   # the default's search only
+    python benchmarks/bench_planning.py --single 6           # one call at a time
 
 Targets are drawn uniformly (seeded) in the default hit-map region. The baseline is the seed's
 pattern search (200 iterations, mesh 1e-4, tolerance 1e-4) from the centre of the box, for each
@@ -19,7 +21,13 @@ simulation with sensitivities to a plain one, measured at the start of the run);
 strategy the medians, the ratio of total CPU times against pattern search, how often J is at most
 pattern search's (exactly and within 0.1 %) and the hits pattern search has and the default lost.
 All timings come from the same run. (The CPU of preparing and striking is that of
-``optimize_both`` minus that of striking only solved alone just before it.)
+``optimize_both`` minus that of striking only solved alone just before it.) Last, on the targets
+both strategies hit: how often preparing and striking needs less ``J_effort`` and less
+``J_effort_dynamic`` than striking only, and the ratios.
+
+``--single N``: ``optimize_both`` on the first N targets one call at a time, as ``mocapwhip
+optimize`` runs it (its 64-sample libraries built by the first call in an empty cache folder and
+kept), against pattern search's ``optimize_both``, CPU in the same process.
 """
 
 from __future__ import annotations

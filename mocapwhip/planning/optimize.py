@@ -25,7 +25,10 @@ Methods
 Preparing and striking contains striking only (a motionless first segment fully overlapped: see
 :func:`mocapwhip.planning.problem.embed_strike`), so :func:`optimize_both` first solves striking
 only and then adds its optimum to the preparing-and-striking start points: the latter is then
-never worse, and in particular never misses a target that striking only hits.
+never worse, and in particular never misses a target that striking only hits. With the gradient
+search, an optimum that is itself a striking-only path (:func:`is_strike_path`) is followed by a
+search from a start point with a genuine preparatory segment, so that the comparison of the two
+strategies' efforts does not rest on where one search from the embedded optimum stopped.
 """
 
 from __future__ import annotations
