@@ -133,8 +133,9 @@ class DefaultMethodSettings:
         of it (``None``: no such test).
     prepare_search
         SLSQP, preparing and striking: when the best point found is a hit whose handle path is
-        a striking-only one (:func:`is_strike_path`), also refine the best start point with a
-        genuine preparatory segment, and keep the lower ``J``. The embedded striking-only
+        a striking-only one (:func:`is_strike_path`) and every start point refined was one too,
+        also refine the best start point with a genuine preparatory segment, and keep the
+        lower ``J``. The embedded striking-only
         optimum sits where the preparatory directions have no first-order effect (a motionless
         first segment, fully overlapped, as long as the strike), so a search from it alone
         cannot tell whether preparing would need less effort.
@@ -595,8 +596,10 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         else:
             converged = refine(obj, units[i], default, settings) or converged
     if gradients and default.prepare_search and problem.strategy == "prepare_strike" \
-            and _hit_found(obj, settings) and is_strike_path(_best_point(obj)):
-        # The optimum so far strikes without preparing: search from a genuine preparation too.
+            and _hit_found(obj, settings) and is_strike_path(_best_point(obj)) \
+            and all(is_strike_path(candidates[i]) for i in refined):
+        # The optimum so far strikes without preparing and every search started from a
+        # striking-only path: search from a genuine preparation too.
         genuine = [i for i in order if i not in refined and not is_strike_path(candidates[i])]
         if genuine:
             converged = refine_gradient(obj, units[genuine[0]], default, settings) or converged

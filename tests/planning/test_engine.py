@@ -125,3 +125,24 @@ def test_optimize_to_file_times_the_whole_call(tmp_path):
     assert res.evaluations >= 2 * default.n_library
     # ... and the call's own time is all but the writing of RESULT.json.
     assert 0.9 * outer <= res.wall_s <= outer
+
+
+def test_a_striking_only_optimum_is_searched_again_from_a_preparation():
+    """On a target both strategies hit, preparing and striking's search from the embedded
+    striking-only optimum ends on a striking-only path; the default then also searches from a
+    start with a genuine preparatory segment and keeps the lower J."""
+    from dataclasses import replace
+
+    from mocapwhip.planning.optimize import is_strike_path
+
+    settings = CostSettings(t_after_s=0.2)
+    default = DefaultMethodSettings(n_library=24, gradients_per_start=15)
+    sim = EngineSimulator(WHIP)
+    target = [0.55, -0.75]
+    strike, prep = optimize_both(target, simulator=sim, settings=settings, default=default)
+    _, alone = optimize_both(target, simulator=sim, settings=settings,
+                             default=replace(default, prepare_search=False))
+    assert strike.hit and prep.hit and alone.hit
+    assert is_strike_path(alone.x)
+    assert prep.gradient_evaluations > alone.gradient_evaluations
+    assert prep.J <= alone.J <= strike.J * (1 + 1e-12)
