@@ -17,7 +17,7 @@ each target (striking only first; its optimum seeds preparing and striking), onc
 search (``slsqp``: exact gradients; ``cobyqa``: the previous, derivative-free one) from the same
 start points. Printed per target and strategy: J, hit, CPU time (``time.process_time``),
 simulations and gradient evaluations and their cost in simulation equivalents (the CPU ratio of a
-simulation with sensitivities to a plain one, measured at the start of the run); then per
+cost evaluation with the search's gradients to a plain one, measured at the start of the run); then per
 strategy the medians, the ratio of total CPU times against pattern search, how often J is at most
 pattern search's (exactly and within 0.1 %) and the hits pattern search has and the default lost.
 All timings come from the same run. (The CPU of preparing and striking is that of
@@ -40,7 +40,7 @@ import time
 import numpy as np
 
 from mocapwhip.minjerk import STRATEGIES
-from mocapwhip.planning.cost import CostSettings, output_times
+from mocapwhip.planning.cost import CostSettings
 from mocapwhip.planning.hitmap import DEFAULT_X_RANGE, DEFAULT_Z_RANGE, run_hitmap
 from mocapwhip.planning.library import Library, sample_box, score_samples
 from mocapwhip.planning.optimize import DefaultMethodSettings, optimize_both, optimize_target
@@ -51,21 +51,21 @@ LOCALS = ("slsqp", "cobyqa")
 
 
 def _unit_costs(sim: EngineSimulator, settings: CostSettings) -> dict[str, float]:
-    """CPU time (s) of one simulation and of one simulation with sensitivities, per strategy
-    (medians of 7 at the centre of the box, warm)."""
+    """CPU time (s) of one cost evaluation and of one with the gradients the search uses
+    (:meth:`StrikeProblem.cost_gradient`: the engine's backward pass), per strategy (medians
+    of 7 at the centre of the box, warm, timed alternately)."""
     out = {}
+    target = np.array([0.5, -0.75])
     for s in STRATEGIES:
         problem = StrikeProblem(s, sim, settings=settings)
         x = (problem.lower + problem.upper) / 2
-        path = problem.path(x)
-        t = output_times(path.t_end, settings)
-        sim(path, t), sim.sensitivities(path, t)
+        problem.cost(x, target), problem.cost_gradient(x, target)
         plain, grad = [], []
         for _ in range(7):
             c0 = time.process_time()
-            sim(path, t)
+            problem.cost(x, target)
             c1 = time.process_time()
-            sim.sensitivities(path, t)
+            problem.cost_gradient(x, target)
             grad.append(time.process_time() - c1)
             plain.append(c1 - c0)
         out[s] = statistics.median(plain)
