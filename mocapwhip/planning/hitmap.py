@@ -673,7 +673,7 @@ def _dynamic_panels(fig: Any, axes: Any, effort: Mapping[str, NDArray[np.float64
     for ax, s, letter in ((axes[0], "strike", "D"), (axes[1], "prepare_strike", "E")):
         im = ax.imshow(effort[s], origin="lower", extent=extent, cmap="viridis", vmin=vmin,
                        vmax=max(vmax, vmin + 1e-9), aspect="equal")
-        ax.set_title(f"{letter}: effort beyond holding still, {s}")
+        ax.set_title(f"{letter}: beyond holding still, {s}")
     fig.colorbar(im, ax=list(axes[:2]), label="J_effort_dynamic (N²)", shrink=0.8)
     finite = ratio[np.isfinite(ratio)]
     spread = float(np.max(np.abs(finite - 1.0))) if finite.size else 0.1
@@ -733,8 +733,9 @@ def plot_hitmap(table: pd.DataFrame, path: str | Path) -> Path:
     for ax, s, letter in ((axes[1], "strike", "B"), (axes[2], "prepare_strike", "C")):
         im2 = ax.imshow(grid(eff[s]), origin="lower", extent=extent, cmap="viridis",
                         vmin=vmin, vmax=vmax, aspect="equal")
-        ax.set_title(f"{letter}: effort, {s} (common hits)")
+        ax.set_title(f"{letter}: effort, {s}")
     fig.colorbar(im2, ax=list(axes[1:]), label="handle force RMS (N)", shrink=0.8)
+    fig.suptitle("B-F on the targets both strategies hit")
     if dynamic:
         dyn = {s: _pivot(table, s, "J_effort_dynamic").reindex(cats.index).where(common)
                for s in STRATEGIES}
