@@ -63,7 +63,7 @@ from scipy.interpolate import CubicSpline
 from .._arrays import readonly
 from ..cachedir import cache_dir
 from ..errors import InputError, SimulationError
-from ..whip.simulate import simulate_steps, simulate_tip
+from ..whip.simulate import handle_motion, simulate_steps, simulate_tip
 from . import fr3, inertia
 
 __all__ = ["inverse_dynamics", "gravity_torques", "WhipLoad", "whip_load", "static_whip_load",
@@ -325,24 +325,6 @@ def static_whip_load(n: int, whip: Any, *, note: str = "") -> WhipLoad:
     return WhipLoad(force, np.zeros((n, 3)), float(whip.total_mass), False, note)
 
 
-@dataclass(frozen=True)
-class _CubicHandle:
-    """The handle path through 1 kHz samples as a cubic spline (position, velocity and its
-    piecewise linear acceleration), for the engine's steps: about 2.5 ms cheaper to build on
-    10 000 samples than the engine's own quintic one, and as close to a fine-step run."""
-
-    spline: CubicSpline
-
-    def position(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.spline(np.atleast_1d(np.asarray(t, dtype=float)))
-
-    def velocity(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.spline(np.atleast_1d(np.asarray(t, dtype=float)), 1)
-
-    def acceleration(self, t: ArrayLike) -> NDArray[np.float64]:
-        return self.spline(np.atleast_1d(np.asarray(t, dtype=float)), 2)
-
-
 def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any, *,
               dense_output: bool = False) -> WhipLoad:
     """Simulate the whip under the tool point's path and return its wrench on the handle.
@@ -383,7 +365,7 @@ def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any, *,
             lam, moment_y = sim.lam, -(k1 * sim.q[:, 0] + b1 * sim.dq[:, 0])
         else:
             # outputs at the ends only: the same steps, no dense output in between
-            handle = _CubicHandle(CubicSpline(t, pts[:, [0, 2]]))
+            handle = handle_motion((t, pts[:, 0], pts[:, 2]), spline="cubic")
             _, steps = simulate_steps(whip, handle, t[[0, -1]])
             at_steps = np.column_stack([steps.lams, -(k1 * steps.states[:, 0]
                                                       + b1 * steps.states[:, n])])

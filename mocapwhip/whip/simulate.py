@@ -24,7 +24,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.interpolate import make_interp_spline
+from scipy.interpolate import CubicSpline, make_interp_spline
 
 from .._arrays import sealed
 from ..errors import InputError, SimulationError
@@ -147,11 +147,14 @@ def _check_increasing(name: str, t: NDArray[np.float64]) -> None:
                          f"{t[bad + 1]!r} follows {t[bad]!r}")
 
 
-def handle_motion(handle: Any) -> HandlePath:
+def handle_motion(handle: Any, *, spline: str = "quintic") -> HandlePath:
     """Normalise ``handle`` to an object with ``position/velocity/acceleration(t) -> (n, 2)``.
 
     A tuple ``(t, x, z)`` of arrays (s, m, m) is interpolated by a quintic interpolating
-    B-spline (cubic for 4 or 5 samples) whose exact derivatives give velocity and acceleration.
+    B-spline (cubic for 4 or 5 samples) whose exact derivatives give velocity and acceleration;
+    with ``spline="cubic"`` by a not-a-knot cubic spline (:class:`scipy.interpolate.CubicSpline`:
+    a piecewise linear acceleration, about half the quintic one's cost to build on long
+    recordings, e.g. 1 kHz robot paths).
 
     Raises
     ------
@@ -161,6 +164,8 @@ def handle_motion(handle: Any) -> HandlePath:
     """
     if isinstance(handle, (PathDerivatives, HandlePath)):  # the protocol's check is the slow one
         return handle
+    if spline not in ("quintic", "cubic"):
+        raise InputError(f"spline: expected 'quintic' or 'cubic', got {spline!r}")
     if isinstance(handle, (tuple, list)) and len(handle) == 3:
         t = _as_1d("handle time", handle[0])
         x = _as_1d("handle x", handle[1])
@@ -171,9 +176,12 @@ def handle_motion(handle: Any) -> HandlePath:
         if t.size < 4:
             raise InputError(f"the handle path needs at least 4 samples, got {t.size}")
         _check_increasing("handle time", t)
-        degree = 5 if t.size >= 6 else 3
-        spline = make_interp_spline(t, np.stack([x, z], axis=1), k=degree)
-        return _SplineHandle(spline, float(t[0]), float(t[-1]))
+        xz = np.stack([x, z], axis=1)
+        if spline == "cubic":
+            fit = CubicSpline(t, xz)
+        else:
+            fit = make_interp_spline(t, xz, k=5 if t.size >= 6 else 3)
+        return _SplineHandle(fit, float(t[0]), float(t[-1]))
     raise InputError("handle must be a tuple (t, x, z) of arrays or an object with "
                      "position/velocity/acceleration(t) methods, got "
                      f"{type(handle).__name__}")

@@ -10,7 +10,7 @@ from mocapwhip.errors import InputError, SimulationError
 from mocapwhip.minjerk import prepare_strike_path, strike_path
 from mocapwhip.whip import WhipParams, simulate, simulate_tip
 from mocapwhip.whip.reference import reference_simulate
-from mocapwhip.whip.simulate import DEFAULT_MAX_STEP_S, DEFAULT_TOLERANCE_M
+from mocapwhip.whip.simulate import DEFAULT_MAX_STEP_S, DEFAULT_TOLERANCE_M, handle_motion
 
 FIXED = strike_path(x_i=0.0, z_i=0.0, x_f=0.0, z_f=0.0, t_f=1.0)  # a handle that never moves
 MOTION = dict(x1_i=0.0, z1_i=0.0, x1_f=-0.15, z1_f=0.12, t1_f=0.9, x2_f=0.2, z2_f=0.05,
@@ -414,3 +414,25 @@ def test_threads_and_nested_simulations_give_the_serial_results(whip20) -> None:
     with integ.workspace() as ws:
         assert integ.workspace() is not ws  # in use: a nested call gets another one
     assert integ.workspace() is ws  # free again: this thread's own
+
+
+@pytest.mark.parametrize("spline", ["quintic", "cubic"])
+def test_sampled_handle_reproduces_a_cubic_path_and_its_derivatives(spline):
+    # both interpolants are exact on a cubic polynomial (not-a-knot cubic, quintic B-spline)
+    t = np.linspace(0.0, 1.0, 41)
+    c = np.array([[0.1, -0.2], [0.5, 0.3], [-1.0, 0.7], [0.8, -0.4]])  # coefficients of t^0..t^3
+    pos = lambda s: sum(c[j] * s[:, None] ** j for j in range(4))  # noqa: E731
+    acc = lambda s: 2 * c[2] + 6 * c[3] * s[:, None]  # noqa: E731
+    xz = pos(t)
+    motion = handle_motion((t, xz[:, 0], xz[:, 1]), spline=spline)
+    s = np.array([0.013, 0.37, 0.5, 0.981])
+    np.testing.assert_allclose(motion.position(s), pos(s), atol=1e-12)
+    np.testing.assert_allclose(motion.velocity(s), c[1] + 2 * c[2] * s[:, None]
+                               + 3 * c[3] * s[:, None] ** 2, atol=1e-10)
+    np.testing.assert_allclose(motion.acceleration(s), acc(s), atol=1e-8)
+
+
+def test_sampled_handle_spline_kind_is_checked():
+    t = np.linspace(0.0, 1.0, 10)
+    with pytest.raises(InputError, match="spline: expected 'quintic' or 'cubic'"):
+        handle_motion((t, t, t), spline="linear")
