@@ -3,12 +3,14 @@
 import numpy as np
 import pytest
 
-from mocapwhip.planning.cost import CostSettings, StrikeCost, error_term, output_times
-from mocapwhip.planning.gradient import (CostGradient, constrained_search, cost_gradient,
+from mocapwhip.planning.cost import CostSettings, output_times
+from mocapwhip.planning.gradient import (constrained_search, cost_gradient,
                                          horizon_derivative)
 from mocapwhip.planning.problem import EngineSimulator, StrikeProblem
 from mocapwhip.minjerk import path_from_params
 from mocapwhip.whip import WhipParams
+
+from .toy import disc_problem
 
 WHIP = WhipParams(n_links=5, link_length=0.2, link_mass=0.04, stiffness=0.05, damping=0.005)
 
@@ -70,29 +72,9 @@ def test_horizon_derivative_matches_the_path(rng):
             assert d[k] == pytest.approx(fd, abs=1e-6)
 
 
-def _analytic(settings):
-    """Hits form the disc of radius 0.1 around C (0.1 m of closest approach per unit of
-    distance from C); the effort grows quadratically away from A."""
-    c, a = np.array([0.5, 0.5]), np.array([0.9, 0.8])
-    calls = []
-
-    def evaluate(u):
-        calls.append(np.array(u))
-        r = float(np.linalg.norm(u - c))
-        d = 0.1 * r
-        effort = 1000.0 + 50.0 * float(np.sum((u - a) ** 2))
-        err = float(error_term(d, settings))
-        cost = StrikeCost(J=settings.alpha * err + effort, J_error=err, J_effort=effort,
-                          min_distance_m=d, t_hit_s=0.0, hit=d < settings.hit_radius_m,
-                          lambda_rms_N=0.0)
-        return CostGradient(cost, 100.0 * (u - a), 0.1 * (u - c) / max(r, 1e-12), effort)
-
-    return evaluate, c, a, calls
-
-
 def test_constrained_search_reaches_then_finds_the_least_effort_hit():
     settings = CostSettings()
-    evaluate, c, a, calls = _analytic(settings)
+    evaluate, c, a, calls = disc_problem(settings)
     res = constrained_search(evaluate, np.array([0.1, 0.2]), np.ones(2), settings=settings,
                              hit_margin=0.995, ftol=1e-6)
     assert res is not None

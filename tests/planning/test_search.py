@@ -6,42 +6,22 @@ import pytest
 
 from mocapwhip.errors import InputError
 from mocapwhip.minjerk import path_from_params
-from mocapwhip.planning.cost import CostSettings, StrikeCost, error_term
-from mocapwhip.planning.gradient import CostGradient, constrained_search
+from mocapwhip.planning.cost import CostSettings
+from mocapwhip.planning.gradient import constrained_search
 from mocapwhip.planning.optimize import DefaultMethodSettings, is_strike_path, optimize_target
 from mocapwhip.planning.problem import Bounds, StrikeProblem, embed_strike
 
-from .toy import ToySimulator
+from .toy import ToySimulator, disc_problem
 
 FAST = CostSettings(sample_rate_hz=200.0, t_after_s=0.2)
 
 
-def _disc(settings):
-    """Hits form the disc of radius 0.1 around C (0.1 m of closest approach per unit of
-    distance from C); the effort grows quadratically away from A. Records every call."""
-    c, a = np.array([0.5, 0.5]), np.array([0.9, 0.8])
-    calls = []
-
-    def evaluate(u):
-        r = float(np.linalg.norm(u - c))
-        d = 0.1 * r
-        effort = 1000.0 + 50.0 * float(np.sum((u - a) ** 2))
-        err = float(error_term(d, settings))
-        cost = StrikeCost(J=settings.alpha * err + effort, J_error=err, J_effort=effort,
-                          min_distance_m=d, t_hit_s=0.0, hit=d < settings.hit_radius_m,
-                          lambda_rms_N=0.0)
-        calls.append(cost)
-        return CostGradient(cost, 100.0 * (u - a), 0.1 * (u - c) / max(r, 1e-12), effort)
-
-    return evaluate, calls
-
-
 def test_the_stall_rule_stops_only_among_hits():
     settings = CostSettings()
-    full_eval, full = _disc(settings)
+    full_eval, _, _, full = disc_problem(settings)
     constrained_search(full_eval, np.array([0.1, 0.2]), np.ones(2), settings=settings,
                        ftol=1e-9, max_iterations=60)
-    stall_eval, stalled = _disc(settings)
+    stall_eval, _, _, stalled = disc_problem(settings)
     res = constrained_search(stall_eval, np.array([0.1, 0.2]), np.ones(2), settings=settings,
                              ftol=1e-9, max_iterations=60, stall_evaluations=2,
                              stall_rtol=1e-3)

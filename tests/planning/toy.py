@@ -29,3 +29,28 @@ class ToySimulator:
         tip = h + np.column_stack([np.sin(theta), -np.cos(theta)])
         lam = MASS * (a + np.array([0.0, G]))
         return SimpleNamespace(t=t, tip=tip, lam=lam, handle=h)
+
+
+def disc_problem(settings):
+    """An analytic stand-in for the search's evaluations in the normalised box: hits form the
+    disc of radius 0.1 around C (0.1 m of closest approach per unit of distance from C); the
+    effort grows quadratically away from A. Returns ``(evaluate, c, a, calls)``; ``calls``
+    records the :class:`~mocapwhip.planning.cost.StrikeCost` of every evaluation."""
+    from mocapwhip.planning.cost import StrikeCost, error_term
+    from mocapwhip.planning.gradient import CostGradient
+
+    c, a = np.array([0.5, 0.5]), np.array([0.9, 0.8])
+    calls = []
+
+    def evaluate(u):
+        r = float(np.linalg.norm(u - c))
+        d = 0.1 * r
+        effort = 1000.0 + 50.0 * float(np.sum((u - a) ** 2))
+        err = float(error_term(d, settings))
+        cost = StrikeCost(J=settings.alpha * err + effort, J_error=err, J_effort=effort,
+                          min_distance_m=d, t_hit_s=0.0, hit=d < settings.hit_radius_m,
+                          lambda_rms_N=0.0)
+        calls.append(cost)
+        return CostGradient(cost, 100.0 * (u - a), 0.1 * (u - c) / max(r, 1e-12), effort)
+
+    return evaluate, c, a, calls
