@@ -4,7 +4,8 @@
 ``platformdirs.user_cache_dir("mocapwhip")/<kind>``. The kinds: ``"whip"`` (the whip engine's
 libraries, :mod:`mocapwhip.whip.cache`), ``"identify"`` (identification's roll-out,
 :mod:`mocapwhip.whip.rollout`), ``"numba"`` (the smoother's kernels,
-:mod:`mocapwhip.ingest.smoothing`, and the FR3's Newton-Euler pass, :mod:`mocapwhip.robot.dynamics`) and ``"planning"`` (the default planner's kept libraries,
+:mod:`mocapwhip.ingest.smoothing`, and the FR3's Newton-Euler pass,
+:mod:`mocapwhip.robot.dynamics`) and ``"planning"`` (the default planner's kept libraries,
 :mod:`mocapwhip.planning.library`). Deleting the folder only costs recompilation.
 
 Only the standard library (and ``platformdirs`` when the variable is not set) is imported, so any
