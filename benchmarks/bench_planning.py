@@ -16,9 +16,9 @@ sampled targets at once (its CPU time is shared out equally over the targets) an
 each target (striking only first; its optimum seeds preparing and striking), once with each local
 search (``slsqp``: exact gradients; ``cobyqa``: the previous, derivative-free one) from the same
 start points. Printed per target and strategy: J, hit, CPU time (``time.process_time``),
-simulations and gradient evaluations and their cost in simulation equivalents (the CPU ratio of a
-cost evaluation with the search's gradients to a plain one, measured at the start of the run); then per
-strategy the medians, the ratio of total CPU times against pattern search, how often J is at most
+simulations and gradient evaluations and their cost in simulation equivalents (the CPU ratio of
+a cost evaluation with the search's gradients to a plain one, measured at the start of the run);
+then per strategy the medians, the ratio of total CPU times against pattern search, how often J is at most
 pattern search's (exactly and within 0.1 %) and the hits pattern search has and the default lost.
 All timings come from the same run. (The CPU of preparing and striking is that of
 ``optimize_both`` minus that of striking only solved alone just before it.) Last, on the targets

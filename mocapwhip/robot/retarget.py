@@ -663,8 +663,8 @@ def predict_tip_distance(traj: RobotTrajectory, target: ArrayLike, *, whip: Any 
     target
         (2,) target (x, z) in m.
     whip
-        :class:`mocapwhip.whip.WhipParams`; default the engine's default whip
-        (``WhipParams()``, no spring); ``retarget_file`` passes the seed's whip (:func:`mocapwhip.whip.params.resolve_whip`).
+        :class:`mocapwhip.whip.WhipParams`; default the seed's whip (``WhipParams()``,
+        :func:`mocapwhip.whip.params.resolve_whip`), as ``retarget_file`` passes.
     human_timing
         The same strategy retargeted at ``time_scale = 1`` (limits need not hold); when given,
         its closest approach is recorded too, so a slowed-down export says whether the target
