@@ -330,12 +330,12 @@ def whip_load(t: ArrayLike, tool_point: ArrayLike, whip: Any, *,
     """Simulate the whip under the tool point's path and return its wrench on the handle.
 
     The engine's steps (up to 8 ms, refined where its error estimate asks), driven by a cubic
-    spline through the tool point's samples, are all the simulation computes: ``lambda`` and
-    the first joint's moment at the step ends, joined by a cubic spline
-    (:class:`scipy.interpolate.CubicSpline`, not-a-knot; twice continuously differentiable, so the 1 kHz torque rate stays smooth) and sampled at ``t``.
-    ``dense_output`` instead takes the engine's dense output at every ``t`` (the same steps;
-    about twice the time at 1 kHz). The two differ by at most 0.3 mN (12 mN on a fast strike)
-    in ``lambda``; see ``docs/robot.md``.
+    spline through the tool point's samples, are all the simulation computes: ``lambda`` and the
+    first joint's moment at the step ends, joined by a cubic spline
+    (:class:`scipy.interpolate.CubicSpline`, not-a-knot; twice continuously differentiable, so
+    the 1 kHz torque rate stays smooth) and sampled at ``t``. ``dense_output`` instead takes the
+    engine's dense output at every ``t`` (the same steps; about twice the time at 1 kHz). The
+    two differ by at most 0.3 mN (12 mN on a fast strike) in ``lambda``; see ``docs/robot.md``.
 
     Parameters
     ----------
