@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 __all__ = ["cache_dir"]
 
@@ -39,3 +40,26 @@ def cache_dir(kind: str = "whip") -> Path:
 
         base = Path(platformdirs.user_cache_dir("mocapwhip"))
     return base / kind
+
+
+def numba_kernel(fn: Any, namespace: dict[str, Any], parts: tuple[str, ...] = ()) -> Any:
+    """``fn`` compiled by numba with the package's cache policy: machine code cached on disk in
+    ``NUMBA_CACHE_DIR`` when that is set, else in :func:`cache_dir` ``("numba")``; with no
+    writable location, compiled in every process.
+
+    The kernel's ``parts`` (names of plain functions in ``namespace``, the calling module's
+    ``globals()``) are made numba functions first and replace the Python ones there; they are
+    inlined where the kernel calls them (``inline="always"``), so it compiles and loads from the
+    cache as one piece. numba is imported here, on first use.
+    """
+    import numba
+
+    if not os.environ.get("NUMBA_CACHE_DIR"):  # the package's cache policy, unless numba's is set
+        numba.config.CACHE_DIR = str(cache_dir("numba"))
+    for name in parts:
+        if not isinstance(namespace[name], numba.core.registry.CPUDispatcher):
+            namespace[name] = numba.njit(inline="always", nogil=True)(namespace[name])
+    try:
+        return numba.njit(cache=True, nogil=True)(fn)
+    except RuntimeError:  # numba found no writable cache location
+        return numba.njit(cache=False, nogil=True)(fn)

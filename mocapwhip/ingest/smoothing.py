@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import functools
 import math
-import os
 import warnings
 from dataclasses import dataclass
 from typing import Any
@@ -54,7 +53,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..cachedir import cache_dir
+from ..cachedir import numba_kernel
 
 __all__ = [
     "SmoothedSeries", "motion_model", "estimate_noise", "estimate_jerk_ml", "noise_likelihood",
@@ -615,22 +614,7 @@ def _compiled(fn: Any) -> Any:
     as one piece, as fast as when it was one function), and replace the Python functions of the
     same name in this module.
     """
-    import numba
-
-    if not os.environ.get("NUMBA_CACHE_DIR"):  # the package's cache policy, unless numba's is set
-        numba.config.CACHE_DIR = str(cache_dir("numba"))
-
-    def jit(f: Any) -> Any:
-        try:
-            return numba.njit(cache=True, nogil=True)(f)
-        except RuntimeError:  # numba found no writable cache location
-            return numba.njit(cache=False, nogil=True)(f)
-
-    space = globals()
-    for name in _KERNEL_PARTS:
-        if not isinstance(space[name], numba.core.registry.CPUDispatcher):
-            space[name] = numba.njit(inline="always", nogil=True)(space[name])
-    return jit(fn)
+    return numba_kernel(fn, globals(), _KERNEL_PARTS)
 
 
 def _run_kernel(z: NDArray[np.float64], dt: float, r: NDArray[np.float64],

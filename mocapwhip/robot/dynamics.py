@@ -52,7 +52,6 @@ The torque rate is the 1 kHz backward difference of ``tau`` (the arm rests befor
 from __future__ import annotations
 
 import functools
-import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -61,7 +60,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.interpolate import CubicSpline
 
 from .._arrays import readonly
-from ..cachedir import cache_dir
+from ..cachedir import numba_kernel
 from ..errors import InputError, SimulationError
 from ..whip.simulate import handle_motion, simulate_steps, simulate_tip
 from . import fr3, inertia
@@ -171,22 +170,9 @@ _KERNEL_PARTS = ("_cross", "_matvec", "_rot_t", "_rot")
 
 @functools.cache
 def _compiled(fn: Any) -> Any:
-    """``fn`` compiled by numba on first use, its machine code cached on disk: in
-    ``NUMBA_CACHE_DIR`` when that is set, else in :func:`mocapwhip.cachedir.cache_dir`
-    ``("numba")``; with no writable location, compiled in every process. The kernel's parts
-    (:data:`_KERNEL_PARTS`) become numba functions inlined where it calls them."""
-    import numba
-
-    if not os.environ.get("NUMBA_CACHE_DIR"):  # the package's cache policy, unless numba's is set
-        numba.config.CACHE_DIR = str(cache_dir("numba"))
-    space = globals()
-    for name in _KERNEL_PARTS:
-        if not isinstance(space[name], numba.core.registry.CPUDispatcher):
-            space[name] = numba.njit(inline="always", nogil=True)(space[name])
-    try:
-        return numba.njit(cache=True, nogil=True)(fn)
-    except RuntimeError:  # numba found no writable cache location
-        return numba.njit(cache=False, nogil=True)(fn)
+    """``fn`` compiled by numba on first use (:func:`mocapwhip.cachedir.numba_kernel`: cached on
+    disk); the kernel's parts (:data:`_KERNEL_PARTS`) become numba functions inlined into it."""
+    return numba_kernel(fn, globals(), _KERNEL_PARTS)
 
 
 def _link_inertias(tool_mass: float, tool_point: NDArray[np.float64]
