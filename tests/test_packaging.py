@@ -22,3 +22,19 @@ def test_console_script_points_at_cli_main():
     assert conf["project"]["scripts"]["mocapwhip"] == "mocapwhip.cli:main"
     from mocapwhip.cli import main
     assert callable(main)
+
+
+def test_package_files_that_are_not_python_are_package_data():
+    # a wheel carries only what package-data names (e.g. the C compiled into whip libraries)
+    conf = tomllib.loads((REPO / "pyproject.toml").read_text())
+    data = conf["tool"]["setuptools"]["package-data"]
+    needed = [p for p in (REPO / "mocapwhip").rglob("*")
+              if p.is_file() and p.suffix in (".c", ".h", ".html", ".css", ".j2")]
+    assert any(p.name == "driver.c" for p in needed)
+    for path in needed:
+        package = ".".join(path.parent.relative_to(REPO).parts)
+        while package not in data and "." in package:
+            package = package.rsplit(".", 1)[0]
+        rel = path.relative_to(REPO.joinpath(*package.split(".")))
+        assert any(rel.match(glob) for glob in data.get(package, [])), (
+            f"{path.relative_to(REPO)} is not in [tool.setuptools.package-data]")

@@ -1,12 +1,14 @@
 """Compiled whip integrators, cached on disk and in memory.
 
-The integrator functions of :mod:`mocapwhip.whip.model` (a chunk of steps, the initial
-acceleration and the dense output) are generated to C by CasADi's ``CodeGenerator``, compiled
-with the system C compiler (``$CC``, default ``gcc``) into a shared library and loaded with
-``casadi.external``. Libraries live in :func:`cache_dir` (``whip`` under
+The integrator functions of :mod:`mocapwhip.whip.model` (a step, a chunk of steps, the
+initial acceleration and the dense output) are generated to C by CasADi's ``CodeGenerator``,
+compiled with the system C compiler (``$CC``, default ``gcc``) together with the package's
+``driver.c`` (the step control and the output sampling, calling the generated step and dense
+output in a loop: :meth:`Integrator.drive`, :meth:`Integrator.sample`) into a shared library
+and loaded with ``casadi.external`` and ``ctypes``. Libraries live in :func:`cache_dir` (``whip`` under
 ``platformdirs.user_cache_dir("mocapwhip")``, or under ``$MOCAPWHIP_CACHE_DIR`` when that is
 set), named by a hash of the model structure (N, lengths, masses, inertias, gravity), the
-scheme, the chunk length, the compiler flags and the CasADi version. :func:`cache_dir` is the
+scheme, the chunk length, the compiler flags, the CasADi version and ``driver.c``'s text. :func:`cache_dir` is the
 one place that decides where compiled code of the package is cached; other packages pass it
 the name of their own sub-folder (e.g. ``cache_dir("numba")``).
 Only the first call with a new structure pays for the build; concurrent builders are safe
@@ -19,6 +21,7 @@ If compilation fails (no compiler, ...), the same functions run in CasADi's virt
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import shutil
@@ -53,6 +56,11 @@ DENSE_BATCHES = 8
 #: Steps per call of the compiled roll-out with sensitivities.
 SENS_CHUNK_STEPS = 16
 _CFLAGS = ("-O2", "-fPIC", "-shared")
+#: The hand-written C compiled into every integrator library (step control, output sampling).
+DRIVER_SOURCE = Path(__file__).with_name("driver.c")
+#: Status codes of the driver's functions.
+_DRIVER_ERRORS = {-1: "could not allocate its work memory",
+                  -2: "a generated function returned an error"}
 _lock = threading.Lock()
 _memory: dict[str, Integrator | Sensitivity] = {}
 
@@ -168,6 +176,9 @@ class Integrator:
         :func:`mocapwhip.whip.model.dense_batch_function`).
     chunk_steps
         Steps per ``chunk`` call.
+    driver
+        The compiled ``driver.c`` (with the compiled functions; else ``None``): see
+        :meth:`drive` and :meth:`sample`.
     compiled
         Whether the functions are compiled C code (``False``: CasADi virtual machine).
     library
@@ -187,6 +198,7 @@ class Integrator:
     accel_c: CFunction | None = None
     dense_c: CFunction | None = None
     dense_tip_c: CFunction | None = None
+    driver: ctypes.CDLL | None = None
     _threads: threading.local = field(default_factory=threading.local, init=False, repr=False,
                                       compare=False)
 
@@ -200,6 +212,78 @@ class Integrator:
         if ws is None:
             self._threads.workspace = fresh
         return fresh
+
+    def drive(self, x0: NDArray[np.float64], base_acc: NDArray[np.float64], i0: int, h: float,
+              t_start: float, tol: float, max_defect: float, max_rotation: float,
+              k: NDArray[np.float64], b: NDArray[np.float64], rows: int,
+              out: tuple[NDArray[np.float64], ...], bad_res: NDArray[np.float64]) -> int:
+        """Base steps of ``h`` (s) from base step ``i0`` in one compiled call, each the
+        generated step, until the last base step or the first that fails a check (see
+        ``driver.c``, ``whip_drive``; ``tol`` ``inf`` for no error control).
+
+        ``x0`` (4N,) the state at ``t_start + i0 h``; ``base_acc`` (n_steps, 6) the handle
+        accelerations at every base step's stage times; ``out`` the arrays ``(t_end, states,
+        lam, aux, defect, error)`` ((cap,), (cap, 4N), (cap, 2), (cap, 2N + 3), (cap,), (cap,))
+        whose rows from ``rows`` on receive the accepted steps (room for all the remaining
+        base steps is needed); ``bad_res`` (3,) the failing step's ``res``. Returns the number
+        of steps accepted. Only with :attr:`driver`.
+        """
+        t_end, states, lam, aux, defect, error = out
+        n_steps = base_acc.shape[0]
+        nx = x0.size
+        if states.shape[0] - rows < n_steps - i0:
+            raise ValueError("drive: the output arrays have no room for the remaining steps")
+        for arr in (x0, base_acc, k, b, bad_res, *out):
+            if arr.dtype != np.float64 or not arr.flags.c_contiguous:
+                raise ValueError("drive: the arrays must be contiguous float64")
+        f8 = 8
+        done = self.driver.whip_drive(
+            nx // model.STATE_BLOCKS, x0.ctypes.data, base_acc.ctypes.data, n_steps, i0,
+            h, t_start, tol, max_defect, max_rotation, k.ctypes.data, b.ctypes.data,
+            t_end.ctypes.data + f8 * rows, states.ctypes.data + f8 * nx * rows,
+            lam.ctypes.data + f8 * 2 * rows, aux.ctypes.data + f8 * aux.shape[1] * rows,
+            defect.ctypes.data + f8 * rows, error.ctypes.data + f8 * rows,
+            bad_res.ctypes.data)
+        if done < 0:
+            raise RuntimeError(f"whip_drive {_DRIVER_ERRORS.get(done, f'failed ({done})')}")
+        return int(done)
+
+    def sample(self, t_grid: NDArray[np.float64], states: NDArray[np.float64],
+               lams: NDArray[np.float64], step_aux: NDArray[np.float64],
+               t_out: NDArray[np.float64], acc_out: NDArray[np.float64],
+               k: NDArray[np.float64], b: NDArray[np.float64], on_grid: float,
+               out: tuple[NDArray[np.float64], ...], *, geometry: bool) -> None:
+        """The motion at the sorted output times ``t_out`` from the accepted steps, in one
+        compiled call (``driver.c``, ``whip_sample``): step-end values where an output lies
+        within ``on_grid`` of a step's length from a step end, else the dense output.
+
+        ``t_grid`` (m + 1,), ``states`` (m + 1, 4N), ``lams`` (m + 1, 2), ``step_aux``
+        (m + 1, 2N + 3) the steps; ``acc_out`` (n, 2) the handle acceleration at the outputs;
+        ``out`` the arrays ``(q, dq, lam, aux)`` ((n, N), (n, N), (n, 2), (n, 2N + 3) with
+        ``geometry``, else (n, 2): the tip relative to the handle) written in place. Only with
+        :attr:`driver`.
+        """
+        q, dq, lam, aux = out
+        n = q.shape[1]
+        m = t_grid.size - 1
+        naux = 2 * n + model.AUX_ENERGY if geometry else 2
+        shapes = ((t_grid, (m + 1,)), (states, (m + 1, model.STATE_BLOCKS * n)),
+                  (lams, (m + 1, 2)), (step_aux, (m + 1, 2 * n + model.AUX_ENERGY)),
+                  (t_out, (t_out.size,)), (acc_out, (t_out.size, 2)), (k, (n,)), (b, (n,)),
+                  (q, (t_out.size, n)), (dq, (t_out.size, n)), (lam, (t_out.size, 2)),
+                  (aux, (t_out.size, naux)))
+        for arr, shape in shapes:
+            if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.shape != shape:
+                raise ValueError(f"sample: need a contiguous float64 array of shape {shape}")
+        if m < 1:
+            raise ValueError("sample: need at least one step")
+        status = self.driver.whip_sample(
+            n, m, t_grid.ctypes.data, states.ctypes.data, lams.ctypes.data,
+            step_aux.ctypes.data, t_out.size, t_out.ctypes.data, acc_out.ctypes.data,
+            k.ctypes.data, b.ctypes.data, int(geometry), on_grid, q.ctypes.data,
+            dq.ctypes.data, lam.ctypes.data, aux.ctypes.data)
+        if status != 0:
+            raise RuntimeError(f"whip_sample {_DRIVER_ERRORS.get(status, f'failed ({status})')}")
 
     def bind_chunk(self, x0: NDArray[np.float64], acc: NDArray[np.float64],
                    h: NDArray[np.float64], k: NDArray[np.float64], b: NDArray[np.float64],
@@ -364,16 +448,30 @@ class Workspace:
         self.busy = False
 
 
-def _key(params: WhipParams, chunk_steps: int) -> str:
-    cc = os.environ.get("CC", "gcc")
-    payload = "|".join([params.structure_key(), model.MODEL_VERSION, str(model.N_NEWTON),
-                        str(chunk_steps), str(SHORT_CHUNK_STEPS), str(DENSE_BATCH), cc,
-                        " ".join(_CFLAGS), ca.__version__])
-    return hashlib.sha256(payload.encode()).hexdigest()[:20]
+@functools.cache
+def _driver_text() -> str:
+    return DRIVER_SOURCE.read_text()
 
 
-def _build(functions: list[ca.Function], target: Path, name: str) -> None:
-    """Generate C for ``functions`` and compile it to ``target`` (atomically)."""
+def _key(params: WhipParams, chunk_steps: int, *, driver: bool = False) -> str:
+    """The cache key of a library for ``params``' structure (with ``driver``: one that
+    contains ``driver.c``, whose text is then part of the key)."""
+    return _hashed_key(params.structure_key(), chunk_steps, driver, os.environ.get("CC", "gcc"))
+
+
+@functools.lru_cache(maxsize=256)
+def _hashed_key(structure: str, chunk_steps: int, driver: bool, cc: str) -> str:
+    parts = [structure, model.MODEL_VERSION, str(model.N_NEWTON), str(chunk_steps),
+             str(SHORT_CHUNK_STEPS), str(DENSE_BATCH), cc, " ".join(_CFLAGS), ca.__version__]
+    if driver:
+        parts.append(_driver_text())
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:20]
+
+
+def _build(functions: list[ca.Function], target: Path, name: str,
+           extra_sources: tuple[Path, ...] = ()) -> None:
+    """Generate C for ``functions`` and compile it, with ``extra_sources``, to ``target``
+    (atomically)."""
     target.parent.mkdir(parents=True, exist_ok=True)
     tmpdir = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent))
     try:
@@ -382,8 +480,8 @@ def _build(functions: list[ca.Function], target: Path, name: str) -> None:
             cg.add(fun)
         cg.generate(str(tmpdir) + os.sep)
         lib = tmpdir / f"{name}.so"
-        cmd = [os.environ.get("CC", "gcc"), *_CFLAGS, str(tmpdir / f"{name}.c"), "-o", str(lib),
-               "-lm"]
+        cmd = [os.environ.get("CC", "gcc"), *_CFLAGS, str(tmpdir / f"{name}.c"),
+               *(str(p) for p in extra_sources), "-o", str(lib), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
         if proc.returncode != 0:
             raise RuntimeError(f"C compiler failed: {proc.stderr.strip()[:500]}")
@@ -393,11 +491,30 @@ def _build(functions: list[ca.Function], target: Path, name: str) -> None:
 
 
 def _functions(params: WhipParams) -> list[ca.Function]:
-    """The CasADi functions of one library: chunks, accel, dense (geometry), dense (tip)."""
-    return [model.chunk_function(params, CHUNK_STEPS),
-            model.chunk_function(params, SHORT_CHUNK_STEPS), model.accel_function(params),
-            model.dense_batch_function(params, DENSE_BATCH, geometry=True),
-            model.dense_batch_function(params, DENSE_BATCH, geometry=False)]
+    """The CasADi functions of one library: chunks, accel, dense (geometry), dense (tip),
+    then what ``driver.c`` calls: the step and the single dense outputs."""
+    step = model.step_function(params)
+    dense = model.dense_function(params, geometry=True)
+    dense_tip = model.dense_function(params, geometry=False)
+    return [model.chunk_function(params, CHUNK_STEPS, step=step),
+            model.chunk_function(params, SHORT_CHUNK_STEPS, step=step),
+            model.accel_function(params),
+            model.dense_batch_function(params, DENSE_BATCH, geometry=True, one=dense),
+            model.dense_batch_function(params, DENSE_BATCH, geometry=False, one=dense_tip),
+            step, dense, dense_tip]
+
+
+def _load_driver(lib: Path) -> ctypes.CDLL:
+    """The library's ``driver.c`` functions with their C signatures."""
+    drv = ctypes.CDLL(str(lib))
+    ptr, lng, dbl = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
+    drv.whip_drive.restype = lng
+    drv.whip_drive.argtypes = [lng, ptr, ptr, lng, lng, dbl, dbl, dbl, dbl, dbl, ptr, ptr,
+                               ptr, ptr, ptr, ptr, ptr, ptr, ptr]
+    drv.whip_sample.restype = ctypes.c_int
+    drv.whip_sample.argtypes = [lng, lng, ptr, ptr, ptr, ptr, lng, ptr, ptr, ptr, ptr,
+                                ctypes.c_int, dbl, ptr, ptr, ptr, ptr]
+    return drv
 
 
 def _c_function(lib: Path, fun: ca.Function) -> CFunction:
@@ -416,7 +533,7 @@ def _load(lib: Path) -> Integrator:
                       chunk_c=_c_function(lib, chunk), short_chunk_c=_c_function(lib, short),
                       accel_c=_c_function(lib, accel),
                       dense_c=_c_function(lib, dense),
-                      dense_tip_c=_c_function(lib, dense_tip))
+                      dense_tip_c=_c_function(lib, dense_tip), driver=_load_driver(lib))
 
 
 def _load_or_build(params: WhipParams, key: str) -> Integrator:
@@ -428,7 +545,7 @@ def _load_or_build(params: WhipParams, key: str) -> Integrator:
             return _load(lib)
         except Exception:  # noqa: BLE001 - a damaged cache file: build it again
             lib.unlink(missing_ok=True)
-    _build(_functions(params), lib, name)
+    _build(_functions(params), lib, name, (DRIVER_SOURCE,))
     return _load(lib)
 
 
@@ -442,7 +559,7 @@ def get_integrator(params: WhipParams, *, compile: bool = True) -> Integrator:
     compile
         ``False`` skips the C compiler and uses CasADi's virtual machine.
     """
-    key = _key(params, CHUNK_STEPS) + ("" if compile else "-vm")
+    key = _key(params, CHUNK_STEPS, driver=compile) + ("" if compile else "-vm")
     with _lock:
         found = _memory.get(key)
         if found is not None:
@@ -455,7 +572,7 @@ def get_integrator(params: WhipParams, *, compile: bool = True) -> Integrator:
             except Exception as exc:  # noqa: BLE001 - any build problem falls back to the VM
                 warnings.warn(f"whip model compilation failed, using CasADi's virtual machine "
                               f"(slower): {exc}", RuntimeWarning, stacklevel=2)
-        chunk, short, accel, dense, dense_tip = _functions(params)
+        chunk, short, accel, dense, dense_tip = _functions(params)[:5]
         integ = Integrator(chunk=chunk, short_chunk=short, accel=accel, dense=dense,
                            dense_tip=dense_tip,
                            chunk_steps=CHUNK_STEPS, compiled=False, library=None)

@@ -489,16 +489,19 @@ def accel_function(params: WhipParams) -> ca.Function:
                        ["q", "dq", "acc", "k", "b"], ["ddq", "lam"])
 
 
-def chunk_function(params: WhipParams, n_steps: int, *,
-                   n_newton: int = N_NEWTON) -> ca.Function:
+def chunk_function(params: WhipParams, n_steps: int, *, n_newton: int = N_NEWTON,
+                   step: ca.Function | None = None) -> ca.Function:
     """``n_steps`` steps rolled with ``mapaccum``: ``(x0, acc, h, k, b) -> (X, lam, res, aux)``.
 
     ``x0`` (4N,), ``acc`` (6, n_steps), ``h`` scalar (s), ``k``, ``b`` (N,); outputs ``X``
     (4N, n_steps) (state after each step), ``lam`` (2, n_steps), ``res`` (3, n_steps),
-    ``aux`` (2N + 3, n_steps) (see ``_relative_geometry``).
+    ``aux`` (2N + 3, n_steps) (see ``_relative_geometry``). ``step``: the
+    :func:`step_function` to roll (default: made here), so that several functions generated
+    into one library share its code.
     """
     n = params.n_links
-    step = step_function(params, n_newton=n_newton)
+    if step is None:
+        step = step_function(params, n_newton=n_newton)
     roll = step.mapaccum("whip_roll", n_steps, 1)
     x0 = ca.MX.sym("x0", STATE_BLOCKS * n)
     acc = ca.MX.sym("acc", 6, n_steps)
@@ -577,11 +580,15 @@ def dense_function(params: WhipParams, *, geometry: bool = True,
 
 
 def dense_batch_function(params: WhipParams, n_out: int, *, geometry: bool = True,
-                         exact_lam: bool = False) -> ca.Function:
+                         exact_lam: bool = False, one: ca.Function | None = None
+                         ) -> ca.Function:
     """:func:`dense_function` on ``n_out`` outputs at once (inputs stacked column-wise; ``k``,
-    ``b`` shared): ``(COEF (6N, n), SH (2, n), ACC (2, n), k, b) -> (Y, LAM, AUX)``."""
+    ``b`` shared): ``(COEF (6N, n), SH (2, n), ACC (2, n), k, b) -> (Y, LAM, AUX)``. ``one``:
+    the :func:`dense_function` to map (default: made here with ``geometry`` and
+    ``exact_lam``)."""
     n = params.n_links
-    one = dense_function(params, geometry=geometry, exact_lam=exact_lam)
+    if one is None:
+        one = dense_function(params, geometry=geometry, exact_lam=exact_lam)
     mapped = one.map(n_out, "serial")
     coef = ca.MX.sym("coef", 6 * n, n_out)
     sh = ca.MX.sym("sh", 2, n_out)

@@ -30,7 +30,8 @@ from .._arrays import sealed
 from ..errors import InputError, SimulationError
 from ..minjerk import PathDerivatives
 from . import model
-from .cache import DENSE_BATCH, DENSE_BATCHES, SHORT_CHUNK_STEPS, Workspace, get_integrator
+from .cache import (DENSE_BATCH, DENSE_BATCHES, SHORT_CHUNK_STEPS, Integrator, Workspace,
+                    get_integrator)
 from .params import WhipParams
 
 __all__ = ["WhipSimulation", "TipSimulation", "HandlePath", "simulate", "simulate_tip",
@@ -394,9 +395,9 @@ def _run(params: WhipParams, handle: Any, t_out: ArrayLike, q0: ArrayLike | None
         ws.acc0[:] = acc_out[0]
         ws.run_initial()
         x0 = np.concatenate([q0, dq0, ws.ddq0, np.zeros(n)])
-        run = _integrate(ws, integ.chunk_steps, motion, params, t_start, h, base_acc, x0,
-                         ws.lam0.copy(), tolerance_m)
-        q, dq, lam, aux = _sample(ws, run, params, t_out, acc_out, geometry)
+        run = _integrate(ws, integ, motion, params, t_start, h, base_acc, x0, ws.lam0.copy(),
+                         tolerance_m)
+        q, dq, lam, aux = _sample(ws, integ, run, params, t_out, acc_out, geometry)
     rel_tip = aux[:, 2 * n - 2:2 * n] if geometry else aux
     core = TipSimulation(
         t=sealed(t_out), handle=sealed(pos), handle_velocity=sealed(vel),
@@ -471,15 +472,52 @@ class Steps:
     refined: int
 
 
-def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: WhipParams,
+class _StepStore:
+    """The accepted steps as they come, in arrays grown as needed (row 0: the initial state;
+    row ``r`` the end of step ``r``)."""
+
+    def __init__(self, capacity: int, nx: int, naux: int) -> None:
+        self.t = np.empty(capacity)
+        self.states = np.empty((capacity, nx))
+        self.lams = np.empty((capacity, 2))
+        self.aux = np.empty((capacity, naux))
+        self.defect = np.empty(capacity)
+        self.error = np.empty(capacity)
+        self.rows = 0
+
+    def arrays(self) -> tuple[NDArray[np.float64], ...]:
+        return self.t, self.states, self.lams, self.aux, self.defect, self.error
+
+    def reserve(self, extra: int) -> None:
+        """Room for ``extra`` more rows."""
+        need = self.rows + extra
+        if need <= self.t.shape[0]:
+            return
+        cap = max(need, 2 * self.t.shape[0])
+        for name in ("t", "states", "lams", "aux", "defect", "error"):
+            old = getattr(self, name)
+            new = np.empty((cap, *old.shape[1:]))
+            new[:self.rows] = old[:self.rows]
+            setattr(self, name, new)
+
+    def steps(self, refined: int) -> Steps:
+        r = self.rows
+        return Steps(self.t[:r], self.states[:r], self.lams[:r], self.aux[:r],
+                     self.defect[1:r], self.error[1:r], refined=refined)
+
+
+def _integrate(ws: Workspace, integ: Integrator, motion: HandlePath, params: WhipParams,
                t_start: float, h: float, base_acc: NDArray[np.float64], x0: NDArray[np.float64],
                lam0: NDArray[np.float64], tolerance_m: float | None) -> Steps:
-    """Run the compiled chunks (``chunk_steps`` steps, or :data:`SHORT_CHUNK_STEPS`) on the
-    workspace ``ws`` (``k``, ``b`` filled in) over ``n_steps`` base steps of ``h`` with local
-    step refinement.
+    """Integrate over ``n_steps`` base steps of ``h`` with local step refinement, on the
+    workspace ``ws`` (``k``, ``b`` filled in).
 
     ``base_acc`` (n_steps, 6) holds the handle accelerations at the stage times of the base
     steps (:func:`mocapwhip.whip.model.stage_times`); refined steps evaluate ``motion``.
+    At the base step the compiled driver (:meth:`Integrator.drive`) takes one step at a time
+    until one fails a check; without it, and where the step is refined, the compiled chunks
+    (:data:`~mocapwhip.whip.cache.CHUNK_STEPS` steps, or :data:`SHORT_CHUNK_STEPS`) run and
+    the steps up to the first failing one are kept. Either way the same steps are accepted.
 
     Where a step's error estimate exceeds ``tolerance_m`` (m; ``None``: no error control), its
     Newton defect exceeds :data:`MAX_DEFECT`, a link turns by more than
@@ -495,12 +533,20 @@ def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: Whip
     naux = 2 * n + model.AUX_ENERGY
     buf_x, buf_lam, buf_res, buf_aux = ws.states, ws.lam, ws.res, ws.aux
     acc, x, h_buf = ws.acc, ws.x, ws.h
+    chunk_steps = integ.chunk_steps
     n_steps = base_acc.shape[0]
     x[:] = x0
     cs_short = SHORT_CHUNK_STEPS
     runs = (ws.run_chunk, ws.run_short)
     tol = math.inf if tolerance_m is None else float(tolerance_m)  # None: no error control
-    blocks: list[tuple[NDArray[np.float64], ...]] = []
+    store = _StepStore(n_steps + 1 + (0 if integ.driver is not None else chunk_steps), x.size,
+                       naux)
+    store.t[0] = t_start
+    store.states[0] = x0
+    store.lams[0] = lam0
+    store.aux[0] = np.nan
+    store.rows = 1
+    bad_res = np.empty(model.RES_SIZE)
     windows: dict[int, tuple[int, NDArray[np.float64]]] = {}
 
     def refined_acc(level: int, i: int, n_orig: int) -> NDArray[np.float64]:
@@ -517,8 +563,29 @@ def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: Whip
         start = (i - win[0]) * m
         return win[1][start:start + n_orig * m]
 
+    def need_level(level: int, err: float) -> int:
+        """The level after a failed step at ``level`` with error estimate ``err`` (m): halve,
+        or more where the estimate (~ h^3) asks for it."""
+        need = 1
+        if math.isfinite(err) and err > tol:
+            need = max(1, math.ceil(math.log2(err / tol) / 3.0))
+        return min(level + need, MAX_REFINE)
+
     i = level = refined = 0
     while i < n_steps:
+        if level == 0 and integ.driver is not None:
+            store.reserve(n_steps - i)
+            x_start = store.states[store.rows - 1]
+            done = integ.drive(x_start, base_acc, i, h, t_start, tol, MAX_DEFECT,
+                               MAX_ROTATION_PER_STEP, ws.k, ws.b, store.rows,
+                               store.arrays(), bad_res)
+            store.rows += done
+            i += done
+            if i < n_steps:  # a step failed: refine from there
+                refined += 1
+                level = need_level(0, float(bad_res[2]))
+                x[:] = store.states[store.rows - 1]
+            continue
         m = 2**level
         # refined steps (at least 2 base steps per chunk) and the last few in short chunks
         short = (2 <= m <= cs_short // 2) or (m == 1 and n_steps - i <= chunk_steps // 2)
@@ -550,42 +617,55 @@ def _integrate(ws: Workspace, chunk_steps: int, motion: HandlePath, params: Whip
                     "(a very violent handle motion or a whip without damping may need a "
                     "smaller max_step)")
             refined += 1
-            # halve, or more where the error estimate (~ h^3) asks for it
-            need = 1
-            if math.isfinite(res[bad, 2]) and res[bad, 2] > tol:
-                need = max(1, math.ceil(math.log2(res[bad, 2] / tol) / 3.0))
-            next_level = min(level + need, MAX_REFINE)
+            next_level = need_level(level, float(res[bad, 2]))
             if n_good == 0:
                 level = next_level
                 continue
             n_orig, n_sub = n_good, n_good * m  # keep the good part, refine from there
-        times = t_i + hs * np.arange(1, n_sub + 1)
-        times[-1] = t_start + (i + n_orig) * h  # base grid points exactly
-        blocks.append((times, buf_x[:n_sub].copy(), buf_lam[:n_sub].copy(),
-                       buf_aux[:n_sub].copy(), buf_res[:n_sub, 0].copy(),
-                       buf_res[:n_sub, 2].copy()))
+        store.reserve(n_sub)
+        r = store.rows
+        rows = slice(r, r + n_sub)
+        times = store.t[rows]
+        if m == 1:  # base grid points exactly
+            times[:] = t_start + h * np.arange(i + 1, i + n_sub + 1)
+        else:
+            times[:] = t_i + hs * np.arange(1, n_sub + 1)
+            times[-1] = t_start + (i + n_orig) * h
+        store.states[rows] = buf_x[:n_sub]
+        store.lams[rows] = buf_lam[:n_sub]
+        store.aux[rows] = buf_aux[:n_sub]
+        store.defect[rows] = buf_res[:n_sub, 0]
+        store.error[rows] = buf_res[:n_sub, 2]
+        store.rows += n_sub
         x[:] = buf_x[n_sub - 1]
         i += n_orig
         level = next_level
-    first = (np.array([t_start]), x0[None, :], lam0[None, :], np.full((1, naux), np.nan),
-             np.empty(0), np.empty(0))
-    parts = [np.concatenate([blk[j] for blk in [first, *blocks]]) for j in range(6)]
-    return Steps(*parts, refined=refined)
+    return store.steps(refined)
 
 
 #: Output times within this fraction of a step of a step end take the step end's values.
 _ON_GRID = 1e-9
 
 
-def _sample(ws: Workspace, run: Steps, params: WhipParams, t_out: NDArray[np.float64],
-            acc_out: NDArray[np.float64], geometry: bool):
+def _sample(ws: Workspace, integ: Integrator, run: Steps, params: WhipParams,
+            t_out: NDArray[np.float64], acc_out: NDArray[np.float64], geometry: bool):
     """``q``, ``dq``, ``lam`` and the geometry ``aux`` at the output times (``acc_out`` (n, 2):
     the handle acceleration there), on the workspace ``ws`` (``k``, ``b`` filled in).
 
     An output at a step end (other than the initial state) takes the step's own values;
-    any other output is dense output (:func:`mocapwhip.whip.model.dense_function`).
+    any other output is dense output (:func:`mocapwhip.whip.model.dense_function`): in one
+    compiled call where the integrator has its driver (:meth:`Integrator.sample`), else in
+    batches of :data:`DENSE_BATCH`, with the same values.
     """
     n = params.n_links
+    if integ.driver is not None:
+        naux = 2 * n + model.AUX_ENERGY if geometry else 2
+        out = (np.empty((t_out.size, n)), np.empty((t_out.size, n)),
+               np.empty((t_out.size, 2)), np.empty((t_out.size, naux)))
+        integ.sample(run.t, run.states, run.lams, run.aux, np.ascontiguousarray(t_out),
+                     np.ascontiguousarray(acc_out), ws.k, ws.b, _ON_GRID, out,
+                     geometry=geometry)
+        return out
     tg = run.t
     idx = np.clip(np.searchsorted(tg, t_out, side="right") - 1, 0, tg.size - 2)
     hs = tg[idx + 1] - tg[idx]

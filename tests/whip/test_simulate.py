@@ -261,6 +261,37 @@ def test_tip_only_simulation_is_the_full_one_to_the_bit(whip20, rng, grid: str) 
         simulate_tip(whip20, path, [0.0, 0.2, 0.1])
 
 
+@pytest.mark.parametrize("grid", ["1 kHz", "irregular"])
+def test_compiled_step_control_takes_the_chunked_loops_steps(whip20, rng, monkeypatch,
+                                                             grid: str) -> None:
+    # the compiled driver (one call per stretch of base steps and per sampling) against the
+    # Python loop over compiled chunks and dense batches, on a path whose steps are refined
+    import dataclasses
+    import importlib
+
+    sim_mod = importlib.import_module("mocapwhip.whip.simulate")
+    path = prepare_strike_path(x1_i=0.0, z1_i=0.0, x1_f=-0.2, z1_f=0.15, t1_f=1.0, x2_f=0.2,
+                               z2_f=0.05, t2_f=1.0, overlap=25.0)
+    t = np.linspace(0.0, 2.0, 2001)
+    if grid == "irregular":
+        t = np.sort(np.concatenate([[0.0, 2.0], rng.uniform(0.0, 2.0, 300)]))
+    fast = simulate(whip20, path, t)
+    _, steps_fast = sim_mod.simulate_steps(whip20, path, t)
+    integ = sim_mod.get_integrator(whip20)
+    assert integ.driver is not None and fast.refined_chunks > 0
+    chunked = dataclasses.replace(integ, driver=None)
+    monkeypatch.setattr(sim_mod, "get_integrator", lambda params, compile=True: chunked)
+    slow = simulate(whip20, path, t)
+    _, steps_slow = sim_mod.simulate_steps(whip20, path, t)
+    for field in ("tip", "q", "dq", "lam", "points", "energy"):
+        np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field), err_msg=field)
+    assert (fast.n_steps, fast.refined_chunks, fast.max_defect, fast.max_error_estimate_m) == (
+        slow.n_steps, slow.refined_chunks, slow.max_defect, slow.max_error_estimate_m)
+    for field in ("t", "states", "lams", "aux", "defect", "error"):
+        np.testing.assert_array_equal(getattr(steps_fast, field), getattr(steps_slow, field),
+                                      err_msg=field)
+
+
 def test_virtual_machine_fallback_gives_the_same_result() -> None:
     p = WhipParams(n_links=4, stiffness=0.1, damping=0.02)
     path = prepare_strike_path(**MOTION)
