@@ -4,13 +4,14 @@ The integrator functions of :mod:`mocapwhip.whip.model` (a step, a chunk of step
 initial acceleration and the dense output) are generated to C by CasADi's ``CodeGenerator``,
 compiled with the system C compiler (``$CC``, default ``gcc``) together with the package's
 ``driver.c`` (the step control and the output sampling, calling the generated step and dense
-output in a loop: :meth:`Integrator.drive`, :meth:`Integrator.sample`) into a shared library
-and loaded with ``casadi.external`` and ``ctypes``. Libraries live in :func:`cache_dir` (``whip`` under
-``platformdirs.user_cache_dir("mocapwhip")``, or under ``$MOCAPWHIP_CACHE_DIR`` when that is
-set), named by a hash of the model structure (N, lengths, masses, inertias, gravity), the
-scheme, the chunk length, the compiler flags, the CasADi version and ``driver.c``'s text. :func:`cache_dir` is the
-one place that decides where compiled code of the package is cached; other packages pass it
-the name of their own sub-folder (e.g. ``cache_dir("numba")``).
+output in a loop: :meth:`Integrator.steps`, :meth:`Integrator.sample`) into a shared library
+and loaded with ``casadi.external`` and ``ctypes``. Libraries live in :func:`cache_dir`
+(``whip`` under ``platformdirs.user_cache_dir("mocapwhip")``, or under
+``$MOCAPWHIP_CACHE_DIR`` when that is set), named by a hash of the model structure (N,
+lengths, masses, inertias, gravity), the scheme, the chunk length, the compiler flags, the
+CasADi version and ``driver.c``'s text. :func:`cache_dir` is the one place that decides where
+compiled code of the package is cached; other packages pass it the name of their own
+sub-folder (e.g. ``cache_dir("numba")``).
 Only the first call with a new structure pays for the build; concurrent builders are safe
 (build in a temporary folder, then an atomic rename).
 
@@ -58,6 +59,8 @@ SENS_CHUNK_STEPS = 16
 _CFLAGS = ("-O2", "-fPIC", "-shared")
 #: The hand-written C compiled into every integrator library (step control, output sampling).
 DRIVER_SOURCE = Path(__file__).with_name("driver.c")
+#: The hand-written C compiled into every reverse-mode library (the backward pass's loops).
+ADJOINT_SOURCE = Path(__file__).with_name("adjoint.c")
 #: Status codes of the driver's functions.
 _DRIVER_ERRORS = {-1: "could not allocate its work memory",
                   -2: "a generated function returned an error"}
@@ -178,7 +181,7 @@ class Integrator:
         Steps per ``chunk`` call.
     driver
         The compiled ``driver.c`` (with the compiled functions; else ``None``): see
-        :meth:`drive` and :meth:`sample`.
+        :meth:`steps` and :meth:`sample`.
     compiled
         Whether the functions are compiled C code (``False``: CasADi virtual machine).
     library
@@ -213,39 +216,37 @@ class Integrator:
             self._threads.workspace = fresh
         return fresh
 
-    def drive(self, x0: NDArray[np.float64], base_acc: NDArray[np.float64], i0: int, h: float,
-              t_start: float, tol: float, max_defect: float, max_rotation: float,
-              k: NDArray[np.float64], b: NDArray[np.float64], rows: int,
-              out: tuple[NDArray[np.float64], ...], bad_res: NDArray[np.float64]) -> int:
-        """Base steps of ``h`` (s) from base step ``i0`` in one compiled call, each the
-        generated step, until the last base step or the first that fails a check (see
-        ``driver.c``, ``whip_drive``; ``tol`` ``inf`` for no error control).
+    def steps(self, x0: NDArray[np.float64], acc: NDArray[np.float64], h: float, tol: float,
+              max_defect: float, max_rotation: float, k: NDArray[np.float64],
+              b: NDArray[np.float64], out: tuple[NDArray[np.float64], ...], row: int,
+              bad_res: NDArray[np.float64]) -> int:
+        """Steps of ``h`` (s) in one compiled call, each the generated step, until the last or
+        the first that fails a check (see ``driver.c``, ``whip_steps``; ``tol`` ``inf`` for no
+        error check).
 
-        ``x0`` (4N,) the state at ``t_start + i0 h``; ``base_acc`` (n_steps, 6) the handle
-        accelerations at every base step's stage times; ``out`` the arrays ``(t_end, states,
-        lam, aux, defect, error)`` ((cap,), (cap, 4N), (cap, 2), (cap, 2N + 3), (cap,), (cap,))
-        whose rows from ``rows`` on receive the accepted steps (room for all the remaining
-        base steps is needed); ``bad_res`` (3,) the failing step's ``res``. Returns the number
-        of steps accepted. Only with :attr:`driver`.
+        ``x0`` (4N,) the state before the first step; ``acc`` (n_sub, 6) the handle
+        accelerations at every step's stage times; ``out`` the arrays ``(states, lam, aux,
+        defect, error)`` ((cap, 4N), (cap, 2), (cap, 2N + 3), (cap,), (cap,)) whose rows from
+        ``row`` on receive the accepted steps (room for ``n_sub`` is needed); ``bad_res``
+        (3,) the failing step's ``res``. Returns the number of steps accepted. Only with
+        :attr:`driver`.
         """
-        t_end, states, lam, aux, defect, error = out
-        n_steps = base_acc.shape[0]
-        nx = x0.size
-        if states.shape[0] - rows < n_steps - i0:
-            raise ValueError("drive: the output arrays have no room for the remaining steps")
-        for arr in (x0, base_acc, k, b, bad_res, *out):
+        states, lam, aux, defect, error = out
+        n_sub, nx = acc.shape[0], x0.size
+        if states.shape[0] - row < n_sub:
+            raise ValueError("steps: the output arrays have no room for the steps")
+        for arr in (x0, acc, k, b, bad_res, *out):
             if arr.dtype != np.float64 or not arr.flags.c_contiguous:
-                raise ValueError("drive: the arrays must be contiguous float64")
+                raise ValueError("steps: the arrays must be contiguous float64")
         f8 = 8
-        done = self.driver.whip_drive(
-            nx // model.STATE_BLOCKS, x0.ctypes.data, base_acc.ctypes.data, n_steps, i0,
-            h, t_start, tol, max_defect, max_rotation, k.ctypes.data, b.ctypes.data,
-            t_end.ctypes.data + f8 * rows, states.ctypes.data + f8 * nx * rows,
-            lam.ctypes.data + f8 * 2 * rows, aux.ctypes.data + f8 * aux.shape[1] * rows,
-            defect.ctypes.data + f8 * rows, error.ctypes.data + f8 * rows,
-            bad_res.ctypes.data)
+        done = self.driver.whip_steps(
+            nx // model.STATE_BLOCKS, x0.ctypes.data, acc.ctypes.data, n_sub, h, tol,
+            max_defect, max_rotation, k.ctypes.data, b.ctypes.data,
+            states.ctypes.data + f8 * nx * row, lam.ctypes.data + f8 * 2 * row,
+            aux.ctypes.data + f8 * aux.shape[1] * row, defect.ctypes.data + f8 * row,
+            error.ctypes.data + f8 * row, bad_res.ctypes.data)
         if done < 0:
-            raise RuntimeError(f"whip_drive {_DRIVER_ERRORS.get(done, f'failed ({done})')}")
+            raise RuntimeError(f"whip_steps {_DRIVER_ERRORS.get(done, f'failed ({done})')}")
         return int(done)
 
     def sample(self, t_grid: NDArray[np.float64], states: NDArray[np.float64],
@@ -453,6 +454,11 @@ def _driver_text() -> str:
     return DRIVER_SOURCE.read_text()
 
 
+@functools.cache
+def _adjoint_text() -> str:
+    return ADJOINT_SOURCE.read_text()
+
+
 def _key(params: WhipParams, chunk_steps: int, *, driver: bool = False) -> str:
     """The cache key of a library for ``params``' structure (with ``driver``: one that
     contains ``driver.c``, whose text is then part of the key)."""
@@ -508,9 +514,9 @@ def _load_driver(lib: Path) -> ctypes.CDLL:
     """The library's ``driver.c`` functions with their C signatures."""
     drv = ctypes.CDLL(str(lib))
     ptr, lng, dbl = ctypes.c_void_p, ctypes.c_long, ctypes.c_double
-    drv.whip_drive.restype = lng
-    drv.whip_drive.argtypes = [lng, ptr, ptr, lng, lng, dbl, dbl, dbl, dbl, dbl, ptr, ptr,
-                               ptr, ptr, ptr, ptr, ptr, ptr, ptr]
+    drv.whip_steps.restype = lng
+    drv.whip_steps.argtypes = [lng, ptr, ptr, lng, dbl, dbl, dbl, dbl, ptr, ptr, ptr, ptr,
+                               ptr, ptr, ptr, ptr]
     drv.whip_sample.restype = ctypes.c_int
     drv.whip_sample.argtypes = [lng, lng, ptr, ptr, ptr, ptr, lng, ptr, ptr, ptr, ptr,
                                 ctypes.c_int, dbl, ptr, ptr, ptr, ptr]
@@ -661,6 +667,9 @@ class Adjoint:
     outputs, :func:`~mocapwhip.whip.model.dense_adjoint_batch_function`) and ``accel``
     (:data:`ADJ_SEEDS` seeds, :func:`~mocapwhip.whip.model.adjoint_accel_function`): each a
     callable ``(args, results)`` on C-ordered float64 arrays, as :class:`CFunction`.
+    ``driver``: the compiled ``adjoint.c`` (``whip_dense_adjoints``, ``whip_backward``: the
+    same passes in one call each, on the generated single output and step), or ``None`` in
+    the virtual machine.
     """
 
     chunks: Mapping[int, Callable[[list, list], None]]
@@ -668,19 +677,36 @@ class Adjoint:
     dense: Callable[[list, list], None]
     accel: Callable[[list, list], None]
     compiled: bool
+    driver: ctypes.CDLL | None = None
 
 
 def _adjoint_functions(params: WhipParams) -> list[ca.Function]:
     """The CasADi functions of the reverse-mode library: the backward chunks (1 and
     :data:`ADJ_SEEDS` seeds, long and short), the dense outputs' adjoints, the initial
     acceleration's."""
-    funs = []
+    funs, steps = [], []
     for n_seeds in (1, ADJ_SEEDS):
         step = model.adjoint_step_function(params, n_seeds)
+        steps.append(step)
         funs += [model.adjoint_chunk_function(params, cs, n_seeds, step=step)
                  for cs in (ADJ_CHUNK_STEPS, ADJ_SHORT_STEPS)]
-    return funs + [model.dense_adjoint_batch_function(params, DENSE_BATCH),
-                   model.adjoint_accel_function(params, ADJ_SEEDS)]
+    dense = model.dense_adjoint_function(params)
+    # then what ``adjoint.c`` calls: the single steps and the single dense output
+    return funs + [model.dense_adjoint_batch_function(params, DENSE_BATCH, one=dense),
+                   model.adjoint_accel_function(params, ADJ_SEEDS), *steps, dense]
+
+
+def _load_adjoint_driver(lib: Path) -> ctypes.CDLL:
+    """The library's ``adjoint.c`` functions with their C signatures."""
+    drv = ctypes.CDLL(str(lib))
+    ptr, lng = ctypes.c_void_p, ctypes.c_long
+    drv.whip_dense_adjoints.restype = ctypes.c_int
+    drv.whip_dense_adjoints.argtypes = [lng, lng, ptr, lng, ptr, ptr, ptr, ptr, ptr, ptr, ptr,
+                                        ptr, ptr, ptr]
+    drv.whip_backward.restype = ctypes.c_int
+    drv.whip_backward.argtypes = [lng, lng, lng, lng, ptr, ptr, ptr, ptr, ptr, ptr, ptr, ptr,
+                                  ptr]
+    return drv
 
 
 def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
@@ -688,7 +714,11 @@ def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
     like :func:`get_integrator`; the key adds the chunk lengths, the seeds and
     :data:`ADJ_VERSION` to the integrator's)."""
     key = (f"{_key(params, CHUNK_STEPS)}-{ADJ_VERSION}-{ADJ_CHUNK_STEPS}-{ADJ_SHORT_STEPS}"
-           f"x{ADJ_SEEDS}" + ("" if compile else "-vm"))
+           f"x{ADJ_SEEDS}")
+    if compile:  # the library holds adjoint.c too
+        key += "-" + hashlib.sha256(_adjoint_text().encode()).hexdigest()[:8]
+    else:
+        key += "-vm"
     names = [f"whip_adj{n_seeds}_chunk{cs}" for n_seeds in (1, ADJ_SEEDS)
              for cs in (ADJ_CHUNK_STEPS, ADJ_SHORT_STEPS)]
     names += [f"whip_adj_dense{DENSE_BATCH}", f"whip_adj{ADJ_SEEDS}_accel"]
@@ -696,21 +726,24 @@ def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
         found = _memory.get(key)
         if found is not None:
             return found
-        calls = None
+        calls = driver = None
         if compile:
             try:
                 lib = cache_dir() / f"whip_{key}.so"
                 if not lib.exists():
-                    _build(_adjoint_functions(params), lib, f"whip_{key}".replace("-", "_"))
+                    _build(_adjoint_functions(params), lib, f"whip_{key}".replace("-", "_"),
+                           (ADJOINT_SOURCE,))
                 calls = [_c_function(lib, ca.external(name, str(lib))) for name in names]
+                driver = _load_adjoint_driver(lib)
             except Exception as exc:  # noqa: BLE001 - any build problem falls back to the VM
+                calls = driver = None
                 warnings.warn(f"whip adjoint compilation failed, using CasADi's virtual "
                               f"machine (slower): {exc}", RuntimeWarning, stacklevel=2)
         compiled = calls is not None
         if calls is None:
-            calls = [_vm_call(f) for f in _adjoint_functions(params)]
+            calls = [_vm_call(f) for f in _adjoint_functions(params)[:6]]
         adj = Adjoint(chunks={1: calls[0], ADJ_SEEDS: calls[2]},
                       short_chunks={1: calls[1], ADJ_SEEDS: calls[3]}, dense=calls[4],
-                      accel=calls[5], compiled=compiled)
+                      accel=calls[5], compiled=compiled, driver=driver)
         _memory[key] = adj
         return adj

@@ -2,11 +2,12 @@
  *
  * Compiled into the same shared library as the CasADi-generated whip functions
  * (mocapwhip.whip.cache), it calls the generated single step (whip_step) and the single dense
- * outputs (whip_dense, whip_dense_tip) in a loop, so that a simulation makes two calls into
- * compiled code rather than one per chunk and per batch. The arithmetic of every step and
+ * outputs (whip_dense, whip_dense_tip) in a loop, so that a simulation calls compiled code
+ * once per stretch of equal steps and once for all its outputs, not once per chunk and per
+ * batch, and no step is computed after one that fails. The arithmetic of every step and
  * every dense output is the generated code's own; what is written here is the bookkeeping
  * around it, the same rules as the Python loops it replaces (mocapwhip/whip/simulate.py:
- * _integrate at the base step, _sample).
+ * _integrate, _sample).
  *
  * Arrays are float64, C-ordered, time on axis 0.
  */
@@ -68,34 +69,32 @@ static int work_alloc(casadi_work size, work_t *wk) {
     return 0;
 }
 
-/* Base steps of h (s) from step i0 of n_steps (state x0 (4N,) at t_start + i0 h), one call of
- * whip_step each, until the last step or the first step that fails a check: a Newton defect
- * above max_defect, a link rotation above max_rotation, a non-finite state or a local error
- * estimate above tol (pass INFINITY for no error control); comparisons are written so that a
- * NaN fails them.
+/* n_sub steps of h (s) from the state x0 (4N,), one call of whip_step each, until the last
+ * or the first step that fails a check: a Newton defect above max_defect, a link rotation
+ * above max_rotation, a non-finite state or a local error estimate above tol (pass INFINITY
+ * for no error check); the comparisons are written so that a NaN fails them.
  *
- * base_acc (n_steps, 6): the handle accelerations at the stage times of every base step.
- * Accepted step j (0-based from i0) writes row j of t_end (its end time t_start + (i0 + j + 1)
- * h), states (4N), lam (2), aux (2N + 3), defect and error. bad_res (3,) receives the failing
- * step's res (defect, rotation, error estimate).
+ * acc (n_sub, 6): the handle accelerations at every step's stage times. Accepted step j
+ * writes row j of states (4N), lam (2), aux (2N + 3), defect and error. bad_res (3,)
+ * receives the failing step's res (defect, rotation, error estimate).
  *
- * Returns the number of steps accepted (n_steps - i0 when none failed), or -1 when the work
- * memory could not be allocated, -2 when the generated step returned an error. */
-long whip_drive(long n, const double *x0, const double *base_acc, long n_steps, long i0,
-                double h, double t_start, double tol, double max_defect, double max_rotation,
-                const double *k, const double *b, double *t_end, double *states, double *lam,
-                double *aux, double *defect, double *error, double *bad_res) {
+ * Returns the number of steps accepted (n_sub when none failed), or -1 when the work memory
+ * could not be allocated, -2 when the generated step returned an error. */
+long whip_steps(long n, const double *x0, const double *acc, long n_sub, double h, double tol,
+                double max_defect, double max_rotation, const double *k, const double *b,
+                double *states, double *lam, double *aux, double *defect, double *error,
+                double *bad_res) {
     const long nx = 4 * n, naux = 2 * n + 3;
     work_t wk;
     double res[3];
     const double *x = x0;
     long j, c, done = 0;
     if (work_alloc(whip_step_work, &wk) != 0) return -1;
-    for (j = 0; i0 + j < n_steps; j++) {
+    for (j = 0; j < n_sub; j++) {
         double *xj = states + j * nx;
         int finite = 1;
         wk.arg[0] = x;
-        wk.arg[1] = base_acc + (i0 + j) * 6;
+        wk.arg[1] = acc + j * 6;
         wk.arg[2] = &h;
         wk.arg[3] = k;
         wk.arg[4] = b;
@@ -120,7 +119,6 @@ long whip_drive(long n, const double *x0, const double *base_acc, long n_steps, 
             bad_res[2] = res[2];
             break;
         }
-        t_end[j] = t_start + (double)(i0 + j + 1) * h;
         defect[j] = res[0];
         error[j] = res[2];
         x = xj;

@@ -752,13 +752,10 @@ def adjoint_chunk_function(params: WhipParams, n_steps: int, n_seeds: int, *,
                        ["xb", "x", "acc", "h", "k", "b", "seed", "direct"], ["XB", "ACCB"])
 
 
-def dense_adjoint_batch_function(params: WhipParams, n_out: int) -> ca.Function:
-    """The transposed derivative of the tip-only :func:`dense_function` on ``n_out`` outputs:
-    ``(COEF (6N, n), SH (2, n), ACC (2, n), W (4, n), k, b) -> (COEFB (6N, n), ACCB (2, n))``,
-    ``W`` the adjoints ``(lam_x, lam_z, tip_x, tip_z)`` of each output's handle force and tip
-    relative to the handle, ``COEFB`` and ``ACCB`` those of its Hermite coefficients and
-    handle acceleration (the coefficients' own map from the step ends' states is linear and
-    transposed outside, once per step)."""
+def dense_adjoint_function(params: WhipParams) -> ca.Function:
+    """The transposed derivative of the tip-only :func:`dense_function` at one output:
+    ``(coef (6N,), sh (2,), acc (2,), w (4,), k, b) -> (coefb (6N,), accb (2,))`` (see
+    :func:`dense_adjoint_batch_function`)."""
     n = params.n_links
     dense = dense_function(params, geometry=False)
     coef = ca.SX.sym("coef", 6 * n)
@@ -769,7 +766,21 @@ def dense_adjoint_batch_function(params: WhipParams, n_out: int) -> ca.Function:
     b = ca.SX.sym("b", n)
     _y, lam, tip = dense(coef, sh, acc, k, b)
     d = ca.jtimes(ca.vertcat(lam, tip), ca.vertcat(coef, acc), w, True)
-    one = ca.Function("whip_adj_dense", [coef, sh, acc, w, k, b], [d[:6 * n], d[6 * n:]])
+    return ca.Function("whip_adj_dense", [coef, sh, acc, w, k, b], [d[:6 * n], d[6 * n:]],
+                       ["coef", "sh", "acc", "w", "k", "b"], ["coefb", "accb"])
+
+
+def dense_adjoint_batch_function(params: WhipParams, n_out: int, *,
+                                 one: ca.Function | None = None) -> ca.Function:
+    """The transposed derivative of the tip-only :func:`dense_function` on ``n_out`` outputs:
+    ``(COEF (6N, n), SH (2, n), ACC (2, n), W (4, n), k, b) -> (COEFB (6N, n), ACCB (2, n))``,
+    ``W`` the adjoints ``(lam_x, lam_z, tip_x, tip_z)`` of each output's handle force and tip
+    relative to the handle, ``COEFB`` and ``ACCB`` those of its Hermite coefficients and
+    handle acceleration (the coefficients' own map from the step ends' states is linear and
+    transposed outside, once per step). ``one``: the :func:`dense_adjoint_function` to map
+    (default: made here)."""
+    n = params.n_links
+    one = dense_adjoint_function(params) if one is None else one
     mapped = one.map(n_out, "serial")
     ins = [ca.MX.sym("coef", 6 * n, n_out), ca.MX.sym("sh", 2, n_out),
            ca.MX.sym("acc", 2, n_out), ca.MX.sym("w", 4, n_out)]

@@ -507,7 +507,21 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
         np.add.at(seeds, node[on_i] - 1, w_all[:, on_i].transpose(1, 0, 2))
     # dense outputs: adjoints of the (q, dq, ddq) at both ends of their step (m + 1, K, 3N)
     direct = np.zeros((m + 1, n_k, 3 * n))
-    if kk.size:
+    if kk.size and adj.driver is not None:  # in one compiled call
+        step_i = idx[out_i]
+        accb = np.empty((kk.size, 2))
+        # (the arrays are named so that they live through the call)
+        args = (states, kk.astype(np.int64), step_i.astype(np.int64), s[out_i], hs[out_i],
+                np.ascontiguousarray(acc_all[n_st + 1:]), w_all[kk, out_i], k, b, direct, accb)
+        ptrs = [_ptr(a) for a in args]
+        status = adj.driver.whip_dense_adjoints(n, n_k, ptrs[0], kk.size, *ptrs[1:])
+        if status != 0:
+            raise RuntimeError(f"whip_dense_adjoints failed ({status})")
+        bounds = np.searchsorted(kk, np.arange(n_k + 1))  # the pairs of each sum
+        for kq in range(n_k):
+            part = slice(bounds[kq], bounds[kq + 1])
+            grad[kq] += np.einsum("ic,icp->p", accb[part], dacc_all[n_st + 1:][part])
+    elif kk.size:
         step_i = idx[out_i]
         coefb, accb = _dense_adjoint(adj, params, states, step_i, s[out_i], hs[out_i],
                                      acc_all[n_st + 1:], w_all[kk, out_i], k, b)
@@ -576,7 +590,7 @@ def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b)
         a[:, :n], a[:, n:2 * n], a[:, 2 * n:3 * n], z[:, :n], z[:, n:2 * n], z[:, 2 * n:3 * n],
         hu), axis=1)
     coef = np.empty((size, 6 * n))
-    np.take(coef_u, row, axis=0, out=coef[:r])
+    np.take(coef_u, row, axis=0, out=coef[:r], mode="clip")  # (in range; see _sample)
     sh = np.empty((size, 2))
     sh[:r, 0] = np.clip(s, 0.0, 1.0)
     sh[:r, 1] = hs
@@ -594,6 +608,13 @@ def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b)
     return coefb[:r], accb[:r]
 
 
+def _ptr(arr: NDArray) -> int:
+    """The address of a C-contiguous array (one the caller keeps alive for the call)."""
+    if not arr.flags.c_contiguous:
+        raise ValueError("expected a C-contiguous array")
+    return arr.ctypes.data
+
+
 def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
     """The backward pass over the steps for one or ADJ_SEEDS sums: ``seeds`` (m, K, 4) the
     adjoints of the steps' outputs, ``direct`` (m + 1, K, 3N) those of the states' (q, dq,
@@ -609,6 +630,18 @@ def _backward(adj, params: WhipParams, states, acc_st, hs, seeds, direct, k, b):
     if nk > 1:
         reach = np.flatnonzero(_weighted(seeds[:, 1]) | np.any(direct[1:, 1] != 0.0, axis=1))
         two = int(reach[-1]) + 1 if reach.size else 0
+    if adj.driver is not None:  # in one compiled call
+        accb = np.zeros((m, ADJ_SEEDS, 6))
+        xb_end = np.empty((ADJ_SEEDS, nx))
+        # (the arrays are named so that they live through the call)
+        args = (states, np.ascontiguousarray(acc_st), np.ascontiguousarray(hs), k, b,
+                np.ascontiguousarray(seeds), np.ascontiguousarray(direct), accb, xb_end)
+        status = adj.driver.whip_backward(n, m, nk, two, *[_ptr(a) for a in args])
+        if status != 0:
+            raise RuntimeError(f"whip_backward failed ({status})")
+        xbar0 = xb_end[:nk].copy()
+        xbar0[:, :3 * n] += direct[0]
+        return xbar0, accb
     xbs = {1: np.zeros(nx), ADJ_SEEDS: np.zeros(nx * ADJ_SEEDS)}
     calls = {}
 

@@ -535,7 +535,6 @@ def _integrate(ws: Workspace, integ: Integrator, motion: HandlePath, params: Whi
     acc, x, h_buf = ws.acc, ws.x, ws.h
     chunk_steps = integ.chunk_steps
     n_steps = base_acc.shape[0]
-    x[:] = x0
     cs_short = SHORT_CHUNK_STEPS
     runs = (ws.run_chunk, ws.run_short)
     tol = math.inf if tolerance_m is None else float(tolerance_m)  # None: no error control
@@ -573,42 +572,43 @@ def _integrate(ws: Workspace, integ: Integrator, motion: HandlePath, params: Whi
 
     i = level = refined = 0
     while i < n_steps:
-        if level == 0 and integ.driver is not None:
-            store.reserve(n_steps - i)
-            x_start = store.states[store.rows - 1]
-            done = integ.drive(x_start, base_acc, i, h, t_start, tol, MAX_DEFECT,
-                               MAX_ROTATION_PER_STEP, ws.k, ws.b, store.rows,
-                               store.arrays(), bad_res)
-            store.rows += done
-            i += done
-            if i < n_steps:  # a step failed: refine from there
-                refined += 1
-                level = need_level(0, float(bad_res[2]))
-                x[:] = store.states[store.rows - 1]
-            continue
         m = 2**level
         # refined steps (at least 2 base steps per chunk) and the last few in short chunks
         short = (2 <= m <= cs_short // 2) or (m == 1 and n_steps - i <= chunk_steps // 2)
         cs = cs_short if short else chunk_steps
         n_orig = min(max(cs // m, 1), n_steps - i)
+        if m == 1 and integ.driver is not None:
+            n_orig = n_steps - i  # the driver's steps stop at the first that fails
         n_sub = n_orig * m
         hs = h / m
         t_i = t_start + i * h
-        acc[:n_sub] = base_acc[i:i + n_sub] if m == 1 else refined_acc(level, i, n_orig)
-        acc[n_sub:cs] = acc[n_sub - 1]
-        h_buf[0] = hs
-        runs[short]()
-        res = buf_res[:n_sub]  # (comparisons with NaN are False: a NaN fails every check)
-        ok = ((res[:, 0] <= MAX_DEFECT) & (res[:, 1] <= MAX_ROTATION_PER_STEP)
-              & np.isfinite(buf_x[:n_sub]).all(axis=1))
-        if level < MAX_REFINE and tolerance_m is not None:
-            ok &= res[:, 2] <= tol
-        # coarsen only where the doubled step is predicted (error ~ h^3) to pass comfortably
-        coarse_ok = 8.0 * float(res[:, 2].max()) <= 0.5 * tol if tolerance_m is not None else True
-        next_level = max(level - 1, 0) if coarse_ok else level
-        failed = np.flatnonzero(~ok)
-        if failed.size:
-            bad = int(failed[0])
+        sub_acc = base_acc[i:i + n_sub] if m == 1 else refined_acc(level, i, n_orig)
+        store.reserve(n_sub)
+        r = store.rows
+        if integ.driver is not None:
+            done = integ.steps(store.states[r - 1], np.ascontiguousarray(sub_acc), hs,
+                               tol if level < MAX_REFINE else math.inf, MAX_DEFECT,
+                               MAX_ROTATION_PER_STEP, ws.k, ws.b, store.arrays()[1:], r,
+                               bad_res)
+            bad = done if done < n_sub else -1
+            err = bad_res[2] if bad >= 0 else 0.0
+            max_err = float(store.error[r:r + n_sub].max()) if bad < 0 else math.nan
+        else:
+            x[:] = store.states[r - 1]
+            acc[:n_sub] = sub_acc
+            acc[n_sub:cs] = acc[n_sub - 1]
+            h_buf[0] = hs
+            runs[short]()
+            res = buf_res[:n_sub]  # (comparisons with NaN are False: a NaN fails every check)
+            ok = ((res[:, 0] <= MAX_DEFECT) & (res[:, 1] <= MAX_ROTATION_PER_STEP)
+                  & np.isfinite(buf_x[:n_sub]).all(axis=1))
+            if level < MAX_REFINE and tolerance_m is not None:
+                ok &= res[:, 2] <= tol
+            failed = np.flatnonzero(~ok)
+            bad = int(failed[0]) if failed.size else -1
+            err = res[bad, 2] if failed.size else 0.0
+            max_err = float(res[:, 2].max())
+        if bad >= 0:
             n_good = bad // m  # base steps completed before the first bad sub-step
             if n_good == 0 and level >= MAX_REFINE:
                 raise SimulationError(
@@ -617,13 +617,16 @@ def _integrate(ws: Workspace, integ: Integrator, motion: HandlePath, params: Whi
                     "(a very violent handle motion or a whip without damping may need a "
                     "smaller max_step)")
             refined += 1
-            next_level = need_level(level, float(res[bad, 2]))
+            next_level = need_level(level, float(err))
             if n_good == 0:
                 level = next_level
                 continue
             n_orig, n_sub = n_good, n_good * m  # keep the good part, refine from there
-        store.reserve(n_sub)
-        r = store.rows
+        else:
+            # coarsen only where the doubled step is predicted (error ~ h^3) to pass
+            # comfortably
+            coarse_ok = 8.0 * max_err <= 0.5 * tol if tolerance_m is not None else True
+            next_level = max(level - 1, 0) if coarse_ok else level
         rows = slice(r, r + n_sub)
         times = store.t[rows]
         if m == 1:  # base grid points exactly
@@ -631,13 +634,13 @@ def _integrate(ws: Workspace, integ: Integrator, motion: HandlePath, params: Whi
         else:
             times[:] = t_i + hs * np.arange(1, n_sub + 1)
             times[-1] = t_start + (i + n_orig) * h
-        store.states[rows] = buf_x[:n_sub]
-        store.lams[rows] = buf_lam[:n_sub]
-        store.aux[rows] = buf_aux[:n_sub]
-        store.defect[rows] = buf_res[:n_sub, 0]
-        store.error[rows] = buf_res[:n_sub, 2]
+        if integ.driver is None:
+            store.states[rows] = buf_x[:n_sub]
+            store.lams[rows] = buf_lam[:n_sub]
+            store.aux[rows] = buf_aux[:n_sub]
+            store.defect[rows] = buf_res[:n_sub, 0]
+            store.error[rows] = buf_res[:n_sub, 2]
         store.rows += n_sub
-        x[:] = buf_x[n_sub - 1]
         i += n_orig
         level = next_level
     return store.steps(refined)

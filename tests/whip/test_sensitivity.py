@@ -186,3 +186,26 @@ def test_adjoint_virtual_machine_fallback_gives_the_same_gradient(rng) -> None:
     ga, gb = a.gradient(lam_w, tip_w), b.gradient(lam_w, tip_w)
     assert a.sim.compiled and not b.sim.compiled
     np.testing.assert_allclose(gb, ga, rtol=1e-12, atol=1e-12 * np.max(np.abs(ga)))
+
+
+def test_compiled_backward_pass_is_the_chunked_one(rng, monkeypatch) -> None:
+    # the backward pass in one compiled call per sum pair (adjoint.c) against the Python loops
+    # over compiled chunks and dense batches, on a 20-link whip with refined steps and 3 sums
+    import dataclasses
+    import importlib
+
+    sens_mod = importlib.import_module("mocapwhip.whip.sensitivity")
+    whip = WhipParams(n_links=20, stiffness=0.02, damping=0.005)
+    path = path_from_params("prepare_strike", PREPARE)
+    t = np.arange(1801) / 1000.0
+    run = simulate_tip_adjoint(whip, path, t, handle_derivative=minjerk_derivative(path))
+    lam_w, tip_w = _random_weights(rng, t.size, 3)
+    lam_w[0] = 2.0 * run.sim.lam
+    adj = sens_mod.get_adjoint(whip)
+    assert adj.driver is not None and run.sim.refined_chunks > 0
+    fast = run.gradient(lam_w, tip_w)
+    chunked = dataclasses.replace(adj, driver=None)
+    monkeypatch.setattr(sens_mod, "get_adjoint", lambda params, compile=True: chunked)
+    slow = run.gradient(lam_w, tip_w)
+    assert np.max(np.abs(slow)) > 1.0
+    np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12 * np.max(np.abs(slow)))
