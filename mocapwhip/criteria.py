@@ -31,6 +31,7 @@ A tip moving along z = 0 at 1 m/s passes 3 mm above the target (0.5, -0.003) at 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -204,7 +205,8 @@ def closest_approaches(t: ArrayLike, tip: ArrayLike, targets: ArrayLike, *,
     The same branch-and-bound on the Hermite interpolant; each candidate interval is probed at
     ``n_probe`` points and the best probe polished by Newton steps on the derivative of the
     squared distance (clamped to the interval), which agrees with the exact root solve of
-    :func:`closest_approach` to well below a micrometre on smooth paths.
+    :func:`closest_approach` to well below a micrometre on smooth paths. The search runs one
+    target at a time in compiled code (numba, compiled on first use and cached on disk).
 
     Parameters
     ----------
@@ -224,64 +226,94 @@ def closest_approaches(t: ArrayLike, tip: ArrayLike, targets: ArrayLike, *,
     if p.shape != (t.size, 2) or c.shape[1:] != (2,):
         raise InputError(f"tip must have shape ({t.size}, 2) and targets (m, 2), got "
                          f"{p.shape} and {c.shape}")
-    dx = p[:, 0][:, None] - c[:, 0][None, :]
-    dz = p[:, 1][:, None] - c[:, 1][None, :]
-    d = np.hypot(dx, dz)                                   # (n, m)
-    k = np.argmin(d, axis=0)
-    cols = np.arange(c.shape[0])
-    best_d = d[k, cols].copy()
-    best_t = t[k].copy()
     if t.size < 2:
-        return best_d, best_t
+        if t.size == 0:
+            raise InputError("t must have at least one sample")
+        return np.hypot(p[0, 0] - c[:, 0], p[0, 1] - c[:, 1]), np.full(c.shape[0], t[0])
     v = spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
     h = np.diff(t)
     endpoint_slack, chord_slack = _interval_slacks(h, p, v)
-    lower = np.minimum(d[:-1], d[1:]) - endpoint_slack[:, None]   # (n-1, m)
-    jj, mm = np.nonzero(lower < best_d[None, :])
-    # the tighter chord bound, only where the cheap one leaves the pair open
-    chord = (_chord_distance(dx[jj, mm], dz[jj, mm], dx[jj + 1, mm], dz[jj + 1, mm])
-             - chord_slack[jj])
-    keep = chord < best_d[mm]
-    jj, mm = jj[keep], mm[keep]
-    if jj.size == 0:
-        return best_d, best_t
-    # Hermite coefficients of each candidate (interval, target) pair, relative to the target.
-    r0 = p[jj] - c[mm]
-    r1 = p[jj + 1] - c[mm]
-    hv0 = h[jj, None] * v[jj]
-    hv1 = h[jj, None] * v[jj + 1]
-    a1 = hv0
-    a2 = 3.0 * (r1 - r0) - 2.0 * hv0 - hv1
-    a3 = 2.0 * (r0 - r1) + hv0 + hv1
-
-    def pos(s: NDArray[np.float64]) -> NDArray[np.float64]:
-        s = s[..., None]
-        return r0 + s * (a1 + s * (a2 + s * a3))
-
-    def vel(s: NDArray[np.float64]) -> NDArray[np.float64]:
-        s = s[..., None]
-        return a1 + s * (2.0 * a2 + 3.0 * s * a3)
-
-    def acc(s: NDArray[np.float64]) -> NDArray[np.float64]:
-        s = s[..., None]
-        return 2.0 * a2 + 6.0 * s * a3
-
-    probes = np.linspace(0.0, 1.0, n_probe)
-    vals = np.stack([np.sum(pos(np.full(jj.size, s)) ** 2, axis=-1) for s in probes])
-    s = probes[np.argmin(vals, axis=0)]
-    for _ in range(n_newton):
-        r, dr, ddr = pos(s), vel(s), acc(s)
-        g = np.sum(r * dr, axis=-1)
-        hess = np.sum(dr * dr + r * ddr, axis=-1)
-        step = np.where(hess > 0, g / np.where(hess > 0, hess, 1.0), 0.0)
-        s = np.clip(s - step, 0.0, 1.0)
-    dist = np.sqrt(np.sum(pos(s) ** 2, axis=-1))
-    times = t[jj] + s * h[jj]
-    order = np.lexsort((dist, mm))
-    first = np.ones(order.size, dtype=bool)
-    first[1:] = mm[order][1:] != mm[order][:-1]
-    sel = order[first]
-    better = dist[sel] < best_d[mm[sel]]
-    best_d[mm[sel][better]] = dist[sel][better]
-    best_t[mm[sel][better]] = times[sel][better]
+    best_d = np.empty(c.shape[0])
+    best_t = np.empty(c.shape[0])
+    _approaches_kernel()(np.ascontiguousarray(t), np.ascontiguousarray(p),
+                         np.ascontiguousarray(v, dtype=float), np.ascontiguousarray(c), h,
+                         endpoint_slack, chord_slack, np.linspace(0.0, 1.0, n_probe),
+                         int(n_newton), best_d, best_t)
     return best_d, best_t
+
+
+def _approaches(t, p, v, c, h, endpoint_slack, chord_slack, probes, n_newton, best_d,
+                best_t):  # pragma: no cover - compiled by numba (its Python runs in no test)
+    """:func:`closest_approaches`' search, one target at a time (numba, on first use): the
+    sampled minimum; the intervals whose endpoint bound, then chord bound, is below it; on each,
+    the best of the probes polished by clamped Newton steps; the lowest of those if below the
+    sampled minimum (the first on ties, as the intervals come)."""
+    n = t.size
+    d = np.empty(n)
+    for m in range(c.shape[0]):
+        cx, cz = c[m, 0], c[m, 1]
+        k = 0
+        for i in range(n):
+            rx, rz = p[i, 0] - cx, p[i, 1] - cz
+            d[i] = math.sqrt(rx * rx + rz * rz)
+            if d[i] < d[k]:
+                k = i
+        dk = d[k]
+        found_d = math.inf
+        found_t = 0.0
+        for j in range(n - 1):
+            if not min(d[j], d[j + 1]) - endpoint_slack[j] < dk:
+                continue
+            r0x, r0z = p[j, 0] - cx, p[j, 1] - cz
+            r1x, r1z = p[j + 1, 0] - cx, p[j + 1, 1] - cz
+            # the chord bound (_chord_distance)
+            ex, ez = r1x - r0x, r1z - r0z
+            ee = ex * ex + ez * ez
+            sc = -(r0x * ex + r0z * ez) / ee if ee > 0 else 0.0
+            sc = min(max(sc, 0.0), 1.0)
+            if not math.hypot(r0x + sc * ex, r0z + sc * ez) - chord_slack[j] < dk:
+                continue
+            hj = h[j]
+            a1x, a1z = hj * v[j, 0], hj * v[j, 1]
+            hv1x, hv1z = hj * v[j + 1, 0], hj * v[j + 1, 1]
+            a2x = 3.0 * (r1x - r0x) - 2.0 * a1x - hv1x
+            a2z = 3.0 * (r1z - r0z) - 2.0 * a1z - hv1z
+            a3x = 2.0 * (r0x - r1x) + a1x + hv1x
+            a3z = 2.0 * (r0z - r1z) + a1z + hv1z
+            s = probes[0]
+            best_val = math.inf
+            for q in range(probes.size):
+                u = probes[q]
+                px = r0x + u * (a1x + u * (a2x + u * a3x))
+                pz = r0z + u * (a1z + u * (a2z + u * a3z))
+                val = px * px + pz * pz
+                if val < best_val:
+                    best_val, s = val, u
+            for _ in range(n_newton):
+                px = r0x + s * (a1x + s * (a2x + s * a3x))
+                pz = r0z + s * (a1z + s * (a2z + s * a3z))
+                vx = a1x + s * (2.0 * a2x + 3.0 * s * a3x)
+                vz = a1z + s * (2.0 * a2z + 3.0 * s * a3z)
+                ax = 2.0 * a2x + 6.0 * s * a3x
+                az = 2.0 * a2z + 6.0 * s * a3z
+                g = px * vx + pz * vz
+                hess = (vx * vx + px * ax) + (vz * vz + pz * az)
+                step = g / hess if hess > 0 else 0.0
+                s = min(max(s - step, 0.0), 1.0)
+            px = r0x + s * (a1x + s * (a2x + s * a3x))
+            pz = r0z + s * (a1z + s * (a2z + s * a3z))
+            dist = math.sqrt(px * px + pz * pz)
+            if dist < found_d:
+                found_d, found_t = dist, t[j] + s * hj
+        if found_d < dk:
+            best_d[m], best_t[m] = found_d, found_t
+        else:
+            best_d[m], best_t[m] = dk, t[k]
+
+
+@functools.cache
+def _approaches_kernel():
+    """:func:`_approaches` compiled (:func:`mocapwhip.cachedir.numba_kernel`: cached on disk)."""
+    from .cachedir import numba_kernel
+
+    return numba_kernel(_approaches, globals())

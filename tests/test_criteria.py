@@ -112,3 +112,95 @@ def test_the_result_is_frozen():
     assert ca.distance_m == pytest.approx(0.2, abs=1e-12)
     with pytest.raises(AttributeError):
         ca.distance_m = 0.0  # type: ignore[misc]
+
+
+def _vectorised_reference(t, tip, targets, *, tip_velocity, n_probe=17, n_newton=6):
+    """The many-target search written with numpy arrays over all (interval, target) pairs: an
+    independent reference for the compiled one-target-at-a-time loop."""
+    from mocapwhip.criteria import _chord_distance, _interval_slacks, spline_velocity
+
+    t = np.asarray(t, dtype=float)
+    p = np.asarray(tip, dtype=float)
+    c = np.atleast_2d(np.asarray(targets, dtype=float))
+    if p.shape != (t.size, 2) or c.shape[1:] != (2,):
+        raise InputError(f"tip must have shape ({t.size}, 2) and targets (m, 2), got "
+                         f"{p.shape} and {c.shape}")
+    dx = p[:, 0][:, None] - c[:, 0][None, :]
+    dz = p[:, 1][:, None] - c[:, 1][None, :]
+    d = np.hypot(dx, dz)                                   # (n, m)
+    k = np.argmin(d, axis=0)
+    cols = np.arange(c.shape[0])
+    best_d = d[k, cols].copy()
+    best_t = t[k].copy()
+    if t.size < 2:
+        return best_d, best_t
+    v = spline_velocity(t, p) if tip_velocity is None else np.asarray(tip_velocity, float)
+    h = np.diff(t)
+    endpoint_slack, chord_slack = _interval_slacks(h, p, v)
+    lower = np.minimum(d[:-1], d[1:]) - endpoint_slack[:, None]   # (n-1, m)
+    jj, mm = np.nonzero(lower < best_d[None, :])
+    # the tighter chord bound, only where the cheap one leaves the pair open
+    chord = (_chord_distance(dx[jj, mm], dz[jj, mm], dx[jj + 1, mm], dz[jj + 1, mm])
+             - chord_slack[jj])
+    keep = chord < best_d[mm]
+    jj, mm = jj[keep], mm[keep]
+    if jj.size == 0:
+        return best_d, best_t
+    # Hermite coefficients of each candidate (interval, target) pair, relative to the target.
+    r0 = p[jj] - c[mm]
+    r1 = p[jj + 1] - c[mm]
+    hv0 = h[jj, None] * v[jj]
+    hv1 = h[jj, None] * v[jj + 1]
+    a1 = hv0
+    a2 = 3.0 * (r1 - r0) - 2.0 * hv0 - hv1
+    a3 = 2.0 * (r0 - r1) + hv0 + hv1
+
+    def pos(s):
+        s = s[..., None]
+        return r0 + s * (a1 + s * (a2 + s * a3))
+
+    def vel(s):
+        s = s[..., None]
+        return a1 + s * (2.0 * a2 + 3.0 * s * a3)
+
+    def acc(s):
+        s = s[..., None]
+        return 2.0 * a2 + 6.0 * s * a3
+
+    probes = np.linspace(0.0, 1.0, n_probe)
+    vals = np.stack([np.sum(pos(np.full(jj.size, s)) ** 2, axis=-1) for s in probes])
+    s = probes[np.argmin(vals, axis=0)]
+    for _ in range(n_newton):
+        r, dr, ddr = pos(s), vel(s), acc(s)
+        g = np.sum(r * dr, axis=-1)
+        hess = np.sum(dr * dr + r * ddr, axis=-1)
+        step = np.where(hess > 0, g / np.where(hess > 0, hess, 1.0), 0.0)
+        s = np.clip(s - step, 0.0, 1.0)
+    dist = np.sqrt(np.sum(pos(s) ** 2, axis=-1))
+    times = t[jj] + s * h[jj]
+    order = np.lexsort((dist, mm))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = mm[order][1:] != mm[order][:-1]
+    sel = order[first]
+    better = dist[sel] < best_d[mm[sel]]
+    best_d[mm[sel][better]] = dist[sel][better]
+    best_t[mm[sel][better]] = times[sel][better]
+    return best_d, best_t
+
+
+def test_many_targets_search_is_the_vectorised_one(rng):
+    # a whip-like tip path (fast near the end), targets around it and on it, 1 kHz samples
+    t = np.arange(0.0, 1.2, 1e-3)
+    tip = np.column_stack([0.6 * np.sin(9 * t**2), -0.8 + 0.3 * np.cos(13 * t)])
+    vel = np.column_stack([0.6 * 18 * t * np.cos(9 * t**2), -0.3 * 13 * np.sin(13 * t)])
+    targets = np.vstack([rng.uniform([-0.7, -1.2], [0.7, -0.4], size=(60, 2)),
+                         tip[[100, 777, 1100]] + [0.004, -0.003], tip[[5, 600]]])
+    got_d, got_t = closest_approaches(t, tip, targets, tip_velocity=vel)
+    want_d, want_t = _vectorised_reference(t, tip, targets, tip_velocity=vel)
+    assert np.min(want_d) < 1e-3 and np.max(want_d) > 0.1  # hits and misses among them
+    np.testing.assert_allclose(got_d, want_d, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(got_t, want_t, rtol=0, atol=1e-12)
+    one_d, one_t = closest_approaches(t[:1], tip[:1], targets[:3])
+    np.testing.assert_allclose(one_d, np.hypot(*(tip[0] - targets[:3]).T))
+    np.testing.assert_array_equal(one_t, [0.0, 0.0, 0.0])
+
