@@ -26,9 +26,10 @@ that its linear model is the tip's own).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -57,16 +58,27 @@ class CostGradient:
         ``J_effort`` with the last sample weighted by how far the horizon reaches into its
         sample interval (N^2): continuous in the durations, where ``J_effort`` is a staircase
         (a new sample adds about (M g)^2); ``d_effort`` is its gradient. The search's objective.
+    effort_later
+        ``None``, or (``d_effort`` then NaN) what computes the full result from the same
+        simulation: see :meth:`with_effort`.
     """
 
     cost: StrikeCost
     d_effort: NDArray[np.float64]
     d_distance: NDArray[np.float64]
     effort_smooth: float = math.nan
+    effort_later: Callable[[], CostGradient] | None = field(default=None, repr=False,
+                                                            compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "d_effort", readonly(self.d_effort))
         object.__setattr__(self, "d_distance", readonly(self.d_distance))
+
+    def with_effort(self) -> CostGradient:
+        """This, with ``d_effort`` computed if it was left for later (``effort_later``: the
+        same simulation's effort gradient, no new simulation; :func:`cost_gradient` with
+        ``effort=False``)."""
+        return self if self.effort_later is None else self.effort_later()
 
 
 def horizon_derivative(strategy: str, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -88,7 +100,8 @@ def horizon_derivative(strategy: str, x: NDArray[np.float64]) -> NDArray[np.floa
 def cost_gradient(sens: Any, target: NDArray[np.float64],
                   settings: CostSettings = CostSettings(), *,
                   horizon_s: float | None = None,
-                  d_horizon: NDArray[np.float64] | None = None) -> CostGradient:
+                  d_horizon: NDArray[np.float64] | None = None, effort: bool = True,
+                  cost: StrikeCost | None = None) -> CostGradient:
     """Cost and gradients of a simulated strike with its sensitivities.
 
     Parameters
@@ -113,8 +126,15 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
         ``sample_rate_hz |lambda(horizon)|^2 dt_end/dp``, is added (the sensitivities are taken
         on a fixed output grid and miss it; it is most of the effort's derivative with
         respect to the durations: holding the whip costs (M g)^2 per sample).
+    effort
+        ``False``: only the closest approach's gradient now (with ``gradient``, a backward
+        pass from t* alone, a fraction of the cost); ``d_effort`` is NaN and the result's
+        :meth:`CostGradient.with_effort` computes it from the same simulation when needed.
+    cost
+        The strike's cost if already known (``strike_cost(sens, target, settings)``).
     """
-    cost = strike_cost(sens, target, settings)
+    if cost is None:
+        cost = strike_cost(sens, target, settings)
     lam = np.asarray(sens.lam, dtype=float)
     t = np.asarray(sens.t, dtype=float)
     # the weights: 2 lambda_i on the forces; the tip's at t*, shared by the samples around it
@@ -131,6 +151,18 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
         weights[1, 1, i] = (1.0 - w) * unit
         weights[1, 1, i + 1] = w * unit
     used = weights[:2 if reached else 1]
+    if not effort and not hasattr(sens, "dlam"):
+        n_p = None
+        if reached:
+            d_distance = np.asarray(sens.gradient(None, used[1, 1]), dtype=float)
+            n_p = d_distance.size
+        later = functools.partial(cost_gradient, sens, target, settings, horizon_s=horizon_s,
+                                  d_horizon=d_horizon, cost=cost)
+        if n_p is None:  # no closest approach: no gradient of it, and the effort's later
+            n_p = later().d_effort.size
+            d_distance = np.full(n_p, np.nan)
+        smooth = _smooth_effort(cost, lam, horizon_s, settings)
+        return CostGradient(cost, np.full(n_p, np.nan), d_distance, smooth, effort_later=later)
     if hasattr(sens, "dlam"):
         d_lam = np.asarray(sens.dlam, dtype=float)
         grads = (np.einsum("kic,icp->kp", used[:, 0], d_lam)
@@ -139,15 +171,22 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
         grads = np.asarray(sens.gradient(used[:, 0], used[:, 1]), dtype=float)
     d_effort = grads[0]
     d_distance = grads[1] if reached else np.full(d_effort.size, np.nan)
-    smooth = cost.J_effort
-    if horizon_s is not None and lam.shape[0]:
+    smooth = _smooth_effort(cost, lam, horizon_s, settings)
+    if horizon_s is not None and lam.shape[0] and d_horizon is not None:
         last = float(lam[-1] @ lam[-1])
-        steps = horizon_s * settings.sample_rate_hz
-        smooth = cost.J_effort - last * (math.ceil(steps - 1e-9) - steps)
-        if d_horizon is not None:
-            d_effort = d_effort + settings.sample_rate_hz * last * \
-                np.asarray(d_horizon, dtype=float)
+        d_effort = d_effort + settings.sample_rate_hz * last * \
+            np.asarray(d_horizon, dtype=float)
     return CostGradient(cost, d_effort, d_distance, smooth)
+
+
+def _smooth_effort(cost: StrikeCost, lam: NDArray[np.float64], horizon_s: float | None,
+                   settings: CostSettings) -> float:
+    """``effort_smooth`` (see :class:`CostGradient`)."""
+    if horizon_s is None or not lam.shape[0]:
+        return cost.J_effort
+    last = float(lam[-1] @ lam[-1])
+    steps = horizon_s * settings.sample_rate_hz
+    return cost.J_effort - last * (math.ceil(steps - 1e-9) - steps)
 
 
 class _Reached(Exception):
@@ -212,7 +251,9 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                        reach_radius: float = 0.25, initial_radius: float = 0.05,
                        max_iterations: int = 30, ftol: float = 0.05,
                        reach_tolerance: float = 2e-4, stall_evaluations: int | None = None,
-                       stall_rtol: float = 1e-4) -> Any:
+                       stall_rtol: float = 1e-4,
+                       reach_evaluate: Callable[[NDArray[np.float64]], CostGradient] | None = None
+                       ) -> Any:
     """Least effort subject to a hit, by SLSQP with exact gradients (normalised box).
 
     Parameters
@@ -243,6 +284,12 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         The search for less effort stops when ``stall_evaluations`` hits in a row (misses not
         counted) have not lowered the lowest ``J`` of its hits by more than ``stall_rtol``
         times that ``J`` (``None``: only SLSQP's own tests).
+    reach_evaluate
+        What evaluates a point where only the cost and the closest approach's gradient are
+        needed (the start, the search for a hit and the constraint), e.g. ``evaluate`` with
+        the effort's gradient left for later (:func:`cost_gradient` with ``effort=False``);
+        where the effort's gradient is needed, :meth:`CostGradient.with_effort` completes it
+        from the same simulation. Default: ``evaluate``.
 
     Returns
     -------
@@ -256,13 +303,18 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
     n = u0.size
     memo: dict[bytes, CostGradient] = {}
     stall = _Stall(stall_evaluations, stall_rtol)
+    cheap = evaluate if reach_evaluate is None else reach_evaluate
 
-    def at(u: NDArray[np.float64]) -> CostGradient:
+    def at(u: NDArray[np.float64], *, effort: bool = False) -> CostGradient:
+        """The point's cost and gradients (the effort's too with ``effort``), each point
+        simulated once."""
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         key = u.tobytes()
         if key not in memo:
-            memo[key] = evaluate(u)
+            memo[key] = evaluate(u) if effort else cheap(u)
             stall.update(memo[key], u)
+        elif effort and memo[key].effort_later is not None:
+            memo[key] = memo[key].with_effort()
         return memo[key]
 
     g0 = at(u0)
@@ -273,7 +325,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         if start is None:
             return None
         u0 = start
-        g0 = at(u0)
+    g0 = at(u0, effort=True)
     stall.start(g0, u0)
     e0 = g0.effort_smooth if math.isfinite(g0.effort_smooth) else g0.cost.J_effort
     grad0 = g0.d_effort * span
@@ -286,7 +338,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         return (e - e0) / scale if math.isfinite(e) else 1e6
 
     def jac(u: NDArray[np.float64]) -> NDArray[np.float64]:
-        g = at(u)
+        g = at(u, effort=True)
         return g.d_effort * span / scale if np.all(np.isfinite(g.d_effort)) else np.zeros(n)
 
     def con(u: NDArray[np.float64]) -> float:

@@ -291,11 +291,15 @@ class StrikeProblem:
         """Whether the simulator gives parameter derivatives (a ``sensitivities`` method)."""
         return callable(getattr(self.simulator, "sensitivities", None))
 
-    def cost_gradient(self, x: ArrayLike, target: ArrayLike) -> CostGradient:
+    def cost_gradient(self, x: ArrayLike, target: ArrayLike, *,
+                      effort: bool = True) -> CostGradient:
         """Simulate ``x`` with sensitivities; its cost and the gradients of effort and closest
         approach (per unit of each parameter), from the simulator's ``adjoint`` if it has one
         (one backward pass, :meth:`EngineSimulator.adjoint`), else from its
-        ``sensitivities``. A failed simulation scores ``J = inf``."""
+        ``sensitivities``. With ``effort=False`` the effort's gradient is left for later
+        (:meth:`~mocapwhip.planning.gradient.CostGradient.with_effort`; see
+        :func:`~mocapwhip.planning.gradient.cost_gradient`). A failed simulation scores
+        ``J = inf``."""
         path = self.path(x)
         n = len(self.names)
         # the backward pass where the simulator has one, else the forward sensitivities
@@ -309,4 +313,4 @@ class StrikeProblem:
             return CostGradient(failed, np.full(n, np.nan), np.full(n, np.nan))
         return cost_gradient(sens, np.asarray(target, dtype=float), self.settings,
                              horizon_s=path.t_end + self.settings.t_after_s,
-                             d_horizon=horizon_derivative(self.strategy, x))
+                             d_horizon=horizon_derivative(self.strategy, x), effort=effort)

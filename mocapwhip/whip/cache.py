@@ -455,8 +455,8 @@ def _driver_text() -> str:
 
 
 @functools.cache
-def _adjoint_text() -> str:
-    return ADJOINT_SOURCE.read_text()
+def _adjoint_hash() -> str:
+    return hashlib.sha256(ADJOINT_SOURCE.read_bytes()).hexdigest()[:8]
 
 
 def _key(params: WhipParams, chunk_steps: int, *, driver: bool = False) -> str:
@@ -716,7 +716,7 @@ def get_adjoint(params: WhipParams, *, compile: bool = True) -> Adjoint:
     key = (f"{_key(params, CHUNK_STEPS)}-{ADJ_VERSION}-{ADJ_CHUNK_STEPS}-{ADJ_SHORT_STEPS}"
            f"x{ADJ_SEEDS}")
     if compile:  # the library holds adjoint.c too
-        key += "-" + hashlib.sha256(_adjoint_text().encode()).hexdigest()[:8]
+        key += "-" + _adjoint_hash()
     else:
         key += "-vm"
     names = [f"whip_adj{n_seeds}_chunk{cs}" for n_seeds in (1, ADJ_SEEDS)

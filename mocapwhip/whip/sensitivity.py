@@ -551,10 +551,21 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
     acc0, dacc0 = acc_all[n_st], dacc_all[n_st]
     for k0 in range(0, n_k, ADJ_SEEDS):
         ks = slice(k0, min(k0 + ADJ_SEEDS, n_k))
-        xbar0, accb_st = _backward(adj, params, states, acc_st, hs_all, seeds[:, ks],
-                                   direct[:, ks], k, b)
+        # the steps after the last one with an adjoint carry none back: they are left out
+        # (zero through them stays zero)
+        held = np.flatnonzero(_weighted(seeds[:, ks]).any(axis=1)
+                              | np.any(direct[1:, ks] != 0.0, axis=(1, 2)))
+        last = int(held[-1]) + 1 if held.size else 0
+        if last == 0:
+            xbar0 = direct[0, ks].copy()
+            xbar0 = np.concatenate([xbar0, np.zeros((xbar0.shape[0], n))], axis=1)
+        else:
+            xbar0, accb_st = _backward(adj, params, states[:last + 1], acc_st[:last],
+                                       hs_all[:last], seeds[:last, ks], direct[:last + 1, ks],
+                                       k, b)
+            grad[ks] += np.einsum("jkc,jcp->kp", accb_st[:, :xbar0.shape[0]],
+                                  dacc_st[:last])
         nk = xbar0.shape[0]
-        grad[ks] += np.einsum("jkc,jcp->kp", accb_st[:, :nk], dacc_st)
         # the initial acceleration follows the handle's at t_out[0] (q0, dq0 are fixed)
         ddqb = np.zeros((ADJ_SEEDS, n))
         ddqb[:nk] = xbar0[:, 2 * n:3 * n]

@@ -81,3 +81,72 @@ def test_constrained_search_reaches_then_finds_the_least_effort_hit():
     expected = c + 0.1 * 0.995 * (a - c) / np.linalg.norm(a - c)
     np.testing.assert_allclose(np.clip(res.x, 0, 1), expected, atol=1e-4)
     assert len(calls) <= 40
+
+
+@pytest.mark.parametrize("strategy", ["strike", "prepare_strike"])
+def test_the_effort_gradient_left_for_later_is_the_same_and_needs_no_simulation(strategy, rng):
+    sim = EngineSimulator(WHIP)
+    calls = []
+
+    class Counting:
+        def __init__(self, inner):
+            self.inner = inner
+
+        def __call__(self, *a, **k):
+            calls.append("plain")
+            return self.inner(*a, **k)
+
+        def adjoint(self, *a, **k):
+            calls.append("adjoint")
+            return self.inner.adjoint(*a, **k)
+
+    problem = StrikeProblem(strategy, Counting(sim), settings=CostSettings(t_after_s=0.2))
+    span = problem.upper - problem.lower
+    x = problem.lower + span * rng.uniform(0.25, 0.75, span.size)
+    target = np.array([0.5, -0.8])
+    full = problem.cost_gradient(x, target)
+    part = problem.cost_gradient(x, target, effort=False)
+    assert calls == ["adjoint", "adjoint"]
+    assert part.cost == full.cost and part.effort_smooth == full.effort_smooth
+    assert np.all(np.isnan(part.d_effort)) and part.effort_later is not None
+    assert np.all(np.isfinite(full.d_distance)) and np.max(np.abs(full.d_distance)) > 0
+    np.testing.assert_allclose(part.d_distance, full.d_distance, rtol=1e-10,
+                               atol=1e-12 * np.max(np.abs(full.d_distance)))
+    done = part.with_effort()
+    assert calls == ["adjoint", "adjoint"]  # the same simulation
+    assert done.effort_later is None and done.with_effort() is done
+    np.testing.assert_allclose(done.d_effort, full.d_effort, rtol=1e-12,
+                               atol=1e-12 * np.max(np.abs(full.d_effort)))
+    np.testing.assert_array_equal(done.d_distance, full.d_distance)
+
+
+def test_constrained_search_completes_the_cheap_evaluations_where_it_needs_the_effort():
+    # the same search when the points where only the distance counts are evaluated without
+    # the effort's gradient (NaN until completed), and no point is evaluated twice
+    from mocapwhip.planning.gradient import CostGradient
+
+    settings = CostSettings()
+    evaluate, c, a, calls = disc_problem(settings)
+    want = constrained_search(evaluate, np.array([0.1, 0.2]), np.ones(2), settings=settings,
+                              hit_margin=0.995, ftol=1e-6)
+    n_full = len(calls)
+    completed = []
+
+    def cheap(u):
+        g = evaluate(u)
+        del calls[-1]
+        calls.append(("cheap", g.cost))
+
+        def later(g=g):
+            completed.append(1)
+            return g
+
+        return CostGradient(g.cost, np.full(2, np.nan), g.d_distance, g.effort_smooth,
+                            effort_later=later)
+
+    calls.clear()
+    got = constrained_search(evaluate, np.array([0.1, 0.2]), np.ones(2), settings=settings,
+                             hit_margin=0.995, ftol=1e-6, reach_evaluate=cheap)
+    np.testing.assert_array_equal(got.x, want.x)
+    assert len(calls) == n_full  # every point once
+    assert completed and sum(1 for call in calls if isinstance(call, tuple)) > len(completed)

@@ -127,7 +127,11 @@ def test_adjoint_is_the_forward_sensitivities_contracted(strategy, x, rng) -> No
     # one sum as (n, 2) arrays gives (P,); a missing weight is zero
     np.testing.assert_allclose(run.gradient(lam_w[0]), got[0] - run.gradient(
         None, tip_w[0]), rtol=1e-9, atol=1e-9 * np.max(np.abs(got[0])))
-    assert run.gradient(tip_weights=tip_w[1]).shape == (x.size,)
+    # a sum that ends early (tip weights only, on two samples): the steps after them carry
+    # no adjoint and are left out of the backward pass
+    alone = run.gradient(tip_weights=tip_w[1])
+    want_alone = np.einsum("ic,icp->p", tip_w[1], full.dtip)
+    assert np.max(np.abs(alone - want_alone)) < 1e-9 * np.max(np.abs(want_alone))
 
 
 @pytest.mark.parametrize(("strategy", "x"), [("prepare_strike", PREPARE), ("strike", STRIKE)])
