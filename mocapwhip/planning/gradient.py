@@ -58,9 +58,10 @@ class CostGradient:
         ``J_effort`` with the last sample weighted by how far the horizon reaches into its
         sample interval (N^2): continuous in the durations, where ``J_effort`` is a staircase
         (a new sample adds about (M g)^2); ``d_effort`` is its gradient. The search's objective.
-    effort_later
-        ``None``, or (``d_effort`` then NaN) what computes the full result from the same
-        simulation: see :meth:`with_effort`.
+    effort_later, distance_later
+        ``None``, or (``d_effort``, ``d_distance`` then NaN) what computes the gradient left
+        for later from the same simulation (:func:`cost_gradient` with ``effort=False`` or
+        ``distance=False``): see :meth:`with_effort` and :meth:`with_distance`.
     """
 
     cost: StrikeCost
@@ -69,16 +70,22 @@ class CostGradient:
     effort_smooth: float = math.nan
     effort_later: Callable[[], CostGradient] | None = field(default=None, repr=False,
                                                             compare=False)
+    distance_later: Callable[[], CostGradient] | None = field(default=None, repr=False,
+                                                              compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "d_effort", readonly(self.d_effort))
         object.__setattr__(self, "d_distance", readonly(self.d_distance))
 
     def with_effort(self) -> CostGradient:
-        """This, with ``d_effort`` computed if it was left for later (``effort_later``: the
-        same simulation's effort gradient, no new simulation; :func:`cost_gradient` with
-        ``effort=False``)."""
+        """This with both gradients, computed from the same simulation (no new one) if they
+        were left for later."""
         return self if self.effort_later is None else self.effort_later()
+
+    def with_distance(self) -> CostGradient:
+        """This with ``d_distance``, computed from the same simulation if it was left for
+        later (``d_effort`` may still be; see :meth:`with_effort`)."""
+        return self if self.distance_later is None else self.distance_later()
 
 
 def horizon_derivative(strategy: str, x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -101,7 +108,8 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
                   settings: CostSettings = CostSettings(), *,
                   horizon_s: float | None = None,
                   d_horizon: NDArray[np.float64] | None = None, effort: bool = True,
-                  cost: StrikeCost | None = None) -> CostGradient:
+                  distance: bool = True, cost: StrikeCost | None = None,
+                  n_params: int | None = None) -> CostGradient:
     """Cost and gradients of a simulated strike with its sensitivities.
 
     Parameters
@@ -126,12 +134,17 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
         ``sample_rate_hz |lambda(horizon)|^2 dt_end/dp``, is added (the sensitivities are taken
         on a fixed output grid and miss it; it is most of the effort's derivative with
         respect to the durations: holding the whip costs (M g)^2 per sample).
-    effort
-        ``False``: only the closest approach's gradient now (with ``gradient``, a backward
-        pass from t* alone, a fraction of the cost); ``d_effort`` is NaN and the result's
-        :meth:`CostGradient.with_effort` computes it from the same simulation when needed.
+    effort, distance
+        ``False``: that gradient is left for later (with ``gradient``; with ``dtip`` and
+        ``dlam`` both are computed now): NaN, and the result's :meth:`CostGradient.
+        with_effort` or :meth:`CostGradient.with_distance` computes it from the same
+        simulation when needed. The closest approach's alone is a backward pass from t*, a
+        fraction of the effort's, which reaches every output.
     cost
         The strike's cost if already known (``strike_cost(sens, target, settings)``).
+    n_params
+        The number of parameters N, for the NaN gradients when both are left for later
+        (default: found by computing them).
     """
     if cost is None:
         cost = strike_cost(sens, target, settings)
@@ -151,18 +164,27 @@ def cost_gradient(sens: Any, target: NDArray[np.float64],
         weights[1, 1, i] = (1.0 - w) * unit
         weights[1, 1, i + 1] = w * unit
     used = weights[:2 if reached else 1]
-    if not effort and not hasattr(sens, "dlam"):
-        n_p = None
-        if reached:
-            d_distance = np.asarray(sens.gradient(None, used[1, 1]), dtype=float)
-            n_p = d_distance.size
+    if not (effort and distance) and not hasattr(sens, "dlam"):
         later = functools.partial(cost_gradient, sens, target, settings, horizon_s=horizon_s,
-                                  d_horizon=d_horizon, cost=cost)
-        if n_p is None:  # no closest approach: no gradient of it, and the effort's later
-            n_p = later().d_effort.size
-            d_distance = np.full(n_p, np.nan)
+                                  d_horizon=d_horizon, cost=cost, n_params=n_params)
         smooth = _smooth_effort(cost, lam, horizon_s, settings)
-        return CostGradient(cost, np.full(n_p, np.nan), d_distance, smooth, effort_later=later)
+        if not effort and (distance or not reached):  # the closest approach's alone
+            n_p = n_params
+            if reached:
+                d_distance = np.asarray(sens.gradient(None, used[1, 1]), dtype=float)
+                n_p = d_distance.size
+            if n_p is None:  # no closest approach: no gradient of it, and the effort's later
+                n_p = later().d_effort.size
+            if not reached:
+                d_distance = np.full(n_p, np.nan)
+            return CostGradient(cost, np.full(n_p, np.nan), d_distance, smooth,
+                                effort_later=later)
+        if effort:  # the effort's alone does not come cheaper: both at once
+            return later()
+        n_p = n_params if n_params is not None else later().d_effort.size
+        nan = np.full(n_p, np.nan)
+        return CostGradient(cost, nan, nan, smooth, effort_later=later,
+                            distance_later=functools.partial(later, effort=False))
     if hasattr(sens, "dlam"):
         d_lam = np.asarray(sens.dlam, dtype=float)
         grads = (np.einsum("kic,icp->kp", used[:, 0], d_lam)
@@ -197,7 +219,7 @@ class _Reached(Exception):
         self.u = u
 
 
-def _reach(at: Callable[[NDArray[np.float64]], CostGradient], u0: NDArray[np.float64],
+def _reach(at: Callable[..., CostGradient], u0: NDArray[np.float64],
            span: NDArray[np.float64], n: int, reach: float, radius: float,
            max_iterations: int, tolerance: float) -> NDArray[np.float64] | None:
     """Minimise the closest approach (SLSQP in the box) until the first hit; that point, or
@@ -207,7 +229,7 @@ def _reach(at: Callable[[NDArray[np.float64]], CostGradient], u0: NDArray[np.flo
     iteration brings the tip closer by less than ``tolerance`` times the start's distance."""
     from scipy.optimize import minimize
 
-    g0 = at(u0)
+    g0 = at(u0, need="distance")
     d0 = g0.cost.min_distance_m if math.isfinite(g0.cost.min_distance_m) else 1.0
     grad0 = g0.d_distance * span
     norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
@@ -221,7 +243,7 @@ def _reach(at: Callable[[NDArray[np.float64]], CostGradient], u0: NDArray[np.flo
         return d * scale if math.isfinite(d) else 1e6
 
     def jac(u: NDArray[np.float64]) -> NDArray[np.float64]:
-        g = at(u)
+        g = at(u, need="distance")
         return g.d_distance * span * scale if np.all(np.isfinite(g.d_distance)) else np.zeros(n)
 
     try:
@@ -252,7 +274,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                        max_iterations: int = 30, ftol: float = 0.05,
                        reach_tolerance: float = 2e-4, stall_evaluations: int | None = None,
                        stall_rtol: float = 1e-4,
-                       reach_evaluate: Callable[[NDArray[np.float64]], CostGradient] | None = None
+                       lazy_evaluate: Callable[[NDArray[np.float64]], CostGradient] | None = None
                        ) -> Any:
     """Least effort subject to a hit, by SLSQP with exact gradients (normalised box).
 
@@ -284,12 +306,13 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         The search for less effort stops when ``stall_evaluations`` hits in a row (misses not
         counted) have not lowered the lowest ``J`` of its hits by more than ``stall_rtol``
         times that ``J`` (``None``: only SLSQP's own tests).
-    reach_evaluate
-        What evaluates a point where only the cost and the closest approach's gradient are
-        needed (the start, the search for a hit and the constraint), e.g. ``evaluate`` with
-        the effort's gradient left for later (:func:`cost_gradient` with ``effort=False``);
-        where the effort's gradient is needed, :meth:`CostGradient.with_effort` completes it
-        from the same simulation. Default: ``evaluate``.
+    lazy_evaluate
+        What evaluates a point with its gradients left for later (:func:`cost_gradient` with
+        ``effort=False, distance=False``): a point is first simulated by it unless its
+        effort's gradient is needed at once, and :meth:`CostGradient.with_distance` and
+        :meth:`CostGradient.with_effort` compute the gradients from the same simulation
+        where the search needs them (SLSQP asks for none at the points its line search
+        rejects). Default: ``evaluate``.
 
     Returns
     -------
@@ -303,18 +326,20 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
     n = u0.size
     memo: dict[bytes, CostGradient] = {}
     stall = _Stall(stall_evaluations, stall_rtol)
-    cheap = evaluate if reach_evaluate is None else reach_evaluate
+    lazy = evaluate if lazy_evaluate is None else lazy_evaluate
 
-    def at(u: NDArray[np.float64], *, effort: bool = False) -> CostGradient:
-        """The point's cost and gradients (the effort's too with ``effort``), each point
-        simulated once."""
+    def at(u: NDArray[np.float64], *, need: str | None = None) -> CostGradient:
+        """The point's cost, and the gradients ``need`` asks for (``"distance"``: the closest
+        approach's; ``"effort"``: both); each point simulated once."""
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         key = u.tobytes()
         if key not in memo:
-            memo[key] = evaluate(u) if effort else cheap(u)
+            memo[key] = evaluate(u) if need == "effort" else lazy(u)
             stall.update(memo[key], u)
-        elif effort and memo[key].effort_later is not None:
+        if need == "effort":
             memo[key] = memo[key].with_effort()
+        elif need == "distance":
+            memo[key] = memo[key].with_distance()
         return memo[key]
 
     g0 = at(u0)
@@ -325,7 +350,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         if start is None:
             return None
         u0 = start
-    g0 = at(u0, effort=True)
+    g0 = at(u0, need="effort")
     stall.start(g0, u0)
     e0 = g0.effort_smooth if math.isfinite(g0.effort_smooth) else g0.cost.J_effort
     grad0 = g0.d_effort * span
@@ -338,7 +363,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         return (e - e0) / scale if math.isfinite(e) else 1e6
 
     def jac(u: NDArray[np.float64]) -> NDArray[np.float64]:
-        g = at(u, effort=True)
+        g = at(u, need="effort")
         return g.d_effort * span / scale if np.all(np.isfinite(g.d_effort)) else np.zeros(n)
 
     def con(u: NDArray[np.float64]) -> float:
@@ -346,7 +371,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         return 1.0 - d / reach if math.isfinite(d) else -1e6
 
     def con_jac(u: NDArray[np.float64]) -> NDArray[np.float64]:
-        g = at(u)
+        g = at(u, need="distance")
         if not np.all(np.isfinite(g.d_distance)):
             return np.zeros(n)
         return -g.d_distance * span / reach

@@ -312,13 +312,12 @@ class _Counted:
             self.best, self.best_x = c, np.array(x, dtype=float)
         return c
 
-    def gradient(self, x: NDArray[np.float64], *, effort: bool = True) -> CostGradient:
+    def gradient(self, x: NDArray[np.float64], *, lazy: bool = False) -> CostGradient:
         """Cost and gradients (one simulation with sensitivities, counted in both counts;
-        ``effort=False``: the effort's gradient left for later, see
-        :meth:`StrikeProblem.cost_gradient`)."""
+        ``lazy``: the gradients left for later, see :meth:`StrikeProblem.cost_gradient`)."""
         self.evaluations += 1
         self.gradients += 1
-        g = self.problem.cost_gradient(x, self.target, effort=effort)
+        g = self.problem.cost_gradient(x, self.target, effort=not lazy, distance=not lazy)
         if self.best is None or g.cost.J < self.best.J:
             self.best, self.best_x = g.cost, np.array(x, dtype=float)
         return g
@@ -418,11 +417,11 @@ def refine_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMeth
     limit = int(default.gradients_per_start)
     used = [0]
 
-    def evaluate(u: NDArray[np.float64], effort: bool = True) -> CostGradient:
+    def evaluate(u: NDArray[np.float64], lazy: bool = False) -> CostGradient:
         if used[0] >= limit:
             raise SearchBudget
         used[0] += 1
-        return obj.gradient(obj.to_params(u), effort=effort)
+        return obj.gradient(obj.to_params(u), lazy=lazy)
 
     res = constrained_search(evaluate, np.asarray(u0, dtype=float), obj.span,
                              settings=settings, hit_margin=default.hit_margin,
@@ -432,7 +431,7 @@ def refine_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMeth
                              reach_tolerance=default.reach_tolerance,
                              stall_evaluations=default.stall_evaluations,
                              stall_rtol=default.stall_rtol,
-                             reach_evaluate=lambda u: evaluate(u, effort=False))
+                             lazy_evaluate=lambda u: evaluate(u, lazy=True))
     return res is not None and int(res.status) == 0
 
 

@@ -291,13 +291,14 @@ class StrikeProblem:
         """Whether the simulator gives parameter derivatives (a ``sensitivities`` method)."""
         return callable(getattr(self.simulator, "sensitivities", None))
 
-    def cost_gradient(self, x: ArrayLike, target: ArrayLike, *,
-                      effort: bool = True) -> CostGradient:
+    def cost_gradient(self, x: ArrayLike, target: ArrayLike, *, effort: bool = True,
+                      distance: bool = True) -> CostGradient:
         """Simulate ``x`` with sensitivities; its cost and the gradients of effort and closest
         approach (per unit of each parameter), from the simulator's ``adjoint`` if it has one
         (one backward pass, :meth:`EngineSimulator.adjoint`), else from its
-        ``sensitivities``. With ``effort=False`` the effort's gradient is left for later
-        (:meth:`~mocapwhip.planning.gradient.CostGradient.with_effort`; see
+        ``sensitivities``. With ``effort=False`` or ``distance=False`` that gradient is left
+        for later (:meth:`~mocapwhip.planning.gradient.CostGradient.with_effort`,
+        :meth:`~mocapwhip.planning.gradient.CostGradient.with_distance`; see
         :func:`~mocapwhip.planning.gradient.cost_gradient`). A failed simulation scores
         ``J = inf``."""
         path = self.path(x)
@@ -313,4 +314,5 @@ class StrikeProblem:
             return CostGradient(failed, np.full(n, np.nan), np.full(n, np.nan))
         return cost_gradient(sens, np.asarray(target, dtype=float), self.settings,
                              horizon_s=path.t_end + self.settings.t_after_s,
-                             d_horizon=horizon_derivative(self.strategy, x), effort=effort)
+                             d_horizon=horizon_derivative(self.strategy, x), effort=effort,
+                             distance=distance, n_params=n)

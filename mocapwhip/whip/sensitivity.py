@@ -495,16 +495,22 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
     off = np.flatnonzero(~on)
     kk, jj = np.nonzero(_weighted(w_all[:, off]))  # (sum, output) pairs
     out_i = off[jj]
-    stage_t = (tg[:-1, None] + hs_all[:, None] * np.asarray(model.STAGE_C)[None, :]).ravel()
+    on_i = np.flatnonzero(on)
+    # the steps an adjoint reaches: up to the last weighted output's (the backward pass leaves
+    # out the later ones, which carry none back: zero through them stays zero)
+    on_w = on_i[_weighted(w_all[:, on_i]).any(axis=0)]
+    reached = max(int(node[on_w].max()) if on_w.size else 0,
+                  int(idx[out_i].max()) + 1 if out_i.size else 0)
+    stage_t = (tg[:reached, None]
+               + hs_all[:reached, None] * np.asarray(model.STAGE_C)[None, :]).ravel()
     t_acc = np.concatenate([stage_t, t[:1], t[out_i]])
     acc_all = np.asarray(motion.acceleration(t_acc), dtype=float)
     dacc_all = _eval(hd.acceleration, t_acc, n_p, "acceleration")
     n_st = stage_t.size
     # outputs at step ends: adjoints of the step's own outputs (m, K, 4)
     seeds = np.zeros((m, n_k, 4))
-    on_i = np.flatnonzero(on)
-    if on_i.size:
-        np.add.at(seeds, node[on_i] - 1, w_all[:, on_i].transpose(1, 0, 2))
+    if on_w.size:
+        np.add.at(seeds, node[on_w] - 1, w_all[:, on_w].transpose(1, 0, 2))
     # dense outputs: adjoints of the (q, dq, ddq) at both ends of their step (m + 1, K, 3N)
     direct = np.zeros((m + 1, n_k, 3 * n))
     if kk.size and adj.driver is not None:  # in one compiled call
@@ -546,13 +552,12 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
         direct[gs, gk] += ub[:, :3].reshape(-1, 3 * n)
         direct[gs + 1, gk] += ub[:, 3:].reshape(-1, 3 * n)
     # the backward pass over the steps, ADJ_SEEDS sums at a time
-    acc_st = acc_all[:n_st].reshape(m, 6)
-    dacc_st = dacc_all[:n_st].reshape(m, 6, n_p)
+    acc_st = acc_all[:n_st].reshape(reached, 6)
+    dacc_st = dacc_all[:n_st].reshape(reached, 6, n_p)
     acc0, dacc0 = acc_all[n_st], dacc_all[n_st]
     for k0 in range(0, n_k, ADJ_SEEDS):
         ks = slice(k0, min(k0 + ADJ_SEEDS, n_k))
-        # the steps after the last one with an adjoint carry none back: they are left out
-        # (zero through them stays zero)
+        # the steps after the last one with an adjoint of these sums are left out too
         held = np.flatnonzero(_weighted(seeds[:, ks]).any(axis=1)
                               | np.any(direct[1:, ks] != 0.0, axis=(1, 2)))
         last = int(held[-1]) + 1 if held.size else 0

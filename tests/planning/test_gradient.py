@@ -120,9 +120,10 @@ def test_the_effort_gradient_left_for_later_is_the_same_and_needs_no_simulation(
     np.testing.assert_array_equal(done.d_distance, full.d_distance)
 
 
-def test_constrained_search_completes_the_cheap_evaluations_where_it_needs_the_effort():
-    # the same search when the points where only the distance counts are evaluated without
-    # the effort's gradient (NaN until completed), and no point is evaluated twice
+def test_constrained_search_computes_the_lazy_gradients_only_where_it_needs_them():
+    # the same search when points are first evaluated without gradients (NaN until computed
+    # from the same evaluation); no point is evaluated twice, and some gradients are never
+    # computed (SLSQP's rejected line-search points)
     from mocapwhip.planning.gradient import CostGradient
 
     settings = CostSettings()
@@ -130,23 +131,50 @@ def test_constrained_search_completes_the_cheap_evaluations_where_it_needs_the_e
     want = constrained_search(evaluate, np.array([0.1, 0.2]), np.ones(2), settings=settings,
                               hit_margin=0.995, ftol=1e-6)
     n_full = len(calls)
-    completed = []
+    done = {"distance": 0, "effort": 0}
 
-    def cheap(u):
+    def lazy(u):
         g = evaluate(u)
-        del calls[-1]
-        calls.append(("cheap", g.cost))
+        nan = np.full(2, np.nan)
 
-        def later(g=g):
-            completed.append(1)
+        def effort_later(g=g):
+            done["effort"] += 1
             return g
 
-        return CostGradient(g.cost, np.full(2, np.nan), g.d_distance, g.effort_smooth,
-                            effort_later=later)
+        def distance_later(g=g):
+            done["distance"] += 1
+            return CostGradient(g.cost, nan, g.d_distance, g.effort_smooth,
+                                effort_later=effort_later)
+
+        return CostGradient(g.cost, nan, nan, g.effort_smooth, effort_later=effort_later,
+                            distance_later=distance_later)
 
     calls.clear()
     got = constrained_search(evaluate, np.array([0.1, 0.2]), np.ones(2), settings=settings,
-                             hit_margin=0.995, ftol=1e-6, reach_evaluate=cheap)
+                             hit_margin=0.995, ftol=1e-6, lazy_evaluate=lazy)
     np.testing.assert_array_equal(got.x, want.x)
     assert len(calls) == n_full  # every point once
-    assert completed and sum(1 for call in calls if isinstance(call, tuple)) > len(completed)
+    assert done["distance"] > 0 and done["effort"] > 0
+    assert done["distance"] + done["effort"] < n_full  # some points never needed one
+
+
+@pytest.mark.parametrize("strategy", ["strike", "prepare_strike"])
+def test_both_gradients_left_for_later_are_computed_from_the_same_simulation(strategy, rng):
+    sim = EngineSimulator(WHIP)
+    problem = StrikeProblem(strategy, sim, settings=CostSettings(t_after_s=0.2))
+    span = problem.upper - problem.lower
+    x = problem.lower + span * rng.uniform(0.25, 0.75, span.size)
+    target = np.array([0.5, -0.8])
+    full = problem.cost_gradient(x, target)
+    lazy = problem.cost_gradient(x, target, effort=False, distance=False)
+    assert lazy.cost == full.cost and lazy.d_effort.shape == full.d_effort.shape
+    assert np.all(np.isnan(lazy.d_effort)) and np.all(np.isnan(lazy.d_distance))
+    dist = lazy.with_distance()
+    assert np.all(np.isnan(dist.d_effort)) and dist.distance_later is None
+    np.testing.assert_allclose(dist.d_distance, full.d_distance, rtol=1e-10,
+                               atol=1e-12 * np.max(np.abs(full.d_distance)))
+    for done in (lazy.with_effort(), dist.with_effort()):
+        np.testing.assert_allclose(done.d_effort, full.d_effort, rtol=1e-12,
+                                   atol=1e-12 * np.max(np.abs(full.d_effort)))
+        np.testing.assert_allclose(done.d_distance, full.d_distance, rtol=1e-12,
+                                   atol=1e-12 * np.max(np.abs(full.d_distance)))
