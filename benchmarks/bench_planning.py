@@ -27,7 +27,8 @@ both strategies hit: how often preparing and striking needs less ``J_effort`` an
 
 ``--single N``: ``optimize_both`` on the first N targets one call at a time, as ``mocapwhip
 optimize`` runs it (its 64-sample libraries built by the first call in an empty cache folder and
-kept), against pattern search's ``optimize_both``, CPU in the same process.
+kept; the compiled engine and closest-approach search loaded before), against pattern search's
+``optimize_both``, CPU in the same process.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ import time
 
 import numpy as np
 
+from mocapwhip.criteria import closest_approaches
 from mocapwhip.minjerk import STRATEGIES
 from mocapwhip.planning.cost import CostSettings
 from mocapwhip.planning.hitmap import DEFAULT_X_RANGE, DEFAULT_Z_RANGE, run_hitmap
@@ -183,6 +185,9 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int) -> No
     totals = {"default": 0.0, "patternsearch": 0.0}
     unit = _unit_costs(sim, CostSettings())      # also loads the compiled engine first
     print("CPU per simulation: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in unit.items()))
+    # and the compiled closest-approach search (numba), as the engine: compiled code, not a
+    # library, is what the fresh cache folder below must not count
+    closest_approaches(np.arange(4.0), np.zeros((4, 2)), np.ones((2, 2)))
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["MOCAPWHIP_CACHE_DIR"] = tmp
         library._TIP_LIBRARIES.clear()

@@ -281,7 +281,8 @@ def sensitivities(params, path, t_out, repeats: int) -> None:
     print(f"backward pass, first call (generate + compile): {time.perf_counter() - t0:.1f} s")
     parts: dict[str, float] = {}
     names = {"full": ("simulate_steps", "_replay", "_sample"),
-             "adjoint": ("simulate_steps", "_dense_adjoint", "_backward")}
+             "adjoint": ("simulate_steps", "_dense_adjoint", "_dense_adjoints_compiled",
+                         "_backward")}
     originals = {name: getattr(sens_mod, name) for group in names.values() for name in group}
 
     def timed(key, name):
@@ -327,11 +328,13 @@ def sensitivities(params, path, t_out, repeats: int) -> None:
           f"tangents {ms['full', '_replay']:.2f} ms, the dense output's tangents "
           f"{ms['full', '_sample']:.2f} ms")
     rest = sum(adj) / n * 1e3 - sum(v for (group, _), v in ms.items() if group == "adjoint")
+    dense = ms.get(("adjoint", "_dense_adjoint"), 0.0) + ms.get(
+        ("adjoint", "_dense_adjoints_compiled"), 0.0)
     print(f"the planner's gradient (effort and closest approach, 9 directions, backward pass) "
           f"CPU median {a * 1e3:.2f} ms = {a / pa:.2f} simulations (simulate_tip alternated "
           f"with it: {pa * 1e3:.2f} ms); of which (means) the "
           f"simulation {ms['adjoint', 'simulate_steps']:.2f} ms, the dense outputs' adjoints "
-          f"{ms['adjoint', '_dense_adjoint']:.2f} ms, the backward pass over the steps "
+          f"{dense:.2f} ms, the backward pass over the steps "
           f"{ms['adjoint', '_backward']:.2f} ms, the rest (weights, the path's derivatives) "
           f"{rest:.2f} ms; {g / a:.2f}x faster than the forward sensitivities")
 

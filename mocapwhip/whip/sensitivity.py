@@ -514,15 +514,8 @@ def _output_gradient(run: TipAdjoint, lam_weights: ArrayLike | None,
     # dense outputs: adjoints of the (q, dq, ddq) at both ends of their step (m + 1, K, 3N)
     direct = np.zeros((m + 1, n_k, 3 * n))
     if kk.size and adj.driver is not None:  # in one compiled call
-        step_i = idx[out_i]
-        accb = np.empty((kk.size, 2))
-        # (the arrays are named so that they live through the call)
-        args = (states, kk.astype(np.int64), step_i.astype(np.int64), s[out_i], hs[out_i],
-                np.ascontiguousarray(acc_all[n_st + 1:]), w_all[kk, out_i], k, b, direct, accb)
-        ptrs = [_ptr(a) for a in args]
-        status = adj.driver.whip_dense_adjoints(n, n_k, ptrs[0], kk.size, *ptrs[1:])
-        if status != 0:
-            raise RuntimeError(f"whip_dense_adjoints failed ({status})")
+        accb = _dense_adjoints_compiled(adj, n, states, kk, idx[out_i], s[out_i], hs[out_i],
+                                        acc_all[n_st + 1:], w_all[kk, out_i], k, b, direct)
         bounds = np.searchsorted(kk, np.arange(n_k + 1))  # the pairs of each sum
         for kq in range(n_k):
             part = slice(bounds[kq], bounds[kq + 1])
@@ -622,6 +615,23 @@ def _dense_adjoint(adj, params: WhipParams, states, step_i, s, hs, acc, w, k, b)
         adj.dense([coef[part], sh[part], acc_p[part], w_p[part], k, b],
                   [coefb[part], accb[part]])
     return coefb[:r], accb[:r]
+
+
+def _dense_adjoints_compiled(adj, n: int, states, kk, step_i, s, hs, acc, w, k, b, direct):
+    """:func:`_dense_adjoint` and the sums of its results into ``direct`` (m + 1, K, 3N), in
+    one compiled call (``adjoint.c``, ``whip_dense_adjoints``): the pairs ``kk`` (sums),
+    ``step_i`` sorted by sum, then by output. Returns the handle accelerations' adjoints
+    (r, 2)."""
+    accb = np.empty((kk.size, 2))
+    # (the arrays are named so that they live through the call)
+    args = (states, kk.astype(np.int64), step_i.astype(np.int64), np.ascontiguousarray(s),
+            np.ascontiguousarray(hs), np.ascontiguousarray(acc), np.ascontiguousarray(w), k, b,
+            direct, accb)
+    ptrs = [_ptr(a) for a in args]
+    status = adj.driver.whip_dense_adjoints(n, direct.shape[1], ptrs[0], kk.size, *ptrs[1:])
+    if status != 0:
+        raise RuntimeError(f"whip_dense_adjoints failed ({status})")
+    return accb
 
 
 def _ptr(arr: NDArray) -> int:
