@@ -119,12 +119,7 @@ def _vectorised_reference(t, tip, targets, *, tip_velocity, n_probe=17, n_newton
     independent reference for the compiled one-target-at-a-time loop."""
     from mocapwhip.criteria import _chord_distance, _interval_slacks, spline_velocity
 
-    t = np.asarray(t, dtype=float)
-    p = np.asarray(tip, dtype=float)
-    c = np.atleast_2d(np.asarray(targets, dtype=float))
-    if p.shape != (t.size, 2) or c.shape[1:] != (2,):
-        raise InputError(f"tip must have shape ({t.size}, 2) and targets (m, 2), got "
-                         f"{p.shape} and {c.shape}")
+    p, c = tip, targets  # (valid arrays: the tests' own)
     dx = p[:, 0][:, None] - c[:, 0][None, :]
     dz = p[:, 1][:, None] - c[:, 1][None, :]
     d = np.hypot(dx, dz)                                   # (n, m)

@@ -30,7 +30,7 @@ def test_package_files_that_are_not_python_are_package_data():
     data = conf["tool"]["setuptools"]["package-data"]
     needed = [p for p in (REPO / "mocapwhip").rglob("*")
               if p.is_file() and p.suffix in (".c", ".h", ".html", ".css", ".j2")]
-    assert {"driver.c", "adjoint.c"} <= {p.name for p in needed}
+    assert {"driver.c", "adjoint.c", "driver_common.h"} <= {p.name for p in needed}
     for path in needed:
         package = ".".join(path.parent.relative_to(REPO).parts)
         while package not in data and "." in package:

@@ -12,78 +12,13 @@
  *
  * Arrays are float64 (indices int64), C-ordered, time on axis 0.
  */
-#include <stdlib.h>
 #include <string.h>
 
-typedef long long casadi_int;
+#include "driver_common.h"
 
-#define DECLARE(name)                                                                   \
-    int name(const double **arg, double **res, casadi_int *iw, double *w, int mem);     \
-    int name##_work(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw,          \
-                    casadi_int *sz_w);
-DECLARE(whip_adj_dense)
-DECLARE(whip_adj1_step)
-DECLARE(whip_adj2_step)
-
-typedef int (*casadi_work)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
-
-typedef struct {
-    const double **arg;
-    double **res;
-    casadi_int *iw;
-    double *w;
-} work_t;
-
-static void work_free(work_t *wk) {
-    free((void *)wk->arg);
-    free(wk->res);
-    free(wk->iw);
-    free(wk->w);
-    wk->arg = NULL;
-    wk->res = NULL;
-    wk->iw = NULL;
-    wk->w = NULL;
-}
-
-/* Allocate wk for the function whose sizes `size` reports; on failure nothing stays
- * allocated and -1 is returned. */
-static int work_alloc(casadi_work size, work_t *wk) {
-    casadi_int n_arg, n_res, n_iw, n_w;
-    wk->arg = NULL;
-    wk->res = NULL;
-    wk->iw = NULL;
-    wk->w = NULL;
-    if (size(&n_arg, &n_res, &n_iw, &n_w) != 0) return -1;
-    wk->arg = malloc(sizeof(double *) * (size_t)(n_arg > 8 ? n_arg : 8));
-    wk->res = malloc(sizeof(double *) * (size_t)(n_res > 8 ? n_res : 8));
-    wk->iw = malloc(sizeof(casadi_int) * (size_t)(n_iw > 1 ? n_iw : 1));
-    wk->w = malloc(sizeof(double) * (size_t)(n_w > 1 ? n_w : 1));
-    if (!wk->arg || !wk->res || !wk->iw || !wk->w) {
-        work_free(wk);
-        return -1;
-    }
-    return 0;
-}
-
-/* The quintic Hermite coefficients c_0..c_5 (6N, N each) of the angles across a step of h
- * from the states a and z (q, dq, ddq, ...) at its ends (mocapwhip.whip.model.
- * hermite_coefficients, operation for operation). */
-static void hermite(long n, const double *a, const double *z, double h, double *coef) {
-    long i;
-    for (i = 0; i < n; i++) {
-        double y0 = a[i], dy0 = a[n + i], ddy0 = a[2 * n + i];
-        double y1 = z[i], dy1 = z[n + i], ddy1 = z[2 * n + i];
-        double d0 = h * dy0, d1 = h * dy1;
-        double a0 = h * h * ddy0, a1 = h * h * ddy1;
-        double dy = y1 - y0;
-        coef[i] = y0;
-        coef[n + i] = d0;
-        coef[2 * n + i] = 0.5 * a0;
-        coef[3 * n + i] = 10.0 * dy - 6.0 * d0 - 4.0 * d1 - 1.5 * a0 + 0.5 * a1;
-        coef[4 * n + i] = -15.0 * dy + 8.0 * d0 + 7.0 * d1 + 1.5 * a0 - a1;
-        coef[5 * n + i] = 6.0 * dy - 3.0 * d0 - 3.0 * d1 - 0.5 * a0 + 0.5 * a1;
-    }
-}
+DECLARE_CASADI(whip_adj_dense)
+DECLARE_CASADI(whip_adj1_step)
+DECLARE_CASADI(whip_adj2_step)
 
 /* mocapwhip.whip.model.HERMITE: c = HERMITE (y0, h dy0, h^2 ddy0, y1, h dy1, h^2 ddy1). */
 static const double HERMITE[6][6] = {{1.0, 0.0, 0.0, 0.0, 0.0, 0.0},
@@ -174,6 +109,26 @@ int whip_dense_adjoints(long n, long n_k, const double *states, long r, const lo
     return status;
 }
 
+/* One generated transposed step: the adjoint xb of the state after it (without direct), the
+ * state x before it, its stage accelerations acc (6), its length h, the seed (4 per sum) and
+ * direct (3N per sum) -> out (the adjoint of x, 4N per sum) and accb (6 per sum). Returns the
+ * generated function's status. */
+static int adjoint_step(casadi_fun step, work_t *wk, const double *xb, const double *x,
+                        const double *acc, const double *h, const double *k, const double *b,
+                        const double *seed, const double *direct, double *out, double *accb) {
+    wk->arg[0] = xb;
+    wk->arg[1] = x;
+    wk->arg[2] = acc;
+    wk->arg[3] = h;
+    wk->arg[4] = k;
+    wk->arg[5] = b;
+    wk->arg[6] = seed;
+    wk->arg[7] = direct;
+    wk->res[0] = out;
+    wk->res[1] = accb;
+    return step(wk->arg, wk->res, wk->iw, wk->w, 0);
+}
+
 /* The backward pass over the m steps for n_k = 1 or 2 sums: seeds (m, n_k, 4) the adjoints
  * of each step's outputs (handle force, tip relative to the handle at its end), direct
  * (m + 1, n_k, 3N) those of the states' (q, dq, ddq) from outside the steps; states (m + 1,
@@ -191,15 +146,12 @@ int whip_backward(long n, long m, long n_k, long two, const double *states,
     double *xb1 = calloc((size_t)nx, sizeof(double));
     double *xb2 = calloc((size_t)(2 * nx), sizeof(double));
     double *out = malloc(sizeof(double) * (size_t)(2 * nx));
-    double seed2[8];
-    double *direct2 = malloc(sizeof(double) * (size_t)(6 * n));
     long j;
     int status = 0;
-    if (!xb1 || !xb2 || !out || !direct2 || work_alloc(whip_adj1_step_work, &wk1) != 0) {
+    if (!xb1 || !xb2 || !out || work_alloc(whip_adj1_step_work, &wk1) != 0) {
         free(xb1);
         free(xb2);
         free(out);
-        free(direct2);
         return -1;
     }
     if (work_alloc(whip_adj2_step_work, &wk2) != 0) {
@@ -207,43 +159,22 @@ int whip_backward(long n, long m, long n_k, long two, const double *states,
         free(xb1);
         free(xb2);
         free(out);
-        free(direct2);
         return -1;
     }
     for (j = m - 1; j >= 0; j--) {
         const double *seed_j = seeds + j * n_k * 4;
         const double *direct_j = direct + (j + 1) * n_k * 3 * n;
         if (j >= two || n_k == 1) {
-            wk1.arg[0] = xb1;
-            wk1.arg[1] = states + j * nx;
-            wk1.arg[2] = acc_st + j * 6;
-            wk1.arg[3] = hs + j;
-            wk1.arg[4] = k;
-            wk1.arg[5] = b;
-            wk1.arg[6] = seed_j;
-            wk1.arg[7] = direct_j;
-            wk1.res[0] = out;
-            wk1.res[1] = accb_st + j * 12;
-            if (whip_adj1_step(wk1.arg, wk1.res, wk1.iw, wk1.w, 0) != 0) {
+            if (adjoint_step(whip_adj1_step, &wk1, xb1, states + j * nx, acc_st + j * 6,
+                             hs + j, k, b, seed_j, direct_j, out, accb_st + j * 12) != 0) {
                 status = -2;
                 break;
             }
             memcpy(xb1, out, sizeof(double) * (size_t)nx);
         } else {
             if (j == two - 1) memcpy(xb2, xb1, sizeof(double) * (size_t)nx);
-            memcpy(seed2, seed_j, sizeof(double) * 8);
-            memcpy(direct2, direct_j, sizeof(double) * (size_t)(6 * n));
-            wk2.arg[0] = xb2;
-            wk2.arg[1] = states + j * nx;
-            wk2.arg[2] = acc_st + j * 6;
-            wk2.arg[3] = hs + j;
-            wk2.arg[4] = k;
-            wk2.arg[5] = b;
-            wk2.arg[6] = seed2;
-            wk2.arg[7] = direct2;
-            wk2.res[0] = out;
-            wk2.res[1] = accb_st + j * 12;
-            if (whip_adj2_step(wk2.arg, wk2.res, wk2.iw, wk2.w, 0) != 0) {
+            if (adjoint_step(whip_adj2_step, &wk2, xb2, states + j * nx, acc_st + j * 6,
+                             hs + j, k, b, seed_j, direct_j, out, accb_st + j * 12) != 0) {
                 status = -2;
                 break;
             }
@@ -263,6 +194,5 @@ int whip_backward(long n, long m, long n_k, long two, const double *states,
     free(xb1);
     free(xb2);
     free(out);
-    free(direct2);
     return status;
 }

@@ -9,9 +9,9 @@ and loaded with ``casadi.external`` and ``ctypes``. Libraries live in :func:`cac
 (``whip`` under ``platformdirs.user_cache_dir("mocapwhip")``, or under
 ``$MOCAPWHIP_CACHE_DIR`` when that is set), named by a hash of the model structure (N,
 lengths, masses, inertias, gravity), the scheme, the chunk length, the compiler flags, the
-CasADi version and ``driver.c``'s text. :func:`cache_dir` is the one place that decides where
-compiled code of the package is cached; other packages pass it the name of their own
-sub-folder (e.g. ``cache_dir("numba")``).
+CasADi version and the text of ``driver.c`` and ``driver_common.h``. :func:`cache_dir` is the
+one place that decides where compiled code of the package is cached; other packages pass it
+the name of their own sub-folder (e.g. ``cache_dir("numba")``).
 Only the first call with a new structure pays for the build; concurrent builders are safe
 (build in a temporary folder, then an atomic rename).
 
@@ -61,6 +61,8 @@ _CFLAGS = ("-O2", "-fPIC", "-shared")
 DRIVER_SOURCE = Path(__file__).with_name("driver.c")
 #: The hand-written C compiled into every reverse-mode library (the backward pass's loops).
 ADJOINT_SOURCE = Path(__file__).with_name("adjoint.c")
+#: What both include (part of both libraries' keys).
+DRIVER_HEADER = Path(__file__).with_name("driver_common.h")
 #: Status codes of the driver's functions.
 _DRIVER_ERRORS = {-1: "could not allocate its work memory",
                   -2: "a generated function returned an error"}
@@ -451,12 +453,13 @@ class Workspace:
 
 @functools.cache
 def _driver_text() -> str:
-    return DRIVER_SOURCE.read_text()
+    return DRIVER_SOURCE.read_text() + DRIVER_HEADER.read_text()
 
 
 @functools.cache
 def _adjoint_hash() -> str:
-    return hashlib.sha256(ADJOINT_SOURCE.read_bytes()).hexdigest()[:8]
+    return hashlib.sha256(ADJOINT_SOURCE.read_bytes()
+                          + DRIVER_HEADER.read_bytes()).hexdigest()[:8]
 
 
 def _key(params: WhipParams, chunk_steps: int, *, driver: bool = False) -> str:
