@@ -147,21 +147,11 @@ int whip_backward(long n, long m, long n_k, long two, const double *states,
     double *xb2 = calloc((size_t)(2 * nx), sizeof(double));
     double *out = malloc(sizeof(double) * (size_t)(2 * nx));
     long j;
-    int status = 0;
-    if (!xb1 || !xb2 || !out || work_alloc(whip_adj1_step_work, &wk1) != 0) {
-        free(xb1);
-        free(xb2);
-        free(out);
-        return -1;
-    }
-    if (work_alloc(whip_adj2_step_work, &wk2) != 0) {
-        work_free(&wk1);
-        free(xb1);
-        free(xb2);
-        free(out);
-        return -1;
-    }
-    for (j = m - 1; j >= 0; j--) {
+    /* (a failed work_alloc leaves nothing allocated: the frees at the end are safe) */
+    int ok1 = work_alloc(whip_adj1_step_work, &wk1) == 0;
+    int ok2 = work_alloc(whip_adj2_step_work, &wk2) == 0;
+    int status = (xb1 && xb2 && out && ok1 && ok2) ? 0 : -1;
+    for (j = m - 1; status == 0 && j >= 0; j--) {
         const double *seed_j = seeds + j * n_k * 4;
         const double *direct_j = direct + (j + 1) * n_k * 3 * n;
         if (j >= two || n_k == 1) {

@@ -414,6 +414,9 @@ class Workspace:
         :meth:`Integrator.run_dense`'s arrays for :data:`DENSE_BATCHES` batches of
         :data:`DENSE_BATCH` rows (``daux`` with the geometry, ``daux_tip`` the tip only);
         ``run_dense[j]()`` and ``run_dense_tip[j]()`` evaluate batch ``j``.
+
+    The chunks' and dense batches' buffers (about 3.5 MB for 20 links) are made only for an
+    integrator without :attr:`Integrator.driver`, which steps and samples in its own calls.
     """
 
     def __init__(self, integ: Integrator) -> None:
@@ -421,8 +424,14 @@ class Workspace:
         n = nx // model.STATE_BLOCKS
         cs, ss, rows = integ.chunk_steps, SHORT_CHUNK_STEPS, DENSE_BATCH * DENSE_BATCHES
         self.busy = False
-        self.x, self.acc, self.h = np.zeros(nx), np.zeros((cs, 6)), np.zeros(1)
         self.k, self.b = np.zeros(n), np.zeros(n)
+        self.q0, self.dq0, self.acc0 = np.zeros(n), np.zeros(n), np.zeros(2)
+        self.ddq0, self.lam0 = np.zeros(n), np.zeros(2)
+        self.run_initial = integ.bind_initial(self.q0, self.dq0, self.acc0, self.k, self.b,
+                                              self.ddq0, self.lam0)
+        if integ.driver is not None:
+            return
+        self.x, self.acc, self.h = np.zeros(nx), np.zeros((cs, 6)), np.zeros(1)
         self.states, self.lam = np.zeros((cs, nx)), np.zeros((cs, 2))
         self.res, self.aux = np.zeros((cs, model.RES_SIZE)), np.zeros((cs, 2 * n + 3))
         self.run_chunk = integ.bind_chunk(self.x, self.acc, self.h, self.k, self.b, self.states,
@@ -430,10 +439,6 @@ class Workspace:
         self.run_short = integ.bind_chunk(self.x, self.acc[:ss], self.h, self.k, self.b,
                                           self.states[:ss], self.lam[:ss], self.res[:ss],
                                           self.aux[:ss], short=True)
-        self.q0, self.dq0, self.acc0 = np.zeros(n), np.zeros(n), np.zeros(2)
-        self.ddq0, self.lam0 = np.zeros(n), np.zeros(2)
-        self.run_initial = integ.bind_initial(self.q0, self.dq0, self.acc0, self.k, self.b,
-                                              self.ddq0, self.lam0)
         self.coef, self.sh, self.dacc = np.zeros((rows, 6 * n)), np.zeros((rows, 2)), np.zeros(
             (rows, 2))
         self.y, self.dlam = np.zeros((rows, 2 * n)), np.zeros((rows, 2))

@@ -531,14 +531,11 @@ def _integrate(ws: Workspace, integ: Integrator, motion: HandlePath, params: Whi
     """
     n = params.n_links
     naux = 2 * n + model.AUX_ENERGY
-    buf_x, buf_lam, buf_res, buf_aux = ws.states, ws.lam, ws.res, ws.aux
-    acc, x, h_buf = ws.acc, ws.x, ws.h
     chunk_steps = integ.chunk_steps
     n_steps = base_acc.shape[0]
     cs_short = SHORT_CHUNK_STEPS
-    runs = (ws.run_chunk, ws.run_short)
     tol = math.inf if tolerance_m is None else float(tolerance_m)  # None: no error control
-    store = _StepStore(n_steps + 1 + (0 if integ.driver is not None else chunk_steps), x.size,
+    store = _StepStore(n_steps + 1 + (0 if integ.driver is not None else chunk_steps), x0.size,
                        naux)
     store.t[0] = t_start
     store.states[0] = x0
@@ -593,12 +590,13 @@ def _integrate(ws: Workspace, integ: Integrator, motion: HandlePath, params: Whi
             bad = done if done < n_sub else -1
             err = bad_res[2] if bad >= 0 else 0.0
             max_err = float(store.error[r:r + n_sub].max()) if bad < 0 else math.nan
-        else:
-            x[:] = store.states[r - 1]
-            acc[:n_sub] = sub_acc
-            acc[n_sub:cs] = acc[n_sub - 1]
-            h_buf[0] = hs
-            runs[short]()
+        else:  # the chunks on the workspace's buffers
+            ws.x[:] = store.states[r - 1]
+            ws.acc[:n_sub] = sub_acc
+            ws.acc[n_sub:cs] = ws.acc[n_sub - 1]
+            ws.h[0] = hs
+            (ws.run_short if short else ws.run_chunk)()
+            buf_x, buf_res = ws.states, ws.res
             res = buf_res[:n_sub]  # (comparisons with NaN are False: a NaN fails every check)
             ok = ((res[:, 0] <= MAX_DEFECT) & (res[:, 1] <= MAX_ROTATION_PER_STEP)
                   & np.isfinite(buf_x[:n_sub]).all(axis=1))
@@ -635,11 +633,11 @@ def _integrate(ws: Workspace, integ: Integrator, motion: HandlePath, params: Whi
             times[:] = t_i + hs * np.arange(1, n_sub + 1)
             times[-1] = t_start + (i + n_orig) * h
         if integ.driver is None:
-            store.states[rows] = buf_x[:n_sub]
-            store.lams[rows] = buf_lam[:n_sub]
-            store.aux[rows] = buf_aux[:n_sub]
-            store.defect[rows] = buf_res[:n_sub, 0]
-            store.error[rows] = buf_res[:n_sub, 2]
+            store.states[rows] = ws.states[:n_sub]
+            store.lams[rows] = ws.lam[:n_sub]
+            store.aux[rows] = ws.aux[:n_sub]
+            store.defect[rows] = ws.res[:n_sub, 0]
+            store.error[rows] = ws.res[:n_sub, 2]
         store.rows += n_sub
         i += n_orig
         level = next_level
