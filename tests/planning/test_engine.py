@@ -123,8 +123,9 @@ def test_optimize_to_file_times_the_whole_call(tmp_path):
     assert read_result(tmp_path / "RESULT.json") == res
     # Both libraries were simulated in this call and are counted ...
     assert res.evaluations >= 2 * default.n_library
-    # ... and the call's own time is all but the writing of RESULT.json.
-    assert 0.9 * outer <= res.wall_s <= outer
+    # ... and the call's own time is all but the writing of RESULT.json (within 10 %, or
+    # 50 ms of a call this short: the library once left out took most of it).
+    assert outer - max(0.1 * outer, 0.05) <= res.wall_s <= outer
 
 
 def test_a_striking_only_optimum_is_searched_again_from_a_preparation():
