@@ -78,7 +78,9 @@ def _unit_costs(sim: EngineSimulator, settings: CostSettings) -> dict[str, float
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--targets", type=int, default=20)
-    ap.add_argument("--library", type=int, default=512, help="library samples per strategy")
+    ap.add_argument("--library", type=int, nargs="+", default=[512],
+                    help="library samples per strategy; several sizes: the default method once "
+                         "with each, against the same pattern search")
     ap.add_argument("--budget", type=int, default=None,
                     help="simulations per local search (default: 24 per parameter)")
     ap.add_argument("--seed", type=int, default=0)
@@ -110,25 +112,35 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     targets = np.column_stack([rng.uniform(*DEFAULT_X_RANGE, args.targets),
                                rng.uniform(*DEFAULT_Z_RANGE, args.targets)])
-    libs: dict[str, Library] = {}
-    lib_cpu = {}
-    for s in STRATEGIES:
-        problem = StrikeProblem(s, sim, settings=settings)
-        xs = sample_box(problem.lower, problem.upper, args.library, seed=0)
-        c0 = time.process_time()
-        effort, distance = score_samples(problem, xs, targets)
-        lib_cpu[s] = time.process_time() - c0
-        libs[s] = Library(s, xs, effort, distance, targets)
-    combined = libs["prepare_strike"].concat(libs["strike"].as_prepare_strike())
+    sizes = list(dict.fromkeys(args.library))
+    # one variant per local search and library size, labelled by the search alone when one
+    # size is run
+    variants = [(loc if len(sizes) == 1 else f"{loc}@{n}", loc, n)
+                for n in sizes for loc in locals_]
+    libs: dict[int, dict[str, Library]] = {}
+    lib_cpu: dict[int, dict[str, float]] = {}
+    for n in sizes:
+        libs[n], lib_cpu[n] = {}, {}
+        for s in STRATEGIES:
+            problem = StrikeProblem(s, sim, settings=settings)
+            xs = sample_box(problem.lower, problem.upper, n, seed=0)
+            c0 = time.process_time()
+            effort, distance = score_samples(problem, xs, targets)
+            lib_cpu[n][s] = time.process_time() - c0
+            libs[n][s] = Library(s, xs, effort, distance, targets)
+        print(f"library of {n} samples per strategy: " + ", ".join(
+            f"{s} {lib_cpu[n][s]:.2f} s CPU" for s in STRATEGIES), flush=True)
+    combined = {n: libs[n]["prepare_strike"].concat(libs[n]["strike"].as_prepare_strike())
+                for n in sizes}
     rows = []
     kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m, "return_costs": True}
     for j, target in enumerate(targets):
         res: dict[str, dict] = {}
-        for loc in locals_:
+        for label, loc, n in variants:
             default = DefaultMethodSettings(evaluations_per_start=args.budget, local=loc)
             k = default.n_starts + default.n_retries
-            sx, sj = libs["strike"].best_starts(j, k, **kw)
-            px, pj = combined.best_starts(j, k, **kw)
+            sx, sj = libs[n]["strike"].best_starts(j, k, **kw)
+            px, pj = combined[n].best_starts(j, k, **kw)
             c0 = time.process_time()
             d_strike = optimize_target(target, strategy="strike", simulator=sim,
                                        settings=settings, default=default, starts=sx,
@@ -139,9 +151,9 @@ def main() -> None:
                                       starts={"strike": sx, "prepare_strike": px},
                                       starts_J={"strike": sj, "prepare_strike": pj})
             c2 = time.process_time()
-            res[loc] = {"strike": (d_strike, c1 - c0), "prepare_strike": (d_prep, c2 - c1)}
             # optimize_both re-solves striking only: its CPU is taken out of the second figure
-            res[loc]["prepare_strike"] = (d_prep, (c2 - c1) - (c1 - c0))
+            res[label] = {"strike": (d_strike, c1 - c0),
+                          "prepare_strike": (d_prep, (c2 - c1) - (c1 - c0))}
         for s in STRATEGIES:
             c0 = time.process_time()
             ps = optimize_target(target, strategy=s, simulator=sim, settings=settings,
@@ -150,31 +162,36 @@ def main() -> None:
             ps_cpu = time.process_time() - c0
             row = {"strategy": s, "target": tuple(target), "ps_J": ps.J, "ps_cpu": ps_cpu,
                    "ps_evals": ps.evaluations, "ps_hit": ps.hit}
-            share = lib_cpu[s] / len(targets)
             line = (f"{s:15s} ({target[0]:.3f}, {target[1]:.3f}): PS J {ps.J:.6g} "
                     f"{'hit' if ps.hit else 'miss'} {ps_cpu:.2f} s {ps.evaluations} sims")
-            for loc in locals_:
-                d, cpu = res[loc][s]
+            for label, _loc, n in variants:
+                share = lib_cpu[n][s] / len(targets)
+                d, cpu = res[label][s]
                 g = d.gradient_evaluations
                 equiv = (d.evaluations - g) + g * unit[s + "_grad"] / unit[s] \
-                    + args.library / len(targets)
-                row.update({f"{loc}_J": d.J, f"{loc}_cpu": cpu + share, f"{loc}_hit": d.hit,
-                            f"{loc}_evals": d.evaluations - g, f"{loc}_grads": g,
-                            f"{loc}_equiv": equiv, f"{loc}_effort": d.J_effort,
-                            f"{loc}_dynamic": d.J_effort_dynamic})
-                line += (f" | {loc} J {d.J:.6g} {'hit' if d.hit else 'miss'} "
+                    + n / len(targets)
+                row.update({f"{label}_J": d.J, f"{label}_cpu": cpu + share,
+                            f"{label}_hit": d.hit, f"{label}_evals": d.evaluations - g,
+                            f"{label}_grads": g, f"{label}_equiv": equiv,
+                            f"{label}_effort": d.J_effort,
+                            f"{label}_dynamic": d.J_effort_dynamic})
+                line += (f" | {label} J {d.J:.6g} {'hit' if d.hit else 'miss'} "
                          f"{cpu + share:.2f} s {d.evaluations - g} sims + {g} grads "
                          f"(= {equiv:.0f} sims incl. library share)")
             rows.append(row)
             print(line, flush=True)
+    labels = tuple(v[0] for v in variants)
     print()
-    _summary(rows, locals_)
-    _effort_summary(rows, locals_)
+    _summary(rows, labels)
+    _effort_summary(rows, labels)
 
 
 def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int) -> None:
     """``optimize_both`` one target at a time, the default (its kept libraries started empty:
-    a fresh cache folder, emptied process cache) against pattern search, CPU in one process."""
+    a fresh cache folder, emptied process cache) against two pattern searches, CPU in one
+    process: the seed's (each strategy from the centre of the box, as in the whole run) and
+    pattern search's own ``optimize_both`` (preparing and striking from the embedded
+    striking-only optimum)."""
     import os
 
     from mocapwhip.planning import library
@@ -182,7 +199,9 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int) -> No
     rng = np.random.default_rng(seed)
     targets = np.column_stack([rng.uniform(*DEFAULT_X_RANGE, n_targets),
                                rng.uniform(*DEFAULT_Z_RANGE, n_targets)])[:n]
-    totals = {"default": 0.0, "patternsearch": 0.0}
+    names = ("default", "seed PS", "PS optimize_both")
+    totals = dict.fromkeys(names, 0.0)
+    results: dict[str, list] = {k: [] for k in names}
     unit = _unit_costs(sim, CostSettings())      # also loads the compiled engine first
     print("CPU per simulation: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in unit.items()))
     # and the compiled closest-approach search (numba), as the engine: compiled code, not a
@@ -193,20 +212,35 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int) -> No
         library._TIP_LIBRARIES.clear()
         for target in targets:
             line = f"({target[0]:.3f}, {target[1]:.3f})"
-            for method in totals:
+            for name in names:
                 c0 = time.process_time()
-                strike, prep = optimize_both(target, simulator=sim, method=method)
+                if name == "default":
+                    pair = optimize_both(target, simulator=sim)
+                elif name == "PS optimize_both":
+                    pair = optimize_both(target, simulator=sim, method="patternsearch")
+                else:
+                    pair = tuple(optimize_target(target, strategy=s, simulator=sim,
+                                                 method="patternsearch") for s in STRATEGIES)
                 cpu = time.process_time() - c0
-                totals[method] += cpu
-                line += (f" | {method}: {cpu:.2f} s, strike J {strike.J:.6g} "
+                totals[name] += cpu
+                results[name].append(pair)
+                strike, prep = pair
+                line += (f" | {name}: {cpu:.2f} s, strike J {strike.J:.6g} "
                          f"{'hit' if strike.hit else 'miss'} ({strike.evaluations} sims, "
                          f"{strike.gradient_evaluations} grads), prepare J {prep.J:.6g} "
                          f"{'hit' if prep.hit else 'miss'} ({prep.evaluations} sims, "
                          f"{prep.gradient_evaluations} grads)")
             print(line, flush=True)
-    print(f"one call at a time, {len(targets)} targets: default {totals['default']:.1f} s CPU, "
-          f"pattern search {totals['patternsearch']:.1f} s: "
-          f"{totals['patternsearch'] / totals['default']:.2f}x")
+    for name in names[1:]:
+        pairs = [(d, p) for dd, pp in zip(results["default"], results[name], strict=True)
+                 for d, p in zip(dd, pp, strict=True)]
+        within = sum(d.J <= p.J * 1.001 for d, p in pairs)
+        lost = sum(p.hit and not d.hit for d, p in pairs)
+        print(f"one call at a time, {len(targets)} targets: default "
+              f"{totals['default']:.1f} s CPU, {name} {totals[name]:.1f} s: "
+              f"{totals[name] / totals['default']:.2f}x; default J within 0.1 % of its J on "
+              f"{within}/{len(pairs)}, its hits lost {lost}; hits default "
+              f"{sum(d.hit for d, _ in pairs)}, {name} {sum(p.hit for _, p in pairs)}")
 
 
 def _effort_summary(rows: list[dict], locals_: tuple[str, ...]) -> None:
