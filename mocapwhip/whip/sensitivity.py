@@ -133,6 +133,11 @@ class MinJerkDerivative(PathDerivatives):
 
     path: MinJerkPath
 
+    @property
+    def n_params(self) -> int:
+        """P, the path's parameters (:data:`~mocapwhip.minjerk.PARAM_NAMES` of its strategy)."""
+        return len(PARAM_NAMES[self.path.strategy])
+
     @cached_property
     def _segments(self) -> tuple[NDArray[np.float64], list[tuple]]:
         """``dstart/dp`` (2, P) and per segment ``(D, dD/dp (2, P), t_j, dt_j/dp (P,), T_j,
@@ -197,6 +202,15 @@ def minjerk_derivative(path: MinJerkPath) -> MinJerkDerivative:
     return MinJerkDerivative(path)
 
 
+def _n_params(handle_derivative: Any, t0: NDArray[np.float64]) -> int:
+    """P: the derivative's own ``n_params`` where it has one, else the last axis of its
+    acceleration at ``t0`` (shape (1,))."""
+    n_p = getattr(handle_derivative, "n_params", None)
+    if n_p is None:
+        n_p = np.asarray(handle_derivative.acceleration(t0)).shape[-1]
+    return int(n_p)
+
+
 def _eval(fn: Any, t: NDArray[np.float64], n_p: int, what: str) -> NDArray[np.float64]:
     out = np.asarray(fn(t), dtype=float)
     if out.shape != (t.size, 2, n_p):
@@ -245,7 +259,7 @@ def simulate_tip_sensitivities(params: WhipParams, handle: Any, t_out: ArrayLike
                          "methods returning (n, 2, P) arrays")
     motion = handle_motion(handle)
     t = sim.t
-    n_p = int(np.asarray(handle_derivative.acceleration(t[:1])).shape[-1])
+    n_p = _n_params(handle_derivative, t[:1])
     sens = get_sensitivity(params, n_p, compile=compile)
     states, dstates, lams, dlams, tips, dtips = _replay(sens, params, motion,
                                                         handle_derivative, steps, n_p)
@@ -436,7 +450,7 @@ def simulate_tip_adjoint(params: WhipParams, handle: Any, t_out: ArrayLike, *,
     if not isinstance(handle_derivative, HandlePathDerivative):
         raise InputError("handle_derivative must have position/velocity/acceleration(t) "
                          "methods returning (n, 2, P) arrays")
-    n_p = int(np.asarray(handle_derivative.acceleration(sim.t[:1])).shape[-1])
+    n_p = _n_params(handle_derivative, sim.t[:1])
     return TipAdjoint(sim=sim, steps=steps, handle=handle_motion(handle),
                       handle_derivative=handle_derivative, n_params=n_p, compile=compile)
 

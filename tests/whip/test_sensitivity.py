@@ -33,6 +33,7 @@ def _smooth(t: np.ndarray, strategy: str, x: np.ndarray) -> np.ndarray:
 def test_minjerk_derivatives_are_the_paths_finite_differences(strategy, x) -> None:
     t = np.linspace(-0.1, 2.0, 2101)
     deriv = minjerk_derivative(path_from_params(strategy, x))
+    assert deriv.n_params == x.size == len(PARAM_NAMES[strategy])
     ok = _smooth(t, strategy, x)
     for name in ("position", "velocity", "acceleration"):
         fd = []
@@ -81,6 +82,34 @@ def test_bad_handle_derivative() -> None:
     path = path_from_params("strike", STRIKE)
     with pytest.raises(InputError, match="handle_derivative"):
         simulate_tip_sensitivities(whip, path, np.linspace(0.0, 1.0, 11), handle_derivative=3)
+
+
+class _Unsized:
+    """A handle path's derivatives without ``n_params``: P comes from their shape."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def position(self, t):
+        return self.inner.position(t)
+
+    def velocity(self, t):
+        return self.inner.velocity(t)
+
+    def acceleration(self, t):
+        return self.inner.acceleration(t)
+
+
+def test_derivatives_without_n_params_give_the_same_gradient() -> None:
+    whip = WhipParams(n_links=3)
+    path = path_from_params("strike", STRIKE)
+    t = np.linspace(0.0, 1.0, 101)
+    sized = simulate_tip_adjoint(whip, path, t, handle_derivative=minjerk_derivative(path))
+    unsized = simulate_tip_adjoint(whip, path, t,
+                                   handle_derivative=_Unsized(minjerk_derivative(path)))
+    assert sized.n_params == unsized.n_params == 5
+    w = 2.0 * sized.sim.lam
+    np.testing.assert_array_equal(sized.gradient(w), unsized.gradient(w))
 
 
 def test_virtual_machine_fallback_gives_the_same_derivatives() -> None:
