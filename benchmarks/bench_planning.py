@@ -8,11 +8,15 @@ target)::
     python benchmarks/bench_planning.py --hitmap --workers 2 # time the default grid
     python benchmarks/bench_planning.py --targets 20 --locals slsqp   # the default's search only
     python benchmarks/bench_planning.py --single 6           # one call at a time
+    python benchmarks/bench_planning.py --targets 20 --locals slsqp --library 512 256 --seed 1
+                                     # two library sizes against one pattern search, other targets
 
 Targets are drawn uniformly (seeded) in the default hit-map region. The baseline is the seed's
 pattern search (200 iterations, mesh 1e-4, tolerance 1e-4) from the centre of the box, for each
-strategy independently. The default method builds one library per strategy scored against all the
-sampled targets at once (its CPU time is shared out equally over the targets) and then refines
+strategy independently. The default method builds one library per strategy (``--library``
+samples; several sizes are run one after the other against the same pattern search) scored
+against all the sampled targets at once (its CPU time is shared out equally over the targets)
+and then refines
 each target (striking only first; its optimum seeds preparing and striking), once with each local
 search (``slsqp``: exact gradients; ``cobyqa``: the previous, derivative-free one) from the same
 start points. Printed per target and strategy: J, hit, CPU time (``time.process_time``),
@@ -27,8 +31,12 @@ both strategies hit: how often preparing and striking needs less ``J_effort`` an
 
 ``--single N``: ``optimize_both`` on the first N targets one call at a time, as ``mocapwhip
 optimize`` runs it (its 64-sample libraries built by the first call in an empty cache folder and
-kept; the compiled engine and closest-approach search loaded before), against pattern search's
-``optimize_both``, CPU in the same process.
+kept; the compiled engine and closest-approach search loaded before), CPU in the same process,
+against two pattern searches: the seed's, each strategy from the centre of the box (the whole
+run's baseline), and pattern search's own ``optimize_both``, whose preparing-and-striking search
+starts from the embedded striking-only optimum (cheaper, and it then misses most of what
+the default hits). Printed: the CPU ratios, how often the default's J is within 0.1 % of
+each one's, and the hits.
 """
 
 from __future__ import annotations
@@ -78,9 +86,10 @@ def _unit_costs(sim: EngineSimulator, settings: CostSettings) -> dict[str, float
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--targets", type=int, default=20)
-    ap.add_argument("--library", type=int, nargs="+", default=[512],
-                    help="library samples per strategy; several sizes: the default method once "
-                         "with each, against the same pattern search")
+    ap.add_argument("--library", type=int, nargs="+", default=[256],
+                    help="library samples per strategy (default 256: 12.8 per target, twice "
+                         "the default grid's 1024 for 165); several sizes: the default method "
+                         "once with each, against the same pattern search")
     ap.add_argument("--budget", type=int, default=None,
                     help="simulations per local search (default: 24 per parameter)")
     ap.add_argument("--seed", type=int, default=0)
