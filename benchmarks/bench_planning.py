@@ -10,6 +10,8 @@ target)::
     python benchmarks/bench_planning.py --single 6           # one call at a time
     python benchmarks/bench_planning.py --targets 20 --locals slsqp --library 512 256 --seed 1
                                      # two library sizes against one pattern search, other targets
+    python benchmarks/bench_planning.py --targets 20 --locals slsqp --set polish_gradients=8 \
+        miss_streak=6                # the default with other settings
 
 Targets are drawn uniformly (seeded) in the default hit-map region. The baseline is the seed's
 pattern search (200 iterations, mesh 1e-4, tolerance 1e-4) from the centre of the box, for each
@@ -101,13 +103,17 @@ def main() -> None:
                     help="one call at a time: optimize_both on the first N targets, each call "
                          "alone (the 64-sample libraries built by the first and kept), against "
                          "pattern search's optimize_both")
+    ap.add_argument("--set", nargs="+", default=[], metavar="NAME=VALUE",
+                    help="default-method settings (DefaultMethodSettings fields) for the "
+                         "default's runs, e.g. --set polish_gradients=8 miss_streak=6")
     args = ap.parse_args()
+    overrides = _settings(args.set)
     locals_ = tuple(args.locals)
     whip = resolve_whip(None)
     sim = EngineSimulator(whip)
     settings = CostSettings()
     if args.single is not None:
-        _single_calls(sim, args.targets, args.seed, args.single)
+        _single_calls(sim, args.targets, args.seed, args.single, overrides)
         return
     if args.hitmap:
         with tempfile.TemporaryDirectory() as tmp:
@@ -146,7 +152,8 @@ def main() -> None:
     for j, target in enumerate(targets):
         res: dict[str, dict] = {}
         for label, loc, n in variants:
-            default = DefaultMethodSettings(evaluations_per_start=args.budget, local=loc)
+            default = DefaultMethodSettings(evaluations_per_start=args.budget, local=loc,
+                                            **overrides)
             k = default.n_starts + default.n_retries
             sx, sj = libs[n]["strike"].best_starts(j, k, **kw)
             px, pj = combined[n].best_starts(j, k, **kw)
@@ -195,7 +202,32 @@ def main() -> None:
     _effort_summary(rows, labels)
 
 
-def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int) -> None:
+def _settings(pairs: list[str]) -> dict:
+    """``NAME=VALUE`` pairs as DefaultMethodSettings overrides (values parsed as the field's
+    default's type; ``None`` for none; an int or a float for a field whose default is None)."""
+    import dataclasses
+
+    fields = {f.name: f.default for f in dataclasses.fields(DefaultMethodSettings)}
+    out = {}
+    for pair in pairs:
+        name, sep, text = pair.partition("=")
+        if not sep or name not in fields:
+            raise SystemExit(f"--set: expected NAME=VALUE with NAME one of {sorted(fields)}, "
+                             f"got {pair!r}")
+        d = fields[name]
+        if text == "None":
+            out[name] = None
+        elif isinstance(d, bool):
+            out[name] = text.lower() in ("1", "true", "yes")
+        elif d is None:
+            out[name] = float(text) if any(ch in text for ch in ".eE") else int(text)
+        else:
+            out[name] = type(d)(text)
+    return out
+
+
+def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int,
+                  overrides: dict | None = None) -> None:
     """``optimize_both`` one target at a time, the default (its kept libraries started empty:
     a fresh cache folder, emptied process cache) against two pattern searches, CPU in one
     process: the seed's (each strategy from the centre of the box, as in the whole run) and
@@ -224,7 +256,8 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int) -> No
             for name in names:
                 c0 = time.process_time()
                 if name == "default":
-                    pair = optimize_both(target, simulator=sim)
+                    pair = optimize_both(target, simulator=sim,
+                                         default=DefaultMethodSettings(**(overrides or {})))
                 elif name == "PS optimize_both":
                     pair = optimize_both(target, simulator=sim, method="patternsearch")
                 else:

@@ -38,7 +38,8 @@ from numpy.typing import NDArray
 from .._arrays import readonly
 from .cost import CostSettings, StrikeCost, strike_cost
 
-__all__ = ["CostGradient", "cost_gradient", "horizon_derivative", "constrained_search", "SearchBudget"]
+__all__ = ["CostGradient", "cost_gradient", "horizon_derivative", "constrained_search",
+           "polish_miss", "SearchBudget"]
 
 
 @dataclass(frozen=True)
@@ -274,8 +275,8 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                        max_iterations: int = 30, ftol: float = 0.05,
                        reach_tolerance: float = 2e-4, stall_evaluations: int | None = None,
                        stall_rtol: float = 1e-4,
-                       lazy_evaluate: Callable[[NDArray[np.float64]], CostGradient] | None = None
-                       ) -> Any:
+                       lazy_evaluate: Callable[[NDArray[np.float64]], CostGradient] | None = None,
+                       miss_streak: int | None = None, restarts: int = 2) -> Any:
     """Least effort subject to a hit, by SLSQP with exact gradients (normalised box).
 
     Parameters
@@ -313,6 +314,11 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         :meth:`CostGradient.with_effort` compute the gradients from the same simulation
         where the search needs them (SLSQP asks for none at the points its line search
         rejects). Default: ``evaluate``.
+    miss_streak, restarts
+        When the search for less effort evaluates ``miss_streak`` misses in a row (its
+        linearised constraint has led it off a narrow region of hits), it starts again from
+        the best hit with a first step a quarter as long, at most ``restarts`` times (``None``:
+        never).
 
     Returns
     -------
@@ -326,6 +332,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
     n = u0.size
     memo: dict[bytes, CostGradient] = {}
     stall = _Stall(stall_evaluations, stall_rtol)
+    wander = _MissStreak(miss_streak)
     lazy = evaluate if lazy_evaluate is None else lazy_evaluate
 
     def at(u: NDArray[np.float64], *, need: str | None = None) -> CostGradient:
@@ -336,6 +343,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         if key not in memo:
             memo[key] = evaluate(u) if need == "effort" else lazy(u)
             stall.update(memo[key], u)
+            wander.update(memo[key])
         if need == "effort":
             memo[key] = memo[key].with_effort()
         elif need == "distance":
@@ -355,7 +363,8 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
     e0 = g0.effort_smooth if math.isfinite(g0.effort_smooth) else g0.cost.J_effort
     grad0 = g0.d_effort * span
     norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
-    scale = norm / initial_radius if norm > 0 else 1.0
+    radius = float(initial_radius)
+    scale = norm / radius if norm > 0 else 1.0
 
     def fun(u: NDArray[np.float64]) -> float:
         g = at(u)
@@ -377,9 +386,24 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         return -g.d_distance * span / reach
 
     try:
-        return minimize(fun, u0, jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
-                        constraints=[{"type": "ineq", "fun": con, "jac": con_jac}],
-                        options={"maxiter": opts.max_iterations, "ftol": opts.ftol / scale})
+        for attempt in range(max(int(restarts), 0) + 1):
+            wander.start(active=attempt < restarts)
+            try:
+                return minimize(fun, u0, jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
+                                constraints=[{"type": "ineq", "fun": con, "jac": con_jac}],
+                                options={"maxiter": opts.max_iterations,
+                                         "ftol": opts.ftol / scale})
+            except _Wandered:
+                # again from the best hit, with a shorter first step; the effort and its
+                # scale are taken there
+                u0 = np.array(stall.best_u, dtype=float)
+                g0 = at(u0, need="effort")
+                e0 = g0.effort_smooth if math.isfinite(g0.effort_smooth) else g0.cost.J_effort
+                grad0 = g0.d_effort * span
+                norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
+                radius /= 4.0
+                scale = norm / radius if norm > 0 else 1.0
+        return None  # (not reached: the last attempt does not raise _Wandered)
     except _Stalled:
         from scipy.optimize import OptimizeResult
 
@@ -388,6 +412,110 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                                       f"{stall.rtol:g} of itself in {stall.limit} evaluations")
     except SearchBudget:
         return None
+
+
+def polish_miss(evaluate: Callable[[NDArray[np.float64]], CostGradient],
+                u0: NDArray[np.float64], span: NDArray[np.float64], *,
+                settings: CostSettings, max_iterations: int = 30, ftol: float = 1e-6,
+                gtol: float = 1e-4) -> Any:
+    """Least ``J`` of a miss, by L-BFGS-B with exact gradients in the box normalised to
+    [0, 1]^N, stopping at the first hit.
+
+    A miss costs ``J = alpha d^2 + J_effort``, smooth away from the hit radius, with the
+    gradient ``2 alpha d dd/dp + dJ_effort/dp`` (the effort's smoothed in the durations, see
+    :class:`CostGradient`). The search for a hit (:func:`constrained_search`) stops once an
+    iteration brings the tip closer by a small fraction of its start's distance, and SLSQP stops
+    on a small change of its objective; on the box's faces, where the closest approach of an
+    unreachable target usually lies, ``d`` still falls slowly along the free parameters (a few
+    tenths of a per cent of ``J`` over a whole range), which L-BFGS-B's projected gradient
+    follows to the end.
+
+    Parameters
+    ----------
+    evaluate
+        Cost and both gradients (per unit of each parameter) of the normalised point ``u``;
+        may raise :class:`SearchBudget` to stop.
+    u0
+        Start point in [0, 1]^N (the best miss known), shape (N,).
+    span
+        Each parameter's range (its units per unit of ``u``), shape (N,).
+    settings
+        Cost settings (alpha, the hit radius).
+    max_iterations, ftol, gtol
+        L-BFGS-B's iteration limit, its tolerance on the relative change of ``J`` and on the
+        largest projected gradient of ``J / J(u0)`` (per unit of the normalised box).
+
+    Returns
+    -------
+    scipy.optimize.OptimizeResult or None
+        L-BFGS-B's result; ``None`` if it was stopped (budget spent, or a hit found).
+    """
+    from scipy.optimize import minimize
+
+    n = u0.size
+    alpha = float(settings.alpha)
+    memo: dict[bytes, CostGradient] = {}
+
+    def at(u: NDArray[np.float64]) -> CostGradient:
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        key = u.tobytes()
+        if key not in memo:
+            memo[key] = evaluate(u).with_effort()
+        return memo[key]
+
+    g0 = at(u0)
+    if g0.cost.hit or not math.isfinite(g0.cost.J):
+        return None
+    j0 = g0.cost.J if g0.cost.J > 0 else 1.0
+
+    def fun(u: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        g = at(u)
+        c = g.cost
+        if c.hit:
+            raise SearchBudget  # a hit: the constrained search's business, not this one's
+        d = c.min_distance_m
+        e = g.effort_smooth if math.isfinite(g.effort_smooth) else c.J_effort
+        grads = (g.d_distance, g.d_effort)
+        if not (math.isfinite(d) and math.isfinite(e) and all(np.all(np.isfinite(v))
+                                                                for v in grads)):
+            return 1e6, np.zeros(n)
+        value = (alpha * d * d + e) / j0
+        grad = (2.0 * alpha * d * g.d_distance + g.d_effort) * span / j0
+        return value, grad
+
+    try:
+        return minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=[(0.0, 1.0)] * n,
+                        options={"maxiter": int(max_iterations), "ftol": float(ftol),
+                                 "gtol": float(gtol), "maxls": 10})
+    except SearchBudget:
+        return None
+
+
+class _Wandered(Exception):
+    """Raised inside the search for less effort after a streak of misses (see
+    :class:`_MissStreak`)."""
+
+
+class _MissStreak:
+    """Counts the misses evaluated in a row; raises :class:`_Wandered` at ``limit`` while
+    active (never if ``limit`` is None)."""
+
+    def __init__(self, limit: int | None):
+        self.limit = limit
+        self.active = False
+        self.count = 0
+
+    def start(self, *, active: bool) -> None:
+        self.active = active and self.limit is not None
+        self.count = 0
+
+    def update(self, g: CostGradient) -> None:
+        if not self.active:
+            return
+        self.count = 0 if g.cost.hit else self.count + 1
+        if self.limit is not None and self.count >= self.limit:
+            self.active = False
+            raise _Wandered
 
 
 class _Stalled(Exception):

@@ -49,7 +49,7 @@ from ..errors import InputError
 from ..minjerk import PARAM_NAMES, STRATEGIES
 from ..paths import check_output_path
 from .cost import CostSettings, StrikeCost
-from .gradient import CostGradient, SearchBudget, constrained_search
+from .gradient import CostGradient, SearchBudget, constrained_search, polish_miss
 from .library import cached_tip_library
 from .patternsearch import pattern_search
 from .problem import Bounds, EngineSimulator, Simulator, StrikeProblem, canonical_strategy, \
@@ -139,6 +139,23 @@ class DefaultMethodSettings:
         optimum sits where the preparatory directions have no first-order effect (a motionless
         first segment, fully overlapped, as long as the strike), so a search from it alone
         cannot tell whether preparing would need less effort.
+    polish_gradients
+        SLSQP: when no start point led to a hit, the best point of each local search (see
+        ``polish_within``) is polished on ``J`` itself by L-BFGS-B
+        (:func:`mocapwhip.planning.gradient.polish_miss`) with at most this many simulations
+        with gradients each (0, the default: not polished; 8 was measured, see
+        docs/planning.md).
+    polish_ftol, polish_gtol
+        The polish's tolerances on the relative change of ``J`` and on its largest projected
+        gradient (``J`` relative to its start, per unit of the normalised box).
+    polish_within
+        The best point of each local search is polished if its ``J`` is at most ``1 +
+        polish_within`` times the lowest of them.
+    miss_streak, restarts
+        SLSQP: after this many misses in a row in the search for less effort, it starts again
+        from its best hit with a first step a quarter as long, at most ``restarts`` times
+        (``None``, the default: never; 6 was measured, see docs/planning.md and
+        :func:`mocapwhip.planning.gradient.constrained_search`).
     """
 
     n_library: int = 64
@@ -161,6 +178,12 @@ class DefaultMethodSettings:
     stall_evaluations: int | None = 3
     stall_rtol: float = 1e-4
     prepare_search: bool = True
+    polish_gradients: int = 0
+    polish_ftol: float = 1e-5
+    polish_gtol: float = 1e-3
+    polish_within: float = 0.01
+    miss_streak: int | None = None
+    restarts: int = 2
 
     def __post_init__(self) -> None:
         if self.local not in LOCAL_SEARCHES:
@@ -301,15 +324,28 @@ class _Counted:
         self.best_x: NDArray[np.float64] | None = None
         self.best: StrikeCost | None = None
         self.pending: tuple[NDArray[np.float64], float] | None = None
+        #: the lowest-J point simulated since :meth:`mark`, e.g. one local search's: (x, J, its
+        #: cost with gradients or ``None`` when it was simulated without)
+        self.since_mark: tuple[NDArray[np.float64], float, CostGradient | None] | None = None
 
     def to_params(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         return self.lower + u * self.span if self.normalised else u
 
+    def mark(self) -> None:
+        """Start a new :attr:`since_mark`."""
+        self.since_mark = None
+
+    def _seen(self, x: NDArray[np.float64], c: StrikeCost,
+              g: CostGradient | None = None) -> None:
+        if self.best is None or c.J < self.best.J:
+            self.best, self.best_x = c, np.array(x, dtype=float)
+        if self.since_mark is None or self.since_mark[1] > c.J:
+            self.since_mark = (np.array(x, dtype=float), float(c.J), g)
+
     def cost(self, x: NDArray[np.float64]) -> StrikeCost:
         self.evaluations += 1
         c = self.problem.cost(x, self.target)
-        if self.best is None or c.J < self.best.J:
-            self.best, self.best_x = c, np.array(x, dtype=float)
+        self._seen(x, c)
         return c
 
     def gradient(self, x: NDArray[np.float64], *, lazy: bool = False) -> CostGradient:
@@ -318,8 +354,7 @@ class _Counted:
         self.evaluations += 1
         self.gradients += 1
         g = self.problem.cost_gradient(x, self.target, effort=not lazy, distance=not lazy)
-        if self.best is None or g.cost.J < self.best.J:
-            self.best, self.best_x = g.cost, np.array(x, dtype=float)
+        self._seen(x, g.cost, g)
         return g
 
     def __call__(self, u: NDArray[np.float64]) -> float:
@@ -431,8 +466,51 @@ def refine_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMeth
                              reach_tolerance=default.reach_tolerance,
                              stall_evaluations=default.stall_evaluations,
                              stall_rtol=default.stall_rtol,
-                             lazy_evaluate=lambda u: evaluate(u, lazy=True))
+                             lazy_evaluate=lambda u: evaluate(u, lazy=True),
+                             miss_streak=default.miss_streak, restarts=default.restarts)
     return res is not None and int(res.status) == 0
+
+
+def _polish_starts(ends: list[tuple], best: NDArray[np.float64], within: float
+                   ) -> list[tuple[NDArray[np.float64], CostGradient | None]]:
+    """Where to polish a miss from: the local searches' best points (``(x, J, gradients or
+    None)``) with ``J`` at most ``1 + within`` times the lowest, distinct, best first; without
+    any, the best point known."""
+    if not ends:
+        return [(np.asarray(best, dtype=float), None)]
+    ordered = sorted(ends, key=lambda e: e[1])
+    j_best = ordered[0][1]
+    out: list[tuple[NDArray[np.float64], CostGradient | None]] = []
+    for x, j, g in ordered:
+        if not (math.isfinite(j) and j <= (1.0 + within) * j_best):
+            break
+        if all(not np.array_equal(x, y) for y, _ in out):
+            out.append((x, g))
+    return out or [(np.asarray(best, dtype=float), None)]
+
+
+def polish_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMethodSettings,
+                    settings: CostSettings, *, first: CostGradient | None = None) -> bool:
+    """Polish a miss on ``J`` from ``u0`` (normalised, shape (N,)) with exact gradients
+    (:func:`mocapwhip.planning.gradient.polish_miss`), at most ``default.polish_gradients``
+    simulations with sensitivities. ``first``: ``u0``'s cost with its gradients (or left for
+    later) when known, so it is not simulated again. Returns whether L-BFGS-B converged."""
+    limit = int(default.polish_gradients)
+    used = [0]
+    start = np.clip(np.asarray(u0, dtype=float), 0.0, 1.0).tobytes()
+
+    def evaluate(u: NDArray[np.float64]) -> CostGradient:
+        if first is not None and u.tobytes() == start:
+            return first
+        if used[0] >= limit:
+            raise SearchBudget
+        used[0] += 1
+        return obj.gradient(obj.to_params(u))
+
+    res = polish_miss(evaluate, np.asarray(u0, dtype=float), obj.span, settings=settings,
+                      max_iterations=limit, ftol=default.polish_ftol,
+                      gtol=default.polish_gtol)
+    return res is not None and bool(res.success)
 
 
 def is_strike_path(x: ArrayLike, *, atol_m: float = 1e-6, atol_s: float = 1e-6) -> bool:
@@ -589,14 +667,18 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
     converged = False
     order = [int(i) for i in np.argsort(known, kind="stable") if allowed[i]]
     refined = order[:max(default.n_starts, 1) + max(default.n_retries, 0)]
+    ends: list[tuple] = []  # each local search's best point (x, J, its gradients or None)
     for rank, i in enumerate(refined):
         if rank >= max(default.n_starts, 1) and _hit_found(obj, settings):
             refined = refined[:rank]
             break
+        obj.mark()
         if gradients:
             converged = refine_gradient(obj, units[i], default, settings) or converged
         else:
             converged = refine(obj, units[i], default, settings) or converged
+        if obj.since_mark is not None:
+            ends.append(obj.since_mark)
     if gradients and default.prepare_search and problem.strategy == "prepare_strike" \
             and _hit_found(obj, settings) and is_strike_path(_best_point(obj)) \
             and all(is_strike_path(candidates[i]) for i in refined):
@@ -605,6 +687,15 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         genuine = [i for i in order if i not in refined and not is_strike_path(candidates[i])]
         if genuine:
             converged = refine_gradient(obj, units[genuine[0]], default, settings) or converged
+    if gradients and default.polish_gradients > 0 and not _hit_found(obj, settings) \
+            and (obj.best is not None or obj.pending is not None):
+        # No start point led to a hit: the least J of a miss, polished from where each local
+        # search ended (they often end on different faces of the box, within a few tenths of
+        # a per cent of each other), unless that is clearly worse than the best one
+        for x_end, g_end in _polish_starts(ends, _best_point(obj), default.polish_within):
+            u_end = np.clip((x_end - lo) / span, 0.0, 1.0)
+            converged = polish_gradient(obj, u_end, default, settings, first=g_end) \
+                or converged
     if obj.pending is not None and (obj.best is None or obj.pending[1] < obj.best.J):
         # The best point is a start whose J was given: simulate it once for the full record.
         obj.cost(obj.pending[0])

@@ -147,3 +147,29 @@ def test_a_striking_only_optimum_is_searched_again_from_a_preparation():
     assert is_strike_path(alone.x)
     assert prep.gradient_evaluations > alone.gradient_evaluations
     assert prep.J <= alone.J <= strike.J * (1 + 1e-12)
+
+
+def test_a_miss_is_polished_on_J_from_each_search_and_never_made_worse():
+    """Out of striking only's reach: the polish (L-BFGS-B on J from where each local search
+    ended) lowers J where the searches stopped on a slope, and where they stopped on a corner
+    of the box it needs no new simulation; its simulations are counted."""
+    from dataclasses import replace
+
+    from mocapwhip.planning.optimize import optimize_target
+
+    settings = CostSettings(t_after_s=0.2)
+    default = DefaultMethodSettings(n_library=24, gradients_per_start=15)
+    sim = EngineSimulator(WHIP)
+    for target, slope in (([0.3, -0.7], True), ([0.6, -0.6], False)):
+        plain = optimize_target(target, strategy="strike", simulator=sim, settings=settings,
+                                default=default)
+        polished = optimize_target(target, strategy="strike", simulator=sim,
+                                   settings=settings,
+                                   default=replace(default, polish_gradients=8))
+        assert not plain.hit and not polished.hit
+        extra = polished.gradient_evaluations - plain.gradient_evaluations
+        assert polished.evaluations - plain.evaluations == extra
+        if slope:
+            assert polished.J < plain.J * (1 - 1e-3) and 0 < extra <= 8 * 3
+        else:
+            assert polished.J == plain.J and extra == 0

@@ -87,3 +87,95 @@ def test_a_start_kept_from_refinement_counts_with_its_cost():
     with pytest.raises(InputError, match="refine_starts must have 2 values"):
         optimize_target(target, strategy="strike", simulator=sim, settings=FAST,
                         starts=starts, starts_J=known, default=once, refine_starts=[True])
+
+
+def _face_miss(settings, *, slope=0.002):
+    """An analytic miss in the normalised box: the closest approach is least at u0 = 0.7 and
+    falls gently along u1 to the face u1 = 1 (``slope`` m over the whole range), never within
+    the hit radius; a constant effort. Returns ``(evaluate, points)``."""
+    from mocapwhip.planning.cost import StrikeCost, error_term
+    from mocapwhip.planning.gradient import CostGradient
+
+    points = []
+
+    def evaluate(u):
+        u = np.asarray(u, dtype=float)
+        points.append(u.copy())
+        d = 0.2 + 2.0 * (u[0] - 0.7) ** 2 - slope * u[1]
+        err = float(error_term(d, settings))
+        cost = StrikeCost(J=settings.alpha * err + 1000.0, J_error=err, J_effort=1000.0,
+                          min_distance_m=d, t_hit_s=0.0, hit=d < settings.hit_radius_m,
+                          lambda_rms_N=0.0)
+        return CostGradient(cost, np.zeros(2), np.array([4.0 * (u[0] - 0.7), -slope]), 1000.0)
+
+    return evaluate, points
+
+
+def test_the_polish_of_a_miss_follows_a_gentle_slope_to_the_face():
+    from mocapwhip.planning.gradient import polish_miss
+
+    settings = CostSettings()
+    evaluate, points = _face_miss(settings)
+    res = polish_miss(evaluate, np.array([0.7, 0.1]), np.ones(2), settings=settings,
+                      max_iterations=30, ftol=1e-9, gtol=1e-6)
+    assert res is not None and res.success
+    np.testing.assert_allclose(res.x, [0.7, 1.0], atol=1e-4)
+    best = 0.2 - 0.002
+    assert res.fun * (settings.alpha * (0.2 - 0.0002) ** 2 + 1000.0) == pytest.approx(
+        settings.alpha * best**2 + 1000.0, rel=1e-6)
+    assert len(points) <= 30
+    # From the face itself the projected gradient is zero: one evaluation.
+    evaluate, points = _face_miss(settings)
+    res = polish_miss(evaluate, np.array([0.7, 1.0]), np.ones(2), settings=settings,
+                      gtol=1e-6)
+    assert res is not None and res.success and len(points) == 1
+
+
+def test_the_polish_stops_at_a_hit_and_at_its_budget():
+    from mocapwhip.planning.gradient import SearchBudget, polish_miss
+
+    settings = CostSettings()
+    evaluate, points = _face_miss(settings, slope=0.195)  # the face is a hit: d 0.005 there
+    assert polish_miss(evaluate, np.array([0.7, 0.1]), np.ones(2), settings=settings,
+                       gtol=1e-9) is None
+    assert points[-1][1] == pytest.approx(1.0)  # stopped at the first hit
+    inner, points = _face_miss(settings)
+
+    def limited(u):
+        if len(points) >= 3:
+            raise SearchBudget
+        return inner(u)
+
+    # from far off the valley floor it needs more than three evaluations
+    assert polish_miss(limited, np.array([0.1, 0.1]), np.ones(2), settings=settings,
+                       ftol=1e-12, gtol=1e-12) is None
+    assert len(points) == 3
+
+
+def test_a_streak_of_misses_restarts_the_effort_search():
+    """The search for less effort leaves the disc of hits for three evaluations and comes back
+    by itself; with ``miss_streak=3`` it is started again from the best hit at that point
+    instead (a shorter first step), and still ends on a hit."""
+    settings = CostSettings()
+    runs = {}
+    for streak in (None, 3):
+        inner, _, _, calls = disc_problem(settings)
+        points = []
+
+        def evaluate(u, inner=inner, points=points):
+            points.append(np.array(u, dtype=float))
+            return inner(u)
+
+        res = constrained_search(evaluate, np.array([0.1, 0.2]), np.ones(2), settings=settings,
+                                 ftol=1e-9, max_iterations=60, initial_radius=3.0,
+                                 miss_streak=streak, restarts=2)
+        runs[streak] = (res, [k.hit for k in calls], points)
+    (res0, hits0, pts0), (res3, hits3, pts3) = runs[None], runs[3]
+    first = hits0.index(True)
+    assert hits0[first + 1:first + 4] == [False] * 3 and hits0[first + 4]
+    # the same evaluations up to the streak's end, then the restarted search's own
+    np.testing.assert_array_equal(np.array(pts3[:first + 4]), np.array(pts0[:first + 4]))
+    assert not np.allclose(pts3[first + 4], pts0[first + 4])
+    assert np.linalg.norm(pts3[first + 4] - pts3[first]) < \
+        np.linalg.norm(pts3[first + 1] - pts3[first])
+    assert res0 is not None and res3 is not None and res3.status == 0 and hits3[-1]
