@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._arrays import readonly
-from .cost import CostSettings, StrikeCost, strike_cost
+from .cost import CostSettings, StrikeCost, error_term, strike_cost
 
 __all__ = ["CostGradient", "cost_gradient", "horizon_derivative", "constrained_search",
            "polish_miss", "SearchBudget"]
@@ -358,13 +358,18 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         if start is None:
             return None
         u0 = start
-    g0 = at(u0, need="effort")
-    stall.start(g0, u0)
-    e0 = g0.effort_smooth if math.isfinite(g0.effort_smooth) else g0.cost.J_effort
-    grad0 = g0.d_effort * span
-    norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
+    def effort_start(u: NDArray[np.float64], radius: float) -> tuple[float, float]:
+        """The effort at ``u`` and the objective's scale that makes its gradient there as
+        long as ``radius``."""
+        g = at(u, need="effort")
+        e = g.effort_smooth if math.isfinite(g.effort_smooth) else g.cost.J_effort
+        grad = g.d_effort * span
+        norm = float(np.linalg.norm(grad)) if np.all(np.isfinite(grad)) else 0.0
+        return e, (norm / radius if norm > 0 else 1.0)
+
+    stall.start(at(u0, need="effort"), u0)
     radius = float(initial_radius)
-    scale = norm / radius if norm > 0 else 1.0
+    e0, scale = effort_start(u0, radius)
 
     def fun(u: NDArray[np.float64]) -> float:
         g = at(u)
@@ -394,15 +399,10 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                                 options={"maxiter": opts.max_iterations,
                                          "ftol": opts.ftol / scale})
             except _Wandered:
-                # again from the best hit, with a shorter first step; the effort and its
-                # scale are taken there
+                # again from the best hit, with a shorter first step
                 u0 = np.array(stall.best_u, dtype=float)
-                g0 = at(u0, need="effort")
-                e0 = g0.effort_smooth if math.isfinite(g0.effort_smooth) else g0.cost.J_effort
-                grad0 = g0.d_effort * span
-                norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
                 radius /= 4.0
-                scale = norm / radius if norm > 0 else 1.0
+                e0, scale = effort_start(u0, radius)
         return None  # (not reached: the last attempt does not raise _Wandered)
     except _Stalled:
         from scipy.optimize import OptimizeResult
@@ -479,7 +479,7 @@ def polish_miss(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         if not (math.isfinite(d) and math.isfinite(e) and all(np.all(np.isfinite(v))
                                                                 for v in grads)):
             return 1e6, np.zeros(n)
-        value = (alpha * d * d + e) / j0
+        value = (alpha * float(error_term(d, settings)) + e) / j0  # (a miss: d^2)
         grad = (2.0 * alpha * d * g.d_distance + g.d_effort) * span / j0
         return value, grad
 

@@ -667,6 +667,7 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
     converged = False
     order = [int(i) for i in np.argsort(known, kind="stable") if allowed[i]]
     refined = order[:max(default.n_starts, 1) + max(default.n_retries, 0)]
+    polish = gradients and default.polish_gradients > 0
     ends: list[tuple] = []  # each local search's best point (x, J, its gradients or None)
     for rank, i in enumerate(refined):
         if rank >= max(default.n_starts, 1) and _hit_found(obj, settings):
@@ -677,7 +678,7 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
             converged = refine_gradient(obj, units[i], default, settings) or converged
         else:
             converged = refine(obj, units[i], default, settings) or converged
-        if obj.since_mark is not None:
+        if polish and obj.since_mark is not None:
             ends.append(obj.since_mark)
     if gradients and default.prepare_search and problem.strategy == "prepare_strike" \
             and _hit_found(obj, settings) and is_strike_path(_best_point(obj)) \
@@ -687,7 +688,7 @@ def optimize_target(target: ArrayLike, /, *, strategy: str, simulator: Simulator
         genuine = [i for i in order if i not in refined and not is_strike_path(candidates[i])]
         if genuine:
             converged = refine_gradient(obj, units[genuine[0]], default, settings) or converged
-    if gradients and default.polish_gradients > 0 and not _hit_found(obj, settings) \
+    if polish and not _hit_found(obj, settings) \
             and (obj.best is not None or obj.pending is not None):
         # No start point led to a hit: the least J of a miss, polished from where each local
         # search ended (they often end on different faces of the box, within a few tenths of
