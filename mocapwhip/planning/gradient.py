@@ -276,7 +276,8 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                        reach_tolerance: float = 2e-4, stall_evaluations: int | None = None,
                        stall_rtol: float = 1e-4,
                        lazy_evaluate: Callable[[NDArray[np.float64]], CostGradient] | None = None,
-                       miss_streak: int | None = None, restarts: int = 2) -> Any:
+                       miss_streak: int | None = None, restarts: int = 2,
+                       miss_far: float = 0.0) -> Any:
     """Least effort subject to a hit, by SLSQP with exact gradients (normalised box).
 
     Parameters
@@ -319,6 +320,11 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         linearised constraint has led it off a narrow region of hits), it starts again from
         the best hit with a first step a quarter as long, at most ``restarts`` times (``None``:
         never).
+    miss_far
+        Only misses whose closest approach exceeds ``miss_far * hit_radius_m`` count towards
+        the streak; a hit or a nearer miss ends it (0: every miss counts). SLSQP often walks
+        along the constraint's edge through misses just outside the hit radius and comes
+        back lower; a search led off a narrow region of hits misses by centimetres.
 
     Returns
     -------
@@ -332,7 +338,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
     n = u0.size
     memo: dict[bytes, CostGradient] = {}
     stall = _Stall(stall_evaluations, stall_rtol)
-    wander = _MissStreak(miss_streak)
+    wander = _MissStreak(miss_streak, far_m=float(miss_far) * settings.hit_radius_m)
     lazy = evaluate if lazy_evaluate is None else lazy_evaluate
 
     def at(u: NDArray[np.float64], *, need: str | None = None) -> CostGradient:
@@ -497,11 +503,12 @@ class _Wandered(Exception):
 
 
 class _MissStreak:
-    """Counts the misses evaluated in a row; raises :class:`_Wandered` at ``limit`` while
-    active (never if ``limit`` is None)."""
+    """Counts the misses evaluated in a row whose closest approach exceeds ``far_m`` (m);
+    raises :class:`_Wandered` at ``limit`` while active (never if ``limit`` is None)."""
 
-    def __init__(self, limit: int | None):
+    def __init__(self, limit: int | None, far_m: float = 0.0):
         self.limit = limit
+        self.far_m = float(far_m)
         self.active = False
         self.count = 0
 
@@ -512,7 +519,8 @@ class _MissStreak:
     def update(self, g: CostGradient) -> None:
         if not self.active:
             return
-        self.count = 0 if g.cost.hit else self.count + 1
+        far = not g.cost.hit and not g.cost.min_distance_m <= self.far_m  # (NaN: far)
+        self.count = self.count + 1 if far else 0
         if self.limit is not None and self.count >= self.limit:
             self.active = False
             raise _Wandered

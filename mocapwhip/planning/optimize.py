@@ -152,10 +152,14 @@ class DefaultMethodSettings:
         The best point of each local search is polished if its ``J`` is at most ``1 +
         polish_within`` times the lowest of them.
     miss_streak, restarts
-        SLSQP: after this many misses in a row in the search for less effort, it starts again
-        from its best hit with a first step a quarter as long, at most ``restarts`` times
-        (``None``, the default: never; 6 was measured, see docs/planning.md and
+        SLSQP: after this many misses in a row in the search for less effort (see
+        ``miss_far``), it starts again from its best hit with a first step a quarter as long,
+        at most ``restarts`` times (``None``: never; see docs/planning.md and
         :func:`mocapwhip.planning.gradient.constrained_search`).
+    miss_far
+        SLSQP: only misses farther than this many hit radii count towards ``miss_streak``
+        (0: every miss). Misses just outside the hit radius are SLSQP walking along the
+        constraint's edge; misses by centimetres are a search led off a narrow region of hits.
     """
 
     n_library: int = 64
@@ -174,7 +178,7 @@ class DefaultMethodSettings:
     gradients_per_start: int = 40
     max_iterations: int = 40
     ftol: float = 0.05
-    reach_tolerance: float = 2e-4
+    reach_tolerance: float = 1e-4
     stall_evaluations: int | None = 3
     stall_rtol: float = 1e-4
     prepare_search: bool = True
@@ -182,8 +186,9 @@ class DefaultMethodSettings:
     polish_ftol: float = 1e-5
     polish_gtol: float = 1e-3
     polish_within: float = 0.01
-    miss_streak: int | None = None
+    miss_streak: int | None = 6
     restarts: int = 2
+    miss_far: float = 1.5
 
     def __post_init__(self) -> None:
         if self.local not in LOCAL_SEARCHES:
@@ -467,7 +472,8 @@ def refine_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMeth
                              stall_evaluations=default.stall_evaluations,
                              stall_rtol=default.stall_rtol,
                              lazy_evaluate=lambda u: evaluate(u, lazy=True),
-                             miss_streak=default.miss_streak, restarts=default.restarts)
+                             miss_streak=default.miss_streak, restarts=default.restarts,
+                             miss_far=default.miss_far)
     return res is not None and int(res.status) == 0
 
 

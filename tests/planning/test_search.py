@@ -179,3 +179,36 @@ def test_a_streak_of_misses_restarts_the_effort_search():
     assert np.linalg.norm(pts3[first + 4] - pts3[first]) < \
         np.linalg.norm(pts3[first + 1] - pts3[first])
     assert res0 is not None and res3 is not None and res3.status == 0 and hits3[-1]
+
+
+def test_only_misses_beyond_miss_far_count_towards_the_streak():
+    """The same search as above: the three misses of its streak lie at known closest
+    approaches. With ``miss_far`` (in hit radii) above the nearest of them the streak is broken
+    and the search runs exactly as without the rule; below all three it restarts as with every
+    miss counted."""
+    settings = CostSettings()
+
+    def run(**kw):
+        inner, _, _, calls = disc_problem(settings)
+        points = []
+
+        def evaluate(u):
+            points.append(np.array(u, dtype=float))
+            return inner(u)
+
+        res = constrained_search(evaluate, np.array([0.1, 0.2]), np.ones(2), settings=settings,
+                                 ftol=1e-9, max_iterations=60, initial_radius=3.0,
+                                 restarts=2, **kw)
+        return res, calls, np.array(points)
+
+    _, calls0, pts0 = run(miss_streak=None)
+    hits = [c.hit for c in calls0]
+    first = hits.index(True)
+    streak = [c.min_distance_m / settings.hit_radius_m for c in calls0[first + 1:first + 4]]
+    assert min(streak) > 1.0
+    _, _, below = run(miss_streak=3, miss_far=0.5 * (min(streak) + 1.0))
+    _, _, above = run(miss_streak=3, miss_far=1.01 * min(streak))
+    _, _, every = run(miss_streak=3)
+    assert not np.allclose(every[first + 4], pts0[first + 4])  # the rule does act here
+    np.testing.assert_array_equal(above, pts0)  # the nearest miss broke the streak
+    np.testing.assert_array_equal(below, every)  # all three beyond the threshold: a restart
