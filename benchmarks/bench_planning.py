@@ -11,7 +11,7 @@ target)::
     python benchmarks/bench_planning.py --targets 20 --locals slsqp --library 512 256 --seed 1
                                      # two library sizes against one pattern search, other targets
     python benchmarks/bench_planning.py --targets 20 --locals slsqp --set polish_gradients=8 \
-        miss_streak=6                # the default with other settings
+        miss_far=0                   # the default with other settings
 
 Targets are drawn uniformly (seeded) in the default hit-map region. The baseline is the seed's
 pattern search (200 iterations, mesh 1e-4, tolerance 1e-4) from the centre of the box, for each
@@ -38,7 +38,8 @@ against two pattern searches: the seed's, each strategy from the centre of the b
 run's baseline), and pattern search's own ``optimize_both``, whose preparing-and-striking search
 starts from the embedded striking-only optimum (cheaper, and it then misses most of what
 the default hits). Printed: the CPU ratios, how often the default's J is within 0.1 % of
-each one's, and the hits.
+each one's, and the hits; then the default's calls again with the libraries read from the cache
+folder (every later process for the same whip and bounds) against the same two totals.
 """
 
 from __future__ import annotations
@@ -101,11 +102,12 @@ def main() -> None:
                     help="local searches of the default method to run (default both)")
     ap.add_argument("--single", type=int, default=None, metavar="N",
                     help="one call at a time: optimize_both on the first N targets, each call "
-                         "alone (the 64-sample libraries built by the first and kept), against "
+                         "alone (the 64-sample libraries built by the first and kept, then "
+                         "read from the cache folder), against the seed's pattern search and "
                          "pattern search's optimize_both")
     ap.add_argument("--set", nargs="+", default=[], metavar="NAME=VALUE",
                     help="default-method settings (DefaultMethodSettings fields) for the "
-                         "default's runs, e.g. --set polish_gradients=8 miss_streak=6")
+                         "default's runs, e.g. --set polish_gradients=8 miss_far=0")
     args = ap.parse_args()
     overrides = _settings(args.set)
     locals_ = tuple(args.locals)
@@ -232,7 +234,9 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int,
     a fresh cache folder, emptied process cache) against two pattern searches, CPU in one
     process: the seed's (each strategy from the centre of the box, as in the whole run) and
     pattern search's own ``optimize_both`` (preparing and striking from the embedded
-    striking-only optimum)."""
+    striking-only optimum). Then the default again with the process cache emptied and the
+    libraries read from the cache folder, as every ``mocapwhip optimize`` after the first for
+    the same whip and bounds."""
     import os
 
     from mocapwhip.planning import library
@@ -273,6 +277,15 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int,
                          f"{'hit' if prep.hit else 'miss'} ({prep.evaluations} sims, "
                          f"{prep.gradient_evaluations} grads)")
             print(line, flush=True)
+        # each later process: the libraries from the model cache (disk), not simulated again
+        library._TIP_LIBRARIES.clear()
+        warm, same = 0.0, 0
+        for target, pair in zip(targets, results["default"], strict=True):
+            c0 = time.process_time()
+            again = optimize_both(target, simulator=sim,
+                                  default=DefaultMethodSettings(**(overrides or {})))
+            warm += time.process_time() - c0
+            same += sum(a.J == b.J for a, b in zip(again, pair, strict=True))
     for name in names[1:]:
         pairs = [(d, p) for dd, pp in zip(results["default"], results[name], strict=True)
                  for d, p in zip(dd, pp, strict=True)]
@@ -283,6 +296,10 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int,
               f"{totals[name] / totals['default']:.2f}x; default J within 0.1 % of its J on "
               f"{within}/{len(pairs)}, its hits lost {lost}; hits default "
               f"{sum(d.hit for d, _ in pairs)}, {name} {sum(p.hit for _, p in pairs)}")
+    print(f"one call at a time, {len(targets)} targets, the libraries from the model cache "
+          f"(as every process after the first): default {warm:.1f} s CPU (the same J on "
+          f"{same}/{2 * len(targets)}): " + ", ".join(
+              f"{name} {totals[name] / warm:.2f}x" for name in names[1:]))
 
 
 def _effort_summary(rows: list[dict], locals_: tuple[str, ...]) -> None:
