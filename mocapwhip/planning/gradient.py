@@ -222,37 +222,66 @@ class _Reached(Exception):
 
 def _reach(at: Callable[..., CostGradient], u0: NDArray[np.float64],
            span: NDArray[np.float64], n: int, reach: float, radius: float,
-           max_iterations: int, tolerance: float) -> NDArray[np.float64] | None:
+           max_iterations: int, tolerance: float, stall: int | None = None,
+           restarts: int = 0) -> NDArray[np.float64] | None:
     """Minimise the closest approach (SLSQP in the box) until the first hit; that point, or
-    ``None`` if the phase ended (or was stopped) without one. The distance is scaled so that
-    its gradient at the start has the length ``radius``: SLSQP's first step (its Hessian
-    estimate starts as the identity) then moves that far in the normalised box. Stops when an
-    iteration brings the tip closer by less than ``tolerance`` times the start's distance."""
+    ``None`` if the phase ended (or was stopped) without one.
+
+    The distance is multiplied by ``|grad d| / radius`` (``|grad d|`` its gradient's length at
+    the start, m per unit of the normalised box), so SLSQP's first step (its Hessian estimate
+    starts as the identity) is ``|grad d|^2 / radius`` long: on the planner's searches (radius
+    0.25) a median of 1.6 of the box, 0.65-4.3 between the 10th and 90th percentiles, so
+    usually to the box's faces. A first step of exactly ``radius`` needed 19 % more gradient
+    evaluations (docs/planning.md). Stops when an iteration brings the tip closer by less than
+    ``tolerance`` times the start's distance. ``stall``: after that many evaluations in a row
+    that did not bring the tip closer than the closest so far (by ``tolerance`` of the start's
+    distance), SLSQP starts again from the closest point with a first step four times as long,
+    at most ``restarts`` times (``None``: never)."""
     from scipy.optimize import minimize
 
     g0 = at(u0, need="distance")
     d0 = g0.cost.min_distance_m if math.isfinite(g0.cost.min_distance_m) else 1.0
-    grad0 = g0.d_distance * span
-    norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
-    scale = norm / radius if norm > 0 else 1.0
+    best = [d0, np.array(u0, dtype=float), 0]  # closest approach, where, evaluations since
+    boost = 1.0
 
-    def fun(u: NDArray[np.float64]) -> float:
-        g = at(u)
-        d = g.cost.min_distance_m
-        if d <= reach:
-            raise _Reached(np.clip(np.asarray(u, dtype=float), 0.0, 1.0))
-        return d * scale if math.isfinite(d) else 1e6
+    for attempt in range(max(int(restarts), 0) + 1):
+        g = at(best[1], need="distance")
+        grad0 = g.d_distance * span
+        norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
+        # SLSQP's first step is the scaled gradient: norm^2 * boost / radius long
+        scale = norm * boost / radius if norm > 0 else 1.0
+        watch = stall is not None and attempt < restarts
+        best[2] = 0
 
-    def jac(u: NDArray[np.float64]) -> NDArray[np.float64]:
-        g = at(u, need="distance")
-        return g.d_distance * span * scale if np.all(np.isfinite(g.d_distance)) else np.zeros(n)
+        def fun(u: NDArray[np.float64], scale: float = scale, watch: bool = watch) -> float:
+            g = at(u)
+            d = g.cost.min_distance_m
+            if d <= reach:
+                raise _Reached(np.clip(np.asarray(u, dtype=float), 0.0, 1.0))
+            u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+            if math.isfinite(d) and d < best[0] - tolerance * d0:
+                best[0], best[1], best[2] = d, u, 0
+            elif not np.array_equal(u, best[1]):  # (SLSQP's own first call: the start)
+                best[2] += 1
+                if watch and best[2] >= stall:
+                    raise _Wandered
+            return d * scale if math.isfinite(d) else 1e6
 
-    try:
-        minimize(fun, u0, jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
-                 options={"maxiter": max_iterations, "ftol": tolerance * d0 * scale})
-    except _Reached as hit:
-        return hit.u
-    except SearchBudget:
+        def jac(u: NDArray[np.float64], scale: float = scale) -> NDArray[np.float64]:
+            g = at(u, need="distance")
+            return g.d_distance * span * scale if np.all(np.isfinite(g.d_distance)) \
+                else np.zeros(n)
+
+        try:
+            minimize(fun, best[1], jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
+                     options={"maxiter": max_iterations, "ftol": tolerance * d0 * scale})
+        except _Reached as hit:
+            return hit.u
+        except SearchBudget:
+            return None
+        except _Wandered:
+            boost *= 4.0
+            continue
         return None
     return None
 
@@ -277,7 +306,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
                        stall_rtol: float = 1e-4,
                        lazy_evaluate: Callable[[NDArray[np.float64]], CostGradient] | None = None,
                        miss_streak: int | None = None, restarts: int = 2,
-                       miss_far: float = 0.0) -> Any:
+                       miss_far: float = 0.0, reach_stall: int | None = None) -> Any:
     """Least effort subject to a hit, by SLSQP with exact gradients (normalised box).
 
     Parameters
@@ -294,10 +323,11 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
     hit_margin
         The constraint is ``d <= hit_margin * hit_radius_m``.
     reach_radius, initial_radius
-        The length of the first step (normalised box) of the search for a hit and of the
-        search for less effort: each objective is scaled so that its gradient at the start has
-        that length (SLSQP's Hessian estimate starts as the identity). The effort objective is
-        ``(J_effort - E0) / scale``, ``E0`` the effort where it starts.
+        The first step of the search for a hit and of the search for less effort (normalised
+        box; SLSQP's Hessian estimate starts as the identity, so the first step is the scaled
+        gradient). The effort objective is ``(J_effort - E0) / scale``, ``E0`` the effort where
+        it starts, scaled so that its gradient there is ``initial_radius`` long. The search for
+        a hit's first step is ``|grad d|^2 / reach_radius`` long (see :func:`_reach`).
     max_iterations, ftol
         SLSQP's iteration limit, and its tolerance on the change of the effort (N^2).
     reach_tolerance
@@ -325,6 +355,11 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
         the streak; a hit or a nearer miss ends it (0: every miss counts). SLSQP often walks
         along the constraint's edge through misses just outside the hit radius and comes
         back lower; a search led off a narrow region of hits misses by centimetres.
+    reach_stall
+        The search for a hit starts again from its closest point, with a first step four times
+        as long, after this many evaluations in a row that did not bring the tip closer (by
+        ``reach_tolerance`` of the start's distance), at most ``restarts`` times (``None``:
+        never).
 
     Returns
     -------
@@ -360,7 +395,7 @@ def constrained_search(evaluate: Callable[[NDArray[np.float64]], CostGradient],
     reach = opts.hit_margin * settings.hit_radius_m
     if not g0.cost.hit:
         start = _reach(at, u0, span, n, reach, reach_radius, opts.max_iterations,
-                       reach_tolerance)
+                       reach_tolerance, reach_stall, restarts)
         if start is None:
             return None
         u0 = start

@@ -160,6 +160,12 @@ class DefaultMethodSettings:
         SLSQP: only misses farther than this many hit radii count towards ``miss_streak``
         (0: every miss). Misses just outside the hit radius are SLSQP walking along the
         constraint's edge; misses by centimetres are a search led off a narrow region of hits.
+    reach_stall
+        SLSQP: the search for a hit starts again from its closest point, with a first step four
+        times as long, after this many evaluations in a row that did not bring the tip closer,
+        at most ``restarts`` times (``None``: never). SLSQP's line search on the closest approach, which has kinks where
+        the time of closest approach jumps, can fail and repeat itself after a reset of its
+        Hessian estimate.
     """
 
     n_library: int = 64
@@ -189,6 +195,7 @@ class DefaultMethodSettings:
     miss_streak: int | None = 6
     restarts: int = 2
     miss_far: float = 1.5
+    reach_stall: int | None = 3
 
     def __post_init__(self) -> None:
         if self.local not in LOCAL_SEARCHES:
@@ -473,7 +480,7 @@ def refine_gradient(obj: _Counted, u0: NDArray[np.float64], default: DefaultMeth
                              stall_rtol=default.stall_rtol,
                              lazy_evaluate=lambda u: evaluate(u, lazy=True),
                              miss_streak=default.miss_streak, restarts=default.restarts,
-                             miss_far=default.miss_far)
+                             miss_far=default.miss_far, reach_stall=default.reach_stall)
     return res is not None and int(res.status) == 0
 
 

@@ -212,3 +212,51 @@ def test_only_misses_beyond_miss_far_count_towards_the_streak():
     assert not np.allclose(every[first + 4], pts0[first + 4])  # the rule does act here
     np.testing.assert_array_equal(above, pts0)  # the nearest miss broke the streak
     np.testing.assert_array_equal(below, every)  # all three beyond the threshold: a restart
+
+
+def test_the_search_for_a_hit_restarts_from_its_closest_point_when_it_stalls(monkeypatch):
+    """A closest approach whose gradient points the wrong way: SLSQP's steps from the start
+    only lead away. Its first step (the scaled gradient at the start) is ``|grad d|^2 /
+    reach_radius`` long: 0.1^2 / 0.2. With ``reach_stall=3`` the search for a hit starts SLSQP
+    again from the closest point (the start) after three evaluations that did not bring the tip
+    closer, each time with a first step four times as long, at most ``restarts`` times;
+    without it, SLSQP runs once."""
+    import scipy.optimize
+
+    from mocapwhip.planning.cost import StrikeCost, error_term
+    from mocapwhip.planning.gradient import CostGradient
+
+    settings = CostSettings()
+    c, u0 = np.array([0.5, 0.5]), np.array([0.3, 0.4])
+    real = scipy.optimize.minimize
+
+    def run(stall):
+        starts = []
+
+        def recording(fun, x0, jac=None, **kw):
+            starts.append((np.array(x0, dtype=float), float(np.linalg.norm(jac(x0)))))
+            return real(fun, x0, jac=jac, **kw)
+
+        def evaluate(u):
+            u = np.asarray(u, dtype=float)
+            r = float(np.linalg.norm(u - c))
+            d = 0.05 + 0.1 * r  # never a hit
+            err = float(error_term(d, settings))
+            cost = StrikeCost(J=settings.alpha * err + 1000.0, J_error=err, J_effort=1000.0,
+                              min_distance_m=d, t_hit_s=0.0, hit=False, lambda_rms_N=0.0)
+            return CostGradient(cost, np.zeros(2), -0.1 * (u - c) / max(r, 1e-12), 1000.0)
+
+        monkeypatch.setattr(scipy.optimize, "minimize", recording)
+        res = constrained_search(evaluate, u0, np.ones(2), settings=settings,
+                                 reach_radius=0.2, restarts=2, reach_stall=stall)
+        monkeypatch.setattr(scipy.optimize, "minimize", real)
+        return res, starts
+
+    res0, once = run(None)
+    res3, thrice = run(3)
+    assert res0 is None and res3 is None  # no hit either way
+    assert len(once) == 1 and len(thrice) == 3
+    for (x0, step), expected in zip(thrice, (0.05, 0.2, 0.8), strict=True):
+        np.testing.assert_array_equal(x0, u0)  # nothing came closer than the start
+        assert step == pytest.approx(expected, rel=1e-9)
+    assert once[0][1] == pytest.approx(0.05, rel=1e-9)
