@@ -12,6 +12,8 @@ target)::
                                      # two library sizes against one pattern search, other targets
     python benchmarks/bench_planning.py --targets 20 --locals slsqp --set polish_gradients=8 \
         miss_far=0                   # the default with other settings
+    python benchmarks/bench_planning.py --targets 20 --locals slsqp --also reach_stall=5
+                                     # and a second time with other settings, same PS
 
 Targets are drawn uniformly (seeded) in the default hit-map region. The baseline is the seed's
 pattern search (200 iterations, mesh 1e-4, tolerance 1e-4) from the centre of the box, for each
@@ -108,6 +110,9 @@ def main() -> None:
     ap.add_argument("--set", nargs="+", default=[], metavar="NAME=VALUE",
                     help="default-method settings (DefaultMethodSettings fields) for the "
                          "default's runs, e.g. --set polish_gradients=8 miss_far=0")
+    ap.add_argument("--also", nargs="+", default=[], metavar="NAME=VALUE",
+                    help="run the default a second time with these settings (on top of --set) "
+                         "against the same pattern search, labelled '+also'")
     args = ap.parse_args()
     overrides = _settings(args.set)
     locals_ = tuple(args.locals)
@@ -132,8 +137,11 @@ def main() -> None:
     sizes = list(dict.fromkeys(args.library))
     # one variant per local search and library size, labelled by the search alone when one
     # size is run
-    variants = [(loc if len(sizes) == 1 else f"{loc}@{n}", loc, n)
+    variants = [(loc if len(sizes) == 1 else f"{loc}@{n}", loc, n, overrides)
                 for n in sizes for loc in locals_]
+    if args.also:  # the same again with further settings, against the same pattern search
+        also = {**overrides, **_settings(args.also)}
+        variants += [(f"{label}+also", loc, n, also) for label, loc, n, _ in variants]
     libs: dict[int, dict[str, Library]] = {}
     lib_cpu: dict[int, dict[str, float]] = {}
     for n in sizes:
@@ -153,9 +161,8 @@ def main() -> None:
     kw = {"alpha": settings.alpha, "hit_radius_m": settings.hit_radius_m, "return_costs": True}
     for j, target in enumerate(targets):
         res: dict[str, dict] = {}
-        for label, loc, n in variants:
-            default = DefaultMethodSettings(evaluations_per_start=args.budget, local=loc,
-                                            **overrides)
+        for label, loc, n, ov in variants:
+            default = DefaultMethodSettings(evaluations_per_start=args.budget, local=loc, **ov)
             k = default.n_starts + default.n_retries
             sx, sj = libs[n]["strike"].best_starts(j, k, **kw)
             px, pj = combined[n].best_starts(j, k, **kw)
@@ -182,7 +189,7 @@ def main() -> None:
                    "ps_evals": ps.evaluations, "ps_hit": ps.hit}
             line = (f"{s:15s} ({target[0]:.3f}, {target[1]:.3f}): PS J {ps.J:.6g} "
                     f"{'hit' if ps.hit else 'miss'} {ps_cpu:.2f} s {ps.evaluations} sims")
-            for label, _loc, n in variants:
+            for label, _loc, n, _ov in variants:
                 share = lib_cpu[n][s] / len(targets)
                 d, cpu = res[label][s]
                 g = d.gradient_evaluations
@@ -214,7 +221,7 @@ def _settings(pairs: list[str]) -> dict:
     for pair in pairs:
         name, sep, text = pair.partition("=")
         if not sep or name not in fields:
-            raise SystemExit(f"--set: expected NAME=VALUE with NAME one of {sorted(fields)}, "
+            raise SystemExit(f"--set, --also: expected NAME=VALUE with NAME one of {sorted(fields)}, "
                              f"got {pair!r}")
         d = fields[name]
         if text == "None":
