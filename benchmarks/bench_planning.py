@@ -221,8 +221,8 @@ def _settings(pairs: list[str]) -> dict:
     for pair in pairs:
         name, sep, text = pair.partition("=")
         if not sep or name not in fields:
-            raise SystemExit(f"--set, --also: expected NAME=VALUE with NAME one of {sorted(fields)}, "
-                             f"got {pair!r}")
+            raise SystemExit(f"--set, --also: expected NAME=VALUE with NAME one of "
+                             f"{sorted(fields)}, got {pair!r}")
         d = fields[name]
         if text == "None":
             out[name] = None

@@ -231,12 +231,12 @@ def _reach(at: Callable[..., CostGradient], u0: NDArray[np.float64],
     the start, m per unit of the normalised box), so SLSQP's first step (its Hessian estimate
     starts as the identity) is ``|grad d|^2 / radius`` long: on the planner's searches (radius
     0.25) a median of 1.6 of the box, 0.65-4.3 between the 10th and 90th percentiles, so
-    usually to the box's faces. A first step of exactly ``radius`` needed 19 % more gradient
+    usually to the box's faces. A first step of exactly ``radius`` needed 8-19 % more gradient
     evaluations (docs/planning.md). Stops when an iteration brings the tip closer by less than
     ``tolerance`` times the start's distance. ``stall``: after that many evaluations in a row
     that did not bring the tip closer than the closest so far (by ``tolerance`` of the start's
-    distance), SLSQP starts again from the closest point with a first step four times as long,
-    at most ``restarts`` times (``None``: never)."""
+    distance), SLSQP starts again from the closest point with a first step four times as long
+    (16 times at the second restart), at most ``restarts`` times (``None``: never)."""
     from scipy.optimize import minimize
 
     g0 = at(u0, need="distance")
@@ -534,7 +534,8 @@ def polish_miss(evaluate: Callable[[NDArray[np.float64]], CostGradient],
 
 class _Wandered(Exception):
     """Raised inside the search for less effort after a streak of misses (see
-    :class:`_MissStreak`)."""
+    :class:`_MissStreak`), and inside the search for a hit when it stalls (see
+    :func:`_reach`): SLSQP is then started again."""
 
 
 class _MissStreak:

@@ -120,7 +120,9 @@ class DefaultMethodSettings:
         (derivative-free, :func:`refine`; also the fallback for simulators without gradients).
     gradient_radius
         SLSQP: length of the first step of the search for less effort (normalised box; the
-        objective is scaled to it). The search for a hit uses ``reach_radius``.
+        objective is scaled to it). The search for a hit's first step is
+        ``|grad d|^2 / reach_radius`` long (:func:`mocapwhip.planning.gradient.
+        constrained_search`).
     gradients_per_start, max_iterations, ftol
         SLSQP: at most this many simulations with sensitivities per start point, SLSQP's
         iteration limit per phase, and its tolerance on the change of the effort (N^2).
@@ -162,10 +164,10 @@ class DefaultMethodSettings:
         constraint's edge; misses by centimetres are a search led off a narrow region of hits.
     reach_stall
         SLSQP: the search for a hit starts again from its closest point, with a first step four
-        times as long, after this many evaluations in a row that did not bring the tip closer,
-        at most ``restarts`` times (``None``: never). SLSQP's line search on the closest approach, which has kinks where
-        the time of closest approach jumps, can fail and repeat itself after a reset of its
-        Hessian estimate.
+        times as long (16 times at the second restart), after this many evaluations in a row
+        that did not bring the tip closer, at most ``restarts`` times (``None``: never).
+        SLSQP's line search on the closest approach, which has kinks where the time of closest
+        approach jumps, can fail and repeat itself after a reset of its Hessian estimate.
     """
 
     n_library: int = 64

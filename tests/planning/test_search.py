@@ -215,12 +215,12 @@ def test_only_misses_beyond_miss_far_count_towards_the_streak():
 
 
 def test_the_search_for_a_hit_restarts_from_its_closest_point_when_it_stalls(monkeypatch):
-    """A closest approach whose gradient points the wrong way: SLSQP's steps from the start
-    only lead away. Its first step (the scaled gradient at the start) is ``|grad d|^2 /
-    reach_radius`` long: 0.1^2 / 0.2. With ``reach_stall=3`` the search for a hit starts SLSQP
-    again from the closest point (the start) after three evaluations that did not bring the tip
-    closer, each time with a first step four times as long, at most ``restarts`` times;
-    without it, SLSQP runs once."""
+    """A closest approach whose gradient is right at the start and points the wrong way
+    everywhere else: SLSQP's first step (the scaled gradient at the start, ``|grad d|^2 /
+    reach_radius`` = 0.1^2 / 0.2 long) brings the tip closer, and its later steps only lead
+    away. With ``reach_stall=3`` the search for a hit starts SLSQP again from the closest point
+    after three calls in a row that did not bring the tip closer, with a first step four times
+    as long, then 16 times, at most ``restarts`` times; without it, SLSQP runs once."""
     import scipy.optimize
 
     from mocapwhip.planning.cost import StrikeCost, error_term
@@ -230,33 +230,75 @@ def test_the_search_for_a_hit_restarts_from_its_closest_point_when_it_stalls(mon
     c, u0 = np.array([0.5, 0.5]), np.array([0.3, 0.4])
     real = scipy.optimize.minimize
 
+    def distance(u):
+        return 0.05 + 0.1 * float(np.linalg.norm(np.asarray(u, dtype=float) - c))
+
     def run(stall):
-        starts = []
+        runs = []  # per SLSQP run: its start, first step's length and the distances it saw
 
         def recording(fun, x0, jac=None, **kw):
-            starts.append((np.array(x0, dtype=float), float(np.linalg.norm(jac(x0)))))
-            return real(fun, x0, jac=jac, **kw)
+            seen = []
+
+            def watched(u):
+                seen.append(distance(u))
+                return fun(u)
+
+            runs.append((np.array(x0, dtype=float), float(np.linalg.norm(jac(x0))), seen))
+            return real(watched, x0, jac=jac, **kw)
 
         def evaluate(u):
             u = np.asarray(u, dtype=float)
             r = float(np.linalg.norm(u - c))
-            d = 0.05 + 0.1 * r  # never a hit
+            d = distance(u)  # never a hit
+            sign = 1.0 if np.array_equal(u, u0) else -1.0
             err = float(error_term(d, settings))
             cost = StrikeCost(J=settings.alpha * err + 1000.0, J_error=err, J_effort=1000.0,
                               min_distance_m=d, t_hit_s=0.0, hit=False, lambda_rms_N=0.0)
-            return CostGradient(cost, np.zeros(2), -0.1 * (u - c) / max(r, 1e-12), 1000.0)
+            return CostGradient(cost, np.zeros(2), sign * 0.1 * (u - c) / max(r, 1e-12),
+                                1000.0)
 
         monkeypatch.setattr(scipy.optimize, "minimize", recording)
         res = constrained_search(evaluate, u0, np.ones(2), settings=settings,
                                  reach_radius=0.2, restarts=2, reach_stall=stall)
-        monkeypatch.setattr(scipy.optimize, "minimize", real)
-        return res, starts
+        monkeypatch.undo()
+        return res, runs
 
     res0, once = run(None)
     res3, thrice = run(3)
     assert res0 is None and res3 is None  # no hit either way
     assert len(once) == 1 and len(thrice) == 3
-    for (x0, step), expected in zip(thrice, (0.05, 0.2, 0.8), strict=True):
-        np.testing.assert_array_equal(x0, u0)  # nothing came closer than the start
-        assert step == pytest.approx(expected, rel=1e-9)
     assert once[0][1] == pytest.approx(0.05, rel=1e-9)
+    np.testing.assert_array_equal(thrice[0][0], u0)
+    closest = thrice[1][0]
+    assert distance(closest) < distance(u0) - 1e-3  # the first step's point, not the start
+    np.testing.assert_allclose(np.linalg.norm(closest - u0), 0.05, rtol=1e-6)
+    np.testing.assert_array_equal(thrice[2][0], closest)  # nothing closer came since
+    for (_, step, _), expected in zip(thrice, (0.05, 0.2, 0.8), strict=True):
+        assert step == pytest.approx(expected, rel=1e-9)
+    for _, _, seen in thrice[:2]:  # each stopped run ended on three calls that did not improve
+        best = min(seen)
+        last = max(i for i, d in enumerate(seen) if d == best)
+        assert sum(d != best for d in seen[last + 1:]) == 3
+
+
+def test_the_default_settings_reach_the_gradient_search(monkeypatch):
+    """``DefaultMethodSettings``' streak and stall settings are what ``refine_gradient`` passes
+    to :func:`~mocapwhip.planning.gradient.constrained_search`."""
+    import mocapwhip.planning.optimize as opt
+
+    seen = {}
+
+    def recording(evaluate, u0, span, **kw):
+        seen.update(kw)
+        return None
+
+    monkeypatch.setattr(opt, "constrained_search", recording)
+    obj = type("Obj", (), {"span": np.ones(2), "to_params": staticmethod(lambda u: u),
+                           "gradient": staticmethod(lambda x, lazy=False: None)})()
+    default = opt.DefaultMethodSettings(miss_streak=5, miss_far=2.5, reach_stall=7,
+                                        restarts=1, reach_tolerance=3e-4)
+    assert opt.refine_gradient(obj, np.zeros(2), default, CostSettings()) is False
+    assert (seen["miss_streak"], seen["miss_far"], seen["reach_stall"], seen["restarts"],
+            seen["reach_tolerance"]) == (5, 2.5, 7, 1, 3e-4)
+    assert (opt.DefaultMethodSettings().miss_streak, opt.DefaultMethodSettings().miss_far,
+            opt.DefaultMethodSettings().reach_stall) == (6, 1.5, 3)
