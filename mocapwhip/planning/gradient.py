@@ -241,30 +241,22 @@ def _reach(at: Callable[..., CostGradient], u0: NDArray[np.float64],
 
     g0 = at(u0, need="distance")
     d0 = g0.cost.min_distance_m if math.isfinite(g0.cost.min_distance_m) else 1.0
-    best = [d0, np.array(u0, dtype=float), 0]  # closest approach, where, evaluations since
+    closest = _Closest(d0, u0, stall, tolerance * d0)
     boost = 1.0
-
     for attempt in range(max(int(restarts), 0) + 1):
-        g = at(best[1], need="distance")
+        g = at(closest.u, need="distance")
         grad0 = g.d_distance * span
         norm = float(np.linalg.norm(grad0)) if np.all(np.isfinite(grad0)) else 0.0
         # SLSQP's first step is the scaled gradient: norm^2 * boost / radius long
         scale = norm * boost / radius if norm > 0 else 1.0
-        watch = stall is not None and attempt < restarts
-        best[2] = 0
+        closest.start(active=attempt < restarts)
 
-        def fun(u: NDArray[np.float64], scale: float = scale, watch: bool = watch) -> float:
-            g = at(u)
-            d = g.cost.min_distance_m
-            if d <= reach:
-                raise _Reached(np.clip(np.asarray(u, dtype=float), 0.0, 1.0))
+        def fun(u: NDArray[np.float64], scale: float = scale) -> float:
+            d = at(u).cost.min_distance_m
             u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
-            if math.isfinite(d) and d < best[0] - tolerance * d0:
-                best[0], best[1], best[2] = d, u, 0
-            elif not np.array_equal(u, best[1]):  # (SLSQP's own first call: the start)
-                best[2] += 1
-                if watch and best[2] >= stall:
-                    raise _Wandered
+            if d <= reach:
+                raise _Reached(u)
+            closest.update(d, u)
             return d * scale if math.isfinite(d) else 1e6
 
         def jac(u: NDArray[np.float64], scale: float = scale) -> NDArray[np.float64]:
@@ -273,7 +265,7 @@ def _reach(at: Callable[..., CostGradient], u0: NDArray[np.float64],
                 else np.zeros(n)
 
         try:
-            minimize(fun, best[1], jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
+            minimize(fun, closest.u, jac=jac, method="SLSQP", bounds=[(0.0, 1.0)] * n,
                      options={"maxiter": max_iterations, "ftol": tolerance * d0 * scale})
         except _Reached as hit:
             return hit.u
@@ -284,6 +276,31 @@ def _reach(at: Callable[..., CostGradient], u0: NDArray[np.float64],
             continue
         return None
     return None
+
+
+class _Closest:
+    """The search for a hit's closest point so far, and the evaluations since the closest
+    approach last fell by more than ``tol_m`` (m); raises :class:`_Wandered` at ``limit``
+    while active (never if ``limit`` is None). SLSQP's own first call, at its start, does not
+    count."""
+
+    def __init__(self, d_m: float, u: NDArray[np.float64], limit: int | None, tol_m: float):
+        self.d_m, self.u = float(d_m), np.array(u, dtype=float)
+        self.limit, self.tol_m = limit, float(tol_m)
+        self.active = False
+        self.since = 0
+
+    def start(self, *, active: bool) -> None:
+        self.active = active and self.limit is not None
+        self.since = 0
+
+    def update(self, d_m: float, u: NDArray[np.float64]) -> None:
+        if math.isfinite(d_m) and d_m < self.d_m - self.tol_m:
+            self.d_m, self.u, self.since = float(d_m), u, 0
+        elif not np.array_equal(u, self.u):
+            self.since += 1
+            if self.active and self.limit is not None and self.since >= self.limit:
+                raise _Wandered
 
 
 class SearchBudget(Exception):
