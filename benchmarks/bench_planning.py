@@ -254,6 +254,7 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int,
     names = ("default", "seed PS", "PS optimize_both")
     totals = dict.fromkeys(names, 0.0)
     results: dict[str, list] = {k: [] for k in names}
+    default = DefaultMethodSettings(**(overrides or {}))
     unit = _unit_costs(sim, CostSettings())      # also loads the compiled engine first
     print("CPU per simulation: " + ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in unit.items()))
     # and the compiled closest-approach search (numba), as the engine: compiled code, not a
@@ -268,7 +269,7 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int,
                 c0 = time.process_time()
                 if name == "default":
                     pair = optimize_both(target, simulator=sim,
-                                         default=DefaultMethodSettings(**(overrides or {})))
+                                         default=default)
                 elif name == "PS optimize_both":
                     pair = optimize_both(target, simulator=sim, method="patternsearch")
                 else:
@@ -290,7 +291,7 @@ def _single_calls(sim: EngineSimulator, n_targets: int, seed: int, n: int,
         for target, pair in zip(targets, results["default"], strict=True):
             c0 = time.process_time()
             again = optimize_both(target, simulator=sim,
-                                  default=DefaultMethodSettings(**(overrides or {})))
+                                  default=default)
             warm += time.process_time() - c0
             same += sum(a.J == b.J for a, b in zip(again, pair, strict=True))
     for name in names[1:]:
